@@ -1,0 +1,31 @@
+# Two entry points for a fresh clone (see README):  make demo  |  make test
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: setup demo test test-all bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -e ".[test,pipeline,slurm]"
+	$(BIN)/python -c "import torch; assert not torch.version.cuda, 'expected the CPU build of torch'; print('torch', torch.__version__)"
+	touch $(STAMP)
+
+demo: setup
+	$(BIN)/python -m armrepro.demo
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+test-all: setup
+	$(BIN)/python -m pytest -q -m "slow or not slow"
+
+bench: setup
+	$(BIN)/python benchmarks/bench_arm.py
+
+clean:
+	rm -rf $(VENV) build src/*.egg-info .pytest_cache

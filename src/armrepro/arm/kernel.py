@@ -1,0 +1,115 @@
+"""Compiled (numba) form of the arm's control step: the same equations as
+:mod:`armrepro.arm.dynamics`, written per arm on scalars so that 20 sub-steps cost a few
+microseconds. ``step_batch`` runs N arms serially; ``step_batch_parallel`` spreads them over
+numba's threads. Parameters arrive as the flat arrays of :attr:`ArmParams.packed`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_JIT = dict(cache=True, nogil=True, error_model="numpy")
+
+
+@nb.njit(**_JIT)
+def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
+    """Advance one arm state x (10,) by dt with n_sub Euler sub-steps; result into out (10,)."""
+    a_m, b_m, d_m = sc[0], sc[1], sc[2]
+    t_act, t_deact, width, a_hill, g_max = sc[3], sc[4], sc[5], sc[6], sc[7]
+    slack, k_pe, cap = sc[8], sc[9], sc[10]
+    q_opt1, q_opt2, q_min1, q_min2, q_max1, q_max2 = sc[11], sc[12], sc[13], sc[14], sc[15], sc[16]
+    h = dt / n_sub
+    q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
+    a = np.empty(6)
+    u = np.empty(6)
+    rate = np.empty(6)
+    for i in range(6):
+        a[i] = x[4 + i]
+        ui = u_cmd[i]
+        ui = 0.0 if ui < 0.0 else (1.0 if ui > 1.0 else ui)
+        u[i] = ui
+        rate[i] = ui / t_act + (1.0 - ui) / t_deact  # constant over the control step
+    for _ in range(n_sub):
+        tau1 = 0.0
+        tau2 = 0.0
+        e1 = q1 - q_opt1
+        e2 = q2 - q_opt2
+        for i in range(6):
+            f_max, l_opt, v_max, r1, r2 = mus[i, 0], mus[i, 1], mus[i, 2], mus[i, 3], mus[i, 4]
+            l_norm = (l_opt - (r1 * e1 + r2 * e2)) / l_opt
+            v = -(r1 * dq1 + r2 * dq2)
+            z = (l_norm - 1.0) / width
+            f_l = math.exp(-(z * z))
+            if v < 0.0:
+                f_v = (v_max + v) / (v_max - v / a_hill)
+            else:
+                c = v_max * a_hill * (g_max - 1.0) / (a_hill + 1.0)
+                f_v = (g_max * v + c) / (v + c)
+            if f_v < 0.0:
+                f_v = 0.0
+            stretch = l_norm - slack
+            f_p = 0.0
+            if stretch > 0.0:
+                f_p = k_pe * stretch * stretch
+                if f_p > cap:
+                    f_p = cap
+            force = f_max * (a[i] * f_l * f_v + f_p)
+            tau1 += r1 * force
+            tau2 += r2 * force
+        c2 = math.cos(q2)
+        hs = b_m * math.sin(q2)
+        tau1 -= -hs * (2.0 * dq1 * dq2 + dq2 * dq2)
+        tau2 -= hs * dq1 * dq1
+        m11 = a_m + 2.0 * b_m * c2
+        m12 = d_m + b_m * c2
+        det = m11 * d_m - m12 * m12
+        ddq1 = (d_m * tau1 - m12 * tau2) / det
+        ddq2 = (m11 * tau2 - m12 * tau1) / det
+        # forward Euler: positions advance with the old velocities
+        q1 += h * dq1
+        q2 += h * dq2
+        dq1 += h * ddq1
+        dq2 += h * ddq2
+        for i in range(6):
+            ai = a[i] + h * ((u[i] - a[i]) * rate[i])
+            a[i] = 0.0 if ai < 0.0 else (1.0 if ai > 1.0 else ai)
+        # inelastic joint stops (inclusive comparisons, arm-model.md 1.4)
+        if q1 <= q_min1:
+            q1 = q_min1
+            if dq1 < 0.0:
+                dq1 = 0.0
+        if q1 >= q_max1:
+            q1 = q_max1
+            if dq1 > 0.0:
+                dq1 = 0.0
+        if q2 <= q_min2:
+            q2 = q_min2
+            if dq2 < 0.0:
+                dq2 = 0.0
+        if q2 >= q_max2:
+            q2 = q_max2
+            if dq2 > 0.0:
+                dq2 = 0.0
+    out[0] = q1
+    out[1] = q2
+    out[2] = dq1
+    out[3] = dq2
+    for i in range(6):
+        out[4 + i] = a[i]
+
+
+@nb.njit(**_JIT)
+def step_batch(x, u, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
+    """Step N arms one after another: x (N, 10), u (N, 6) -> out (N, 10)."""
+    for k in range(x.shape[0]):
+        _step_one(x[k], u[k], mus, sc, dt, n_sub, out[k])
+
+
+@nb.njit(parallel=True, **_JIT)
+def step_batch_parallel(x, u, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
+    """Step N arms spread over numba's threads: x (N, 10), u (N, 6) -> out (N, 10)."""
+    for k in nb.prange(x.shape[0]):
+        _step_one(x[k], u[k], mus, sc, dt, n_sub, out[k])

@@ -1,0 +1,249 @@
+"""ArmReachEnv: the paper's reaching task on the 6-muscle arm as a Gymnasium goal environment.
+
+* Observation ``Dict``: ``observation`` = (q1, q2, dq1, dq2) [rad, rad/s]; ``achieved_goal`` =
+  current (q1, q2); ``desired_goal`` = target joint angles (the paper's "goal state"). Muscle
+  activations are never observed.
+* Action: ``Box(0, 1, (6,))`` muscle excitations (order: AD, PD, BRA, TRIsh, BIC, TRIl), held for
+  one 20 ms control step.
+* One episode = one reach of ``timeout`` seconds (50 steps), ending ``truncated``; never terminal
+  unless ``terminate_on_success``. The arm **starts each reach where the previous one ended**:
+  ``reset()`` only draws a new target. A first reset, ``reset(seed=...)`` or
+  ``reset(options={"hard": True})`` draws the start posture from the goal distribution at rest.
+* Success region: hand endpoint closer than ``target_radius`` to the target's endpoint.
+* Reward per step (after the action): ``step_reward`` (-0.1) every step, ``target_reward`` (+1)
+  when the endpoint is inside the target, and ``-activation_weight * ||u||_2`` (0.245) of the
+  commanded excitations. The paper's sentence admits two readings of the +1:
+  ``reward_mode="additive"`` (default) gives -0.1 + 1 = 0.9 inside, ``"replace"`` gives +1 inside
+  instead of -0.1. The activation term travels in ``info["activation_penalty"]``, so that
+  :meth:`compute_reward` (used by HER relabelling) reproduces the step reward exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from armrepro.arm import ArmParams, endpoint, kernel
+from armrepro.arm.params import N_MUSCLES, STATE_SIZE
+from armrepro.task.protocol import _steps, reach_outcome, sample_goals
+
+REWARD_MODES = ("additive", "replace")
+PENALTY_KEY = "activation_penalty"
+
+
+class ArmReachEnv(gym.Env):
+    """Reach to random targets with the planar 6-muscle arm (see the module docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        strength: float = 1.0,
+        target_radius: float = 0.075,
+        n_sub: int = 20,
+        timeout: float = 1.0,
+        dwell: float = 0.1,
+        step_reward: float = -0.1,
+        target_reward: float = 1.0,
+        activation_weight: float = 0.245,
+        reward_mode: str = "additive",
+        goal_low: float = math.radians(20.0),
+        goal_high: float = math.radians(90.0),
+        terminate_on_success: bool = False,
+        params: ArmParams | None = None,
+    ) -> None:
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
+        if not target_radius > 0.0:
+            raise ValueError(f"target_radius must be positive [m], got {target_radius!r}")
+        if not isinstance(n_sub, (int, np.integer)) or n_sub < 1:
+            raise ValueError(f"n_sub must be a positive integer, got {n_sub!r}")
+        self.params = ArmParams(strength=strength) if params is None else replace(params, strength=strength)
+        p = self.params
+        if not (goal_low < goal_high and all(p.q_min[j] <= goal_low and goal_high <= p.q_max[j]
+                                             for j in range(2))):
+            raise ValueError(
+                f"goal range [{goal_low}, {goal_high}] rad must lie inside the joint limits "
+                f"{p.q_min}..{p.q_max} rad"
+            )
+        self.target_radius = float(target_radius)
+        self.n_sub = int(n_sub)
+        self.timeout = float(timeout)
+        self.dwell = float(dwell)
+        self.n_steps = _steps(timeout, p.dt, "timeout")
+        if self.n_steps < 1 or _steps(dwell, p.dt, "dwell") > self.n_steps:
+            raise ValueError(f"need 0 <= dwell ({dwell}) <= timeout ({timeout}) and timeout >= dt")
+        self.step_reward = float(step_reward)
+        self.target_reward = float(target_reward)
+        self.activation_weight = float(activation_weight)
+        self.reward_mode = reward_mode
+        self.goal_low, self.goal_high = float(goal_low), float(goal_high)
+        self.terminate_on_success = bool(terminate_on_success)
+
+        q_lo = np.array(p.q_min, dtype=np.float32)
+        q_hi = np.array(p.q_max, dtype=np.float32)
+        inf2 = np.full(2, np.inf, dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "observation": spaces.Box(np.concatenate([q_lo, -inf2]), np.concatenate([q_hi, inf2]),
+                                          dtype=np.float32),
+                "achieved_goal": spaces.Box(q_lo, q_hi, dtype=np.float32),
+                "desired_goal": spaces.Box(q_lo, q_hi, dtype=np.float32),
+            }
+        )
+        self.action_space = spaces.Box(0.0, 1.0, shape=(N_MUSCLES,), dtype=np.float32)
+
+        self._mus, self._sc = p.packed
+        self._x = np.zeros((1, STATE_SIZE))  # current arm state, kept across resets
+        self._x_next = np.zeros((1, STATE_SIZE))
+        self._u = np.zeros((1, N_MUSCLES))
+        self._has_state = False
+        self._goal = np.zeros(2, dtype=np.float32)
+        self._goal_xy = (0.0, 0.0)
+        self._flags: list[bool] = []
+        self._t = 0
+        self._done = True
+
+    # --- geometry -------------------------------------------------------------------------
+    def _hand(self, q1: float, q2: float) -> tuple[float, float]:
+        l1, l2 = self.params.upper_arm_length, self.params.endpoint_from_elbow
+        return l1 * math.cos(q1) + l2 * math.cos(q1 + q2), l1 * math.sin(q1) + l2 * math.sin(q1 + q2)
+
+    def _inside(self, achieved: np.ndarray) -> bool:
+        hx, hy = self._hand(float(achieved[0]), float(achieved[1]))
+        return math.hypot(hx - self._goal_xy[0], hy - self._goal_xy[1]) < self.target_radius
+
+    def _base_reward(self, inside: np.ndarray | bool) -> np.ndarray | float:
+        if self.reward_mode == "additive":
+            return self.step_reward + self.target_reward * np.asarray(inside, dtype=np.float64)
+        return np.where(inside, self.target_reward, self.step_reward)
+
+    # --- public state ---------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the full arm state [q1, q2, dq1, dq2, a1..a6] (SI units)."""
+        return self._x[0].copy()
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Target joint angles [rad] (float32, as observed)."""
+        return self._goal.copy()
+
+    @property
+    def goal_position(self) -> np.ndarray:
+        """Target centre in the plane [m]."""
+        return np.array(self._goal_xy)
+
+    @property
+    def hand_position(self) -> np.ndarray:
+        """Current hand endpoint [m]."""
+        return np.array(self._hand(self._x[0, 0], self._x[0, 1]))
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        x = self._x[0]
+        return {
+            "observation": x[:4].astype(np.float32),
+            "achieved_goal": x[:2].astype(np.float32),
+            "desired_goal": self._goal.copy(),
+        }
+
+    # --- Gymnasium API --------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start a reach: new target; the arm stays where it is unless this is a hard reset.
+
+        ``options``: ``hard`` (bool) redraws the start posture at rest; ``state`` (10,) sets the
+        full arm state; ``goal`` (2,) [rad] sets the target instead of drawing it.
+        """
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"hard", "state", "goal"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: hard, state, goal")
+        if "state" in options:
+            state = np.asarray(options["state"], dtype=np.float64)
+            if state.shape != (STATE_SIZE,) or not np.all(np.isfinite(state)):
+                raise ValueError(f"options['state'] must be {STATE_SIZE} finite numbers")
+            self._x[0] = state
+            self._has_state = True
+        elif seed is not None or options.get("hard", False) or not self._has_state:
+            self._x[0] = 0.0
+            self._x[0, :2] = sample_goals(self.np_random, self.goal_low, self.goal_high)
+            self._has_state = True
+        if "goal" in options:
+            goal = np.asarray(options["goal"], dtype=np.float64)
+            if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+                raise ValueError("options['goal'] must be 2 finite joint angles [rad]")
+        else:
+            goal = sample_goals(self.np_random, self.goal_low, self.goal_high)
+        self._goal = goal.astype(np.float32)
+        self._goal_xy = self._hand(float(self._goal[0]), float(self._goal[1]))
+        self._t = 0
+        self._done = False
+        obs = self._obs()
+        self._flags = [self._inside(obs["achieved_goal"])]
+        return obs, {"in_target": self._flags[0]}
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Apply excitations for one 20 ms control step; see the module docstring for the reward."""
+        if self._done:
+            raise RuntimeError("the reach has ended: call reset() to start the next one")
+        u = self._u[0]
+        u[:] = action
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        np.clip(u, 0.0, 1.0, out=u)
+        kernel.step_batch(self._x, self._u, self._mus, self._sc, self.params.dt, self.n_sub, self._x_next)
+        self._x, self._x_next = self._x_next, self._x
+        self._t += 1
+        obs = self._obs()
+        inside = self._inside(obs["achieved_goal"])
+        self._flags.append(inside)
+        penalty = -self.activation_weight * math.sqrt(float(u @ u))
+        reward = float(self._base_reward(inside)) + penalty
+        info: dict[str, Any] = {PENALTY_KEY: penalty, "in_target": inside}
+        terminated = False
+        truncated = self._t >= self.n_steps
+        if self.terminate_on_success or truncated:
+            success, ttt = reach_outcome(self._flags, self.params.dt, self.dwell, self.timeout)
+            terminated = self.terminate_on_success and success
+            if terminated or truncated:
+                info["is_success"] = success
+                info["time_to_target"] = ttt
+                self._done = True
+        return obs, reward, terminated, truncated, info
+
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: dict | list | np.ndarray | None
+    ) -> np.ndarray | float:
+        """Reward for (achieved, desired) joint-angle goals, (2,) -> float or (B, 2) -> (B,).
+
+        The activation penalty comes from ``info["activation_penalty"]`` (a dict, or one dict per
+        row); it is required, so a relabelled transition can never silently lose it.
+        """
+        ag = np.asarray(achieved_goal, dtype=np.float64)
+        dg = np.asarray(desired_goal, dtype=np.float64)
+        dist = np.linalg.norm(endpoint(self.params, ag) - endpoint(self.params, dg), axis=-1)
+        base = self._base_reward(dist < self.target_radius)
+        if info is None:
+            raise ValueError(
+                f"compute_reward needs info[{PENALTY_KEY!r}] (with SB3 HER set copy_info_dict=True)"
+            )
+        try:
+            if isinstance(info, dict):
+                penalty = np.float64(info[PENALTY_KEY])
+            else:
+                penalty = np.array([i[PENALTY_KEY] for i in info], dtype=np.float64)
+        except (KeyError, TypeError) as err:
+            raise ValueError(
+                f"compute_reward needs info[{PENALTY_KEY!r}] for every transition "
+                "(with SB3 HER set copy_info_dict=True)"
+            ) from err
+        reward = base + penalty
+        return float(reward) if np.ndim(reward) == 0 else reward
