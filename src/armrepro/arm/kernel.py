@@ -16,22 +16,19 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
 @nb.njit(**_JIT)
 def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
-    """Advance one arm state x (10,) by dt with n_sub Euler sub-steps; result into out (10,)."""
+    """Advance one arm state x (10,) by dt with n_sub Euler sub-steps; result into out (10,).
+
+    Activations are integrated in place in ``out[4:]`` (no allocation per call).
+    """
     a_m, b_m, d_m = sc[0], sc[1], sc[2]
-    t_act, t_deact, width, a_hill, g_max = sc[3], sc[4], sc[5], sc[6], sc[7]
+    inv_t_act, inv_t_deact, width, a_hill, g_max = 1.0 / sc[3], 1.0 / sc[4], sc[5], sc[6], sc[7]
     slack, k_pe, cap = sc[8], sc[9], sc[10]
     q_opt1, q_opt2, q_min1, q_min2, q_max1, q_max2 = sc[11], sc[12], sc[13], sc[14], sc[15], sc[16]
+    ecc = a_hill * (g_max - 1.0) / (a_hill + 1.0)  # eccentric constant c / V_max
     h = dt / n_sub
     q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
-    a = np.empty(6)
-    u = np.empty(6)
-    rate = np.empty(6)
     for i in range(6):
-        a[i] = x[4 + i]
-        ui = u_cmd[i]
-        ui = 0.0 if ui < 0.0 else (1.0 if ui > 1.0 else ui)
-        u[i] = ui
-        rate[i] = ui / t_act + (1.0 - ui) / t_deact  # constant over the control step
+        out[4 + i] = x[4 + i]
     for _ in range(n_sub):
         tau1 = 0.0
         tau2 = 0.0
@@ -45,23 +42,23 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
             f_l = math.exp(-(z * z))
             if v < 0.0:
                 f_v = (v_max + v) / (v_max - v / a_hill)
+                if f_v < 0.0:
+                    f_v = 0.0
             else:
-                c = v_max * a_hill * (g_max - 1.0) / (a_hill + 1.0)
+                c = v_max * ecc
                 f_v = (g_max * v + c) / (v + c)
-            if f_v < 0.0:
-                f_v = 0.0
             stretch = l_norm - slack
             f_p = 0.0
             if stretch > 0.0:
                 f_p = k_pe * stretch * stretch
                 if f_p > cap:
                     f_p = cap
-            force = f_max * (a[i] * f_l * f_v + f_p)
+            force = f_max * (out[4 + i] * f_l * f_v + f_p)
             tau1 += r1 * force
             tau2 += r2 * force
         c2 = math.cos(q2)
         hs = b_m * math.sin(q2)
-        tau1 -= -hs * (2.0 * dq1 * dq2 + dq2 * dq2)
+        tau1 += hs * (2.0 * dq1 * dq2 + dq2 * dq2)  # minus the Coriolis term c1 = -h (...)
         tau2 -= hs * dq1 * dq1
         m11 = a_m + 2.0 * b_m * c2
         m12 = d_m + b_m * c2
@@ -74,8 +71,11 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
         dq1 += h * ddq1
         dq2 += h * ddq2
         for i in range(6):
-            ai = a[i] + h * ((u[i] - a[i]) * rate[i])
-            a[i] = 0.0 if ai < 0.0 else (1.0 if ai > 1.0 else ai)
+            ui = u_cmd[i]
+            ui = 0.0 if ui < 0.0 else (1.0 if ui > 1.0 else ui)
+            ai = out[4 + i]
+            ai = ai + h * ((ui - ai) * (ui * inv_t_act + (1.0 - ui) * inv_t_deact))
+            out[4 + i] = 0.0 if ai < 0.0 else (1.0 if ai > 1.0 else ai)
         # inelastic joint stops (inclusive comparisons, arm-model.md 1.4)
         if q1 <= q_min1:
             q1 = q_min1
@@ -97,8 +97,6 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
     out[1] = q2
     out[2] = dq1
     out[3] = dq2
-    for i in range(6):
-        out[4 + i] = a[i]
 
 
 @nb.njit(**_JIT)

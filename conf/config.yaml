@@ -1,0 +1,31 @@
+# One training run = one Hydra job.  Schemas: src/armrepro/config.py (typed; typos fail).
+#   python -m armrepro algo=ddpg her=false strength=0.5 seed=3 profile=quick
+#   python -m armrepro -m                       # the grid of conf/sweep/<profile>.yaml
+#   python -m armrepro -m profile=smoke         # smoke budget + smoke grid (sweep follows profile)
+defaults:
+  - base_config                 # schema first: everything below is merged into the typed Config
+  - algo: td3
+  - her: "true"                 # quoted: a bare true is a YAML bool, not the option name
+  - profile: paper
+  - sweep: ${profile}           # the grid follows the profile unless sweep=... is given
+  - override hydra/launcher: local
+  - _self_
+
+strength: 1.0                   # paper: 1.0 and 0.5
+seed: 0
+torch_threads: 1                # rl-spec §5.3: 1 thread per run (speed + bit-identical reruns)
+progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
+out_root: outputs/runs
+
+# env: see EnvConf defaults (paper values); override e.g. env.target_radius=0.05
+
+hydra:
+  job:
+    name: train                 # job log file: train.log
+  # A single run and a sweep job with the same config land in the same directory
+  # (pipeline-conventions §1.5; booleans render as True/False).
+  run:
+    dir: ${out_root}/algo=${algo.name}/her=${her.enabled}/strength=${strength}/seed=${seed}
+  sweep:
+    dir: ${out_root}
+    subdir: algo=${algo.name}/her=${her.enabled}/strength=${strength}/seed=${seed}

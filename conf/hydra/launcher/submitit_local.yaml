@@ -1,0 +1,13 @@
+# -m hydra/launcher=submitit_local : submitit's local executor (tests the SLURM code path without a
+# cluster). The plugin's node of the same name is shadowed by this file, so every key of its
+# schema (hydra_submitit_launcher.config.LocalQueueConf) is written out here.
+_target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher
+submitit_folder: outputs/.submitit/%j
+timeout_min: 60
+cpus_per_task: 1
+gpus_per_node: null
+tasks_per_node: 1
+mem_gb: null
+nodes: 1
+name: ${hydra.job.name}
+stderr_to_stdout: false

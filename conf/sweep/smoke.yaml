@@ -1,0 +1,7 @@
+# @package hydra.sweeper.params
+# Grid of `python -m armrepro -m` (profile=smoke selects this file by default). A CLI value replaces
+# one axis, e.g. `-m seed=5 algo=td3`. The seed count comes from profile.n_seeds.
+algo: ddpg,td3
+her: true,false
+strength: 0.5,1.0
+seed: range(0,${profile.n_seeds})

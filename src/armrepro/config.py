@@ -1,0 +1,235 @@
+"""Typed configuration schemas (Hydra ConfigStore) and helpers to compose and validate a run config.
+
+The YAML under ``conf/`` (packaged as ``armrepro.conf``) is merged into these dataclasses, so a
+typo'd key, a wrong type or a bad enum value fails at composition with a message naming the key.
+Cross-field rules that a type cannot express are checked by :func:`to_config`.
+
+Keep this module light: DVC and the tests import it. No torch / stable-baselines3 / numba here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+CONFIG_MODULE = "armrepro.conf"
+CONFIG_NAME = "config"
+VERSION_BASE = "1.3"
+
+
+class RewardMode(StrEnum):
+    """How the +1 target reward combines with the -0.1 step reward (see ``ArmReachEnv``)."""
+
+    additive = "additive"  # -0.1 + 1 = 0.9 inside the target
+    replace = "replace"  # +1 instead of -0.1 inside the target
+
+
+class AlgoName(StrEnum):
+    """The two off-policy algorithms of the paper."""
+
+    ddpg = "ddpg"
+    td3 = "td3"
+
+
+class GoalSelection(StrEnum):
+    """HER goal selection strategies supported by SB3 (``random`` was dropped)."""
+
+    future = "future"
+    final = "final"
+    episode = "episode"
+
+
+@dataclass
+class EnvConf:
+    """Keyword arguments of ``ArmReachEnv`` (strength comes from ``Config.strength``)."""
+
+    target_radius: float = 0.075  # m
+    timeout: float = 1.0  # s, one reach (50 control steps of 20 ms)
+    dwell: float = 0.1  # s, time inside the target that counts as success
+    n_sub: int = 20  # Euler sub-steps per 20 ms control step
+    step_reward: float = -0.1
+    target_reward: float = 1.0
+    activation_weight: float = 0.245
+    reward_mode: RewardMode = RewardMode.additive
+    terminate_on_success: bool = False
+
+
+@dataclass
+class FidelityConf:
+    """Optional SB2 architecture details (rl-spec §3.3)."""
+
+    obs_clip: Optional[float] = None  # SB2 DDPG clips the network inputs to [-5, 5]; None = no clip
+    tf_init: bool = True  # glorot-uniform kernels, zero biases (DDPG: output layers U(+-3e-3))
+    critic_action_after_first_layer: bool = False  # SB2 DDPG critic: action enters after fc0
+
+
+@dataclass
+class AlgoConf:
+    """DDPG / TD3 hyperparameters (SB2 2.10.0 defaults live in ``conf/algo/*.yaml``; rl-spec §4)."""
+
+    name: AlgoName = MISSING
+    random_exploration: float = 0.0  # SB2 hack: P(uniform random action) per training step
+    gamma: float = 0.99
+    learning_rate: float = 1e-3  # SB3 ``learning_rate`` (used for any net without its own lr)
+    actor_lr: Optional[float] = None  # SB2 DDPG actor_lr; None = learning_rate
+    critic_lr: Optional[float] = None  # SB2 DDPG critic_lr; None = learning_rate
+    buffer_size: int = 50_000  # real transitions without HER (HER runs: ``her.buffer_size``)
+    batch_size: int = 128
+    tau: float = 0.005
+    train_freq: int = 100  # env steps between training phases (across episode ends)
+    gradient_steps: int = 100  # gradient steps per training phase
+    learning_starts: int = 100  # uniform-random warm-up steps (SB3 trains once num_timesteps > this)
+    policy_delay: int = 2  # critic updates per actor/target update (DDPG: 1)
+    target_policy_noise: float = 0.2  # TD3 target smoothing noise std (DDPG: 0)
+    target_noise_clip: float = 0.5  # TD3 target smoothing noise clip (DDPG: 0)
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    n_critics: int = 2
+    fidelity: FidelityConf = field(default_factory=FidelityConf)
+
+
+@dataclass
+class HerConf:
+    """Hindsight experience replay options (rl-spec §3.2, §4)."""
+
+    enabled: bool = MISSING
+    sb2_compat: bool = True  # virtual dones = 0 and ``future`` never uses s_T (SB2 HER)
+    n_sampled_goal: int = 4  # SB3: 4/(4+1) = 80 % of every batch is relabelled
+    goal_selection_strategy: GoalSelection = GoalSelection.future
+    copy_info_dict: bool = True  # store infos so relabelled rewards keep their activation penalty
+    relabel_penalty: bool = True  # false: relabelled rewards without the penalty (SB2 2.10.0, info=None)
+    handle_timeout_termination: bool = False  # SB2: every episode end is terminal
+    buffer_size: Optional[int] = None  # real-transition capacity; None = ``algo.buffer_size``
+
+
+@dataclass
+class ProfileConf:
+    """Training / evaluation budget of one run, plus the number of seeds per condition in a sweep."""
+
+    name: str = MISSING
+    total_timesteps: int = MISSING
+    eval_every: int = MISSING  # env steps between evaluations; plus a final evaluation at the end
+    n_eval_reaches: int = MISSING
+    n_seeds: int = MISSING
+
+
+@dataclass
+class Config:
+    """One training run (one Hydra job)."""
+
+    algo: AlgoConf = MISSING
+    her: HerConf = MISSING
+    profile: ProfileConf = MISSING
+    env: EnvConf = field(default_factory=EnvConf)
+    strength: float = 1.0  # muscle strength factor (paper: 1.0 and 0.5)
+    seed: int = 0
+    torch_threads: int = 1  # torch.set_num_threads per run (determinism, speed: rl-spec §5.3)
+    progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
+    out_root: str = "outputs/runs"
+
+
+cs = ConfigStore.instance()
+cs.store(name="base_config", node=Config)
+
+
+# --- validation -------------------------------------------------------------------------------
+def _require(ok: bool, key: str, msg: str, value: Any) -> None:
+    if not ok:
+        raise ValueError(f"config key '{key}' {msg}, got {value!r}")
+
+
+def validate(c: Config) -> Config:
+    """Check the cross-field rules that types cannot express; raise ValueError naming the key."""
+    _require(c.strength > 0, "strength", "must be > 0", c.strength)
+    _require(c.seed >= 0, "seed", "must be >= 0", c.seed)
+    _require(c.torch_threads >= 1, "torch_threads", "must be >= 1", c.torch_threads)
+
+    e = c.env
+    _require(e.target_radius > 0, "env.target_radius", "must be > 0 [m]", e.target_radius)
+    _require(e.timeout > 0, "env.timeout", "must be > 0 [s]", e.timeout)
+    _require(0 <= e.dwell <= e.timeout, "env.dwell", f"must be in [0, env.timeout={e.timeout}] [s]", e.dwell)
+    _require(e.n_sub >= 1, "env.n_sub", "must be >= 1", e.n_sub)
+    _require(e.activation_weight >= 0, "env.activation_weight", "must be >= 0", e.activation_weight)
+
+    p = c.profile
+    _require(p.total_timesteps > 0, "profile.total_timesteps", "must be > 0", p.total_timesteps)
+    _require(p.eval_every > 0, "profile.eval_every", "must be > 0", p.eval_every)
+    _require(p.n_eval_reaches >= 1, "profile.n_eval_reaches", "must be >= 1", p.n_eval_reaches)
+    _require(p.n_seeds >= 1, "profile.n_seeds", "must be >= 1", p.n_seeds)
+
+    a = c.algo
+    _require(0.0 <= a.random_exploration <= 1.0, "algo.random_exploration", "must be in [0, 1]",
+             a.random_exploration)
+    _require(0.0 < a.gamma <= 1.0, "algo.gamma", "must be in (0, 1]", a.gamma)
+    _require(a.learning_rate > 0, "algo.learning_rate", "must be > 0", a.learning_rate)
+    for key in ("actor_lr", "critic_lr"):
+        v = getattr(a, key)
+        _require(v is None or v > 0, f"algo.{key}", "must be > 0 or null", v)
+    _require(a.buffer_size >= 1, "algo.buffer_size", "must be >= 1", a.buffer_size)
+    _require(a.batch_size >= 1, "algo.batch_size", "must be >= 1", a.batch_size)
+    _require(0.0 < a.tau <= 1.0, "algo.tau", "must be in (0, 1]", a.tau)
+    _require(a.train_freq >= 1, "algo.train_freq", "must be >= 1", a.train_freq)
+    _require(a.gradient_steps >= 1 or a.gradient_steps == -1, "algo.gradient_steps",
+             "must be >= 1 (or -1 = as many as env steps)", a.gradient_steps)
+    _require(a.learning_starts >= 0, "algo.learning_starts", "must be >= 0", a.learning_starts)
+    _require(a.policy_delay >= 1, "algo.policy_delay", "must be >= 1", a.policy_delay)
+    _require(a.target_policy_noise >= 0, "algo.target_policy_noise", "must be >= 0", a.target_policy_noise)
+    _require(a.target_noise_clip >= 0, "algo.target_noise_clip", "must be >= 0", a.target_noise_clip)
+    _require(len(a.net_arch) >= 1 and all(n >= 1 for n in a.net_arch), "algo.net_arch",
+             "must be a non-empty list of positive layer sizes", a.net_arch)
+    _require(a.n_critics >= 1, "algo.n_critics", "must be >= 1", a.n_critics)
+    fo = a.fidelity.obs_clip
+    _require(fo is None or fo > 0, "algo.fidelity.obs_clip", "must be > 0 or null", fo)
+    if a.name == AlgoName.ddpg:
+        # SB3's DDPG hard-codes these (ddpg/ddpg.py): it is TD3 without the three tricks.
+        _require(a.policy_delay == 1, "algo.policy_delay", "must be 1 for ddpg", a.policy_delay)
+        _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
+                 "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
+
+    h = c.her
+    _require(h.buffer_size is None or h.buffer_size >= 1, "her.buffer_size", "must be >= 1 or null",
+             h.buffer_size)
+    if h.enabled:
+        _require(h.n_sampled_goal >= 1, "her.n_sampled_goal", "must be >= 1", h.n_sampled_goal)
+        _require(not h.relabel_penalty or h.copy_info_dict, "her.copy_info_dict",
+                 "must be true when her.relabel_penalty is true (the activation penalty travels in info)",
+                 h.copy_info_dict)
+    return c
+
+
+def to_config(cfg: DictConfig) -> Config:
+    """Convert a composed DictConfig (without the ``hydra`` node) to a validated :class:`Config`."""
+    if "hydra" in cfg:
+        cfg = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])  # type: ignore[arg-type]
+    obj = OmegaConf.to_object(cfg)
+    if not isinstance(obj, Config):
+        raise TypeError(f"expected a config composed on the 'base_config' schema, got {type(obj).__name__}")
+    return validate(obj)
+
+
+def compose_config(overrides: list[str] | None = None, config_name: str = CONFIG_NAME) -> Config:
+    """Compose ``armrepro.conf`` with Hydra's Compose API (no output dirs) and validate it."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():  # e.g. inside a running Hydra app
+        return to_config(compose(config_name, overrides=list(overrides or [])))
+    with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):
+        return to_config(compose(config_name, overrides=list(overrides or [])))
+
+
+def env_kwargs(c: Config) -> dict[str, Any]:
+    """Keyword arguments for ``ArmReachEnv`` (plain Python values, strength included)."""
+    kw = asdict(c.env)
+    kw["reward_mode"] = str(c.env.reward_mode)
+    kw["strength"] = float(c.strength)
+    return kw
+
+
+__all__ = [
+    "AlgoConf", "AlgoName", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
+    "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "to_config", "validate",
+]

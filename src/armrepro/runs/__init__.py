@@ -1,0 +1,1 @@
+"""One training run: training, evaluation, checkpoints, logs and their on-disk layout."""

@@ -1,0 +1,290 @@
+"""Kinematics, integration and behaviour of the arm (arm-model.md 4.2, 4.6-4.12)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from armrepro.arm import (
+    ArmParams,
+    derivatives,
+    endpoint,
+    jacobian,
+    joint_torques,
+    kinetic_energy,
+    rest_state,
+    step,
+    step_reference,
+)
+
+P = ArmParams()
+P_HALF = ArmParams(strength=0.5)
+DEG = math.pi / 180
+AD, PD, BRA, TRISH, BIC, TRIL = range(6)
+
+
+def excite(*muscles, level=1.0):
+    u = np.zeros(6)
+    u[list(muscles)] = level
+    return u
+
+
+def run(p, q0_deg, u, n_steps, n_sub=20, x0=None):
+    x = rest_state(np.radians(q0_deg)) if x0 is None else x0
+    for _ in range(n_steps):
+        x = step(p, x, u, n_sub=n_sub)
+    return x
+
+
+# --- kinematics ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "q_deg, xy",
+    [
+        ((20, 20), (0.5622, 0.3247)),
+        ((90, 90), (-0.3300, 0.3292)),
+        ((20, 90), (0.1965, 0.4227)),
+        ((90, 20), (-0.1129, 0.6393)),
+        ((55, 55), (0.0760, 0.5798)),
+    ],
+)
+def test_forward_kinematics(q_deg, xy):
+    np.testing.assert_allclose(endpoint(P, np.radians(q_deg)), xy, atol=1e-4)
+
+
+def test_reach_extremes_and_jacobian():
+    assert np.linalg.norm(endpoint(P, [0.3, 0.0])) == pytest.approx(0.6592, abs=1e-4)
+    assert np.linalg.norm(endpoint(P, [0.3, 160 * DEG])) == pytest.approx(0.1145, abs=1e-4)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(0, 2.5, size=(50, 2))
+    eps = 1e-6
+    for j in range(2):
+        d = np.zeros(2)
+        d[j] = eps
+        fd = (endpoint(P, q + d) - endpoint(P, q - d)) / (2 * eps)
+        np.testing.assert_allclose(jacobian(P, q)[..., j], fd, atol=1e-6)
+
+
+# --- compiled kernel vs numpy reference, batching -----------------------------------------
+def random_states(rng, n):
+    x = np.zeros((n, 10))
+    x[:, :2] = rng.uniform([0.2, 0.2], [2.2, 2.6], size=(n, 2))
+    x[:, 2:4] = rng.normal(0, 3, size=(n, 2))
+    x[:, 4:] = rng.uniform(0, 1, size=(n, 6))
+    return x
+
+
+@pytest.mark.parametrize("n_sub", [1, 5, 20])
+def test_kernel_matches_numpy_reference(n_sub):
+    rng = np.random.default_rng(1)
+    x, u = random_states(rng, 200), rng.uniform(-0.2, 1.2, size=(200, 6))  # u is clipped
+    np.testing.assert_allclose(step(P, x, u, n_sub=n_sub), step_reference(P, x, u, n_sub), rtol=1e-9,
+                               atol=1e-9)
+
+
+def test_batched_step_equals_single_steps():
+    rng = np.random.default_rng(2)
+    x, u = random_states(rng, 300), rng.uniform(0, 1, size=(300, 6))
+    serial = np.stack([step(P, x[k], u[k]) for k in range(300)])
+    np.testing.assert_array_equal(step(P, x, u, parallel=True), serial)
+    np.testing.assert_array_equal(step(P, x, u, parallel=False), serial)
+    # leading axes broadcast and keep their shape
+    assert step(P, x.reshape(3, 100, 10), u[0]).shape == (3, 100, 10)
+    np.testing.assert_array_equal(step(P, x.reshape(3, 100, 10), u.reshape(3, 100, 6)).reshape(300, 10),
+                                  serial)
+
+
+def test_step_does_not_modify_input_and_checks_shapes():
+    x = rest_state(np.radians([55, 55]))
+    x0 = x.copy()
+    step(P, x, np.ones(6))
+    np.testing.assert_array_equal(x, x0)
+    with pytest.raises(ValueError, match="last axis 10"):
+        step(P, np.zeros(9), np.zeros(6))
+    with pytest.raises(ValueError, match="last axis 6"):
+        step(P, np.zeros(10), np.zeros(5))
+    with pytest.raises(ValueError, match="n_sub"):
+        step(P, np.zeros(10), np.zeros(6), n_sub=0)
+
+
+# --- behaviour ------------------------------------------------------------------------------
+@pytest.mark.parametrize("q0", [(55, 55), (20, 20), (90, 20), (20, 90), (90, 90)])
+def test_no_motion_without_activation(q0):
+    x0 = rest_state(np.radians(q0))
+    x = x0
+    for _ in range(100):
+        x = step(P, x, np.zeros(6))
+    np.testing.assert_array_equal(x, x0)
+
+
+def test_kinetic_energy_conserved_when_passive():
+    x = rest_state(np.radians([55, 55]))
+    x[2:4] = (1.0, -1.0)
+    ke0 = kinetic_energy(P, x[:2], x[2:4])
+    x = run(P, None, np.zeros(6), 25, x0=x)
+    assert np.degrees(x[:2]) == pytest.approx([86.4, 14.2], abs=0.1)
+    assert abs(kinetic_energy(P, x[:2], x[2:4]) / ke0 - 1) < 1e-3
+
+
+def test_work_energy_theorem():
+    """Kinetic energy after 0.1 s of AD equals the muscle work integrated at the sub-steps."""
+    x = rest_state(np.radians([55, 55]))
+    u = excite(AD)
+    h = P.dt / 20
+    work = 0.0
+    for _ in range(5 * 20):
+        work += h * joint_torques(P, x[:2], x[2:4], x[4:]) @ x[2:4]
+        x = x + h * derivatives(P, x, u)  # the same forward Euler sub-step as the simulator
+        x[4:] = np.clip(x[4:], 0, 1)
+    ke = kinetic_energy(P, x[:2], x[2:4])
+    assert ke == pytest.approx(5.33, abs=0.01)
+    assert work == pytest.approx(ke, rel=0.02)
+    # the sub-stepped integrator gives the same state
+    np.testing.assert_allclose(x, run(P, (55, 55), u, 5), rtol=1e-9, atol=1e-9)
+
+
+def test_activation_response():
+    x = rest_state(np.radians([55, 55]))
+    assert step(P, x, np.ones(6))[4:] == pytest.approx(np.full(6, 0.878423), abs=1e-6)
+    x[4:] = 1.0
+    assert step(P, x, np.zeros(6))[4:] == pytest.approx(np.full(6, 0.6027), abs=1e-4)
+    x = rest_state(np.radians([55, 55]))
+    x = run(P, None, np.full(6, 0.5), 10, x0=x)
+    np.testing.assert_allclose(x[4:], 0.5, atol=1e-5)
+
+
+# --- regression trajectories (independent implementation of arm-model.md, section 4.9) --
+def test_regression_r1():
+    x = run(P, (55, 55), excite(AD), 5)
+    np.testing.assert_allclose(x[:2], [1.360984, 0.182743], atol=1e-6)
+    np.testing.assert_allclose(x[2:4], [8.77545, -18.40491], atol=1e-4)
+    np.testing.assert_allclose(endpoint(P, x[:2]), [0.07750, 0.65188], atol=1e-5)
+
+
+def test_regression_r2():
+    x = run(P, (30, 80), np.full(6, 0.5), 10)
+    np.testing.assert_allclose(x[:2], [0.714147, 0.832734], atol=1e-6)
+    np.testing.assert_allclose(x[2:4], [1.26794, -3.28654], atol=1e-4)
+
+
+def test_regression_r3():
+    x = run(P_HALF, (55, 55), excite(BRA, BIC), 5)
+    np.testing.assert_allclose(x[:2], [0.834002, 1.759407], atol=1e-6)
+    np.testing.assert_allclose(x[2:4], [-0.63184, 12.78157], atol=1e-4)
+
+
+def test_regression_r4():
+    x = run(P, (80, 30), excite(PD, TRIL), 5)
+    x = run(P, None, np.zeros(6), 5, x0=x)
+    np.testing.assert_allclose(x[:2], [0.761672, 0.0], atol=1e-6)
+    np.testing.assert_allclose(x[2:4], [-5.19144, 0.0], atol=1e-4)
+    assert x[4 + PD] == pytest.approx(0.079515, abs=1e-6)
+    assert x[4 + TRIL] == pytest.approx(0.079515, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    "muscles, q0",
+    [((BRA,), (55, 20)), ((AD, BRA, BIC), (20, 20)), ((AD,), (20, 55)), ((TRISH,), (55, 90))],
+)
+def test_peak_hand_speed(muscles, q0):
+    def peak(p):
+        x, best = rest_state(np.radians(q0)), 0.0
+        for _ in range(15):  # 0.3 s
+            x = step(p, x, excite(*muscles))
+            best = max(best, float(np.linalg.norm(jacobian(p, x[:2]) @ x[2:4])))
+        return best
+
+    full, half = peak(P), peak(P_HALF)
+    assert 2.0 < full < 25.0
+    assert 0.6 < half / full < 0.9
+
+
+# --- integration stability ----------------------------------------------------------------
+def test_random_excitation_stays_bounded():
+    rng = np.random.default_rng(3)
+    x = rest_state(np.radians(rng.uniform(20, 90, size=(20, 2))))
+    max_speed = 0.0
+    for _ in range(500):
+        x = step(P, x, rng.uniform(0, 1, size=(20, 6)))
+        assert np.all(np.isfinite(x))
+        max_speed = max(max_speed, float(np.abs(x[:, 2:4]).max()))
+    assert np.all((x[:, 4:] >= 0) & (x[:, 4:] <= 1))
+    assert max_speed < 40.0
+
+
+def test_substeps_converge_and_single_step_does_not():
+    """Hand position after 0.3 s of random excitation vs a 0.05 ms Euler reference."""
+    rng = np.random.default_rng(4)
+    x0 = rest_state(np.radians(rng.uniform(20, 90, size=(100, 2))))
+    u = rng.uniform(0, 1, size=(15, 100, 6))
+
+    def hand(n_sub):
+        x = x0
+        for k in range(15):
+            x = step(P, x, u[k], n_sub=n_sub)
+        return endpoint(P, x[:, :2])
+
+    ref = hand(400)
+    err = {n: np.median(np.linalg.norm(hand(n) - ref, axis=1)) for n in (1, 20)}
+    assert err[20] < 0.002  # m
+    assert err[1] > 0.02
+
+
+def test_cocontraction_chatter_only_without_substeps():
+    """Full co-contraction from (55, 55): the single 20 ms step reverses the elbow velocity."""
+
+    def elbow_velocities(n_sub):
+        x, v = rest_state(np.radians([55, 55])), []
+        for _ in range(50):
+            x = step(P, x, np.ones(6), n_sub=n_sub)
+            v.append(x[3])
+        return np.array(v)
+
+    for n_sub in (10, 20):
+        v = elbow_velocities(n_sub)
+        assert np.sum(v[1:] * v[:-1] < 0) == 0  # no strict reversal
+        assert np.sum(np.sign(v[1:]) != np.sign(v[:-1])) <= 1  # at most the arrival on a stop
+    v = elbow_velocities(1)
+    before_stop = v[: np.argmax(v == 0.0)]
+    assert np.sum(before_stop[1:] * before_stop[:-1] < 0) >= len(before_stop) // 2
+
+
+def test_relaxed_release_from_corner_is_bounded_by_passive_cap():
+    x = rest_state(np.array(P.q_max))
+    speeds = []
+    for _ in range(50):
+        x = step(P, x, np.zeros(6))
+        speeds.append(np.abs(x[2:4]).max())
+    assert 20.0 < max(speeds) < 60.0
+
+
+@pytest.mark.parametrize("strength, expected, tol", [(1.0, -536.0, 30.0), (0.5, -268.0, 15.0)])
+def test_fastest_eigenvalue(strength, expected, tol):
+    """Numerical linearisation at a = u = 1 over the joint-limit box (arm-model.md 3.3)."""
+    p = ArmParams(strength=strength)
+
+    def fastest(q):
+        x0 = rest_state(q)
+        x0[4:] = 1.0
+        jac = np.empty((10, 10))
+        for i in range(10):
+            d = np.zeros(10)
+            d[i] = 1e-6
+            jac[:, i] = (derivatives(p, x0 + d, np.ones(6)) - derivatives(p, x0 - d, np.ones(6))) / 2e-6
+        return np.linalg.eigvals(jac).real.min()
+
+    grid = [np.radians([a, b]) for a in range(0, 141, 10) for b in range(0, 161, 5)]
+    assert min(fastest(q) for q in grid) == pytest.approx(expected, abs=tol)
+
+
+def test_joint_stops_hold():
+    rng = np.random.default_rng(5)
+    x = random_states(rng, 500)
+    x[:, 2:4] *= 5  # drive into the stops
+    q_min, q_max = np.array(P.q_min), np.array(P.q_max)
+    for _ in range(20):
+        x = step(P, x, rng.uniform(0, 1, size=(500, 6)))
+        q, dq = x[:, :2], x[:, 2:4]
+        assert np.all((q >= q_min) & (q <= q_max))
+        assert not np.any((q == q_min) & (dq < 0))
+        assert not np.any((q == q_max) & (dq > 0))
+    assert np.any(x[:, :2] == q_min) or np.any(x[:, :2] == q_max)  # stops were actually hit
