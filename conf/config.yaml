@@ -9,6 +9,7 @@ defaults:
   - profile: paper
   - sweep: ${profile}           # the grid follows the profile unless sweep=... is given
   - override hydra/launcher: local
+  - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing
   - _self_
 
 strength: 1.0                   # paper: 1.0 and 0.5
@@ -20,8 +21,9 @@ out_root: outputs/runs
 # env: see EnvConf defaults (paper values); override e.g. env.target_radius=0.05
 
 hydra:
+  output_subdir: null           # no .hydra/ per job: the run writes its own config.yaml (runs/train.py)
   job:
-    name: train                 # job log file: train.log
+    name: train
   # A single run and a sweep job with the same config land in the same directory
   # (pipeline-conventions §1.5; booleans render as True/False).
   run:

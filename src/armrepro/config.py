@@ -9,12 +9,15 @@ Keep this module light: DVC and the tests import it. No torch / stable-baselines
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import copy
+import re
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from enum import StrEnum
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
 CONFIG_MODULE = "armrepro.conf"
 CONFIG_NAME = "config"
@@ -181,6 +184,13 @@ def validate(c: Config) -> Config:
     _require(len(a.net_arch) >= 1 and all(n >= 1 for n in a.net_arch), "algo.net_arch",
              "must be a non-empty list of positive layer sizes", a.net_arch)
     _require(a.n_critics >= 1, "algo.n_critics", "must be >= 1", a.n_critics)
+    # SB3 collects whole train_freq chunks: learn(250) with train_freq 100 runs 300 steps.
+    _require(p.total_timesteps % a.train_freq == 0, "profile.total_timesteps",
+             f"must be a multiple of algo.train_freq={a.train_freq} (SB3 never stops inside a rollout)",
+             p.total_timesteps)
+    _require(p.eval_every % a.train_freq == 0, "profile.eval_every",
+             f"must be a multiple of algo.train_freq={a.train_freq} (runs learn in eval_every chunks)",
+             p.eval_every)
     fo = a.fidelity.obs_clip
     _require(fo is None or fo > 0, "algo.fidelity.obs_clip", "must be > 0 or null", fo)
     if a.name == AlgoName.ddpg:
@@ -200,14 +210,49 @@ def validate(c: Config) -> Config:
     return c
 
 
+def _check_no_extra_keys(obj: Any, prefix: str = "") -> None:
+    """Reject keys that are not schema fields (``+key=value`` bypasses the struct check)."""
+    names = {f.name for f in fields(obj)}
+    extra = sorted(set(vars(obj)) - names)
+    if extra:
+        raise ValueError(f"unknown config key(s) {[prefix + k for k in extra]}; allowed: {sorted(names)}")
+    for name in names:
+        value = getattr(obj, name)
+        if is_dataclass(value):
+            _check_no_extra_keys(value, f"{prefix}{name}.")
+
+
 def to_config(cfg: DictConfig) -> Config:
     """Convert a composed DictConfig (without the ``hydra`` node) to a validated :class:`Config`."""
     if "hydra" in cfg:
-        cfg = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])  # type: ignore[arg-type]
+        cfg = copy.deepcopy(cfg)
+        with open_dict(cfg), read_write(cfg):
+            del cfg["hydra"]
     obj = OmegaConf.to_object(cfg)
     if not isinstance(obj, Config):
         raise TypeError(f"expected a config composed on the 'base_config' schema, got {type(obj).__name__}")
+    _check_no_extra_keys(obj)
     return validate(obj)
+
+
+_BOOL_CHOICE = re.compile(r"^(?P<key>her)=(?P<val>(?:true|false)(?:,(?:true|false))*)$", re.IGNORECASE)
+
+
+def normalize_overrides(overrides: Sequence[str]) -> list[str]:
+    """Quote bare ``true``/``false`` choices of the ``her`` group (``her=true,false`` becomes quoted).
+
+    Hydra's override grammar parses a bare ``true`` as a bool, and a config-group choice must be a
+    string (``ValueError: Config group override must be a string or a list. Got bool``). The
+    entry point applies this to ``sys.argv`` so ``her=true`` / ``-m her=true,false`` work as typed.
+    Everything else is passed through unchanged.
+    """
+    out = []
+    for ov in overrides:
+        m = _BOOL_CHOICE.match(ov)
+        if m:
+            ov = m["key"] + "=" + ",".join(f'"{v.lower()}"' for v in m["val"].split(","))
+        out.append(ov)
+    return out
 
 
 def compose_config(overrides: list[str] | None = None, config_name: str = CONFIG_NAME) -> Config:
@@ -215,10 +260,11 @@ def compose_config(overrides: list[str] | None = None, config_name: str = CONFIG
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
+    ovs = normalize_overrides(overrides or [])
     if GlobalHydra.instance().is_initialized():  # e.g. inside a running Hydra app
-        return to_config(compose(config_name, overrides=list(overrides or [])))
+        return to_config(compose(config_name, overrides=ovs))
     with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):
-        return to_config(compose(config_name, overrides=list(overrides or [])))
+        return to_config(compose(config_name, overrides=ovs))
 
 
 def env_kwargs(c: Config) -> dict[str, Any]:
@@ -231,5 +277,6 @@ def env_kwargs(c: Config) -> dict[str, Any]:
 
 __all__ = [
     "AlgoConf", "AlgoName", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
-    "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "to_config", "validate",
+    "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
+    "validate",
 ]

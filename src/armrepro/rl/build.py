@@ -1,0 +1,152 @@
+"""Config -> SB3 model (rl-spec §4), and loading a saved model.
+
+Mapping of :class:`armrepro.config.Config`:
+
+* ``algo.name`` -> :class:`SB2DDPG` / :class:`SB2TD3`; every SB2 value is passed explicitly (SB3's
+  defaults differ, rl-spec §2.4). ``train_freq`` is in env steps. Adam with beta (0.9, 0.999),
+  eps 1e-8 (SB2 MpiAdam / tf Adam) is set explicitly.
+* ``algo.net_arch`` (ReLU) for actor and critics, ``algo.n_critics``, no shared features extractor.
+* ``algo.fidelity``: ``obs_clip`` -> :class:`ClippedCombinedExtractor`; ``tf_init`` -> :func:`tf_init`
+  (DDPG output kernels U(+-3e-3)); ``critic_action_after_first_layer`` -> :class:`SB2DDPGPolicy`.
+* Buffer size: ``her.buffer_size`` if set, else ``algo.buffer_size``. The shipped ``her/true.yaml``
+  sets 10 000 = 50 000 / (1 + 4), SB2 HER's real-transition capacity (its 50 000 entries also hold
+  the 4 virtual copies); ``her/false.yaml`` leaves it null -> 50 000 real transitions.
+* ``her.enabled``: :class:`SB2HerReplayBuffer` (``sb2_compat``) or :class:`PenaltyHerReplayBuffer`
+  with ``n_sampled_goal``, ``goal_selection_strategy``, ``copy_info_dict``, ``relabel_penalty``;
+  otherwise SB3's ``DictReplayBuffer``. ``her.handle_timeout_termination`` is used in both cases
+  (false = SB2: every reach end is terminal).
+
+Threads: :func:`build_model` calls ``torch.set_num_threads(cfg.torch_threads)`` (process-wide) before
+building, so every run trains with the same thread count (results depend on it, rl-spec §5.3).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch as th
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from torch import nn
+
+from armrepro.config import AlgoName, Config, env_kwargs
+from armrepro.rl.algos import ALGOS, SB2DDPG, SB2TD3
+from armrepro.rl.her import PenaltyHerReplayBuffer, SB2HerReplayBuffer
+from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, SB2DDPGPolicy, tf_init
+
+ADAM_KWARGS: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}  # SB2 MpiAdam / tf.train.AdamOptimizer
+
+
+def model_kwargs(cfg: Config) -> dict[str, Any]:
+    """Keyword arguments of the SB3 algorithm class for ``cfg`` (without env, seed and device)."""
+    a, h = cfg.algo, cfg.her
+    policy_kwargs: dict[str, Any] = {
+        "net_arch": list(a.net_arch),
+        "activation_fn": nn.ReLU,
+        "n_critics": int(a.n_critics),
+        "share_features_extractor": False,
+        "optimizer_class": th.optim.Adam,
+        "optimizer_kwargs": dict(ADAM_KWARGS),
+    }
+    if a.fidelity.obs_clip is not None:
+        policy_kwargs["features_extractor_class"] = ClippedCombinedExtractor
+        policy_kwargs["features_extractor_kwargs"] = {"clip": float(a.fidelity.obs_clip)}
+
+    replay_buffer_kwargs: dict[str, Any] = {"handle_timeout_termination": bool(h.handle_timeout_termination)}
+    replay_buffer_class: type | None = None
+    if h.enabled:
+        replay_buffer_class = SB2HerReplayBuffer if h.sb2_compat else PenaltyHerReplayBuffer
+        replay_buffer_kwargs.update(
+            n_sampled_goal=int(h.n_sampled_goal),
+            goal_selection_strategy=str(h.goal_selection_strategy),
+            copy_info_dict=bool(h.copy_info_dict),
+            relabel_penalty=bool(h.relabel_penalty),
+        )
+
+    kw: dict[str, Any] = {
+        "policy": SB2DDPGPolicy if a.fidelity.critic_action_after_first_layer else "MultiInputPolicy",
+        "learning_rate": float(a.learning_rate),
+        "buffer_size": int(h.buffer_size if h.buffer_size is not None else a.buffer_size),
+        "learning_starts": int(a.learning_starts),
+        "batch_size": int(a.batch_size),
+        "tau": float(a.tau),
+        "gamma": float(a.gamma),
+        "train_freq": (int(a.train_freq), "step"),
+        "gradient_steps": int(a.gradient_steps),
+        "action_noise": None,
+        "replay_buffer_class": replay_buffer_class,
+        "replay_buffer_kwargs": replay_buffer_kwargs,
+        "optimize_memory_usage": False,
+        "policy_kwargs": policy_kwargs,
+        "random_exploration": float(a.random_exploration),
+        "actor_lr": a.actor_lr,
+        "critic_lr": a.critic_lr,
+        "verbose": 0,
+    }
+    if a.name == AlgoName.td3:
+        kw.update(
+            policy_delay=int(a.policy_delay),
+            target_policy_noise=float(a.target_policy_noise),
+            target_noise_clip=float(a.target_noise_clip),
+        )
+    # ddpg: SB3's DDPG fixes policy_delay=1 and zero target noise (checked by config.validate)
+    return kw
+
+
+def build_model(cfg: Config, env: gym.Env | VecEnv, seed: int, device: str = "cpu") -> SB2DDPG | SB2TD3:
+    """Build the (untrained) SB3 model for ``cfg`` on ``env``, seeded with ``seed``."""
+    th.set_num_threads(int(cfg.torch_threads))
+    _check_first_episode_ends(cfg, env)
+    cls = ALGOS[str(cfg.algo.name)]
+    model = cls(env=env, seed=int(seed), device=device, **model_kwargs(cfg))
+    if cfg.algo.fidelity.tf_init:
+        tf_init(model, output_uniform=TF_OUTPUT_INIT if cfg.algo.name == AlgoName.ddpg else None)
+    return model
+
+
+def _check_first_episode_ends(cfg: Config, env: gym.Env | VecEnv) -> None:
+    """HER samples only finished reaches: the first reach must end before the first training phase."""
+    if not cfg.her.enabled:
+        return
+    if isinstance(env, VecEnv):
+        n_steps = env.get_attr("n_steps", indices=[0])[0] if env.has_attr("n_steps") else None
+    else:
+        n_steps = getattr(env.unwrapped, "n_steps", None)
+    a = cfg.algo
+    # SB3 trains after a rollout once num_timesteps > learning_starts
+    first_train = a.train_freq * (a.learning_starts // a.train_freq + 1)
+    if n_steps is not None and int(n_steps) > first_train:
+        raise ValueError(
+            f"config key 'env.timeout': a reach of {n_steps} steps does not end before the first training "
+            f"phase at step {first_train} (algo.train_freq={a.train_freq}, algo.learning_starts="
+            f"{a.learning_starts}); HER cannot sample before the first reach ends"
+        )
+
+
+def make_vec_env(cfg: Config) -> DummyVecEnv:
+    """The training env: one ``Monitor``-wrapped ``ArmReachEnv(**env_kwargs(cfg))`` in a ``DummyVecEnv``.
+
+    ``Monitor`` feeds SB3's episode/success statistics; a single in-process env keeps runs
+    deterministic and is safe inside joblib/submitit workers (no subprocesses).
+    """
+    from armrepro.task import ArmReachEnv
+
+    kwargs = env_kwargs(cfg)
+    return DummyVecEnv([lambda: Monitor(ArmReachEnv(**kwargs))])
+
+
+def load_model(
+    path: str | Path, env: gym.Env | VecEnv, algo: Config | AlgoName | str, device: str = "cpu"
+) -> SB2DDPG | SB2TD3:
+    """Load a model saved by ``model.save(path)``; ``algo`` (or ``cfg.algo.name``) picks the class.
+
+    ``env`` is required: HER computes relabelled rewards with it. The replay buffer is not part of
+    ``model.zip``: restore it with ``model.load_replay_buffer(...)``.
+    """
+    name = str(algo.algo.name) if isinstance(algo, Config) else str(algo)
+    return ALGOS[name].load(path, env=env, device=device)
+
+
+__all__ = ["ADAM_KWARGS", "build_model", "load_model", "make_vec_env", "model_kwargs"]

@@ -1,0 +1,93 @@
+"""Roll out a controller for N reaches by the paper's protocol and summarise the outcome.
+
+Exploration is off (the caller passes a deterministic policy). The environment is hard-reset
+with ``seed`` once, then every reach starts where the previous one ended, as in training. With
+the same seed every evaluation of a run sees the same start posture and target sequence, so
+the points of a learning curve differ only by the controller.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from armrepro.task import ArmReachEnv
+
+Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
+
+
+def run_reaches(
+    policy: Policy,
+    env: ArmReachEnv,
+    n_reaches: int,
+    seed: int,
+    log: Any | None = None,
+) -> pd.DataFrame:
+    """Run ``n_reaches`` reaches; one row per reach (success, time to target [s], return, ...).
+
+    ``log``, if given, is a :class:`armrepro.runs.mcaplog.ReachLogWriter` that receives every step
+    and every reach summary.
+    """
+    if n_reaches < 1:
+        raise ValueError(f"n_reaches must be >= 1, got {n_reaches}")
+    rows = []
+    dt = env.params.dt
+    for reach in range(n_reaches):
+        # the first reach starts from a seeded rest posture, every later one where the last ended
+        obs, info0 = env.reset(seed=seed, options={"hard": True}) if reach == 0 else env.reset()
+        start_q = env.state[:2]
+        target_q, target_xy = env.goal.astype(np.float64), env.goal_position
+        if log is not None:
+            # the t = 0 sample (start posture) carries no command of this reach: excitation 0
+            _log_step(log, env, reach, 0, np.zeros(6), bool(info0["in_target"]))
+        total, k, done, info = 0.0, 0, False, {}
+        while not done:
+            u = np.clip(np.asarray(policy(obs), dtype=np.float64).reshape(6), 0.0, 1.0)
+            obs, r, term, trunc, info = env.step(u)
+            total += r
+            k += 1
+            if log is not None:
+                _log_step(log, env, reach, k, u, bool(info["in_target"]))
+            done = term or trunc
+        ttt = info["time_to_target"]
+        if log is not None:
+            log.end_reach(reach=reach, success=bool(info["is_success"]),
+                          time_to_target=None if math.isnan(ttt) else float(ttt), start_q=start_q,
+                          target_q=target_q, target_xy=target_xy, radius=env.target_radius, n_steps=k)
+        rows.append({
+            "reach": reach,
+            "success": bool(info["is_success"]),
+            "time_to_target": ttt,
+            "return": total,
+            "n_steps": k,
+            "duration": k * dt,
+            "start_q1": start_q[0], "start_q2": start_q[1],
+            "target_q1": target_q[0], "target_q2": target_q[1],
+            "target_x": target_xy[0], "target_y": target_xy[1],
+            "radius": env.target_radius,
+        })
+    return pd.DataFrame(rows)
+
+
+def _log_step(log: Any, env: ArmReachEnv, reach: int, k: int, u: np.ndarray, in_target: bool) -> None:
+    x = env.state
+    log.add_step(reach=reach, step=k, t=k * env.params.dt, q=x[:2], dq=x[2:4], excitation=u,
+                 activation=x[4:], hand=env.hand_position, target_q=env.goal.astype(np.float64),
+                 target_xy=env.goal_position, radius=env.target_radius, in_target=in_target)
+
+
+def summarize(reaches: pd.DataFrame) -> dict[str, float]:
+    """Fraction success, time-to-target median and IQR over successful reaches [s], mean return."""
+    ok = reaches.loc[reaches["success"], "time_to_target"].to_numpy(dtype=float)
+    q25, q50, q75 = (np.percentile(ok, [25, 50, 75]) if ok.size else (math.nan,) * 3)
+    return {
+        "n_reaches": int(len(reaches)),
+        "fraction_success": float(reaches["success"].mean()),
+        "ttt_median": float(q50),
+        "ttt_q25": float(q25),
+        "ttt_q75": float(q75),
+        "mean_return": float(reaches["return"].mean()),
+    }

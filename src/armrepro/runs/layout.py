@@ -1,0 +1,81 @@
+"""Where every artifact of a run lives: the one place that knows the on-disk layout.
+
+A run directory is ``<out_root>/algo=<ddpg|td3>/her=<True|False>/strength=<s>/seed=<n>`` (the same
+pattern Hydra's ``hydra.run.dir`` / ``hydra.sweep.subdir`` use in ``conf/config.yaml``, so a
+single run and a sweep job with the same config share a directory). Stages find runs only through
+this module.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+CONFIG_FILE = "config.yaml"
+VERSIONS_FILE = "versions.json"
+CURVE_FILE = "learning_curve.csv"
+MODEL_FILE = "model.zip"
+EVAL_LOG_FILE = "final_eval.mcap"
+DONE_FILE = "done.json"
+TRAIN_LOG_FILE = "train.log"
+CHECKPOINT_DIR = "checkpoints"
+
+_RUN_RE = re.compile(r"algo=(?P<algo>[^/]+)/her=(?P<her>True|False)/strength=(?P<strength>[^/]+)/seed=(?P<seed>\d+)$")
+
+
+@dataclass(frozen=True)
+class RunKey:
+    """The four coordinates of a run in the study's grid."""
+
+    algo: str
+    her: bool
+    strength: float
+    seed: int
+
+    @property
+    def condition(self) -> str:
+        """Algorithm label as in the paper: DDPG, DDPG-HER, TD3, TD3-HER."""
+        return self.algo.upper() + ("-HER" if self.her else "")
+
+    @property
+    def relpath(self) -> str:
+        """Directory of the run relative to the runs root."""
+        return f"algo={self.algo}/her={self.her}/strength={float(self.strength)}/seed={self.seed}"
+
+
+def run_dir(out_root: str | Path, key: RunKey) -> Path:
+    """Directory of one run."""
+    return Path(out_root) / key.relpath
+
+
+def parse_run_dir(path: str | Path, out_root: str | Path) -> RunKey:
+    """RunKey of a run directory under ``out_root``; ValueError if it does not follow the layout."""
+    rel = Path(path).resolve().relative_to(Path(out_root).resolve()).as_posix()
+    m = _RUN_RE.fullmatch(rel)
+    if m is None:
+        raise ValueError(f"{path} is not a run directory (expected {_RUN_RE.pattern} under {out_root})")
+    return RunKey(m["algo"], m["her"] == "True", float(m["strength"]), int(m["seed"]))
+
+
+def find_runs(out_root: str | Path) -> list[RunKey]:
+    """All run directories under ``out_root`` (finished or not), sorted."""
+    root = Path(out_root)
+    keys = []
+    for d in root.glob("algo=*/her=*/strength=*/seed=*"):
+        if d.is_dir():
+            try:
+                keys.append(parse_run_dir(d, root))
+            except ValueError:
+                continue
+    return sorted(keys, key=lambda k: (k.algo, k.her, k.strength, k.seed))
+
+
+def artifact(out_root: str | Path, key: RunKey, name: str) -> Path:
+    """Path of a named artifact (one of the *_FILE constants) of a run."""
+    return run_dir(out_root, key) / name
+
+
+def is_finished(out_root: str | Path, key: RunKey) -> bool:
+    """True when the run wrote its done.json (written last)."""
+    return artifact(out_root, key, DONE_FILE).exists()

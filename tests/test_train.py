@@ -1,0 +1,164 @@
+"""One training run end to end: artifacts, skip, determinism, crash-and-resume, sweeps."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from armrepro.config import compose_config
+from armrepro.runs import layout
+from armrepro.runs.mcaplog import read_reach_log
+from armrepro.runs.train import config_hash, eval_points, run_key, train_run
+
+SMOKE = ["profile=smoke"]
+
+
+def smoke_cfg(tmp_path: Path, *overrides: str):
+    return compose_config([*SMOKE, f"out_root={tmp_path}", *overrides])
+
+
+def tree_state(root: Path) -> dict[str, tuple[int, bytes]]:
+    return {str(p.relative_to(root)): (p.stat().st_mtime_ns, p.read_bytes())
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def policy_weights(run: Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(run / layout.MODEL_FILE) as z:
+        return {n: z.read(n) for n in z.namelist() if n.endswith(".pth")}
+
+
+def curve_without_timing(run: Path) -> pd.DataFrame:
+    return pd.read_csv(run / layout.CURVE_FILE).drop(columns=["wall_s", "cpu_s"])
+
+
+def test_eval_points():
+    assert eval_points(100_000, 15_000) == [0, 15_000, 30_000, 45_000, 60_000, 75_000, 90_000, 100_000]
+    assert eval_points(400, 200) == [0, 200, 400]
+
+
+@pytest.mark.parametrize("algo, her", [("td3", "true"), ("ddpg", "false")])
+def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
+    cfg = smoke_cfg(tmp_path, f"algo={algo}", f"her={her}")
+    run = layout.run_dir(tmp_path, run_key(cfg))
+    result = train_run(cfg, run)
+    assert run.relative_to(tmp_path).as_posix() == f"algo={algo}/her={her.capitalize()}/strength=1.0/seed=0"
+    for name in (layout.CONFIG_FILE, layout.VERSIONS_FILE, layout.CURVE_FILE, layout.MODEL_FILE,
+                 layout.EVAL_LOG_FILE, layout.DONE_FILE, layout.TRAIN_LOG_FILE):
+        assert (run / name).is_file(), name
+    assert not (run / layout.CHECKPOINT_DIR).exists()
+    done = json.loads((run / layout.DONE_FILE).read_text())
+    assert done["config_hash"] == config_hash(cfg) == result["config_hash"]
+    # done.json is written last
+    assert (run / layout.DONE_FILE).stat().st_mtime_ns >= max(
+        p.stat().st_mtime_ns for p in run.iterdir() if p.name != layout.DONE_FILE)
+    curve = pd.read_csv(run / layout.CURVE_FILE)
+    assert curve["step"].tolist() == [0, 200, 400]
+    assert curve["sim_minutes"].iloc[-1] == pytest.approx(400 * 0.02 / 60)
+    assert set(curve.columns) >= {"fraction_success", "ttt_median", "ttt_q25", "ttt_q75", "mean_return",
+                                  "wall_s", "cpu_s"}
+    assert curve["wall_s"].is_monotonic_increasing
+    # the final evaluation's reaches are in the MCAP log and agree with the learning curve
+    rlog = read_reach_log(run / layout.EVAL_LOG_FILE)
+    assert len(rlog.reaches) == cfg.profile.n_eval_reaches
+    assert rlog.reaches["success"].mean() == curve["fraction_success"].iloc[-1]
+    assert len(rlog.steps) == cfg.profile.n_eval_reaches * 51  # t = 0 sample + 50 steps
+    assert rlog.metadata["run"]["config_hash"] == done["config_hash"]
+    # a finished run is skipped and writes nothing
+    before = tree_state(tmp_path)
+    again = train_run(cfg, run)
+    assert again == done
+    assert tree_state(tmp_path) == before
+
+
+def test_changed_config_reruns(tmp_path):
+    cfg = smoke_cfg(tmp_path)
+    run = layout.run_dir(tmp_path, run_key(cfg))
+    first = train_run(cfg, run)
+    cfg2 = smoke_cfg(tmp_path, "algo.tau=0.01")
+    assert config_hash(cfg2) != config_hash(cfg)
+    second = train_run(cfg2, run)
+    assert second["config_hash"] == config_hash(cfg2) != first["config_hash"]
+
+
+def test_same_seed_same_results(tmp_path):
+    runs = []
+    for sub in ("a", "b"):
+        cfg = smoke_cfg(tmp_path / sub, "algo=ddpg", "her=true")
+        run = layout.run_dir(tmp_path / sub, run_key(cfg))
+        train_run(cfg, run)
+        runs.append(run)
+    pd.testing.assert_frame_equal(curve_without_timing(runs[0]), curve_without_timing(runs[1]))
+    assert policy_weights(runs[0]) == policy_weights(runs[1])
+    other = smoke_cfg(tmp_path / "c", "algo=ddpg", "her=true", "seed=1")
+    run_c = layout.run_dir(tmp_path / "c", run_key(other))
+    train_run(other, run_c)
+    assert policy_weights(run_c) != policy_weights(runs[0])
+
+
+def _cli(out_root: Path, *overrides: str, multirun: bool = False) -> list[str]:
+    return [sys.executable, "-m", "armrepro", *(["-m"] if multirun else []), *SMOKE, f"out_root={out_root}",
+            *overrides]
+
+
+def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
+    overrides = ("algo=td3", "her=true", "profile.total_timesteps=1200", "profile.eval_every=200")
+    # reference: uninterrupted
+    ref_root = tmp_path / "ref"
+    subprocess.run(_cli(ref_root, *overrides), check=True, capture_output=True, timeout=600)
+    # killed as soon as its second checkpoint exists, then rerun with the same command
+    root = tmp_path / "killed"
+    proc = subprocess.Popen(_cli(root, *overrides), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cfg = compose_config([*SMOKE, f"out_root={root}", *overrides])
+    run = layout.run_dir(root, run_key(cfg))
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if list((run / layout.CHECKPOINT_DIR).glob("step_000000400")):
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "run finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (run / layout.DONE_FILE).exists()
+    partial = pd.read_csv(run / layout.CURVE_FILE)
+    assert 0 < partial["step"].max() < 1200
+    res = subprocess.run(_cli(root, *overrides), capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "resumed" in (run / layout.TRAIN_LOG_FILE).read_text()
+    ref_run = layout.run_dir(ref_root, run_key(cfg))
+    pd.testing.assert_frame_equal(curve_without_timing(run), curve_without_timing(ref_run))
+    assert policy_weights(run) == policy_weights(ref_run)
+
+
+def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
+    cmd = _cli(tmp_path, "hydra/launcher=submitit_local", "algo=ddpg", "her=false", "strength=1.0", "seed=0,1",
+               "profile.total_timesteps=200", "profile.eval_every=100",
+               f"hydra.launcher.submitit_folder={tmp_path}/.submitit/%j", multirun=True)
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    keys = layout.find_runs(tmp_path)
+    assert [(k.algo, k.her, k.seed) for k in keys] == [("ddpg", False, 0), ("ddpg", False, 1)]
+    assert all(layout.is_finished(tmp_path, k) for k in keys)
+    before = tree_state(tmp_path / "algo=ddpg")
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0
+    assert tree_state(tmp_path / "algo=ddpg") == before
+
+
+def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
+    # seed=-1 fails validation inside its own job; the seed=0 job must still finish
+    cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0", "seed=0,-1", "profile.total_timesteps=200",
+               "profile.eval_every=100", multirun=True)
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode != 0
+    assert "seed" in res.stderr
+    keys = layout.find_runs(tmp_path)
+    assert [(k.seed, layout.is_finished(tmp_path, k)) for k in keys] == [(0, True)]
