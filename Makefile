@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test test-all bench clean
+.PHONY: setup demo test test-fast bench clean
 
 setup: $(STAMP)
 
@@ -21,8 +21,8 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
-test-all: setup
-	$(BIN)/python -m pytest -q -m "slow or not slow"
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: setup
 	$(BIN)/python benchmarks/bench_arm.py

@@ -11,13 +11,16 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
-from armrepro.config import compose_config
-from armrepro.runs import layout
+from armrepro.config import compose_config, env_kwargs
+from armrepro.runs import layout, load_controller
+from armrepro.runs.evaluation import run_reaches
 from armrepro.runs.mcaplog import read_reach_log
-from armrepro.runs.train import config_hash, eval_points, run_key, train_run
+from armrepro.runs.train import config_hash, eval_points, eval_seed, run_key, train_run
+from armrepro.task import ArmReachEnv
 
 SMOKE = ["profile=smoke"]
 
@@ -72,6 +75,12 @@ def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
     assert rlog.reaches["success"].mean() == curve["fraction_success"].iloc[-1]
     assert len(rlog.steps) == cfg.profile.n_eval_reaches * 51  # t = 0 sample + 50 steps
     assert rlog.metadata["run"]["config_hash"] == done["config_hash"]
+    # the saved controller reproduces the final evaluation exactly
+    controller = load_controller(run)
+    rerun = run_reaches(lambda o: controller.predict(o, deterministic=True)[0],
+                        ArmReachEnv(**env_kwargs(cfg)), cfg.profile.n_eval_reaches, eval_seed(cfg.seed))
+    np.testing.assert_array_equal(rerun["success"].to_numpy(), rlog.reaches["success"].to_numpy())
+    np.testing.assert_allclose(rerun["target_q1"], rlog.reaches["target_q1"])
     # a finished run is skipped and writes nothing
     before = tree_state(tmp_path)
     again = train_run(cfg, run)

@@ -91,3 +91,48 @@ def summarize(reaches: pd.DataFrame) -> dict[str, float]:
         "ttt_q75": float(q75),
         "mean_return": float(reaches["return"].mean()),
     }
+
+
+BatchPolicy = Callable[[dict[str, np.ndarray]], np.ndarray]
+
+
+def run_reaches_batch(
+    policy: BatchPolicy,
+    envs: list[ArmReachEnv],
+    n_reaches: int,
+    seed: int,
+) -> pd.DataFrame:
+    """:func:`run_reaches` for several envs in lockstep with one batched policy call per step.
+
+    Every env is hard-reset with the same ``seed`` (so all see the same start posture and target
+    sequence, e.g. one env per target radius). ``policy`` maps stacked observations (B, ...) to
+    actions (B, 6). Rows carry an ``env`` column with the index into ``envs``.
+    """
+    if n_reaches < 1 or not envs:
+        raise ValueError("need n_reaches >= 1 and at least one env")
+    rows = []
+    for reach in range(n_reaches):
+        obs = [e.reset(seed=seed, options={"hard": True})[0] if reach == 0 else e.reset()[0] for e in envs]
+        start = [e.state[:2] for e in envs]
+        totals = np.zeros(len(envs))
+        steps = np.zeros(len(envs), dtype=int)
+        infos: list[dict[str, Any]] = [{} for _ in envs]
+        active = list(range(len(envs)))
+        while active:
+            batch = {k: np.stack([obs[i][k] for i in active]) for k in obs[active[0]]}
+            actions = np.clip(np.asarray(policy(batch), dtype=np.float64).reshape(len(active), 6), 0.0, 1.0)
+            still = []
+            for j, i in enumerate(active):
+                obs[i], r, term, trunc, infos[i] = envs[i].step(actions[j])
+                totals[i] += r
+                steps[i] += 1
+                if not (term or trunc):
+                    still.append(i)
+            active = still
+        for i, e in enumerate(envs):
+            rows.append({
+                "env": i, "reach": reach, "success": bool(infos[i]["is_success"]),
+                "time_to_target": infos[i]["time_to_target"], "return": totals[i], "n_steps": int(steps[i]),
+                "start_q1": start[i][0], "start_q2": start[i][1], "radius": e.target_radius,
+            })
+    return pd.DataFrame(rows)

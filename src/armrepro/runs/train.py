@@ -39,6 +39,7 @@ from armrepro.runs import layout
 from armrepro.runs.evaluation import run_reaches, summarize
 
 log = logging.getLogger("armrepro.train")
+log.propagate = False  # train.log only; the console gets one line per evaluation (or the bar)
 
 #: Config keys that do not change results (excluded from the config hash).
 _NON_RESULT_KEYS = ("progress_bar", "out_root")

@@ -1,0 +1,81 @@
+# train -> evaluate -> shrink-target -> coactivation -> report   (parameters: params.yaml)
+#   dvc repro                       the profile in params.yaml (quick by default)
+#   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
+stages:
+  train:
+    cmd: python -m armrepro -m profile=${profile}
+    deps:
+      - conf
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/runs
+      - src/armrepro/config.py
+      - src/armrepro/__main__.py
+    params:
+      - profile
+    outs:
+      - outputs/runs:
+          persist: true      # finished runs are skipped, crashed ones resume
+          cache: false
+  evaluate:
+    cmd: python -m armrepro.stages.evaluate --profile ${profile} ${pipeline} ${evaluate}
+    deps:
+      - outputs/runs
+      - src/armrepro/stages/evaluate.py
+      - src/armrepro/stages/common.py
+      - src/armrepro/stages/grid.py
+      - src/armrepro/stages/tables.py
+      - src/armrepro/runs/evaluation.py
+      - src/armrepro/runs/mcaplog.py
+    params:
+      - profile
+      - pipeline
+      - evaluate
+    outs:
+      - outputs/eval:
+          cache: false
+  shrink-target:
+    cmd: python -m armrepro.stages.shrink_target --profile ${profile} ${pipeline} ${shrink_target}
+    deps:
+      - outputs/runs
+      - src/armrepro/stages/shrink_target.py
+      - src/armrepro/stages/common.py
+      - src/armrepro/stages/grid.py
+      - src/armrepro/stages/tables.py
+      - src/armrepro/runs/evaluation.py
+    params:
+      - profile
+      - pipeline
+      - shrink_target
+    outs:
+      - outputs/shrink_target:
+          cache: false
+  coactivation:
+    cmd: python -m armrepro.stages.coactivation ${coactivation}
+    deps:
+      - outputs/eval
+      - src/armrepro/stages/coactivation.py
+      - src/armrepro/stages/tables.py
+      - src/armrepro/runs/mcaplog.py
+    params:
+      - coactivation
+    outs:
+      - outputs/coactivation:
+          cache: false
+  report:
+    cmd: python -m armrepro.stages.report ${report}
+    deps:
+      - outputs/eval
+      - outputs/shrink_target
+      - outputs/coactivation
+      - src/armrepro/report
+      - src/armrepro/stages/report.py
+      - src/armrepro/stages/tables.py
+    params:
+      - report
+    outs:
+      - outputs/report.md:
+          cache: false
+      - outputs/figures:
+          cache: false

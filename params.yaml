@@ -1,0 +1,21 @@
+# Parameters of the DVC pipeline (dvc.yaml). `profile` selects the training budget and the sweep
+# grid (conf/profile/*.yaml, conf/sweep/*.yaml): paper = the published study (256 runs),
+# quick = minutes on a laptop, smoke = seconds (tests). Each stage's dict is passed to its command
+# as --key value flags (DVC dict unpacking; a false boolean is left out).
+profile: quick
+pipeline:
+  allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top
+  jobs: 2                # worker processes for evaluation stages (one per core)
+evaluate:
+  n-reaches: 100         # paper §II.D: 100 reaches per evaluation
+  radius: 0.075          # m, paper §II.B
+shrink_target:
+  n-reaches: 100
+  radii: [0.075, 0.05, 0.025, 0.0125, 0.00625]   # m, paper §II.E
+coactivation:
+  min-success: 0.9       # paper §II.D: controllers with > 90 % final success
+  active: 0.1            # a muscle is active above 10 % (paper §II.D)
+  low: 0.05              # paper §III.D: share of commands below 5 % ...
+  high: 0.95             # ... or above 95 %
+report:
+  dpi: 150               # figure resolution

@@ -1,0 +1,32 @@
+"""Load what a finished run left behind: its config and its trained controller."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from armrepro.config import Config, validate
+from armrepro.runs import layout
+
+
+def load_run_config(run_dir: str | Path) -> Config:
+    """The validated :class:`Config` a run was trained with (from its ``config.yaml``)."""
+    path = Path(run_dir) / layout.CONFIG_FILE
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: {run_dir} is not a (started) training run")
+    merged = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(path))
+    return validate(OmegaConf.to_object(merged))  # type: ignore[arg-type]
+
+
+def load_controller(run_dir: str | Path) -> Any:
+    """The trained SB3 model of a finished run; use ``predict(obs, deterministic=True)``."""
+    from armrepro.rl.build import load_model, make_vec_env
+
+    run_dir = Path(run_dir)
+    model_path = run_dir / layout.MODEL_FILE
+    if not model_path.exists():
+        raise FileNotFoundError(f"{model_path} not found: the run has not finished (no final model)")
+    cfg = load_run_config(run_dir)
+    return load_model(model_path, make_vec_env(cfg), cfg.algo.name)

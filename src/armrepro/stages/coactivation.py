@@ -1,0 +1,109 @@
+"""Stage ``coactivation``: how successful controllers use the muscles (paper §III.D, Supp. Figs 1-3).
+
+    python -m armrepro.stages.coactivation [--min-success 0.9] [--active 0.1] [--low 0.05] [--high 0.95]
+
+From the evaluation MCAP logs of controllers with final success > ``min_success``: the
+distribution of commanded activations (the action, i.e. the excitations the controller sends;
+the paper calls them "relative activations") per muscle, the fraction of commands below ``low`` or
+above ``high``, and the distribution of the number of muscles active (command > ``active``) per
+time step. The t = 0 sample of each reach (no command yet) is left out. Grouped by algorithm,
+HER and strength. Writes ``outputs/coactivation/*.csv`` and ``meta.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from armrepro.arm import MUSCLE_NAMES
+from armrepro.runs.mcaplog import read_reach_log
+from armrepro.stages import tables
+from armrepro.stages.common import Timer, at, run_frame, write_csv, write_meta
+
+GROUP = ["algo", "her", "strength", "condition"]
+N_BINS = 20
+
+
+def commands(eval_runs: pd.DataFrame, outputs: str | Path, min_success: float) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(selected runs, commanded excitations per time step with the run's group columns)."""
+    sel = eval_runs[eval_runs["fraction_success"] > min_success].copy()
+    frames = []
+    for row in sel.itertuples(index=False):
+        steps = read_reach_log(Path(outputs) / row.mcap).steps
+        steps = steps[steps["step"] >= 1]
+        exc = steps[[f"exc_{m}" for m in MUSCLE_NAMES]].set_axis(list(MUSCLE_NAMES), axis=1)
+        for c in GROUP + ["seed"]:
+            exc[c] = getattr(row, c)
+        frames.append(exc)
+    cols = GROUP + ["seed", *MUSCLE_NAMES]
+    return sel, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols))
+
+
+def histograms(cmds: pd.DataFrame) -> pd.DataFrame:
+    """Per group and muscle: counts in 20 bins of width 0.05 on [0, 1] (1.0 in the last bin)."""
+    edges = np.linspace(0.0, 1.0, N_BINS + 1)
+    rows = []
+    for g, part in cmds.groupby(GROUP, sort=True):
+        for m in MUSCLE_NAMES:
+            counts, _ = np.histogram(np.clip(part[m].to_numpy(float), 0, 1), bins=edges)
+            for lo, hi, c in zip(edges[:-1], edges[1:], counts):
+                rows.append({**dict(zip(GROUP, g)), "muscle": m, "bin_lo": lo, "bin_hi": hi, "count": int(c),
+                             "fraction": c / max(len(part), 1)})
+    return run_frame(rows, tables.COACT_HIST_COLUMNS)
+
+
+def extremes(cmds: pd.DataFrame, low: float, high: float) -> pd.DataFrame:
+    """Per group and muscle (and all muscles): fractions of commands < low, > high, either."""
+    rows = []
+    for g, part in cmds.groupby(GROUP, sort=True):
+        for m in [*MUSCLE_NAMES, "all"]:
+            v = part[list(MUSCLE_NAMES)].to_numpy(float).ravel() if m == "all" else part[m].to_numpy(float)
+            below, above = float(np.mean(v < low)), float(np.mean(v > high))
+            rows.append({**dict(zip(GROUP, g)), "muscle": m, "n_commands": int(v.size), "frac_below": below,
+                         "frac_above": above, "frac_extreme": below + above})
+    return run_frame(rows, tables.COACT_EXTREME_COLUMNS)
+
+
+def n_active(cmds: pd.DataFrame, threshold: float) -> pd.DataFrame:
+    """Per group: distribution of the number of muscles commanded above ``threshold`` (0..6)."""
+    rows = []
+    for g, part in cmds.groupby(GROUP, sort=True):
+        k = (part[list(MUSCLE_NAMES)].to_numpy(float) > threshold).sum(axis=1)
+        counts = np.bincount(k, minlength=len(MUSCLE_NAMES) + 1)
+        for n, c in enumerate(counts):
+            rows.append({**dict(zip(GROUP, g)), "n_active": n, "count": int(c), "fraction": c / max(k.size, 1)})
+    return run_frame(rows, tables.COACT_NACTIVE_COLUMNS)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--outputs", default=str(tables.OUTPUTS))
+    ap.add_argument("--min-success", type=float, default=0.9, help="include controllers above this final success")
+    ap.add_argument("--active", type=float, default=0.1, help="a muscle is active above this command")
+    ap.add_argument("--low", type=float, default=0.05)
+    ap.add_argument("--high", type=float, default=0.95)
+    a = ap.parse_args(argv)
+    if not (0 <= a.low < a.high <= 1 and 0 <= a.active <= 1 and 0 <= a.min_success <= 1):
+        ap.error("need 0 <= low < high <= 1 and active, min-success in [0, 1]")
+    timer = Timer()
+    runs_path = at(tables.EVAL_RUNS, a.outputs)
+    if not runs_path.exists():
+        raise SystemExit(f"coactivation: {runs_path} not found: run the evaluate stage first")
+    sel, cmds = commands(pd.read_csv(runs_path), a.outputs, a.min_success)
+    write_csv(histograms(cmds), at(tables.COACT_HIST, a.outputs))
+    write_csv(extremes(cmds, a.low, a.high), at(tables.COACT_EXTREMES, a.outputs))
+    write_csv(n_active(cmds, a.active), at(tables.COACT_NACTIVE, a.outputs))
+    write_csv(sel[["algo", "her", "strength", "seed", "condition", "fraction_success"]], at(tables.COACT_RUNS, a.outputs))
+    write_meta(at(tables.COACT_META, a.outputs), {
+        "min_success": a.min_success, "active_threshold": a.active, "low": a.low, "high": a.high,
+        "n_runs": int(len(sel)), "n_time_steps": int(len(cmds)), "signal": "commanded excitation (action)",
+        "stage_wall_s": round(timer.seconds, 1)})
+    print(f"coactivation: {len(sel)} controllers, {len(cmds)} time steps in {timer.seconds:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

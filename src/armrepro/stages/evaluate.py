@@ -1,0 +1,92 @@
+"""Stage ``evaluate``: every trained controller on 100 reaches of 7.5 cm targets, to tables and MCAP.
+
+    python -m armrepro.stages.evaluate --profile quick [--n-reaches 100] [--radius 0.075]
+
+Exploration is off and the arm continues from reach to reach, as in training; the evaluation env
+uses the run's own evaluation seed (the same targets as its training-time evaluations). Writes
+``outputs/eval/{reaches,runs,curves}.csv``, one MCAP log per run under ``outputs/eval/logs/`` and
+``outputs/eval/meta.json`` (see :mod:`armrepro.stages.tables`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from armrepro.config import env_kwargs
+from armrepro.runs import layout
+from armrepro.stages import tables
+from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, select_runs, write_csv,
+                                    write_meta)
+from armrepro.stages.grid import GridRun
+
+
+def evaluate_run(args: tuple[GridRun, str, str, int, float]) -> dict[str, Any]:
+    """Evaluate one run; returns its reach rows, run row and learning-curve rows."""
+    import torch
+
+    from armrepro.runs import load_controller
+    from armrepro.runs.evaluation import run_reaches, summarize
+    from armrepro.runs.mcaplog import ReachLogWriter
+    from armrepro.runs.train import eval_seed, library_versions
+    from armrepro.task import ArmReachEnv
+
+    run, outputs, runs_root, n_reaches, radius = args
+    torch.set_num_threads(1)
+    rd = layout.run_dir(runs_root, run.key)
+    model = load_controller(rd)
+    env = ArmReachEnv(**{**env_kwargs(run.config), "target_radius": radius})
+    log_rel = Path(tables.EVAL_LOGS.relative_to(tables.OUTPUTS)) / f"{run.key.relpath}.mcap"
+    log_path = Path(outputs) / log_rel
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"run": {"relpath": run.key.relpath, "config_hash": run.config_hash, "stage": "evaluate",
+                    "n_reaches": str(n_reaches), "radius_m": repr(radius)},
+            "versions": library_versions()}
+    with ReachLogWriter(log_path, metadata=meta, upper_arm_length=env.params.upper_arm_length,
+                        forearm_length=env.params.endpoint_from_elbow) as writer:
+        reaches = run_reaches(lambda o: model.predict(o, deterministic=True)[0], env, n_reaches,
+                              eval_seed(run.config.seed), log=writer)
+    keys = key_columns(run)
+    done = json.loads((rd / layout.DONE_FILE).read_text())
+    s = summarize(reaches)
+    run_row = {**keys, **s, "trained": bool(reaches["success"].any()), "train_steps": done["steps"],
+               "train_wall_s": done["wall_s"], "train_cpu_s": done["cpu_s"],
+               "train_peak_rss_mb": done["peak_rss_mb"], "mcap": log_rel.as_posix()}
+    curve = pd.read_csv(rd / layout.CURVE_FILE)
+    return {"reaches": [{**keys, **r} for r in reaches.to_dict("records")], "run": run_row,
+            "curve": [{**keys, **r} for r in curve.to_dict("records")], "versions": done.get("versions", {})}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = parser(__doc__.split("\n\n")[0])
+    ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller (paper: 100)")
+    ap.add_argument("--radius", type=float, default=0.075, help="target radius [m] (paper: 0.075)")
+    a = ap.parse_args(argv)
+    if a.n_reaches < 1 or not a.radius > 0:
+        ap.error("--n-reaches must be >= 1 and --radius > 0")
+    timer = Timer()
+    runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate")
+    runs_root = str(at(tables.RUNS_ROOT, a.outputs))
+    results = map_runs(evaluate_run, [(r, a.outputs, runs_root, a.n_reaches, a.radius) for r in runs],
+                       a.jobs, "evaluate")
+    write_csv(run_frame([x for r in results for x in r["reaches"]], tables.EVAL_REACH_COLUMNS),
+              at(tables.EVAL_REACHES, a.outputs))
+    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.EVAL_RUNS, a.outputs))
+    write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),
+              at(tables.EVAL_CURVES, a.outputs))
+    versions = results[0]["versions"]
+    write_meta(at(tables.EVAL_META, a.outputs), {
+        "profile": a.profile, "n_seeds": runs[0].config.profile.n_seeds, "n_reaches": a.n_reaches,
+        "radius": a.radius, "expected_runs": len(runs) + len(missing), "finished_runs": len(runs),
+        "missing_runs": missing, "partial": bool(missing), "git_commit": versions.get("git_commit"),
+        "versions": versions, "stage_wall_s": round(timer.seconds, 1),
+    })
+    print(f"evaluate: {len(runs)} runs x {a.n_reaches} reaches in {timer.seconds:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

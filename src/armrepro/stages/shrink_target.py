@@ -1,0 +1,74 @@
+"""Stage ``shrink-target``: every controller on smaller targets, without retraining (paper §II.E).
+
+    python -m armrepro.stages.shrink_target --profile quick [--radii 0.075 0.05 0.025 0.0125 0.00625]
+
+One env per radius, all with the run's evaluation seed (the same start posture and targets for
+every radius), stepped in lockstep with one batched policy call. Writes
+``outputs/shrink_target/{reaches,runs}.csv`` and ``meta.json``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from armrepro.config import env_kwargs
+from armrepro.runs import layout
+from armrepro.stages import tables
+from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, select_runs, write_csv,
+                                    write_meta)
+from armrepro.stages.grid import GridRun
+
+PAPER_RADII = (0.075, 0.05, 0.025, 0.0125, 0.00625)  # m, paper §II.E: 7.5, 5.0, 2.5, 1.25, 0.625 cm
+
+
+def shrink_run(args: tuple[GridRun, str, int, tuple[float, ...]]) -> dict[str, Any]:
+    """All radii for one run: reach rows and one summary row per radius."""
+    import torch
+
+    from armrepro.runs import load_controller
+    from armrepro.runs.evaluation import run_reaches_batch, summarize
+    from armrepro.runs.train import eval_seed
+    from armrepro.task import ArmReachEnv
+
+    run, runs_root, n_reaches, radii = args
+    torch.set_num_threads(1)
+    model = load_controller(layout.run_dir(runs_root, run.key))
+    envs = [ArmReachEnv(**{**env_kwargs(run.config), "target_radius": r}) for r in radii]
+    df = run_reaches_batch(lambda o: model.predict(o, deterministic=True)[0], envs, n_reaches,
+                           eval_seed(run.config.seed))
+    keys = key_columns(run)
+    reach_rows = [{**keys, **r} for r in df.drop(columns="env").to_dict("records")]
+    run_rows = []
+    for radius, part in df.groupby("radius", sort=False):
+        s = summarize(part)
+        run_rows.append({**keys, "radius": radius, **{k: s[k] for k in
+                         ("n_reaches", "fraction_success", "ttt_median", "ttt_q25", "ttt_q75")}})
+    return {"reaches": reach_rows, "runs": run_rows}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = parser(__doc__.split("\n\n")[0])
+    ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller and radius")
+    ap.add_argument("--radii", type=float, nargs="+", default=list(PAPER_RADII), help="target radii [m]")
+    a = ap.parse_args(argv)
+    if a.n_reaches < 1 or any(not r > 0 for r in a.radii):
+        ap.error("--n-reaches must be >= 1 and every radius > 0 [m]")
+    timer = Timer()
+    runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "shrink-target")
+    runs_root = str(at(tables.RUNS_ROOT, a.outputs))
+    results = map_runs(shrink_run, [(r, runs_root, a.n_reaches, tuple(a.radii)) for r in runs], a.jobs,
+                       "shrink-target")
+    write_csv(run_frame([x for r in results for x in r["reaches"]], tables.SHRINK_REACH_COLUMNS),
+              at(tables.SHRINK_REACHES, a.outputs))
+    write_csv(run_frame([x for r in results for x in r["runs"]], tables.SHRINK_RUN_COLUMNS),
+              at(tables.SHRINK_RUNS, a.outputs))
+    write_meta(at(tables.SHRINK_META, a.outputs), {
+        "profile": a.profile, "radii": a.radii, "n_reaches": a.n_reaches, "finished_runs": len(runs),
+        "missing_runs": missing, "partial": bool(missing), "stage_wall_s": round(timer.seconds, 1)})
+    print(f"shrink-target: {len(runs)} runs x {len(a.radii)} radii x {a.n_reaches} reaches "
+          f"in {timer.seconds:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

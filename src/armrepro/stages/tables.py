@@ -1,0 +1,75 @@
+"""Paths and columns of the tidy tables the pipeline stages write (one place, used by all).
+
+Every table is a CSV under ``outputs/`` with one row per run x reach, run x checkpoint, or
+run x target radius. The run coordinates come first in every table: ``algo`` (ddpg|td3), ``her``
+(bool), ``strength`` (1.0|0.5), ``seed`` (int) and ``condition`` (DDPG, DDPG-HER, TD3, TD3-HER).
+Units: seconds, metres, radians; fractions in [0, 1].
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+RUN_COLUMNS = ["algo", "her", "strength", "seed", "condition"]
+
+OUTPUTS = Path("outputs")
+RUNS_ROOT = OUTPUTS / "runs"
+
+# --- evaluate -------------------------------------------------------------------------------
+EVAL_DIR = OUTPUTS / "eval"
+#: one row per run x reach of the 100-reach evaluation on 7.5 cm targets
+EVAL_REACHES = EVAL_DIR / "reaches.csv"
+EVAL_REACH_COLUMNS = RUN_COLUMNS + [
+    "reach", "success", "time_to_target", "return", "n_steps", "start_q1", "start_q2",
+    "target_q1", "target_q2", "target_x", "target_y", "radius",
+]
+#: one row per run: its final evaluation and training cost
+EVAL_RUNS = EVAL_DIR / "runs.csv"
+EVAL_RUN_COLUMNS = RUN_COLUMNS + [
+    "n_reaches", "fraction_success", "ttt_median", "ttt_q25", "ttt_q75", "mean_return",
+    "trained",  # >= 1 target acquired in this evaluation (the paper's "successfully trained")
+    "train_steps", "train_wall_s", "train_cpu_s", "train_peak_rss_mb", "mcap",  # mcap: log path
+]
+#: one row per run x checkpoint: the learning curve written during training
+EVAL_CURVES = EVAL_DIR / "curves.csv"
+EVAL_CURVE_COLUMNS = RUN_COLUMNS + [
+    "step", "sim_minutes", "n_reaches", "fraction_success", "ttt_median", "ttt_q25", "ttt_q75",
+    "mean_return", "wall_s", "cpu_s",
+]
+#: evaluation MCAP logs, one per run, under this directory (same relative path as the run)
+EVAL_LOGS = EVAL_DIR / "logs"
+EVAL_META = EVAL_DIR / "meta.json"  # profile, expected/missing runs, partial flag, stage wall time
+
+# --- shrink-target --------------------------------------------------------------------------
+SHRINK_DIR = OUTPUTS / "shrink_target"
+#: one row per run x radius x reach
+SHRINK_REACHES = SHRINK_DIR / "reaches.csv"
+SHRINK_REACH_COLUMNS = RUN_COLUMNS + ["radius", "reach", "success", "time_to_target", "return"]
+#: one row per run x radius
+SHRINK_RUNS = SHRINK_DIR / "runs.csv"
+SHRINK_RUN_COLUMNS = RUN_COLUMNS + ["radius", "n_reaches", "fraction_success", "ttt_median",
+                                    "ttt_q25", "ttt_q75"]
+SHRINK_META = SHRINK_DIR / "meta.json"
+
+# --- coactivation ---------------------------------------------------------------------------
+COACT_DIR = OUTPUTS / "coactivation"
+#: commanded excitations (the action) of controllers with > 90 % final success, per muscle:
+#: one row per condition x strength x muscle x histogram bin (20 bins of width 0.05 on [0, 1])
+COACT_HIST = COACT_DIR / "activation_hist.csv"
+COACT_HIST_COLUMNS = ["algo", "her", "strength", "condition", "muscle", "bin_lo", "bin_hi", "count",
+                      "fraction"]
+#: one row per condition x strength x muscle (and muscle == "all"): fraction of commands < 5 %,
+#: > 95 %, and either
+COACT_EXTREMES = COACT_DIR / "extremes.csv"
+COACT_EXTREME_COLUMNS = ["algo", "her", "strength", "condition", "muscle", "n_commands",
+                         "frac_below", "frac_above", "frac_extreme"]
+#: one row per condition x strength x number of muscles active (> 10 %) at a time step (0..6)
+COACT_NACTIVE = COACT_DIR / "n_active.csv"
+COACT_NACTIVE_COLUMNS = ["algo", "her", "strength", "condition", "n_active", "count", "fraction"]
+#: which runs were included (success > 90 %)
+COACT_RUNS = COACT_DIR / "runs.csv"
+COACT_META = COACT_DIR / "meta.json"
+
+# --- report ---------------------------------------------------------------------------------
+REPORT = OUTPUTS / "report.md"
+FIGURES = OUTPUTS / "figures"

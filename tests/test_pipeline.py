@@ -1,0 +1,110 @@
+"""The smoke profile through the real ``dvc repro`` in a temporary copy of the repository."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env["DVC_NO_ANALYTICS"] = "1"
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def dvc(repo: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    res = subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=repo, env=_env(),
+                         capture_output=True, text=True, timeout=900)
+    if check and res.returncode != 0:
+        raise AssertionError(f"dvc {' '.join(args)} failed:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
+    return res
+
+
+def ran_stages(out: str) -> set[str]:
+    return set(re.findall(r"Running stage '([^']+)'", out))
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the tracked (and new, not ignored) files, smoke profile, its own git repo."""
+    dst = tmp_path_factory.mktemp("pipeline") / "repo"
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        if (REPO / f).is_file() and not f.startswith("outputs/runs"):
+            (dst / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / f, dst / f)
+    (dst / "dvc.lock").unlink(missing_ok=True)
+    params = yaml.safe_load((dst / "params.yaml").read_text())
+    params["profile"] = "smoke"
+    params["evaluate"]["n-reaches"] = 6
+    params["shrink_target"]["n-reaches"] = 4
+    (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "copy"]):
+        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
+    first = dvc(dst, "repro")
+    (dst / "first_repro.log").write_text(first.stdout)
+    return dst
+
+
+@pytest.mark.slow
+def test_every_stage_runs_and_the_report_is_complete(repo):
+    out = (repo / "first_repro.log").read_text()
+    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "report"}
+    report = (repo / "outputs" / "report.md").read_text()
+    for section in ("Table I", "Fig. 3", "Fig. 4", "Fig. 5", "Fig. 6", "Fig. 7", "Supplementary Fig. 1",
+                    "Supplementary Fig. 2", "Supplementary Fig. 3", "claims", "Training cost"):
+        assert section.lower() in report.lower(), section
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert links
+    for link in links:
+        png = (repo / "outputs" / link).resolve()
+        assert png.is_file(), link
+        assert png.read_bytes()[:8] == PNG_MAGIC, link
+    runs = pd.read_csv(repo / "outputs" / "eval" / "runs.csv")
+    assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
+    # Table I counts equal a recount from the evaluation table
+    for (cond, strength), part in runs.groupby(["condition", "strength"]):
+        k, n = int(part["trained"].sum()), len(part)
+        row = next(line for line in report.splitlines()
+                   if line.startswith("|") and f" {strength:g}" in line.replace("%", "") and "Table I" not in line
+                   and re.search(rf"\b{k}/{n}\b", line))
+        assert row
+
+
+@pytest.mark.slow
+def test_second_repro_does_nothing(repo):
+    res = dvc(repo, "repro")
+    assert ran_stages(res.stdout) == set()
+
+
+@pytest.mark.slow
+def test_report_parameter_reruns_only_report(repo):
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params["report"]["dpi"] = 90
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    res = dvc(repo, "repro")
+    assert ran_stages(res.stdout) == {"report"}
+
+
+@pytest.mark.slow
+def test_missing_run_makes_evaluate_fail_naming_it(repo):
+    victim = repo / "outputs" / "runs" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
+    (victim / "done.json").unlink()
+    res = dvc(repo, "repro", "--single-item", "evaluate", check=False)
+    assert res.returncode != 0
+    assert "algo=td3/her=False/strength=0.5/seed=1" in res.stdout + res.stderr
