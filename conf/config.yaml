@@ -7,6 +7,7 @@ defaults:
   - algo: td3
   - her: "true"                 # quoted: a bare true is a YAML bool, not the option name
   - profile: paper
+  - arm: default                # the paper's arm (arm-model.md); add conf/arm/<name>.yaml for your own
   - sweep: ${profile}           # the grid follows the profile unless sweep=... is given
   - override hydra/launcher: local
   - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing

@@ -256,3 +256,15 @@ def test_config_module_is_light(tmp_path: Path) -> None:
             "heavy = [m for m in ('torch', 'stable_baselines3', 'numba') if m in sys.modules]; "
             "assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path)
+
+
+def test_arm_overrides_reach_the_model_and_bad_ones_fail_at_composition():
+    from armrepro.config import compose_config, env_kwargs
+    from armrepro.task import ArmReachEnv
+
+    c = compose_config(["arm.t_act=0.02", "arm.height=1.6"])
+    env = ArmReachEnv(**env_kwargs(c))
+    assert env.params.t_act == 0.02 and env.params.upper_arm_length == pytest.approx(0.186 * 1.6)
+    assert "params" not in env_kwargs(compose_config([]))  # defaults: the paper's arm
+    with pytest.raises(ValueError, match="arm.*f_max needs one entry per muscle"):
+        compose_config(["arm.f_max=[1,2]"])

@@ -62,6 +62,34 @@ class EnvConf:
 
 
 @dataclass
+class ArmConf:
+    """Arm-model overrides: any field of ``armrepro.arm.ArmParams`` (SI units, radians); null = default.
+
+    ``strength`` is not here: it is ``Config.strength``. Lists replace the default tuple whole
+    (e.g. ``f_max`` needs all six muscles, order AD, PD, BRA, TRIsh, BIC, TRIl).
+    """
+
+    body_mass: Optional[float] = None  # kg
+    height: Optional[float] = None  # m
+    endpoint_from_elbow: Optional[float] = None  # m
+    f_max: Optional[list[float]] = None  # N, per muscle at strength 1
+    l_opt: Optional[list[float]] = None  # m, per muscle
+    moment_arms: Optional[list[list[float]]] = None  # m, per muscle (shoulder, elbow)
+    q_opt: Optional[list[float]] = None  # rad, optimal-length posture
+    t_act: Optional[float] = None  # s
+    t_deact: Optional[float] = None  # s
+    fl_width: Optional[float] = None
+    fv_a_hill: Optional[float] = None
+    fv_g_max: Optional[float] = None
+    vmax_per_lopt: Optional[float] = None  # 1/s
+    pee_slack: Optional[float] = None
+    pee_stiffness: Optional[float] = None
+    pee_cap: Optional[float] = None
+    q_min: Optional[list[float]] = None  # rad
+    q_max: Optional[list[float]] = None  # rad
+
+
+@dataclass
 class FidelityConf:
     """Optional SB2 architecture details (rl-spec §3.3)."""
 
@@ -127,6 +155,7 @@ class Config:
     her: HerConf = MISSING
     profile: ProfileConf = MISSING
     env: EnvConf = field(default_factory=EnvConf)
+    arm: ArmConf = field(default_factory=ArmConf)
     strength: float = 1.0  # muscle strength factor (paper: 1.0 and 0.5)
     seed: int = 0
     torch_threads: int = 1  # torch.set_num_threads per run (determinism, speed: rl-spec §5.3)
@@ -199,6 +228,9 @@ def validate(c: Config) -> Config:
         _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
                  "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
 
+    if any(v is not None for v in asdict(c.arm).values()):
+        env_kwargs(c)  # builds ArmParams: a bad arm override fails here, naming the field
+
     h = c.her
     _require(h.buffer_size is None or h.buffer_size >= 1, "her.buffer_size", "must be >= 1 or null",
              h.buffer_size)
@@ -269,14 +301,22 @@ def compose_config(overrides: list[str] | None = None, config_name: str = CONFIG
 
 def env_kwargs(c: Config) -> dict[str, Any]:
     """Keyword arguments for ``ArmReachEnv`` (plain Python values, strength included)."""
+    from armrepro.arm import ArmParams  # imported here: this module stays light (no numba)
+
     kw = asdict(c.env)
     kw["reward_mode"] = str(c.env.reward_mode)
     kw["strength"] = float(c.strength)
+    overrides = {k: v for k, v in asdict(c.arm).items() if v is not None}
+    if overrides:
+        try:
+            kw["params"] = ArmParams(**overrides)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"config group 'arm': {err}") from err
     return kw
 
 
 __all__ = [
-    "AlgoConf", "AlgoName", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
+    "AlgoConf", "AlgoName", "ArmConf", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
     "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
     "validate",
 ]
