@@ -19,7 +19,7 @@ stages:
           persist: true      # finished runs are skipped, crashed ones resume
           cache: false
   evaluate:
-    cmd: python -m armrepro.stages.evaluate --profile ${profile} ${pipeline} ${evaluate}
+    cmd: python -m armrepro.stages.evaluate --profile ${profile} ${pipeline} ${workers} ${evaluate}
     deps:
       - outputs/runs
       - src/armrepro/stages/evaluate.py
@@ -31,12 +31,13 @@ stages:
     params:
       - profile
       - pipeline
+      - workers
       - evaluate
     outs:
       - outputs/eval:
           cache: false
   shrink-target:
-    cmd: python -m armrepro.stages.shrink_target --profile ${profile} ${pipeline} ${shrink_target}
+    cmd: python -m armrepro.stages.shrink_target --profile ${profile} ${pipeline} ${workers} ${shrink_target}
     deps:
       - outputs/runs
       - src/armrepro/stages/shrink_target.py
@@ -47,6 +48,7 @@ stages:
     params:
       - profile
       - pipeline
+      - workers
       - shrink_target
     outs:
       - outputs/shrink_target:
@@ -64,7 +66,7 @@ stages:
       - outputs/coactivation:
           cache: false
   report:
-    cmd: python -m armrepro.stages.report ${report}
+    cmd: python -m armrepro.stages.report ${pipeline} ${report}
     deps:
       - outputs/eval
       - outputs/shrink_target
@@ -73,6 +75,7 @@ stages:
       - src/armrepro/stages/report.py
       - src/armrepro/stages/tables.py
     params:
+      - pipeline
       - report
     outs:
       - outputs/report.md:

@@ -5,7 +5,8 @@
 profile: quick
 pipeline:
   allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top
-  jobs: 2                # worker processes for evaluation stages (one per core)
+workers:
+  jobs: 2                # worker processes of the evaluation stages (one per core)
 evaluate:
   n-reaches: 100         # paper §II.D: 100 reaches per evaluation
   radius: 0.075          # m, paper §II.B
@@ -18,4 +19,4 @@ coactivation:
   low: 0.05              # paper §III.D: share of commands below 5 % ...
   high: 0.95             # ... or above 95 %
 report:
-  dpi: 150               # figure resolution
+  dpi: 110               # figure resolution (PNG dots per inch)

@@ -66,9 +66,10 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
     assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "report"}
     report = (repo / "outputs" / "report.md").read_text()
-    for section in ("Table I", "Fig. 3", "Fig. 4", "Fig. 5", "Fig. 6", "Fig. 7", "Supplementary Fig. 1",
-                    "Supplementary Fig. 2", "Supplementary Fig. 3", "claims", "Training cost"):
-        assert section.lower() in report.lower(), section
+    headings = [line for line in report.splitlines() if line.startswith("## ")]
+    for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
+                    "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost"):
+        assert any(section.lower() in h.lower() for h in headings), section
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert links
     for link in links:
@@ -78,12 +79,14 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     runs = pd.read_csv(repo / "outputs" / "eval" / "runs.csv")
     assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
     # Table I counts equal a recount from the evaluation table
+    rows = {}
+    for line in report.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 3 and re.fullmatch(r"\d+/\d+ = [\d.]+", cells[2]):
+            rows[(cells[0], cells[1])] = cells[2].split(" ")[0]
     for (cond, strength), part in runs.groupby(["condition", "strength"]):
         k, n = int(part["trained"].sum()), len(part)
-        row = next(line for line in report.splitlines()
-                   if line.startswith("|") and f" {strength:g}" in line.replace("%", "") and "Table I" not in line
-                   and re.search(rf"\b{k}/{n}\b", line))
-        assert row
+        assert rows[(f"{strength * 100:g} %", cond)] == f"{k}/{n}"
 
 
 @pytest.mark.slow

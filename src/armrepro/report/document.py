@@ -1,0 +1,349 @@
+"""Assemble ``report.md`` and its figures from the stage tables (see :func:`write_report`)."""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from armrepro.arm import ArmParams
+from armrepro.report import claims as claims_mod
+from armrepro.report import examples, figures, paper, results
+from armrepro.report import tables as T
+from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, under
+from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
+from armrepro.stages import tables
+
+FIGURE_FILES: dict[str, str] = {
+    "fig3": "fig3_learning_curves_100.png",
+    "fig4": "fig4_learning_curves_50.png",
+    "fig5": "fig5_example_reaches.png",
+    "fig6": "fig6_smaller_targets_100.png",
+    "fig7": "fig7_smaller_targets_50.png",
+    "supp1": "suppfig1_activations_100.png",
+    "supp2": "suppfig2_activations_50.png",
+    "supp3": "suppfig3_coactivation.png",
+}
+MAX_LISTED_MISSING = 40
+
+
+def _rel(path: Path, start: Path) -> str:
+    return Path(os.path.relpath(path, start)).as_posix()
+
+
+def _image(title: str, path: Path, report_dir: Path) -> str:
+    return f"![{title}]({_rel(path, report_dir)})"
+
+
+def _warning(inp: ReportInputs) -> list[str]:
+    reasons = partial_reasons(inp)
+    if not reasons:
+        return []
+    miss = missing_runs(inp)
+    lines = ["> **⚠ WARNING: PARTIAL RUN SET.** This report does not cover every run the profile asks for; "
+             "fractions, medians and tests below are computed on the runs present only.", ">"]
+    lines += [f"> - {r}" for r in reasons]
+    if miss:
+        lines += [">", f"> Missing runs ({len(miss)}):", ">"]
+        lines += [f"> - `{m}`" for m in miss[:MAX_LISTED_MISSING]]
+        if len(miss) > MAX_LISTED_MISSING:
+            lines.append(f"> - ... and {len(miss) - MAX_LISTED_MISSING} more")
+    return lines + [""]
+
+
+def _fmt_hours(seconds: float) -> str:
+    return T.NA if not math.isfinite(seconds) else f"{seconds / 3600:.2f} h ({seconds:.0f} s)"
+
+
+def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
+    m = inp.eval_meta
+    runs = inp.eval_runs
+    versions = m.get("versions") if isinstance(m.get("versions"), dict) else {}
+    commit = m.get("git_commit") or versions.get("git_commit") or "unknown"
+    counts = runs.groupby(["condition", "strength"]).size()
+    per_cell = [int(counts.get((c, s), 0)) for c in paper.CONDITIONS for s in paper.STRENGTHS]
+    wall = float(runs["train_wall_s"].astype(float).sum()) if len(runs) else math.nan
+    cpu = float(runs["train_cpu_s"].astype(float).sum()) if len(runs) else math.nan
+    stage_walls = {s: inp.meta.get(s, {}).get("stage_wall_s") for s in ("evaluate", "shrink_target",
+                                                                         "coactivation")}
+    n_paper = int(paper.SEEDS_PER_CONDITION.number)
+    n_cells = len(paper.CONDITIONS) * len(paper.STRENGTHS)
+    expected = f"{m.get('expected_runs', T.NA)} / {m.get('finished_runs', T.NA)}"
+    steps = results.stats.median_range(runs["train_steps"].to_numpy(float))
+    rows = [
+        ["profile", str(m.get("profile", "unknown")), "paper (the published protocol)"],
+        ["seeds per condition (profile)", str(m.get("n_seeds", T.NA)),
+         paper.SEEDS_PER_CONDITION.label("{:d}")],
+        ["runs found per condition x force", f"{min(per_cell)}-{max(per_cell)} (total {len(runs)})",
+         f"paper: {n_paper} x {n_cells} = {n_paper * n_cells} ({paper.SEEDS_PER_CONDITION.source})"],
+        ["expected / finished runs (evaluate meta)", expected, ""],
+        ["training steps per run", T.num(steps[0], 0) if steps[3] else T.NA,
+         paper.TOTAL_TIMESTEPS.label("{:d}")],
+        ["evaluation reaches per controller", str(m.get("n_reaches", T.NA)),
+         paper.EVAL_REACHES.label("{:d}")],
+        ["git commit", f"`{commit}`", ""],
+        ["total training compute (sum over runs)", f"wall {_fmt_hours(wall)}; CPU {_fmt_hours(cpu)}", ""],
+        ["stage wall time", "; ".join(f"{k} {T.num(v, 1)} s" for k, v in stage_walls.items()
+                                      if v is not None) or T.NA, ""],
+    ]
+    out = ["## Run set", "", T.markdown(["item", "ours", "paper"], rows), ""]
+    if m.get("profile") not in (None, "paper"):
+        out += [f"_Profile `{m.get('profile')}` is not the paper's protocol (fewer seeds and/or shorter "
+                "training): comparisons with the paper's numbers are indicative only._", ""]
+    if inp.missing_meta:
+        out += ["_Metadata files not found (fields shown as n/a): "
+                + ", ".join(f"`{_rel(Path(p), report_dir)}`" for p in inp.missing_meta) + "._", ""]
+    if versions:
+        out += ["Library versions (evaluate stage):", "",
+                T.markdown(["library", "version"], [[k, str(versions[k])] for k in sorted(versions)]), ""]
+    return out
+
+
+def _table_i(inp: ReportInputs) -> list[str]:
+    t1 = results.table_i(inp.eval_runs)
+    return [
+        "## Table I — fraction of controllers successfully trained", "",
+        "A controller is *successfully trained* when it acquired at least one 7.5 cm target in the final "
+        "evaluation (column `trained` of the evaluate stage). Ours: k/n with a 95 % Wilson score interval. "
+        "Paper: the published fraction; k/32 is derived from it (32 controllers per condition, §III.A; the "
+        "derived counts reproduce the paper's 60/64, 62/64, 95 % and 52 %). *Fisher p, ours vs paper* tests "
+        "whether our count is compatible with the paper's (two-sided Fisher exact test).", "",
+        T.table_i_grid(t1), "", T.table_i(t1), "",
+        "HER vs no HER (two-sided Fisher exact test on trained / not trained), per algorithm and force:", "",
+        T.her_tests(results.her_tests(inp.eval_runs)), "",
+    ]
+
+
+def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    sb, tb = results.curve_bands(inp.eval_curves)
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves)
+    tests = results.her_curve_tests(inp.eval_runs)
+    out: list[str] = []
+    for number, key, s in ((3, "fig3", 1.0), (4, "fig4", 0.5)):
+        path = figures.learning_curves(sb, tb, s, figs / FIGURE_FILES[key], number, dpi=dpi)
+        cap = paper.FIG3_CAPTION if number == 3 else paper.FIG4_CAPTION
+        out += [
+            f"## Fig {number} — learning curves, {100 * s:g} % muscle force", "",
+            _image(f"Fig {number}", path, report_dir), "",
+            "Panel A: fraction of the evaluation reaches that succeeded, per run and checkpoint; line = "
+            "median across the runs of a condition, band = 25th-75th percentile (linear interpolation). "
+            "Panel B: a run's time to target at a checkpoint is the median over its successful reaches and "
+            "is undefined (NaN) when it had none; the line and band are the median and IQR over the runs "
+            "**that have a value** at that checkpoint, and are absent where no run has one (as in the "
+            "paper, whose DDPG curve starts late). Dashed/dotted grey and coloured lines are the paper's "
+            "values stated in its text (the paper's figures are not digitised).", "",
+            f"{cap.label()}.", "",
+            f"Final evaluation and plateau (first simulated minute at which the median success curve reaches "
+            f"95 % of its final value):", "",
+            T.final_summary(fs, s), "",
+            T.her_curve_tests(tests, s), "",
+        ]
+    return out
+
+
+def _fig5_panels(inp: ReportInputs,
+                 arm: ArmParams) -> tuple[list[figures.ReachPanel], list[list[str]], list[str]]:
+    """Fig 5 panels, their table rows and any log warnings, by the rule of :mod:`examples`."""
+    runs = inp.eval_runs
+    logs = [resolve_log(m, inp.outputs) for m in runs["mcap"]]
+    candidates = runs[[p is not None for p in logs]]
+    picked = examples.pick_examples(candidates)
+    panels, rows, notes = [], [], []
+    for role in examples.ROLES:
+        r = picked[role]
+        pv = paper.FIG5_EXAMPLES[role]
+        if r is None:
+            panels.append(figures.ReachPanel(role, f"{role}: n/a", message="no run for this role (n/a)"))
+            rows.append([role, T.NA, T.NA, T.NA, T.NA, f"{pv.text()} ({pv.source})"])
+            continue
+        who = f"{r['condition']}, {T.pct(r['strength'])}, seed {int(r['seed'])}"
+        path = resolve_log(r["mcap"], inp.outputs)
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                log = read_reach_log(path)  # type: ignore[arg-type]
+            notes += [f"{role}: {w.message}" for w in caught]
+        except Exception as exc:  # an unreadable log must not stop the report
+            panels.append(figures.ReachPanel(role, f"{role}: {who}",
+                                             message=f"log unreadable: {type(exc).__name__}"))
+            rows.append([role, who, T.num(r["fraction_success"]), T.NA, T.NA, f"{pv.text()} ({pv.source})"])
+            continue
+        reach = examples.choose_reach(log.reaches, arm, examples.PREFER_SUCCESS[role])
+        steps = log.steps[log.steps["reach"] == reach] if reach is not None else log.steps.iloc[:0]
+        if steps.empty:
+            panels.append(figures.ReachPanel(role, f"{role}: {who}", message="no steps in the log (n/a)"))
+            rows.append([role, who, T.num(r["fraction_success"]), T.NA, T.NA, f"{pv.text()} ({pv.source})"])
+            continue
+        fmt_meta = log.metadata.get(FORMAT_METADATA, {})
+        try:
+            l1 = float(fmt_meta.get("upper_arm_length", "nan"))
+        except ValueError:
+            l1 = math.nan
+        elbow, hand = examples.arm_points(steps, arm, l1 if math.isfinite(l1) else None)
+        summ = log.reaches[log.reaches["reach"] == reach].iloc[0]
+        outcome = (f"success, time to target {float(summ['time_to_target']):.2f} s" if bool(summ["success"])
+                   else "failed")
+        last = steps.iloc[-1]
+        panels.append(figures.ReachPanel(
+            role,
+            f"{role}: {who}\nfinal success {float(r['fraction_success']):.2f}; reach {reach}: {outcome}",
+            elbow=elbow, hand=hand, target=(float(last["target_x"]), float(last["target_y"])),
+            radius=float(last["radius"])))
+        rows.append([role, who, T.num(r["fraction_success"]), str(reach), outcome,
+                     f"{pv.text()} ({pv.source})"])
+    return panels, rows, notes
+
+
+def _fig5(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    arm = ArmParams()
+    panels, rows, notes = _fig5_panels(inp, arm)
+    path = figures.example_reaches(panels, figs / FIGURE_FILES["fig5"], arm, dpi=dpi)
+    rule = examples.__doc__.split("The rule (also printed in the report):", 1)[1].strip()
+    out = ["## Fig 5 — example reaches", "", _image("Fig 5", path, report_dir), "",
+           "How the examples are chosen (from the evaluate stage's table and MCAP logs):", "", rule, "",
+           T.markdown(["role", "ours: run", "ours: final success", "ours: reach", "ours: outcome",
+                       "paper's example"], rows), ""]
+    if notes:
+        out += ["Log warnings: " + "; ".join(notes), ""]
+    return out
+
+
+def _shrink(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    sb, tb = results.shrink_bands(inp.shrink_runs)
+    summ = results.shrink_summary(inp.shrink_runs)
+    out: list[str] = []
+    for number, key, s in ((6, "fig6", 1.0), (7, "fig7", 0.5)):
+        path = figures.shrink_curves(sb, tb, s, figs / FIGURE_FILES[key], number, dpi=dpi)
+        out += [f"## Fig {number} — smaller targets, {100 * s:g} % muscle force", "",
+                _image(f"Fig {number}", path, report_dir), "",
+                "Controllers trained on 7.5 cm targets, evaluated on smaller targets without retraining. "
+                "Line = median across runs, band = 25th-75th percentile; time to target over the runs with "
+                "a value (a run with no successful reach at a radius has none).", "",
+                f"{paper.SHRINK_CAPTION.label()}.", "",
+                T.shrink_summary(summ, s), ""]
+    return out
+
+
+def _supplementary(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    meta = inp.meta.get("coactivation", {})
+    hist_her = results.her_only(inp.coact_hist)
+    out: list[str] = []
+    for number, key, s in ((1, "supp1", 1.0), (2, "supp2", 0.5)):
+        path = figures.activation_histograms(inp.coact_hist, inp.coact_extremes, s, figs / FIGURE_FILES[key],
+                                             number, dpi=dpi)
+        have = float(hist_her[np.isclose(hist_her["strength"], s)]["count"].sum()) > 0
+        out += [f"## Supplementary Fig {number} — activation distributions, {100 * s:g} % muscle force", "",
+                _image(f"Supplementary Fig {number}", path, report_dir), ""]
+        if not have:
+            out += [f"_No DDPG-HER or TD3-HER controller passed the > 90 % final-success rule at "
+                    f"{100 * s:g} % force: there is no activation distribution to show (n/a)._", ""]
+        ext = inp.coact_extremes[(inp.coact_extremes["muscle"] == "all")
+                                 & np.isclose(inp.coact_extremes["strength"], s)]
+        rows = [[c, str(int(r["n_commands"])), T.num(r["frac_below"]), T.num(r["frac_above"]),
+                 T.num(r["frac_extreme"]), paper.EXTREME_FRACTION.text("{:.2f}")]
+                for c in results.HER_CONDITIONS for _, r in ext[ext["condition"] == c].iterrows()]
+        if rows:
+            out += [T.markdown(["condition", "commands", "ours: < 5 %", "ours: > 95 %", "ours: either",
+                                f"paper: either ({paper.EXTREME_FRACTION.source})"], rows), ""]
+    path = figures.coactivation_counts(inp.coact_nactive, figs / FIGURE_FILES["supp3"], dpi=dpi)
+    out += ["## Supplementary Fig 3 — number of coactivated muscles", "",
+            _image("Supplementary Fig 3", path, report_dir), ""]
+    na = results.her_only(inp.coact_nactive)
+    rows = []
+    for (s, c), g in sorted(na.groupby(["strength", "condition"]), key=lambda kv: (-kv[0][0], kv[0][1])):
+        total = float(g["count"].sum())
+        if total <= 0:
+            continue
+        f = g.set_index("n_active")["count"].reindex(range(7), fill_value=0).astype(float) / total
+        rows.append([c, T.pct(s), str(int(total)), str(int(f.idxmax())), T.num(f.loc[3]),
+                     T.num(f.loc[4:].sum())])
+    if rows:
+        pooled = results.nactive_pooled(inp.coact_nactive)
+        rows.append(["pooled", "both", str(int(na["count"].sum())), str(int(pooled.idxmax())),
+                     T.num(pooled.loc[3]), T.num(pooled.loc[4:].sum())])
+        rows.append([f"paper ({paper.COACTIVATION_EXACTLY_3.source})", "both", T.NA,
+                     str(paper.COACTIVATION_MODE.value), paper.COACTIVATION_EXACTLY_3.text("{:.2f}"),
+                     paper.COACTIVATION_MORE_THAN_3.text("{:.2f}")])
+        out += [T.markdown(["condition", "force", "time steps", "mode", "exactly 3", "more than 3"], rows),
+                ""]
+    else:
+        out += ["_No DDPG-HER or TD3-HER controller passed the > 90 % final-success rule: no coactivation "
+                "counts to show (n/a)._", ""]
+    sel = (f"Included controllers: {meta.get('n_runs', T.NA)} (final success > "
+           f"{meta.get('min_success', T.NA)}); "
+           f"a muscle counts as active above {meta.get('active_threshold', 0.1)}; signal: "
+           f"{meta.get('signal', 'commanded excitation')}. Paper: final success > "
+           f"{paper.COACT_MIN_SUCCESS.text('{:.2f}')}, active above {paper.ACTIVE_THRESHOLD.text('{:.2f}')} "
+           f"({paper.ACTIVE_THRESHOLD.source}).")
+    return out + [sel, ""]
+
+
+def _claims(inp: ReportInputs) -> list[str]:
+    cl = claims_mod.evaluate_claims(inp)
+    counts = claims_mod.summary_counts(cl)
+    rules = claims_mod.__doc__.split("Tolerances (absolute unless stated):", 1)[1].strip()
+    return ["## The paper's claims", "",
+            f"{counts[claims_mod.AGREES]} agree, {counts[claims_mod.DIFFERS]} differ, "
+            f"{counts[claims_mod.NA]} n/a (not enough data).", "",
+            T.claims(cl), "", "Agreement rules (tolerances absolute unless stated):", "", rules, ""]
+
+
+def _cost(inp: ReportInputs) -> list[str]:
+    return ["## Training cost per run", "",
+            "Measured by the pipeline during training (columns `train_*` of the evaluate stage): wall-clock "
+            "and CPU time of the whole training run, including its periodic evaluations, and the peak "
+            "resident memory of the training process. Median [min-max] over the runs of a condition.", "",
+            T.training_cost(results.training_cost(inp.eval_runs)), "",
+            f"Paper (TD3-HER on a quad-core i7-4810MQ, {paper.TRAIN_WALL_MINUTES.source}, approx., from "
+            f"text): wall {paper.TRAIN_WALL_MINUTES.text('{:g}')} per run, memory "
+            f"{paper.TRAIN_MEMORY_MB.text('{:g}')}, CPU {paper.TRAIN_CPU_CORES.text('{:g}')}.", ""]
+
+
+def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = figures.DPI) -> str:
+    """The report's markdown text; writes every figure into ``figures_dir`` as a side effect."""
+    report_dir = report_path.parent
+    body: list[str] = []
+    body += _header(inp, report_dir)
+    body += _table_i(inp)
+    body += _learning(inp, figures_dir, report_dir, dpi)
+    body += _fig5(inp, figures_dir, report_dir, dpi)
+    body += _shrink(inp, figures_dir, report_dir, dpi)
+    body += _supplementary(inp, figures_dir, report_dir, dpi)
+    body += _claims(inp)
+    body += _cost(inp)
+    head = ["# Reproduction report: Crowder, Abreu & Kirsch (2021), HER for a 6-muscle arm", ""]
+    head += _warning(inp)
+    head += [f"Paper: {paper.CITATION}.", "",
+             "Generated by `python -m armrepro.stages.report` from the stage tables next to this file "
+             f"(`{_rel(under(tables.EVAL_DIR, inp.outputs), report_dir)}/`, "
+             f"`{_rel(under(tables.SHRINK_DIR, inp.outputs), report_dir)}/`, "
+             f"`{_rel(under(tables.COACT_DIR, inp.outputs), report_dir)}/`); no number is typed in by hand. "
+             "Every value from the paper comes from `armrepro/report/paper.py` and is labelled **paper** "
+             "with its table, figure or section; **≈** marks values the paper states only approximately "
+             "in its text. Force = maximum muscle force as % of able-bodied.", "",
+             "Contents: Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
+             "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · the paper's "
+             "claims · training cost.", ""]
+    return "\n".join(head + body).rstrip() + "\n"
+
+
+def write_report(inp: ReportInputs, report_path: Path | None = None, figures_dir: Path | None = None,
+                 dpi: int = figures.DPI) -> Path:
+    """Write the figures and ``report.md`` (default: under ``inp.outputs``); returns the report path."""
+    report_path = report_path or under(tables.REPORT, inp.outputs)
+    figures_dir = figures_dir or under(tables.FIGURES, inp.outputs)
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    text = render(inp, report_path, figures_dir, dpi)
+    report_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = report_path.with_name(report_path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, report_path)
+    return report_path
+
+
+def build(outputs: str | Path) -> Path:
+    """Load the tables under ``outputs`` and write the report there; returns the report path."""
+    return write_report(load(outputs))

@@ -1,0 +1,166 @@
+"""Load the stage tables and metadata the report is built from (paths from ``stages/tables.py``)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from armrepro.stages import tables
+
+#: table name -> (path under the default outputs root, columns, stage that writes it)
+REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
+    "eval_runs": (tables.EVAL_RUNS, tables.EVAL_RUN_COLUMNS, "evaluate"),
+    "eval_curves": (tables.EVAL_CURVES, tables.EVAL_CURVE_COLUMNS, "evaluate"),
+    "shrink_runs": (tables.SHRINK_RUNS, tables.SHRINK_RUN_COLUMNS, "shrink_target"),
+    "coact_hist": (tables.COACT_HIST, tables.COACT_HIST_COLUMNS, "coactivation"),
+    "coact_extremes": (tables.COACT_EXTREMES, tables.COACT_EXTREME_COLUMNS, "coactivation"),
+    "coact_nactive": (tables.COACT_NACTIVE, tables.COACT_NACTIVE_COLUMNS, "coactivation"),
+}
+META_FILES: dict[str, Path] = {
+    "evaluate": tables.EVAL_META,
+    "shrink_target": tables.SHRINK_META,
+    "coactivation": tables.COACT_META,
+}
+
+
+class MissingInputError(RuntimeError):
+    """A table the report needs is absent or lacks columns; the message says which and why."""
+
+
+def under(path: Path, outputs: str | Path) -> Path:
+    """A path of ``stages/tables.py`` (relative to ``tables.OUTPUTS``) relocated under ``outputs``."""
+    return Path(outputs) / Path(path).relative_to(tables.OUTPUTS)
+
+
+def _as_bool(s: pd.Series) -> pd.Series:
+    if s.dtype == bool:
+        return s
+    return s.map(lambda v: str(v).strip().lower() in {"true", "1", "1.0", "yes"}).astype(bool)
+
+
+def normalize(df: pd.DataFrame) -> pd.DataFrame:
+    """Canonical run coordinates: ``her`` bool, ``strength`` float (4 dp), ``condition`` string."""
+    df = df.copy()
+    if "her" in df.columns:
+        df["her"] = _as_bool(df["her"])
+    if "strength" in df.columns:
+        df["strength"] = pd.to_numeric(df["strength"], errors="coerce").astype(float).round(4)
+    if "algo" in df.columns and "condition" not in df.columns and "her" in df.columns:
+        df["condition"] = df["algo"].str.upper() + df["her"].map({True: "-HER", False: ""})
+    if "condition" in df.columns:
+        df["condition"] = df["condition"].astype(str)
+    for c in ("trained", "success"):
+        if c in df.columns:
+            df[c] = _as_bool(df[c])
+    return df
+
+
+def read_table(path: Path, columns: list[str], stage: str) -> pd.DataFrame:
+    """Read one stage table; raise :class:`MissingInputError` if absent or lacking columns."""
+    if not path.is_file():
+        raise MissingInputError(f"required table {path} not found: run the {stage} stage first "
+                                f"(python -m armrepro.stages.{stage}, or dvc repro)")
+    try:
+        df = pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        df = pd.DataFrame(columns=columns)
+    absent = [c for c in columns if c not in df.columns]
+    if absent:
+        raise MissingInputError(f"table {path} lacks columns {absent} (written by the {stage} stage; "
+                                f"expected {columns})")
+    return normalize(df)
+
+
+def read_meta(path: Path) -> dict[str, Any] | None:
+    """A stage's meta.json as a dict, or None if it is absent or unreadable."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+@dataclass
+class ReportInputs:
+    """Everything the report reads: stage tables (DataFrames) and stage metadata (dicts)."""
+
+    outputs: Path
+    eval_runs: pd.DataFrame
+    eval_curves: pd.DataFrame
+    shrink_runs: pd.DataFrame
+    coact_hist: pd.DataFrame
+    coact_extremes: pd.DataFrame
+    coact_nactive: pd.DataFrame
+    meta: dict[str, dict[str, Any]] = field(default_factory=dict)
+    missing_meta: list[str] = field(default_factory=list)
+
+    @property
+    def eval_meta(self) -> dict[str, Any]:
+        """Metadata of the evaluate stage ({} if absent)."""
+        return self.meta.get("evaluate", {})
+
+
+def load(outputs: str | Path) -> ReportInputs:
+    """Read every required table and the stages' meta.json under ``outputs``."""
+    outputs = Path(outputs)
+    frames = {name: read_table(under(path, outputs), cols, stage)
+              for name, (path, cols, stage) in REQUIRED_TABLES.items()}
+    meta: dict[str, dict[str, Any]] = {}
+    missing: list[str] = []
+    for stage, path in META_FILES.items():
+        m = read_meta(under(path, outputs))
+        if m is None:
+            missing.append(str(under(path, outputs)))
+        else:
+            meta[stage] = m
+    return ReportInputs(outputs=outputs, meta=meta, missing_meta=missing, **frames)
+
+
+def missing_runs(inp: ReportInputs) -> list[str]:
+    """Runs the stages' metadata lists as missing (deduplicated, in order), plus count shortfalls."""
+    out: list[str] = []
+    for stage in META_FILES:
+        m = inp.meta.get(stage, {})
+        for item in m.get("missing_runs") or []:
+            text = (", ".join(f"{k}={v}" for k, v in item.items()) if isinstance(item, dict) else str(item))
+            if text not in out:
+                out.append(text)
+    return out
+
+
+def partial_reasons(inp: ReportInputs) -> list[str]:
+    """Why the run set is partial (empty list if it is complete as far as the metadata tells)."""
+    reasons: list[str] = []
+    for stage in META_FILES:
+        m = inp.meta.get(stage, {})
+        if m.get("partial"):
+            reasons.append(f"the {stage} stage ran on a partial set of runs (meta.json: partial = true)")
+    expected = inp.eval_meta.get("expected_runs")
+    n = len(inp.eval_runs)
+    if isinstance(expected, int) and n < expected:
+        where = tables.EVAL_RUNS.relative_to(tables.OUTPUTS)
+        reasons.append(f"{n} of {expected} expected runs are in {where}")
+    if missing_runs(inp) and not reasons:
+        reasons.append("the stages' metadata lists missing runs")
+    return reasons
+
+
+def resolve_log(mcap: Any, outputs: Path) -> Path | None:
+    """Path of a run's MCAP log from the ``mcap`` column (relative to the outputs root, the repo
+    root or the working directory, or absolute); None if no such file exists."""
+    if not isinstance(mcap, str) or not mcap.strip():
+        return None
+    p = Path(mcap)
+    candidates = [p] if p.is_absolute() else []
+    if not p.is_absolute():
+        if p.parts and p.parts[0] == tables.OUTPUTS.name:
+            candidates.append(outputs / Path(*p.parts[1:]))
+        candidates += [outputs / p, outputs.parent / p, p]
+    for c in candidates:
+        if c.is_file():
+            return c
+    return None

@@ -1,0 +1,160 @@
+"""Every number the paper reports, each with the table, figure or section it comes from.
+
+Crowder, Abreu & Kirsch, "Hindsight Experience Replay Improves Reinforcement Learning for Control
+of a MIMO Musculoskeletal Model of the Human Arm", IEEE TNSRE 29:1016-1025 (2021),
+doi:10.1109/TNSRE.2021.3081056 (author manuscript, PMC).
+
+This is the only module of the project that holds the paper's numbers. Values printed in a table
+are exact (``approximate=False``); values stated loosely in the text ("about", "approximately",
+"almost") or only visible in a figure are marked ``approximate=True`` and are rendered with "≈".
+The paper's figures are not digitised here: every figure value below is the one its text states.
+Units: fractions in [0, 1], seconds, simulated minutes, MB.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+CITATION = ("Crowder, Abreu & Kirsch, IEEE Trans. Neural Syst. Rehabil. Eng. 29:1016-1025 (2021), "
+            "doi:10.1109/TNSRE.2021.3081056")
+
+CONDITIONS: tuple[str, ...] = ("DDPG", "DDPG-HER", "TD3", "TD3-HER")  # Table I column order
+STRENGTHS: tuple[float, ...] = (0.5, 1.0)  # Table I row order (maximum muscle force, fraction)
+
+
+@dataclass(frozen=True)
+class PaperValue:
+    """One published value: number (or text), where it is stated, and whether it is approximate."""
+
+    value: float | int | str | None
+    source: str
+    approximate: bool = False
+    unit: str = ""
+    quote: str = ""
+
+    @property
+    def number(self) -> float:
+        """The value as a float (for numeric values only)."""
+        if isinstance(self.value, bool) or not isinstance(self.value, (int, float)):
+            raise TypeError(f"paper value from {self.source} is not a number: {self.value!r}")
+        return float(self.value)
+
+    def text(self, fmt: str = "{:g}") -> str:
+        """The value as printed in the report, e.g. '≈ 0.3 s' or '0.94'."""
+        if self.value is None:
+            core = "not stated"
+        elif isinstance(self.value, str):
+            core = self.value
+        else:
+            core = fmt.format(self.value) + (f" {self.unit}" if self.unit else "")
+        return ("≈ " if self.approximate and not isinstance(self.value, str) else "") + core
+
+    def label(self, fmt: str = "{:g}") -> str:
+        """'paper: <value> (<source>[, approx., from text])' for figure annotations and captions."""
+        how = ", approx., from text" if self.approximate else ""
+        return f"paper: {self.text(fmt)} ({self.source}{how})"
+
+
+# --- protocol (§II) ---------------------------------------------------------------------------
+SEEDS_PER_CONDITION = PaperValue(32, "§II.D, §III.A")  # controllers trained per condition
+TOTAL_TIMESTEPS = PaperValue(100_000, "§II.D")  # 20 ms steps per training run
+DT = PaperValue(0.02, "§II.A, §II.D", unit="s")
+TRAINING_MINUTES = PaperValue(100_000 * 0.02 / 60, "§II.D", approximate=True, unit="min",
+                              quote="2,000 seconds or approximately 33 minutes")
+EVAL_EVERY_MINUTES = PaperValue(5, "§II.D", unit="min")  # and at the end of training
+EVAL_REACHES = PaperValue(100, "§II.D")
+TARGET_RADIUS_M = PaperValue(0.075, "§II.B", unit="m")
+TARGET_RADII_CM: tuple[float, ...] = (7.5, 5.0, 2.5, 1.25, 0.625)  # §II.E, Figs 6-7
+TIMEOUT_S = PaperValue(1.0, "§II.D.1", unit="s")
+DWELL_S = PaperValue(0.1, "§II.D.1", unit="s")
+MAX_TIME_TO_TARGET_S = PaperValue(0.9, "§II.D.2", unit="s")
+TARGET_SEPARATION_M = PaperValue(0.27, "§II.B", unit="m", quote="27 ± 17 cm (mean ± SD)")
+ACTIVE_THRESHOLD = PaperValue(0.10, "§II.D")  # a muscle is "active" above 10 % activation
+COACT_MIN_SUCCESS = PaperValue(0.90, "§II.D")  # distributions use controllers with > 90 % success
+EXTREME_LOW = PaperValue(0.05, "§III.D")
+EXTREME_HIGH = PaperValue(0.95, "§III.D")
+
+# --- Table I: fraction of controllers successfully trained ----------------------------------
+#: (condition, strength) -> fraction of the 32 controllers that acquired >= 1 target in the final
+#: 100-reach evaluation.
+TABLE_I: dict[tuple[str, float], float] = {  # Table I
+    ("DDPG", 0.5): 0.22, ("DDPG-HER", 0.5): 0.94, ("TD3", 0.5): 0.78, ("TD3-HER", 0.5): 0.94,
+    ("DDPG", 1.0): 0.34, ("DDPG-HER", 1.0): 1.00, ("TD3", 1.0): 0.75, ("TD3-HER", 1.0): 0.94,
+}
+TABLE_I_SOURCE = "Table I"
+
+
+def table_i_count(condition: str, strength: float) -> int:
+    """Controllers trained out of 32 implied by Table I (fraction x 32, rounded; §III.A agrees)."""
+    return round(TABLE_I[(condition, strength)] * SEEDS_PER_CONDITION.number)
+
+
+TRAINED_HER = PaperValue(0.95, "§III.A, §IV.A", quote="95% of controllers trained using HER")  # 122/128
+TRAINED_NO_HER = PaperValue(0.52, "§III.A", quote="only 52% ... without HER")  # 67/128
+TRAINED_TD3_HER_COUNT = PaperValue("60/64", "§III.A")
+TRAINED_DDPG_HER_COUNT = PaperValue("62/64", "§III.A")
+
+# --- Figs 3 and 4: learning curves (values stated in the text) -------------------------------
+FINAL_SUCCESS_HER = PaperValue(1.0, "§III.B-C, Figs 3A/4A", approximate=True,
+                               quote="almost 100% of the time")
+FINAL_SUCCESS_NO_HER = PaperValue(0.10, "§III.B-C, Figs 3A/4A", approximate=True,
+                                  quote="only about 10% of the time")
+FINAL_TIME_TO_TARGET_S = PaperValue(0.3, "§III.B-C, §IV.B-C, Figs 3B/4B", approximate=True, unit="s",
+                                    quote="around 0.3 seconds at the end of training")
+#: (condition, strength) -> simulated minutes of training until HER performance plateaued.
+PLATEAU_MINUTES: dict[tuple[str, float], PaperValue] = {
+    ("DDPG-HER", 1.0): PaperValue(20, "§III.B, Fig 3A", approximate=True, unit="min"),
+    ("TD3-HER", 1.0): PaperValue(20, "§III.B, Fig 3A", approximate=True, unit="min"),
+    ("DDPG-HER", 0.5): PaperValue(30, "§III.C, Fig 4A", approximate=True, unit="min"),
+    ("TD3-HER", 0.5): PaperValue(25, "§III.C, Fig 4A", approximate=True, unit="min"),
+}
+NO_HER_PLATEAU = PaperValue("not reached in 33 min", "§III.B-C",
+                            quote="did not complete training by the end of the 33 minute training period")
+FIG3_CAPTION = PaperValue(
+    "HER controllers performed better; DDPG without HER acquired no targets at early time points",
+    "Fig 3 caption")
+FIG4_CAPTION = PaperValue(
+    "HER controllers performed better; DDPG without HER acquired no targets at early time points",
+    "Fig 4 caption")
+
+# --- Fig 5: example reaches -------------------------------------------------------------------
+FIG5_EXAMPLES: dict[str, PaperValue] = {
+    "good": PaperValue("TD3, 100 % force: accelerates to the target, decelerates near its centre",
+                       "Fig 5A"),
+    "borderline": PaperValue("DDPG-HER, 50 % force: moves away first, enters the target near its edge",
+                             "Fig 5B"),
+    "poor": PaperValue("TD3, 100 % force: remains mostly motionless near the joint angle limit", "Fig 5C"),
+}
+
+# --- Figs 6 and 7: smaller targets ------------------------------------------------------------
+SHRINK_CAPTION = PaperValue(
+    "targets above 5.0 cm acquired with little decrease in performance; below 2.5 cm difficult; HER "
+    "better than no HER for all but the smallest targets", "Figs 6-7 captions")
+HER_ACQUIRE_5CM = PaperValue(1.0, "§III.E-F",
+                             quote="All controllers that used HER were able to acquire 5.0 cm targets")
+DIFFICULT_BELOW_CM = PaperValue(2.5, "Figs 6-7 captions", unit="cm",
+                                quote="Targets below 2.5 cm in radius were difficult for the controllers to "
+                                      "acquire")
+LITTLE_DECREASE_5CM = PaperValue("little decrease from 7.5 to 5.0 cm", "Figs 6-7 captions",
+                                 quote="Targets above 5.0 cm in radius were acquired with little decrease")
+HER_BETTER_EXCEPT_SMALLEST = PaperValue("HER > no HER for all but the smallest targets", "Figs 6-7 captions")
+
+# --- Supplementary Figs 1-3: activations and coactivation ------------------------------------
+EXTREME_FRACTION = PaperValue(0.80, "§III.D, Suppl. Figs 1-2",
+                              quote="80% of the commanded muscle activation levels were either below 5% "
+                                    "or above 95%")
+COACTIVATION_MODE = PaperValue(3, "§III.D, Suppl. Fig 3", quote="a single mode at 3 muscles activated")
+COACTIVATION_EXACTLY_3 = PaperValue(0.50, "§III.D, Suppl. Fig 3",
+                                    quote="During 50% of time points, exactly 3 muscles were coactivated")
+COACTIVATION_MORE_THAN_3 = PaperValue(0.38, "§III.D, Suppl. Fig 3",
+                                      quote="during another 38% ... more than 3 muscles")
+
+# --- Training cost (§IV.D), TD3-HER on a quad-core Intel Core i7-4810MQ at 2.8 GHz ------------
+TRAIN_WALL_MINUTES = PaperValue(6, "§IV.D", approximate=True, unit="min",
+                                quote="The entire training process ... took only 6 minutes")
+TRAIN_MEMORY_MB = PaperValue(500, "§IV.D", approximate=True, unit="MB", quote="about 500 MB of RAM")
+#: 20 % of a 4-core machine, expressed as cores busy
+TRAIN_CPU_CORES = PaperValue(0.2 * 4, "§IV.D", approximate=True, unit="cores",
+                             quote="20% of the computational power of a machine with a quad-core ... CPU")
+RETRAIN_MINUTES = PaperValue("20-25", "§IV.A", unit="min", quote="training a new controller takes only "
+                             "20-25 minutes")

@@ -1,0 +1,173 @@
+"""The numbers behind every table and figure, computed from the stage tables (no formatting).
+
+Aggregation across runs of a condition (an algorithm x HER x strength cell): median and 25th-75th
+percentiles (numpy linear interpolation). A run's time to target at a checkpoint is the median over
+its successful reaches and is NaN when it had none; such runs are left out of the time-to-target
+median, and ``n_value`` says how many runs had a value.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from armrepro.report import paper, stats
+
+ALGOS: tuple[str, ...] = ("DDPG", "TD3")
+HER_CONDITIONS: tuple[str, ...] = ("DDPG-HER", "TD3-HER")
+NO_HER_CONDITIONS: tuple[str, ...] = ("DDPG", "TD3")
+FIGURE_STRENGTHS: tuple[float, ...] = (1.0, 0.5)  # Fig 3 = 100 %, Fig 4 = 50 % (same for 6, 7)
+
+
+def cell(df: pd.DataFrame, condition: str, strength: float) -> pd.DataFrame:
+    """Rows of one condition at one strength (fraction of able-bodied force)."""
+    return df[(df["condition"] == condition) & np.isclose(df["strength"].astype(float), strength)]
+
+
+def table_i(runs: pd.DataFrame) -> pd.DataFrame:
+    """Table I: per strength x condition, trained k/n, Wilson 95 % CI, paper value, Fisher vs paper."""
+    rows = []
+    for s in paper.STRENGTHS:
+        for c in paper.CONDITIONS:
+            part = cell(runs, c, s)
+            k, n = int(part["trained"].sum()), int(len(part))
+            lo, hi = stats.wilson_interval(k, n)
+            pk, pn = paper.table_i_count(c, s), int(paper.SEEDS_PER_CONDITION.number)
+            _, p_vs = stats.fisher_exact(k, n, pk, pn)
+            rows.append({"strength": s, "condition": c, "k": k, "n": n,
+                         "fraction": k / n if n else math.nan, "ci_lo": lo, "ci_hi": hi,
+                         "paper": paper.TABLE_I[(c, s)], "paper_k": pk, "paper_n": pn, "p_vs_paper": p_vs})
+    return pd.DataFrame(rows)
+
+
+def her_tests(runs: pd.DataFrame) -> pd.DataFrame:
+    """HER vs no HER per algorithm x strength: trained counts, Fisher odds ratio and p (ours, paper's)."""
+    rows = []
+    for s in paper.STRENGTHS:
+        for a in ALGOS:
+            no, her = cell(runs, a, s), cell(runs, f"{a}-HER", s)
+            k0, n0, k1, n1 = int(no["trained"].sum()), len(no), int(her["trained"].sum()), len(her)
+            odds, p = stats.fisher_exact(k1, n1, k0, n0)
+            pn = int(paper.SEEDS_PER_CONDITION.number)
+            _, pp = stats.fisher_exact(paper.table_i_count(f"{a}-HER", s), pn, paper.table_i_count(a, s), pn)
+            rows.append({"strength": s, "algo": a, "k_no_her": k0, "n_no_her": n0, "k_her": k1, "n_her": n1,
+                         "odds_ratio": odds, "p": p, "paper_p": pp})
+    return pd.DataFrame(rows)
+
+
+def _minutes(df: pd.DataFrame) -> pd.DataFrame:
+    return df.assign(sim_minutes=df["sim_minutes"].astype(float).round(6))
+
+
+def curve_bands(curves: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(success band, time-to-target band) per condition x strength x simulated minute."""
+    c = _minutes(curves)
+    by = ["condition", "strength"]
+    return (stats.band(c, by, "sim_minutes", "fraction_success"),
+            stats.band(c, by, "sim_minutes", "ttt_median"))
+
+
+def shrink_bands(shrink: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(success band, time-to-target band) per condition x strength x target radius [m]."""
+    s = shrink.assign(radius=shrink["radius"].astype(float).round(6))
+    by = ["condition", "strength"]
+    return stats.band(s, by, "radius", "fraction_success"), stats.band(s, by, "radius", "ttt_median")
+
+
+def plateau(success_band: pd.DataFrame, condition: str, strength: float, fraction: float = 0.95) -> float:
+    """Simulated minutes until the median success curve first reaches 95 % of its final value."""
+    b = cell(success_band, condition, strength)
+    return stats.plateau_time(b["sim_minutes"].to_numpy(float), b["median"].to_numpy(float), fraction)
+
+
+def final_summary(runs: pd.DataFrame, curves: pd.DataFrame) -> pd.DataFrame:
+    """Per strength x condition: final success and time to target (quartiles over runs), plateau time."""
+    sb, _ = curve_bands(curves)
+    rows = []
+    for s in FIGURE_STRENGTHS:
+        for c in paper.CONDITIONS:
+            part = cell(runs, c, s)
+            q25, q50, q75, n = stats.quartiles(part["fraction_success"].to_numpy(float))
+            t25, t50, t75, nt = stats.quartiles(part["ttt_median"].to_numpy(float))
+            b = cell(sb, c, s)
+            rows.append({"strength": s, "condition": c, "n": int(len(part)), "success_q25": q25,
+                         "success_median": q50, "success_q75": q75, "ttt_q25": t25, "ttt_median": t50,
+                         "ttt_q75": t75, "n_ttt": nt, "plateau_min": plateau(sb, c, s),
+                         "last_min": float(b["sim_minutes"].max()) if len(b) else math.nan})
+    return pd.DataFrame(rows)
+
+
+def her_curve_tests(runs: pd.DataFrame) -> pd.DataFrame:
+    """Mann-Whitney U (two-sided) HER vs no HER on final success and time to target, per algo x strength."""
+    rows = []
+    for s in FIGURE_STRENGTHS:
+        for a in ALGOS:
+            no, her = cell(runs, a, s), cell(runs, f"{a}-HER", s)
+            rows.append({"strength": s, "algo": a,
+                         "p_success": stats.mann_whitney(her["fraction_success"], no["fraction_success"]),
+                         "p_ttt": stats.mann_whitney(her["ttt_median"], no["ttt_median"])})
+    return pd.DataFrame(rows)
+
+
+def shrink_summary(shrink: pd.DataFrame) -> pd.DataFrame:
+    """Median [IQR] success and median time to target per strength x condition x radius [m]."""
+    sb, tb = shrink_bands(shrink)
+    if sb.empty:
+        return pd.DataFrame(columns=["condition", "strength", "radius", "n", "success_median", "success_q25",
+                                     "success_q75", "ttt_median", "n_ttt"])
+    m = sb.merge(tb[["condition", "strength", "radius", "median", "n_value"]],
+                 on=["condition", "strength", "radius"], suffixes=("", "_ttt"))
+    return m.rename(columns={"median": "success_median", "q25": "success_q25", "q75": "success_q75",
+                             "median_ttt": "ttt_median", "n_value_ttt": "n_ttt"})[
+        ["condition", "strength", "radius", "n", "success_median", "success_q25", "success_q75",
+         "ttt_median", "n_ttt"]]
+
+
+def training_cost(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per strength x condition: median, min, max of wall [min], CPU [min], peak RSS [MB], steps."""
+    rows = []
+    for s in FIGURE_STRENGTHS:
+        for c in paper.CONDITIONS:
+            part = cell(runs, c, s)
+            row: dict[str, float | int | str] = {"strength": s, "condition": c, "n": int(len(part))}
+            for name, col, scale in (("wall_min", "train_wall_s", 1 / 60), ("cpu_min", "train_cpu_s", 1 / 60),
+                                     ("rss_mb", "train_peak_rss_mb", 1.0), ("steps", "train_steps", 1.0)):
+                med, lo, hi, _ = stats.median_range(part[col].to_numpy(float) * scale)
+                row.update({f"{name}_median": med, f"{name}_min": lo, f"{name}_max": hi})
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def wall_per_paper_run_min(part: pd.DataFrame) -> np.ndarray:
+    """Each run's training wall time scaled to the paper's 100 000 steps [min]."""
+    steps = part["train_steps"].to_numpy(float)
+    wall = part["train_wall_s"].to_numpy(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = wall / 60.0 * paper.TOTAL_TIMESTEPS.number / steps
+    return np.where(steps > 0, out, np.nan)
+
+
+def her_only(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows of the HER conditions (DDPG-HER, TD3-HER)."""
+    return df[df["condition"].isin(HER_CONDITIONS)]
+
+
+def nactive_pooled(nactive: pd.DataFrame) -> pd.Series:
+    """Fraction of time steps with n = 0..6 active muscles, counts pooled over HER conditions x strengths."""
+    h = her_only(nactive)
+    counts = h.groupby("n_active")["count"].sum().reindex(range(7), fill_value=0).astype(float)
+    total = counts.sum()
+    return counts / total if total > 0 else counts * math.nan
+
+
+def extremes_pooled(extremes: pd.DataFrame) -> tuple[float, int]:
+    """(fraction of commands < 5 % or > 95 %, n commands), pooled over HER conditions x strengths."""
+    h = her_only(extremes)
+    h = h[h["muscle"] == "all"]
+    n = h["n_commands"].astype(float)
+    total = float(n.sum())
+    if total <= 0:
+        return (math.nan, 0)
+    return (float((h["frac_extreme"].astype(float) * n).sum() / total), int(total))

@@ -1,0 +1,103 @@
+"""Statistics of the report: Wilson intervals, Fisher and Mann-Whitney tests, percentile bands,
+plateau times. Pure functions of numbers; no plotting, no files."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+from scipy import stats as _st
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval (lo, hi) of a binomial proportion k/n; (nan, nan) when n == 0."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    if not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
+    z = float(_st.norm.ppf(0.5 + confidence / 2.0))
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def fisher_exact(k1: int, n1: int, k2: int, n2: int) -> tuple[float, float]:
+    """Two-sided Fisher exact test of k1/n1 vs k2/n2: (odds ratio, p); (nan, nan) if a group is empty."""
+    if n1 <= 0 or n2 <= 0:
+        return (math.nan, math.nan)
+    res = _st.fisher_exact([[k1, n1 - k1], [k2, n2 - k2]], alternative="two-sided")
+    return (float(res.statistic), float(res.pvalue))
+
+
+def mann_whitney(a: Sequence[float], b: Sequence[float]) -> float:
+    """Two-sided Mann-Whitney U p-value of two samples (NaNs dropped); nan if either is empty."""
+    x = np.asarray(a, dtype=float)
+    y = np.asarray(b, dtype=float)
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    if x.size == 0 or y.size == 0:
+        return math.nan
+    if np.unique(np.concatenate([x, y])).size == 1:
+        return 1.0  # all values tied: no evidence of a difference
+    return float(_st.mannwhitneyu(x, y, alternative="two-sided").pvalue)
+
+
+def quartiles(values: Sequence[float]) -> tuple[float, float, float, int]:
+    """(25th percentile, median, 75th percentile, n) of the finite values (linear interpolation)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return (math.nan, math.nan, math.nan, 0)
+    q25, q50, q75 = np.percentile(v, [25, 50, 75])
+    return (float(q25), float(q50), float(q75), int(v.size))
+
+
+def median_range(values: Sequence[float]) -> tuple[float, float, float, int]:
+    """(median, min, max, n) of the finite values; nans and n = 0 when there are none."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return (math.nan, math.nan, math.nan, 0)
+    return (float(np.median(v)), float(v.min()), float(v.max()), int(v.size))
+
+
+def band(df: pd.DataFrame, by: list[str], x: str, y: str) -> pd.DataFrame:
+    """Median and 25th-75th percentile of ``y`` across rows per ``by`` + ``x`` group.
+
+    NaN values of ``y`` are left out (e.g. a run with no successful reach has no time to target);
+    ``n`` counts the rows of the group, ``n_value`` those with a value. Columns:
+    by..., x, median, q25, q75, n, n_value. Rows are sorted by ``by`` and ``x``.
+    """
+    cols = [*by, x, "median", "q25", "q75", "n", "n_value"]
+    if df.empty:
+        return pd.DataFrame(columns=cols)
+    rows = []
+    for key, part in df.groupby([*by, x], sort=True):
+        q25, q50, q75, n_value = quartiles(part[y].to_numpy(dtype=float))
+        rows.append({**dict(zip([*by, x], key)), "median": q50, "q25": q25, "q75": q75,
+                     "n": int(len(part)), "n_value": n_value})
+    return pd.DataFrame(rows, columns=cols)
+
+
+def plateau_time(minutes: Sequence[float], values: Sequence[float], fraction: float = 0.95) -> float:
+    """First time [min] at which a curve reaches ``fraction`` of its final value.
+
+    The curve is sorted by time; NaN points are ignored. Returns nan when fewer than two finite
+    points exist or the final value is not positive (a curve that ends at 0 has no plateau).
+    """
+    t = np.asarray(minutes, dtype=float)
+    v = np.asarray(values, dtype=float)
+    keep = np.isfinite(t) & np.isfinite(v)
+    t, v = t[keep], v[keep]
+    if t.size < 2:
+        return math.nan
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    final = v[-1]
+    if not final > 0:
+        return math.nan
+    hit = np.nonzero(v >= fraction * final - 1e-12)[0]
+    return float(t[hit[0]])

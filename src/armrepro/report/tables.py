@@ -1,0 +1,150 @@
+"""Markdown tables of the report: number formatting and one function per table (strings only)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import pandas as pd
+from tabulate import tabulate
+
+from armrepro.report import paper
+
+NA = "n/a"
+
+
+def _bad(x: Any) -> bool:
+    return x is None or (isinstance(x, float) and not math.isfinite(x))
+
+
+def num(x: Any, digits: int = 2, unit: str = "") -> str:
+    """A number with fixed decimals (and unit), or 'n/a' for None/NaN/inf."""
+    if _bad(x):
+        return NA
+    return f"{float(x):.{digits}f}" + (f" {unit}" if unit else "")
+
+
+def pval(p: Any) -> str:
+    """A p-value: 3 decimals, or 2 significant digits below 0.001; 'n/a' when undefined."""
+    if _bad(p):
+        return NA
+    p = float(p)
+    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
+
+
+def interval(lo: Any, hi: Any, digits: int = 2) -> str:
+    """'[lo, hi]' or 'n/a'."""
+    if _bad(lo) or _bad(hi):
+        return NA
+    return f"[{float(lo):.{digits}f}, {float(hi):.{digits}f}]"
+
+
+def pct(strength: float) -> str:
+    """Strength fraction as percent of able-bodied muscle force, e.g. '100 %'."""
+    return f"{100 * float(strength):g} %"
+
+
+def markdown(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A GitHub pipe table of strings (no number re-parsing; '|' inside a cell is escaped)."""
+    body = [[str(c).replace("|", "\\|") for c in r] for r in rows]
+    return tabulate(body, headers=list(headers), tablefmt="pipe", disable_numparse=True, stralign="left")
+
+
+def table_i(df: pd.DataFrame) -> str:
+    """Table I, long form: one row per strength x condition."""
+    rows = []
+    for r in df.itertuples(index=False):
+        ours = f"{r.k}/{r.n} = {num(r.fraction)}" if r.n else NA
+        rows.append([pct(r.strength), r.condition, ours, interval(r.ci_lo, r.ci_hi),
+                     f"{r.paper:.2f} ({r.paper_k}/{r.paper_n})", pval(r.p_vs_paper)])
+    return markdown(["force", "condition", "ours: trained k/n", "ours: 95 % Wilson CI",
+                     f"paper ({paper.TABLE_I_SOURCE}; k/32 derived)", "Fisher p, ours vs paper"], rows)
+
+
+def table_i_grid(df: pd.DataFrame) -> str:
+    """Table I in the paper's layout: strengths as rows, conditions as columns, 'ours (paper)'."""
+    rows = []
+    for s in paper.STRENGTHS:
+        row = [f"{100 * s:.1f}"]
+        for c in paper.CONDITIONS:
+            r = df[(df["strength"] == s) & (df["condition"] == c)].iloc[0]
+            row.append(f"{num(r['fraction'])} (paper {r['paper']:.2f})")
+        rows.append(row)
+    return markdown(["Maximum muscle force (%)", *paper.CONDITIONS], rows)
+
+
+def her_tests(df: pd.DataFrame) -> str:
+    """Fisher exact test HER vs no HER per algorithm and strength (ours and on the paper's counts)."""
+    rows = [[pct(r.strength), r.algo, f"{r.k_no_her}/{r.n_no_her}", f"{r.k_her}/{r.n_her}",
+             "inf" if isinstance(r.odds_ratio, float) and math.isinf(r.odds_ratio) else num(r.odds_ratio),
+             pval(r.p), pval(r.paper_p)] for r in df.itertuples(index=False)]
+    return markdown(["force", "algorithm", "ours: trained without HER", "ours: trained with HER",
+                     "odds ratio (HER / no HER)", "Fisher p (ours)", "Fisher p (paper's Table I counts)"],
+                    rows)
+
+
+def final_summary(df: pd.DataFrame, strength: float) -> str:
+    """Final success, time to target and plateau per condition at one strength, paper beside."""
+    rows = []
+    for r in df[df["strength"] == strength].itertuples(index=False):
+        her = r.condition.endswith("-HER")
+        p_succ = paper.FINAL_SUCCESS_HER if her else paper.FINAL_SUCCESS_NO_HER
+        pl = paper.PLATEAU_MINUTES.get((r.condition, strength), paper.NO_HER_PLATEAU)
+        succ = f"{num(r.success_median)} {interval(r.success_q25, r.success_q75)}" if r.n else NA
+        ttt = (f"{num(r.ttt_median)} {interval(r.ttt_q25, r.ttt_q75)} ({r.n_ttt}/{r.n} runs with a value)"
+               if r.n_ttt else (f"{NA} (0/{r.n} runs with a value)" if r.n else NA))
+        rows.append([r.condition, str(r.n), succ, p_succ.text("{:.2f}"), ttt,
+                     paper.FINAL_TIME_TO_TARGET_S.text("{:.1f}"), num(r.plateau_min, 1), pl.text("{:g}"),
+                     num(r.last_min, 1)])
+    return markdown(["condition", "runs", "ours: final success, median [IQR]", "paper: final success",
+                     "ours: final time to target [s], median [IQR]", "paper: time to target",
+                     "ours: plateau [min]", "paper: plateau", "ours: training length [min]"], rows)
+
+
+def her_curve_tests(df: pd.DataFrame, strength: float) -> str:
+    """Mann-Whitney p-values HER vs no HER on the final evaluation at one strength."""
+    rows = [[r.algo, pval(r.p_success), pval(r.p_ttt)]
+            for r in df[df["strength"] == strength].itertuples(index=False)]
+    return markdown(["algorithm", "Mann-Whitney p, final success (HER vs no HER)",
+                     "Mann-Whitney p, final time to target"], rows)
+
+
+def shrink_summary(df: pd.DataFrame, strength: float) -> str:
+    """Per condition x radius: median [IQR] success and median time to target at one strength."""
+    part = df[df["strength"] == strength]
+    if part.empty:
+        return "_No shrink-target data for this strength (n/a)._"
+    radii = sorted(part["radius"].unique(), reverse=True)
+    rows = []
+    for c in paper.CONDITIONS:
+        row = [c]
+        for rad in radii:
+            m = part[(part["condition"] == c) & (part["radius"] == rad)]
+            if m.empty:
+                row.append(NA)
+                continue
+            r = m.iloc[0]
+            row.append(f"{num(r['success_median'])} {interval(r['success_q25'], r['success_q75'])}; "
+                       f"{num(r['ttt_median'])} s")
+        rows.append(row)
+    heads = [f"{100 * rad:g} cm: success [IQR]; time to target" for rad in radii]
+    return markdown(["condition", *heads], rows)
+
+
+def training_cost(df: pd.DataFrame) -> str:
+    """Training cost per condition: median [min-max] of wall, CPU, peak memory, steps."""
+    def mr(r: Any, name: str, digits: int) -> str:
+        med, lo, hi = getattr(r, f"{name}_median"), getattr(r, f"{name}_min"), getattr(r, f"{name}_max")
+        return f"{num(med, digits)} [{num(lo, digits)}-{num(hi, digits)}]" if not _bad(med) else NA
+
+    rows = [[pct(r.strength), r.condition, str(r.n), mr(r, "steps", 0), mr(r, "wall_min", 2),
+             mr(r, "cpu_min", 2), mr(r, "rss_mb", 0)] for r in df.itertuples(index=False)]
+    return markdown(["force", "condition", "runs", "training steps", "wall [min], median [range]",
+                     "CPU [min], median [range]", "peak RSS [MB], median [range]"], rows)
+
+
+def claims(rows: Sequence[Any]) -> str:
+    """The claims table: claim, paper value (with source), ours, agreement rule, verdict."""
+    return markdown(["claim", "paper", "ours", "agreement rule", "verdict"],
+                    [[c.claim, c.paper, c.ours, c.rule, f"**{c.verdict}**"] for c in rows])

@@ -1,0 +1,1 @@
+"""DVC pipeline stage entry points: python -m armrepro.stages.<name>."""
