@@ -73,7 +73,8 @@ def test_her_true_false_on_the_command_line() -> None:
         'her="true","false"', "-m", "her.enabled=true", "algo=ddpg"]
     on, off = compose_config(["her=true"]).her, compose_config(["her=false"]).her
     assert on.enabled and on.buffer_size == 10_000 and on.n_sampled_goal == 4 and on.sb2_compat
-    assert on.goal_selection_strategy == GoalSelection.future and on.copy_info_dict and on.relabel_penalty
+    assert on.goal_selection_strategy == GoalSelection.future and on.copy_info_dict
+    assert not on.relabel_penalty  # SB2 2.10.0: relabelled rewards carry no activation penalty
     assert not off.enabled and off.buffer_size is None
     assert on.handle_timeout_termination is False and off.handle_timeout_termination is False
     assert compose_config(['her="false"']).her.enabled is False  # quoted form works without the shim
@@ -179,7 +180,7 @@ def test_typo_key_in_a_yaml_file(tmp_path: Path) -> None:
 )
 def test_wrong_type(override: str, words: list[str]) -> None:
     with pytest.raises(ConfigCompositionException) as err:
-        compose_config([override])
+        compose_config(override.split())
     msg = _chain(err.value)
     assert all(w in msg for w in words), msg
 
@@ -203,7 +204,7 @@ def test_unknown_group_option_lists_the_options(group: str, bad: str, allowed: l
 ])
 def test_bad_enum_value(override: str, allowed: str) -> None:
     with pytest.raises(ConfigCompositionException) as err:
-        compose_config([override])
+        compose_config(override.split())
     msg = _chain(err.value)
     assert "Invalid value" in msg and allowed in msg and override.split("=")[0] in msg
 
@@ -220,12 +221,12 @@ def test_bad_enum_value(override: str, allowed: str) -> None:
     ("env.dwell=2.0", "env.dwell"),
     ("algo.random_exploration=1.5", "algo.random_exploration"),
     ("algo.fidelity.obs_clip=-5", "algo.fidelity.obs_clip"),
-    ("her.copy_info_dict=false", "her.copy_info_dict"),
+    ("her.relabel_penalty=true her.copy_info_dict=false", "her.copy_info_dict"),
     ("torch_threads=0", "torch_threads"),
 ])
 def test_cross_field_errors_name_the_key(override: str, key: str) -> None:
     with pytest.raises(ValueError, match=f"config key '{key}'"):
-        compose_config([override])
+        compose_config(override.split())
 
 
 def test_ddpg_rejects_td3_tricks() -> None:

@@ -3,7 +3,12 @@ enabled: true
 sb2_compat: true                 # armrepro.rl.her.SB2HerReplayBuffer: virtual dones 0, future never s_T
 n_sampled_goal: 4                # paper
 goal_selection_strategy: future  # paper
-copy_info_dict: true             # needed to relabel with the activation penalty (rl-spec §2.2)
-relabel_penalty: true            # paper's reward; false = SB2 2.10.0 behaviour (info=None: no penalty)
+copy_info_dict: true             # stores each step's info (the env's compute_reward requires the key)
+# The paper ran stable-baselines 2.10.0 (§II.C.6), whose HER called compute_reward(goal, ag, None):
+# relabelled rewards had NO activation penalty (rl-spec §1.4; fixed only in 2.10.1). false reproduces
+# that; true = the reward as the paper's text defines it, also for relabelled transitions.
+# Measured (paper profile, strength 1.0): with true, DDPG-HER collapsed to zero excitation in 2/2
+# seeds (final success 0.01, 0.01); with false it reached 1.00 in 2/2 seeds. See README "Fidelity".
+relabel_penalty: false
 handle_timeout_termination: false  # SB2: every episode end is terminal
 buffer_size: 10000               # = 50000 / (1 + n_sampled_goal): SB2 HER real-transition capacity
