@@ -17,7 +17,7 @@ strength: 1.0                   # paper: 1.0 and 0.5
 seed: 0
 torch_threads: 1                # rl-spec §5.3: 1 thread per run (speed + bit-identical reruns)
 progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
-out_root: outputs/runs
+out_root: outputs/runs/${profile.name}   # one root per profile: quick and paper runs never overwrite each other
 
 # env: see EnvConf defaults (paper values); override e.g. env.target_radius=0.05
 

@@ -106,7 +106,7 @@ def test_report_parameter_reruns_only_report(repo):
 
 @pytest.mark.slow
 def test_missing_run_makes_evaluate_fail_naming_it(repo):
-    victim = repo / "outputs" / "runs" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
+    victim = repo / "outputs" / "runs" / "smoke" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
     (victim / "done.json").unlink()
     res = dvc(repo, "repro", "--single-item", "evaluate", check=False)
     assert res.returncode != 0

@@ -160,7 +160,7 @@ class Config:
     seed: int = 0
     torch_threads: int = 1  # torch.set_num_threads per run (determinism, speed: rl-spec §5.3)
     progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
-    out_root: str = "outputs/runs"
+    out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
 
 
 cs = ConfigStore.instance()

@@ -1,6 +1,8 @@
 """Where every artifact of a run lives: the one place that knows the on-disk layout.
 
-A run directory is ``<out_root>/algo=<ddpg|td3>/her=<True|False>/strength=<s>/seed=<n>`` (the same
+A run directory is ``<out_root>/algo=<ddpg|td3>/her=<True|False>/strength=<s>/seed=<n>``, with
+``out_root = outputs/runs/<profile>`` by default, so runs of different profiles never overwrite each
+other (the same
 pattern Hydra's ``hydra.run.dir`` / ``hydra.sweep.subdir`` use in ``conf/config.yaml``, so a
 single run and a sweep job with the same config share a directory). Stages find runs only through
 this module.

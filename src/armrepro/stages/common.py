@@ -38,21 +38,26 @@ def at(path: Path, outputs: str | Path) -> Path:
     return Path(outputs) / Path(path).relative_to(tables.OUTPUTS)
 
 
+def runs_root(outputs: str | Path, profile: str) -> Path:
+    """Where the runs of ``profile`` live (``out_root`` of ``conf/config.yaml``: one root per profile)."""
+    return at(tables.RUNS_ROOT, outputs) / profile
+
+
 def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str) -> tuple[list[GridRun], list[str]]:
     """Finished runs of the profile's grid; exits with the list of missing runs unless allowed."""
-    runs_root = at(tables.RUNS_ROOT, outputs)
-    finished, missing = split_finished(expand_grid(profile), runs_root)
+    root = runs_root(outputs, profile)
+    finished, missing = split_finished(expand_grid(profile), root)
     lines = [f"{r.key.relpath}: {why}" for r, why in missing]
     if missing:
         msg = (f"{stage}: {len(missing)} of {len(missing) + len(finished)} runs of profile '{profile}' "
-               f"are missing or unfinished under {runs_root}:\n  " + "\n  ".join(lines[:50])
+               f"are missing or unfinished under {root}:\n  " + "\n  ".join(lines[:50])
                + ("\n  ..." if len(lines) > 50 else ""))
         if not allow_partial:
             sys.exit(msg + "\nTrain them (python -m armrepro -m profile=" + profile
                      + ") or pass --allow-partial for a report that says it is partial.")
         print(msg + "\n(--allow-partial: continuing without them)", file=sys.stderr)
     if not finished:
-        sys.exit(f"{stage}: no finished run of profile '{profile}' under {runs_root}")
+        sys.exit(f"{stage}: no finished run of profile '{profile}' under {root}")
     return finished, lines
 
 

@@ -19,8 +19,8 @@ import pandas as pd
 from armrepro.config import env_kwargs
 from armrepro.runs import layout
 from armrepro.stages import tables
-from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, select_runs, write_csv,
-                                    write_meta)
+from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
+                                    write_csv, write_meta)
 from armrepro.stages.grid import GridRun
 
 
@@ -34,9 +34,9 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float]) -> dict[str, Any]:
     from armrepro.runs.train import eval_seed, library_versions
     from armrepro.task import ArmReachEnv
 
-    run, outputs, runs_root, n_reaches, radius = args
+    run, outputs, root, n_reaches, radius = args
     torch.set_num_threads(1)
-    rd = layout.run_dir(runs_root, run.key)
+    rd = layout.run_dir(root, run.key)
     model = load_controller(rd)
     env = ArmReachEnv(**{**env_kwargs(run.config), "target_radius": radius})
     log_rel = Path(tables.EVAL_LOGS.relative_to(tables.OUTPUTS)) / f"{run.key.relpath}.mcap"
@@ -70,8 +70,8 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--n-reaches must be >= 1 and --radius > 0")
     timer = Timer()
     runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate")
-    runs_root = str(at(tables.RUNS_ROOT, a.outputs))
-    results = map_runs(evaluate_run, [(r, a.outputs, runs_root, a.n_reaches, a.radius) for r in runs],
+    root = str(runs_root(a.outputs, a.profile))
+    results = map_runs(evaluate_run, [(r, a.outputs, root, a.n_reaches, a.radius) for r in runs],
                        a.jobs, "evaluate")
     write_csv(run_frame([x for r in results for x in r["reaches"]], tables.EVAL_REACH_COLUMNS),
               at(tables.EVAL_REACHES, a.outputs))

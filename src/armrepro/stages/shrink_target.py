@@ -14,8 +14,8 @@ from typing import Any
 from armrepro.config import env_kwargs
 from armrepro.runs import layout
 from armrepro.stages import tables
-from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, select_runs, write_csv,
-                                    write_meta)
+from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
+                                    write_csv, write_meta)
 from armrepro.stages.grid import GridRun
 
 PAPER_RADII = (0.075, 0.05, 0.025, 0.0125, 0.00625)  # m, paper §II.E: 7.5, 5.0, 2.5, 1.25, 0.625 cm
@@ -30,9 +30,9 @@ def shrink_run(args: tuple[GridRun, str, int, tuple[float, ...]]) -> dict[str, A
     from armrepro.runs.train import eval_seed
     from armrepro.task import ArmReachEnv
 
-    run, runs_root, n_reaches, radii = args
+    run, root, n_reaches, radii = args
     torch.set_num_threads(1)
-    model = load_controller(layout.run_dir(runs_root, run.key))
+    model = load_controller(layout.run_dir(root, run.key))
     envs = [ArmReachEnv(**{**env_kwargs(run.config), "target_radius": r}) for r in radii]
     df = run_reaches_batch(lambda o: model.predict(o, deterministic=True)[0], envs, n_reaches,
                            eval_seed(run.config.seed))
@@ -56,8 +56,8 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--n-reaches must be >= 1 and every radius > 0 [m]")
     timer = Timer()
     runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "shrink-target")
-    runs_root = str(at(tables.RUNS_ROOT, a.outputs))
-    results = map_runs(shrink_run, [(r, runs_root, a.n_reaches, tuple(a.radii)) for r in runs], a.jobs,
+    root = str(runs_root(a.outputs, a.profile))
+    results = map_runs(shrink_run, [(r, root, a.n_reaches, tuple(a.radii)) for r in runs], a.jobs,
                        "shrink-target")
     write_csv(run_frame([x for r in results for x in r["reaches"]], tables.SHRINK_REACH_COLUMNS),
               at(tables.SHRINK_REACHES, a.outputs))
