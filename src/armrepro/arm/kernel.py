@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 

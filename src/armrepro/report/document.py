@@ -136,8 +136,8 @@ def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figure
             "paper, whose DDPG curve starts late). Dashed/dotted grey and coloured lines are the paper's "
             "values stated in its text (the paper's figures are not digitised).", "",
             f"{cap.label()}.", "",
-            f"Final evaluation and plateau (first simulated minute at which the median success curve reaches "
-            f"95 % of its final value):", "",
+            "Final evaluation and plateau (first simulated minute at which the median success curve reaches "
+            "95 % of its final value):", "",
             T.final_summary(fs, s), "",
             T.her_curve_tests(tests, s), "",
         ]
