@@ -171,3 +171,20 @@ def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     assert "seed" in res.stderr
     keys = layout.find_runs(tmp_path)
     assert [(k.seed, layout.is_finished(tmp_path, k)) for k in keys] == [(0, True)]
+
+
+def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
+    """backend=batched: the seed=0 job trains the condition's seeds, other seed jobs do nothing."""
+    common = ("backend=batched", "algo=td3", "her=true", "strength=1.0", "profile.n_seeds=2")
+    res = subprocess.run(_cli(tmp_path, *common, "seed=0,1", multirun=True), capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "trained by the seed=0 job" in res.stderr
+    keys = layout.find_runs(tmp_path)
+    assert [k.seed for k in keys] == [0, 1] and all(layout.is_finished(tmp_path, k) for k in keys)
+    for k in keys:
+        done = json.loads(layout.artifact(tmp_path, k, layout.DONE_FILE).read_text())
+        assert done["backend"] == "batched"
+        cfg = smoke_cfg(tmp_path, *common, f"seed={k.seed}")
+        assert done["config_hash"] == config_hash(cfg) != config_hash(smoke_cfg(tmp_path, f"seed={k.seed}"))
+        assert load_controller(layout.run_dir(tmp_path, k)) is not None

@@ -17,7 +17,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from armrepro.config import CONFIG_NAME, to_config
+from armrepro.config import CONFIG_NAME, Backend, Config, to_config
 
 
 @hydra.main(version_base="1.3", config_path="pkg://armrepro.conf", config_name=CONFIG_NAME)
@@ -29,8 +29,22 @@ def main(cfg: DictConfig) -> float:
     c = to_config(cfg)
     multirun = HydraConfig.get().mode == RunMode.MULTIRUN
     progress = c.progress_bar if c.progress_bar is not None else (sys.stderr.isatty() and not multirun)
+    if c.backend == Backend.batched:
+        return _batched(c, progress)
     result = train_run(c, layout.run_dir(c.out_root, run_key(c)), progress=progress)
     return float(result["fraction_success"])
+
+
+def _batched(c: Config, progress: bool) -> float:
+    """backend=batched: the seed=0 job of a condition trains its profile.n_seeds seeds together."""
+    from armrepro.batched.train import condition_runs, train_condition
+
+    if c.seed != 0:
+        print(f"[armrepro] backend=batched: seed {c.seed} is trained by the seed=0 job of its condition "
+              f"(profile.n_seeds={c.profile.n_seeds} seeds per batch)", file=sys.stderr)
+        return float("nan")
+    results = train_condition(*condition_runs(c), progress=progress)
+    return float(sum(r["fraction_success"] for r in results) / len(results))
 
 
 if __name__ == "__main__":

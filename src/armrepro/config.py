@@ -38,6 +38,13 @@ class AlgoName(StrEnum):
     td3 = "td3"
 
 
+class Backend(StrEnum):
+    """Training backend: one stable-baselines3 run per job, or all seeds of a condition batched."""
+
+    sb3 = "sb3"
+    batched = "batched"
+
+
 class GoalSelection(StrEnum):
     """HER goal selection strategies supported by SB3 (``random`` was dropped)."""
 
@@ -158,6 +165,7 @@ class Config:
     arm: ArmConf = field(default_factory=ArmConf)
     strength: float = 1.0  # muscle strength factor (paper: 1.0 and 0.5)
     seed: int = 0
+    backend: Backend = Backend.sb3  # batched: the seed=0 job trains all profile.n_seeds seeds of its condition
     torch_threads: int = 1  # torch.set_num_threads per run (determinism, speed: rl-spec §5.3)
     progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
     out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
@@ -316,7 +324,7 @@ def env_kwargs(c: Config) -> dict[str, Any]:
 
 
 __all__ = [
-    "AlgoConf", "AlgoName", "ArmConf", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
+    "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
     "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
     "validate",
 ]

@@ -194,7 +194,7 @@ class BatchedReplayBuffer:
 
     def gather(self, idx: np.ndarray, goal_idx: np.ndarray) -> Batches:
         """The batches of :meth:`sample_indices` (relabelled HER rows last)."""
-        n, K, B = idx.shape
+        _, K, B = idx.shape
         kk = np.arange(K)[None, :, None]
         obs, next_obs = self.obs[kk, idx], self.next_obs[kk, idx]
         act = self.act[kk, idx]
@@ -226,5 +226,11 @@ class BatchedReplayBuffer:
             setattr(self, k, v)
 
 
-__all__ = ["Batches", "BatchedReplayBuffer", "HerSpec", "RewardFn", "buffer_size_from_config",
-           "her_spec_from_config"]
+__all__ = [
+    "BatchedReplayBuffer",
+    "Batches",
+    "HerSpec",
+    "RewardFn",
+    "buffer_size_from_config",
+    "her_spec_from_config",
+]

@@ -22,6 +22,7 @@ clipped to [-obs_clip, obs_clip] at the input of every network (SB2 DDPG ``obser
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -127,7 +128,7 @@ class StackedActor(nn.Module):
         super().__init__()
         self.spec = spec
         sizes = [spec.obs_dim, *spec.net_arch, spec.act_dim]
-        self.layers = nn.ModuleList(StackedLinear(n_seeds, i, o) for i, o in zip(sizes[:-1], sizes[1:]))
+        self.layers = nn.ModuleList(StackedLinear(n_seeds, i, o) for i, o in itertools.pairwise(sizes))
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """Actions in [-1, 1]."""
@@ -321,7 +322,26 @@ def from_sb3(policy: StackedPolicy, k: int, sb3_model: Any) -> StackedPolicy:
 
 
 __all__ = [
-    "ACT_DIM", "ACT_HIGH", "ACT_LOW", "AG", "DG", "GOAL_DIM", "NetSpec", "OBS_DIM", "OBS_KEYS", "StackedActor",
-    "StackedCritic", "StackedLinear", "flatten_parameters", "StackedPolicy", "StackedQ", "flatten_obs", "from_sb3", "scale_action",
-    "spec_from_config", "to_sb3", "unflatten_obs", "unscale_action",
+    "ACT_DIM",
+    "ACT_HIGH",
+    "ACT_LOW",
+    "AG",
+    "DG",
+    "GOAL_DIM",
+    "OBS_DIM",
+    "OBS_KEYS",
+    "NetSpec",
+    "StackedActor",
+    "StackedCritic",
+    "StackedLinear",
+    "StackedPolicy",
+    "StackedQ",
+    "flatten_obs",
+    "flatten_parameters",
+    "from_sb3",
+    "scale_action",
+    "spec_from_config",
+    "to_sb3",
+    "unflatten_obs",
+    "unscale_action",
 ]

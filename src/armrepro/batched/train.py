@@ -16,7 +16,9 @@ per seed:
 Per run directory (same names and columns as ``runs.train``): ``config.yaml``, ``versions.json``,
 ``train.log``, ``learning_curve.csv``, ``model.zip`` (the seed's weights copied into the SB3 model
 ``build_model`` makes, so ``runs.load_controller`` loads it), ``final_eval.mcap`` and, last,
-``done.json`` with ``config_hash`` and ``"backend": "batched"``. ``wall_s`` / ``cpu_s`` (curve and
+``done.json`` with ``config_hash`` and ``"backend": "batched"``.
+
+    python -m armrepro.batched.train algo=td3 her=true strength=1.0 profile=quick   # all its seeds ``wall_s`` / ``cpu_s`` (curve and
 done.json) and ``peak_rss_mb`` are this seed's share (condition total / number of seeds trained
 together); the condition totals are in done.json as ``condition_wall_s`` etc.
 
@@ -50,7 +52,12 @@ import numpy as np
 import pandas as pd
 import torch as th
 
-from armrepro.batched.buffer import BatchedReplayBuffer, RewardFn, buffer_size_from_config, her_spec_from_config
+from armrepro.batched.buffer import (
+    BatchedReplayBuffer,
+    RewardFn,
+    buffer_size_from_config,
+    her_spec_from_config,
+)
 from armrepro.batched.envs import BatchedArmEnv
 from armrepro.batched.evaluation import run_reaches_batched
 from armrepro.batched.nets import StackedPolicy, scale_action, spec_from_config, to_sb3, unscale_action
@@ -462,4 +469,24 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
     return [r for r in results if r is not None]
 
 
-__all__ = ["BACKEND", "BatchedTrainer", "seed_rng", "seed_torch_gen", "train_condition"]
+def condition_runs(cfg: Config, seeds: Sequence[int] | None = None) -> tuple[list[Config], list[Path]]:
+    """Configs and run directories of a condition's seeds (default: 0 .. profile.n_seeds - 1)."""
+    seeds = range(int(cfg.profile.n_seeds)) if seeds is None else seeds
+    cfgs = [replace(cfg, seed=int(s)) for s in seeds]
+    return cfgs, [layout.run_dir(c.out_root, run_key(c)) for c in cfgs]
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m armrepro.batched.train [overrides]``: every seed of one condition, batched."""
+    from armrepro.config import compose_config
+
+    cfg = compose_config(list(sys.argv[1:] if argv is None else argv))
+    cfgs, dirs = condition_runs(cfg)
+    progress = cfg.progress_bar if cfg.progress_bar is not None else sys.stderr.isatty()
+    train_condition(cfgs, dirs, progress=bool(progress))
+
+
+__all__ = ["BACKEND", "BatchedTrainer", "condition_runs", "main", "seed_rng", "seed_torch_gen", "train_condition"]
+
+if __name__ == "__main__":
+    main()

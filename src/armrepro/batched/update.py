@@ -40,6 +40,9 @@ class UpdateConf:
     target_noise_clip: float = 0.5
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
+    #: SB2 DDPG order: the actor gradient is computed with the critic *before* this step's critic
+    #: update (SB2 evaluates both gradients in one session run). False = SB3 (after), the default.
+    actor_grad_before_critic_step: bool = False
 
 
 def update_conf_from_config(cfg: Config) -> UpdateConf:
@@ -127,6 +130,11 @@ class BatchedLearner:
                 next_q = th.minimum(next_q, q)
             target = reward + (1 - done) * c.gamma * next_q
 
+        actor_step = self.n_updates % c.policy_delay == 0
+        actor_grads = None
+        if actor_step and c.actor_grad_before_critic_step:
+            actor_grads, per_seed_a = self._actor_grads(obs)
+
         current = pol.critic(obs, act)
         per_seed = sum(((q - target) ** 2).mean(dim=(1, 2)) for q in current)
         assert isinstance(per_seed, th.Tensor)
@@ -136,16 +144,22 @@ class BatchedLearner:
         critic_loss = per_seed.detach()
 
         actor_loss = None
-        if self.n_updates % c.policy_delay == 0:
-            q1 = pol.critic.q1(obs, pol.actor(obs))
-            per_seed_a = -q1.mean(dim=(1, 2))
-            grads = th.autograd.grad(per_seed_a.sum(), self.actor_params)
-            self.actor_flat.grad = th.cat([g.reshape(-1) for g in grads])
+        if actor_step:
+            if actor_grads is None:
+                actor_grads, per_seed_a = self._actor_grads(obs)
+            self.actor_flat.grad = actor_grads
             self.actor_opt.step()
             polyak([pol.flat["critic"]], [pol.flat["critic_target"]], c.tau)
             polyak([pol.flat["actor"]], [pol.flat["actor_target"]], c.tau)
             actor_loss = per_seed_a.detach()
         return critic_loss, actor_loss
+
+    def _actor_grads(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Flat actor gradient of sum_k -mean_B Q_1(s, pi(s)), and the per-seed actor loss."""
+        pol = self.policy
+        per_seed_a = -pol.critic.q1(obs, pol.actor(obs)).mean(dim=(1, 2))
+        grads = th.autograd.grad(per_seed_a.sum(), self.actor_params)
+        return th.cat([g.reshape(-1) for g in grads]), per_seed_a
 
     def seed_adam_state(self, k: int) -> dict[str, Any]:
         """Seed ``k``'s Adam state: step counts and per-parameter moment slices (for checkpoints)."""

@@ -54,6 +54,8 @@ def config_dict(cfg: Config) -> dict[str, Any]:
 def config_hash(cfg: Config) -> str:
     """Stable hash of every config value that affects the results."""
     d = {k: v for k, v in config_dict(cfg).items() if k not in _NON_RESULT_KEYS}
+    if d.get("backend") == "sb3":  # the default backend leaves the hash of SB3 runs as it was
+        d.pop("backend")
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
