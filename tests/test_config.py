@@ -47,7 +47,7 @@ def test_default_config_is_typed_td3_her_paper() -> None:
     assert isinstance(c, Config)
     assert c.algo.name == AlgoName.td3 and c.her.enabled is True and c.profile.name == "paper"
     assert isinstance(c.strength, float) and c.seed == 0 and c.torch_threads == 1
-    assert c.progress_bar is None and c.out_root == "outputs/runs"
+    assert c.progress_bar is None and c.out_root == "outputs/runs/paper"  # one root per profile
     assert c.env.reward_mode == RewardMode.additive and c.env.target_radius == 0.075
 
 
@@ -105,7 +105,7 @@ def test_run_and_sweep_dirs_coincide() -> None:
     cfg = _compose_raw(["algo=ddpg", "her=\"false\"", "strength=0.5", "seed=7"], hydra_node=True)
     run_dir = cfg.hydra.run.dir
     assert run_dir == f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}"
-    assert run_dir == "outputs/runs/algo=ddpg/her=False/strength=0.5/seed=7"
+    assert run_dir == "outputs/runs/paper/algo=ddpg/her=False/strength=0.5/seed=7"
     assert cfg.hydra.job.name == "train"
     assert isinstance(to_config(cfg), Config)  # the hydra node is dropped
 
