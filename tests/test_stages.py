@@ -83,3 +83,20 @@ def test_coactivation_counts_on_crafted_commands():
     assert hist.groupby("muscle")["count"].sum().eq(3).all()
     top = hist[(hist["muscle"] == "brachialis") & (hist["bin_hi"] == 1.0)]
     assert int(top["count"].iloc[0]) == 2  # 1.0 and 0.98 land in the last bin
+
+
+def test_runs_of_either_backend_count(tmp_path):
+    import dataclasses
+    import json
+
+    from armrepro.config import Backend
+    from armrepro.runs.train import config_hash
+
+    run = expand_grid("smoke", ["algo=td3", "her=true", "strength=1.0", "seed=0"])[0]
+    d = layout.run_dir(tmp_path, run.key)
+    d.mkdir(parents=True)
+    batched = config_hash(dataclasses.replace(run.config, backend=Backend.batched))
+    assert batched != run.config_hash
+    (d / layout.DONE_FILE).write_text(json.dumps({"config_hash": batched}))
+    done, missing = split_finished([run], tmp_path)
+    assert done == [run] and missing == []

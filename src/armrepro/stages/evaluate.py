@@ -54,7 +54,8 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float]) -> dict[str, Any]:
     s = summarize(reaches)
     run_row = {**keys, **s, "trained": bool(reaches["success"].any()), "train_steps": done["steps"],
                "train_wall_s": done["wall_s"], "train_cpu_s": done["cpu_s"],
-               "train_peak_rss_mb": done["peak_rss_mb"], "mcap": log_rel.as_posix()}
+               "train_peak_rss_mb": done["peak_rss_mb"], "mcap": log_rel.as_posix(),
+               "backend": done.get("backend", "sb3")}
     curve = pd.read_csv(rd / layout.CURVE_FILE)
     return {"reaches": [{**keys, **r} for r in reaches.to_dict("records")], "run": run_row,
             "curve": [{**keys, **r} for r in curve.to_dict("records")], "versions": done.get("versions", {})}

@@ -3,7 +3,8 @@
 The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/<profile>.yaml`` (this uses
 Hydra's internal sweeper API; hydra-core is pinned < 1.4), so a stage reports on exactly the runs
 the profile trains: stale directories of dropped grid values are ignored, and a run whose
-``done.json`` carries another config hash counts as unfinished.
+``done.json`` carries another config hash counts as unfinished. Runs of either training backend
+(``backend=sb3`` or ``batched``, the same algorithm) count.
 """
 
 from __future__ import annotations
@@ -13,18 +14,25 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from armrepro.config import CONFIG_MODULE, VERSION_BASE, Config, normalize_overrides, to_config
+from armrepro.config import CONFIG_MODULE, VERSION_BASE, Backend, Config, normalize_overrides, to_config
 from armrepro.runs import layout
 from armrepro.runs.train import config_hash, run_key
 
 
 @dataclass(frozen=True)
 class GridRun:
-    """One run of the grid with the config it must have been trained with."""
+    """One run of the grid with the config it must have been trained with (by either backend)."""
 
     key: layout.RunKey
     config: Config
     config_hash: str
+    accepted_hashes: tuple[str, ...] = ()  # the config's hash under every training backend
+
+    @staticmethod
+    def of(c: Config) -> "GridRun":
+        """The grid entry of config ``c``: a run trained by any backend with this config counts."""
+        hashes = tuple(config_hash(dataclasses.replace(c, backend=b)) for b in Backend)
+        return GridRun(run_key(c), c, config_hash(c), hashes)
 
 
 def expand_grid(profile: str, overrides: list[str] | None = None) -> list[GridRun]:
@@ -53,7 +61,7 @@ def expand_grid(profile: str, overrides: list[str] | None = None) -> list[GridRu
                 by_condition[cond] = to_config(compose("config", overrides=[*base, *cond]))
             seed = int(seed_ov[0].split("=", 1)[1]) if seed_ov else by_condition[cond].seed
             c = dataclasses.replace(by_condition[cond], seed=seed)
-            runs.append(GridRun(run_key(c), c, config_hash(c)))
+            runs.append(GridRun.of(c))
     return sorted(runs, key=lambda r: (r.key.algo, r.key.her, r.key.strength, r.key.seed))
 
 
@@ -70,8 +78,8 @@ def split_finished(runs: list[GridRun], out_root: str | Path) -> tuple[list[Grid
             h = json.loads(path.read_text()).get("config_hash")
         except (OSError, json.JSONDecodeError):
             h = None
-        if h != r.config_hash:
-            missing.append((r, f"trained with another config (hash {h}, expected {r.config_hash})"))
+        if h not in r.accepted_hashes:
+            missing.append((r, f"trained with another config (hash {h}, expected one of {r.accepted_hashes})"))
         else:
             done.append(r)
     return done, missing

@@ -29,6 +29,7 @@ EVAL_RUN_COLUMNS = RUN_COLUMNS + [
     "n_reaches", "fraction_success", "ttt_median", "ttt_q25", "ttt_q75", "mean_return",
     "trained",  # >= 1 target acquired in this evaluation (the paper's "successfully trained")
     "train_steps", "train_wall_s", "train_cpu_s", "train_peak_rss_mb", "mcap",  # mcap: log path
+    "backend",  # training backend of the run: sb3 | batched
 ]
 #: one row per run x checkpoint: the learning curve written during training
 EVAL_CURVES = EVAL_DIR / "curves.csv"
