@@ -39,7 +39,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import resource
 import shutil
 import sys
 import time
@@ -64,6 +63,7 @@ from armrepro.batched.nets import StackedPolicy, scale_action, spec_from_config,
 from armrepro.batched.update import BatchedLearner, draw_target_noise, update_conf_from_config
 from armrepro.config import Config, env_kwargs
 from armrepro.runs import layout
+from armrepro.runs.artifacts import cpu_seconds, peak_rss_mb, read_done, to_yaml, write_atomic
 from armrepro.runs.evaluation import summarize
 from armrepro.runs.train import config_dict, config_hash, eval_points, eval_seed, library_versions, run_key
 
@@ -263,32 +263,14 @@ class BatchedTrainer:
 
 
 # --- run directories ----------------------------------------------------------------------------
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
-def _read_done(run_dir: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads((run_dir / layout.DONE_FILE).read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
 
 
-def _cpu_seconds() -> float:
-    t = os.times()
-    return t.user + t.system
 
 
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _to_yaml(cfg: Config) -> str:
-    from omegaconf import OmegaConf
-
-    return OmegaConf.to_yaml(OmegaConf.structured(cfg))
 
 
 def _ckpt_steps(run_dir: Path, chash: str) -> set[int]:
@@ -342,7 +324,7 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
     results: list[dict[str, Any] | None] = [None] * len(run_dirs)
     pending = []
     for i, (rd, h) in enumerate(zip(run_dirs, hashes)):
-        done = _read_done(rd)
+        done = read_done(rd)
         if done is not None and done.get("config_hash") == h:
             print(f"[armrepro] {rd}: finished earlier with the same config, skipped", file=sys.stderr)
             results[i] = done
@@ -364,8 +346,8 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
     points = eval_points(prof.total_timesteps, prof.eval_every)
     versions = {**library_versions(), "backend": BACKEND}
     for c, rd in zip(cfgs, dirs):
-        _write_atomic(rd / layout.CONFIG_FILE, _to_yaml(c))
-        _write_atomic(rd / layout.VERSIONS_FILE, json.dumps(versions, indent=2))
+        write_atomic(rd / layout.CONFIG_FILE, to_yaml(c))
+        write_atomic(rd / layout.VERSIONS_FILE, json.dumps(versions, indent=2))
 
     common = set.intersection(*[_ckpt_steps(rd, h) for rd, h in zip(dirs, hs)])
     states: list[dict[str, Any]] = [{"curve": [], "wall_s": 0.0, "cpu_s": 0.0} for _ in range(K)]
@@ -382,7 +364,7 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
         _log_line(dirs, f"batched K={K} seeds {trainer.seeds}: new run")
     # condition totals so far (each seed's stored share x K)
     wall0 = time.perf_counter() - states[0]["wall_s"] * K
-    cpu0 = _cpu_seconds() - states[0]["cpu_s"] * K
+    cpu0 = cpu_seconds() - states[0]["cpu_s"] * K
     eval_env_task = trainer.env.task
 
     bar = None
@@ -420,7 +402,7 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
                 w.close()
         else:
             tables = trainer.evaluate(prof.n_eval_reaches)
-        wall, cpu = (time.perf_counter() - wall0) / K, (_cpu_seconds() - cpu0) / K
+        wall, cpu = (time.perf_counter() - wall0) / K, (cpu_seconds() - cpu0) / K
         for k, (rd, key, st) in enumerate(zip(dirs, keys, states)):
             row = {"step": int(trainer.num_timesteps),
                    "sim_minutes": trainer.num_timesteps * eval_env_task.params.dt / 60,
@@ -442,7 +424,7 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
     if bar is not None:
         bar.close()
 
-    rss = _peak_rss_mb()
+    rss = peak_rss_mb()
     for i, c, rd, key, h, st in zip(pending, cfgs, dirs, keys, hs, states):
         last = st["curve"][-1]
         result = {
@@ -463,7 +445,7 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
             "condition_cpu_s": last["cpu_s"] * K,
             "condition_peak_rss_mb": rss,
         }
-        _write_atomic(rd / layout.DONE_FILE, json.dumps(result, indent=2))
+        write_atomic(rd / layout.DONE_FILE, json.dumps(result, indent=2))
         shutil.rmtree(rd / layout.CHECKPOINT_DIR, ignore_errors=True)
         results[i] = result
     return [r for r in results if r is not None]

@@ -22,7 +22,6 @@ import hashlib
 import json
 import logging
 import os
-import resource
 import shutil
 import subprocess
 import sys
@@ -36,6 +35,7 @@ import pandas as pd
 
 from armrepro.config import Config, env_kwargs
 from armrepro.runs import layout
+from armrepro.runs.artifacts import cpu_seconds, peak_rss_mb, read_done, to_yaml, write_atomic
 from armrepro.runs.evaluation import run_reaches, summarize
 
 log = logging.getLogger("armrepro.train")
@@ -107,26 +107,12 @@ def eval_points(total: int, every: int) -> list[int]:
     return pts + [total]
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
-def _read_done(run_dir: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads((run_dir / layout.DONE_FILE).read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
 
 
-def _cpu_seconds() -> float:
-    t = os.times()
-    return t.user + t.system
 
 
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 # --- checkpoints ------------------------------------------------------------------------------
@@ -177,7 +163,7 @@ def train_run(cfg: Config, run_dir: str | Path, progress: bool = False) -> dict[
     """Train one controller into ``run_dir`` (resuming or skipping as described above)."""
     run_dir = Path(run_dir)
     chash = config_hash(cfg)
-    done = _read_done(run_dir)
+    done = read_done(run_dir)
     if done is not None and done.get("config_hash") == chash:
         print(f"[armrepro] {run_dir}: finished earlier with the same config, skipped", file=sys.stderr)
         return done
@@ -208,8 +194,8 @@ def _train(cfg: Config, run_dir: Path, chash: str, progress: bool) -> dict[str, 
     prof = cfg.profile
     points = eval_points(prof.total_timesteps, prof.eval_every)
     versions = library_versions()
-    _write_atomic(run_dir / layout.CONFIG_FILE, _to_yaml(cfg))
-    _write_atomic(run_dir / layout.VERSIONS_FILE, json.dumps(versions, indent=2))
+    write_atomic(run_dir / layout.CONFIG_FILE, to_yaml(cfg))
+    write_atomic(run_dir / layout.VERSIONS_FILE, json.dumps(versions, indent=2))
 
     ckpt = _latest_checkpoint(run_dir, chash)
     if ckpt is not None:
@@ -222,7 +208,7 @@ def _train(cfg: Config, run_dir: Path, chash: str, progress: bool) -> dict[str, 
         log.info("%s: new run, config hash %s", key.relpath, chash)
     eval_env = ArmReachEnv(**env_kwargs(cfg))
     policy = lambda obs: model.predict(obs, deterministic=True)[0]  # noqa: E731
-    wall0, cpu0 = time.perf_counter() - state["wall_s"], _cpu_seconds() - state["cpu_s"]
+    wall0, cpu0 = time.perf_counter() - state["wall_s"], cpu_seconds() - state["cpu_s"]
 
     bar = None
     if progress:
@@ -253,7 +239,7 @@ def _train(cfg: Config, run_dir: Path, chash: str, progress: bool) -> dict[str, 
             reaches = run_reaches(policy, eval_env, prof.n_eval_reaches, eval_seed(cfg.seed))
         summary = summarize(reaches)
         row = {"step": int(model.num_timesteps), "sim_minutes": model.num_timesteps * eval_env.params.dt / 60,
-               **summary, "wall_s": time.perf_counter() - wall0, "cpu_s": _cpu_seconds() - cpu0}
+               **summary, "wall_s": time.perf_counter() - wall0, "cpu_s": cpu_seconds() - cpu0}
         state["curve"].append(row)
         done_points.add(target)
         pd.DataFrame(state["curve"]).to_csv(run_dir / (layout.CURVE_FILE + ".tmp"), index=False)
@@ -283,15 +269,10 @@ def _train(cfg: Config, run_dir: Path, chash: str, progress: bool) -> dict[str, 
         "trained": bool(last["fraction_success"] > 0),
         "wall_s": last["wall_s"],
         "cpu_s": last["cpu_s"],
-        "peak_rss_mb": _peak_rss_mb(),
+        "peak_rss_mb": peak_rss_mb(),
         "versions": versions,
     }
-    _write_atomic(run_dir / layout.DONE_FILE, json.dumps(result, indent=2))
+    write_atomic(run_dir / layout.DONE_FILE, json.dumps(result, indent=2))
     shutil.rmtree(run_dir / layout.CHECKPOINT_DIR, ignore_errors=True)
     return result
 
-
-def _to_yaml(cfg: Config) -> str:
-    from omegaconf import OmegaConf
-
-    return OmegaConf.to_yaml(OmegaConf.structured(cfg))
