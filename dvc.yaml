@@ -15,13 +15,13 @@ stages:
     params:
       - profile
     outs:
-      - outputs/runs:
+      - outputs/runs/${profile}:
           persist: true      # finished runs are skipped, crashed ones resume
           cache: false
   evaluate:
     cmd: python -m armrepro.stages.evaluate --profile ${profile} ${pipeline} ${workers} ${evaluate}
     deps:
-      - outputs/runs
+      - outputs/runs/${profile}
       - src/armrepro/stages/evaluate.py
       - src/armrepro/stages/common.py
       - src/armrepro/stages/grid.py
@@ -39,7 +39,7 @@ stages:
   shrink-target:
     cmd: python -m armrepro.stages.shrink_target --profile ${profile} ${pipeline} ${workers} ${shrink_target}
     deps:
-      - outputs/runs
+      - outputs/runs/${profile}
       - src/armrepro/stages/shrink_target.py
       - src/armrepro/stages/common.py
       - src/armrepro/stages/grid.py
