@@ -28,8 +28,9 @@ def run_reaches(
 ) -> pd.DataFrame:
     """Run ``n_reaches`` reaches; one row per reach (success, time to target [s], return, ...).
 
-    ``log``, if given, is a :class:`armrepro.runs.mcaplog.ReachLogWriter` that receives every step
-    and every reach summary.
+    ``log``, if given, is a :class:`armrepro.runs.mcaplog.ReachLogWriter` that receives every
+    sample (step 0 = the start posture at t = 0, logged with excitation 0 since no command of
+    this reach has acted yet, then steps 1..50) and every reach summary.
     """
     if n_reaches < 1:
         raise ValueError(f"n_reaches must be >= 1, got {n_reaches}")
