@@ -3,6 +3,8 @@
 # quick = minutes on a laptop, smoke = seconds (tests). Each stage's dict is passed to its command
 # as --key value flags (DVC dict unpacking; a false boolean is left out).
 profile: quick
+backend: sb3             # training backend of the main study: sb3 | batched (the same algorithm; batched
+                         # trains a condition's seeds together in one process, ~7x faster on 2 cores)
 pipeline:
   allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top
 workers:
@@ -20,3 +22,8 @@ coactivation:
   high: 0.95             # ... or above 95 %
 report:
   dpi: 110               # figure resolution (PNG dots per inch)
+reference:               # backend comparison (report: "Training backends compared"); issue 6
+  backend: batched       # the backend the main study does NOT use (paper study with backend=batched: sb3)
+  algos: [ddpg, td3]     # compared with HER
+  strength: 1.0
+  n-seeds: 0             # reference seeds per condition; 0 = no comparison (quick default); >= 16 for a test

@@ -52,6 +52,8 @@ def repo(tmp_path_factory) -> Path:
     params["profile"] = "smoke"
     params["evaluate"]["n-reaches"] = 6
     params["shrink_target"]["n-reaches"] = 4
+    params["backend"] = "sb3"
+    params["reference"].update({"backend": "batched", "n-seeds": 2})  # the comparison, end to end
     (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "copy"]):
@@ -64,11 +66,13 @@ def repo(tmp_path_factory) -> Path:
 @pytest.mark.slow
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
-    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "report"}
+    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "train-reference",
+                               "backend-compare", "report"}
     report = (repo / "outputs" / "report.md").read_text()
     headings = [line for line in report.splitlines() if line.startswith("## ")]
     for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
-                    "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost"):
+                    "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost",
+                    "Training backends compared"):
         assert any(section.lower() in h.lower() for h in headings), section
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert links
@@ -78,6 +82,12 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
         assert png.read_bytes()[:8] == PNG_MAGIC, link
     runs = pd.read_csv(repo / "outputs" / "eval" / "runs.csv")
     assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
+    ref = pd.read_csv(repo / "outputs" / "backend_compare" / "runs.csv")
+    assert sorted(ref["condition"]) == ["DDPG-HER", "DDPG-HER", "TD3-HER", "TD3-HER"]
+    assert set(ref["backend"]) == {"batched"} and set(runs["backend"]) == {"sb3"}
+    backends = report[report.index("## Training backends compared"):]
+    assert "backend **sb3**" in backends and "backend **batched**" in backends
+    assert "(n=2)" in backends and "Not available" not in backends
     # Table I counts equal a recount from the evaluation table
     rows = {}
     for line in report.splitlines():

@@ -8,8 +8,10 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from armrepro.arm import ArmParams
+from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results
 from armrepro.report import tables as T
@@ -27,7 +29,9 @@ FIGURE_FILES: dict[str, str] = {
     "supp2": "suppfig2_activations_50.png",
     "supp3": "suppfig3_coactivation.png",
 }
+BACKENDS_FIGURE = "backends_learning_curves.png"  # only drawn when the backend comparison has data
 MAX_LISTED_MISSING = 40
+MIN_REFERENCE_SEEDS = 16  # issue 6: >= 16 seeds per backend for the statistical comparison
 
 
 def _rel(path: Path, start: Path) -> str:
@@ -302,6 +306,67 @@ def _cost(inp: ReportInputs) -> list[str]:
             f"{paper.TRAIN_MEMORY_MB.text('{:g}')}, CPU {paper.TRAIN_CPU_CORES.text('{:g}')}.", ""]
 
 
+def _backend_rows(cmp: "pd.DataFrame") -> list[list[str]]:
+    rows = []
+    for r in cmp.to_dict("records"):
+        if r["metric"].startswith("trained"):
+            main = f"{int(r['main_k'])}/{int(r['main_n'])}"
+            ref = f"{int(r['ref_k'])}/{int(r['ref_n'])}"
+            test, shift = f"Fisher exact p = {T.pval(r['p'])}", T.NA
+        else:
+            digits = 3 if "time" in r["metric"] else 2
+            main = (f"{T.num(r['main_median'], digits)} [{T.num(r['main_q25'], digits)}, "
+                    f"{T.num(r['main_q75'], digits)}] (n={r['main_n']})")
+            ref = (f"{T.num(r['ref_median'], digits)} [{T.num(r['ref_q25'], digits)}, "
+                   f"{T.num(r['ref_q75'], digits)}] (n={r['ref_n']})")
+            test = f"Mann-Whitney U p = {T.pval(r['p'])}"
+            shift = f"{T.num(r['shift'], digits)} {T.interval(r['shift_lo'], r['shift_hi'], digits)}"
+        rows.append([r["condition"], r["metric"], main, ref, test, shift])
+    return rows
+
+
+def _backends(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    out = ["## Training backends compared (batched vs stable-baselines3)", ""]
+    meta = inp.compare_meta
+    if meta is None or inp.compare_runs.empty:
+        why = ("the backend-compare stage has not run" if meta is None else
+               f"no finished reference run under `{meta.get('reference_root')}` (asked for "
+               f"{meta.get('n_seeds', 0)} seeds per condition)")
+        return out + [f"Not available: {why}. Set `reference.n-seeds` (e.g. 16) and `reference.backend` (the backend "
+                      "the main study did *not* use) in `params.yaml` and rerun `dvc repro`: the `train-reference` "
+                      "stage trains those HER conditions with that backend and `backend-compare` evaluates them.", ""]
+    s = float(meta.get("strength", 1.0))
+    cmp = backends.comparison(inp.eval_runs, inp.eval_curves, inp.compare_runs, inp.compare_curves, s)
+    tests = backends.checkpoint_tests(inp.eval_curves, inp.compare_curves, s)
+    conds = sorted(inp.compare_runs["condition"].unique())
+    main_b = backends._backend(results.cell(inp.eval_runs, conds[0], s)) if conds else "n/a"
+    ref_b = backends._backend(inp.compare_runs)
+    path = figures.backend_curves(inp.eval_curves, inp.compare_curves, conds, s,
+                                  (f"main study ({main_b})", f"reference ({ref_b})"), figs / BACKENDS_FIGURE,
+                                  dpi=dpi)
+    out += [f"The main study's runs (backend **{main_b}**) against reference runs of the same conditions trained "
+            f"with backend **{ref_b}** (`{meta.get('reference_root')}`), {T.pct(s)} force; both evaluated by the "
+            "same evaluate-stage code (100 reaches of 7.5 cm targets with each run's evaluation seed). "
+            "Values: median [25th, 75th percentile] over runs. Shift: Hodges-Lehmann estimate of main minus "
+            "reference with its bootstrap 95 % interval. Two-sided tests; p > 0.05 means no detectable "
+            "difference at this n, and the interval bounds the difference the data still allow.", ""]
+    counts = inp.compare_runs.groupby("condition").size()
+    if (counts < MIN_REFERENCE_SEEDS).any():
+        out += [f"> Note: fewer than {MIN_REFERENCE_SEEDS} reference runs for a condition ("
+                + ", ".join(f"{c}: {n}" for c, n in counts.items()) + "); the tests have little power.", ""]
+    out += [T.markdown(["condition", "metric", f"main ({main_b})", f"reference ({ref_b})", "test", "shift [95 % CI]"],
+                       _backend_rows(cmp)), ""]
+    out += [_image("backend learning curves", path, report_dir), "",
+            "Learning curves, checkpoint by checkpoint (Mann-Whitney U on per-run success at each checkpoint, "
+            "Holm-adjusted over the checkpoints of a condition):", ""]
+    rows = []
+    for c in conds:
+        k, m, qmin = backends.curve_verdict(tests, c)
+        rows.append([c, f"{k} of {m}", T.pval(qmin)])
+    out += [T.markdown(["condition", "checkpoints with Holm p < 0.05", "smallest Holm-adjusted p"], rows), ""]
+    return out
+
+
 def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = figures.DPI) -> str:
     """The report's markdown text; writes every figure into ``figures_dir`` as a side effect."""
     report_dir = report_path.parent
@@ -314,6 +379,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
     body += _supplementary(inp, figures_dir, report_dir, dpi)
     body += _claims(inp)
     body += _cost(inp)
+    body += _backends(inp, figures_dir, report_dir, dpi)
     head = ["# Reproduction report: Crowder, Abreu & Kirsch (2021), HER for a 6-muscle arm", ""]
     head += _warning(inp)
     head += [f"Paper: {paper.CITATION}.", "",
@@ -326,7 +392,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
              "in its text. Force = maximum muscle force as % of able-bodied.", "",
              "Contents: Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
              "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · the paper's "
-             "claims · training cost.", ""]
+             "claims · training cost · training backends compared.", ""]
     return "\n".join(head + body).rstrip() + "\n"
 
 

@@ -298,3 +298,37 @@ def coactivation_counts(nactive: pd.DataFrame, path: Path, dpi: int = DPI) -> Pa
                  "> 90 % success", fontsize=9.5)
     fig.tight_layout()
     return save(fig, path, dpi)
+
+
+@styled
+def backend_curves(main_curves: pd.DataFrame, ref_curves: pd.DataFrame, conditions: list[str],
+                   strength: float, labels: tuple[str, str], path: Path, dpi: int = DPI) -> Path:
+    """Learning curves of the two training backends per condition: success (top), time to target (bottom)."""
+    from armrepro.report.stats import band
+
+    ncols = max(1, len(conditions))
+    fig, axes = _figure(ncols, 2, size=(5.2 * ncols, 7.0))
+    by = ["condition", "strength"]
+    curves = []
+    for df, label, color in ((main_curves, labels[0], None), (ref_curves, labels[1], "0.15")):
+        d = df.assign(sim_minutes=df["sim_minutes"].astype(float).round(6))
+        curves.append((band(d, by, "sim_minutes", "fraction_success"), band(d, by, "sim_minutes", "ttt_median"),
+                       label, color))
+    for j, c in enumerate(conditions):
+        top, bottom = axes[0][j], axes[1][j]
+        for sb, tb, label, color in curves:
+            col = color or COLORS.get(c, "C0")
+            s_cell = _cell(sb, c, strength)
+            n = int(s_cell["n"].max()) if len(s_cell) else 0
+            _band(top, s_cell, "sim_minutes", col, f"{label} (n={n})")
+            _band(bottom, _cell(tb, c, strength), "sim_minutes", col, f"_{label}")
+        top.legend(loc="lower right")
+        top.set(title=f"{c}, {100 * strength:g} % force: fraction success", xlabel="simulated training [min]",
+                ylabel="fraction success", ylim=(-0.02, 1.05))
+        bottom.set(title=f"{c}: time to target (runs with a value)", xlabel="simulated training [min]",
+                   ylabel="time to target [s]", ylim=(0.0, 1.0))
+    if not conditions:
+        _no_data(axes[0][0], "no reference runs (n/a)")
+    fig.suptitle("Training backends compared: median over seeds, band = 25th-75th percentile", fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
+    return save(fig, path, dpi)

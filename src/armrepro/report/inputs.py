@@ -20,6 +20,11 @@ REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "coact_extremes": (tables.COACT_EXTREMES, tables.COACT_EXTREME_COLUMNS, "coactivation"),
     "coact_nactive": (tables.COACT_NACTIVE, tables.COACT_NACTIVE_COLUMNS, "coactivation"),
 }
+#: tables of the optional backend comparison (absent -> empty, and the report says it was not run)
+OPTIONAL_TABLES: dict[str, tuple[Path, list[str], str]] = {
+    "compare_runs": (tables.COMPARE_RUNS, tables.EVAL_RUN_COLUMNS, "backend_compare"),
+    "compare_curves": (tables.COMPARE_CURVES, tables.EVAL_CURVE_COLUMNS, "backend_compare"),
+}
 META_FILES: dict[str, Path] = {
     "evaluate": tables.EVAL_META,
     "shrink_target": tables.SHRINK_META,
@@ -97,6 +102,9 @@ class ReportInputs:
     coact_nactive: pd.DataFrame
     meta: dict[str, dict[str, Any]] = field(default_factory=dict)
     missing_meta: list[str] = field(default_factory=list)
+    compare_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_RUN_COLUMNS))
+    compare_curves: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS))
+    compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
 
     @property
     def eval_meta(self) -> dict[str, Any]:
@@ -117,7 +125,10 @@ def load(outputs: str | Path) -> ReportInputs:
             missing.append(str(under(path, outputs)))
         else:
             meta[stage] = m
-    return ReportInputs(outputs=outputs, meta=meta, missing_meta=missing, **frames)
+    optional = {name: read_table(under(path, outputs), cols, stage)
+                for name, (path, cols, stage) in OPTIONAL_TABLES.items() if under(path, outputs).is_file()}
+    return ReportInputs(outputs=outputs, meta=meta, missing_meta=missing, **frames, **optional,
+                        compare_meta=read_meta(under(tables.COMPARE_META, outputs)))
 
 
 def missing_runs(inp: ReportInputs) -> list[str]:

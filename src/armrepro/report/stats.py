@@ -101,3 +101,49 @@ def plateau_time(minutes: Sequence[float], values: Sequence[float], fraction: fl
         return math.nan
     hit = np.nonzero(v >= fraction * final - 1e-12)[0]
     return float(t[hit[0]])
+
+
+def _finite(values: Sequence[float]) -> np.ndarray:
+    v = np.asarray(values, dtype=float)
+    return v[np.isfinite(v)]
+
+
+def hodges_lehmann(a: Sequence[float], b: Sequence[float]) -> float:
+    """Hodges-Lehmann shift of ``a`` over ``b``: median of all pairwise differences a_i - b_j (NaNs dropped)."""
+    x, y = _finite(a), _finite(b)
+    if x.size == 0 or y.size == 0:
+        return math.nan
+    return float(np.median(np.subtract.outer(x, y)))
+
+
+def shift_interval(a: Sequence[float], b: Sequence[float], confidence: float = 0.95,
+                   n_boot: int = 4000, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the Hodges-Lehmann shift (each sample resampled on its own).
+
+    Deterministic for a given ``seed``; (nan, nan) when either sample is empty.
+    """
+    x, y = _finite(a), _finite(b)
+    if x.size == 0 or y.size == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    xs = x[rng.integers(0, x.size, size=(n_boot, x.size))]
+    ys = y[rng.integers(0, y.size, size=(n_boot, y.size))]
+    shifts = np.median(xs[:, :, None] - ys[:, None, :], axis=(1, 2))
+    lo, hi = np.percentile(shifts, [50 * (1 - confidence), 50 * (1 + confidence)])
+    return (float(lo), float(hi))
+
+
+def holm(pvalues: Sequence[float]) -> np.ndarray:
+    """Holm-Bonferroni adjusted p-values (same order as given; NaNs stay NaN and are not counted)."""
+    p = np.asarray(pvalues, dtype=float)
+    out = np.full(p.shape, math.nan)
+    idx = np.nonzero(np.isfinite(p))[0]
+    m = idx.size
+    if m == 0:
+        return out
+    order = idx[np.argsort(p[idx], kind="stable")]
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        out[i] = running
+    return out

@@ -24,8 +24,12 @@ from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, ru
 from armrepro.stages.grid import GridRun
 
 
-def evaluate_run(args: tuple[GridRun, str, str, int, float]) -> dict[str, Any]:
-    """Evaluate one run; returns its reach rows, run row and learning-curve rows."""
+def evaluate_run(args: tuple[GridRun, str, str, int, float, str]) -> dict[str, Any]:
+    """Evaluate one run; returns its reach rows, run row and learning-curve rows.
+
+    ``args`` = (run, outputs root, runs root, reaches, target radius [m], MCAP log directory
+    relative to the outputs root).
+    """
     import torch
 
     from armrepro.runs import load_controller
@@ -34,12 +38,12 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float]) -> dict[str, Any]:
     from armrepro.runs.train import eval_seed, library_versions
     from armrepro.task import ArmReachEnv
 
-    run, outputs, root, n_reaches, radius = args
+    run, outputs, root, n_reaches, radius, logs_rel = args
     torch.set_num_threads(1)
     rd = layout.run_dir(root, run.key)
     model = load_controller(rd)
     env = ArmReachEnv(**{**env_kwargs(run.config), "target_radius": radius})
-    log_rel = Path(tables.EVAL_LOGS.relative_to(tables.OUTPUTS)) / f"{run.key.relpath}.mcap"
+    log_rel = Path(logs_rel) / f"{run.key.relpath}.mcap"
     log_path = Path(outputs) / log_rel
     log_path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"run": {"relpath": run.key.relpath, "config_hash": run.config_hash, "stage": "evaluate",
@@ -72,7 +76,8 @@ def main(argv: list[str] | None = None) -> None:
     timer = Timer()
     runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate")
     root = str(runs_root(a.outputs, a.profile))
-    results = map_runs(evaluate_run, [(r, a.outputs, root, a.n_reaches, a.radius) for r in runs],
+    logs_rel = tables.EVAL_LOGS.relative_to(tables.OUTPUTS).as_posix()
+    results = map_runs(evaluate_run, [(r, a.outputs, root, a.n_reaches, a.radius, logs_rel) for r in runs],
                        a.jobs, "evaluate")
     write_csv(run_frame([x for r in results for x in r["reaches"]], tables.EVAL_REACH_COLUMNS),
               at(tables.EVAL_REACHES, a.outputs))

@@ -71,6 +71,19 @@ COACT_NACTIVE_COLUMNS = ["algo", "her", "strength", "condition", "n_active", "co
 COACT_RUNS = COACT_DIR / "runs.csv"
 COACT_META = COACT_DIR / "meta.json"
 
+# --- backend comparison (issue 6) ----------------------------------------------------------
+#: the reference runs (the same conditions trained with the other backend) live in
+#: ``outputs/runs/<profile>-reference``; ``reference.json`` there records what was asked for
+REFERENCE_SUFFIX = "-reference"
+REFERENCE_REQUEST = "reference.json"
+COMPARE_DIR = OUTPUTS / "backend_compare"
+#: one row per reference run: its final evaluation (the columns of EVAL_RUNS)
+COMPARE_RUNS = COMPARE_DIR / "runs.csv"
+#: one row per reference run x checkpoint: its learning curve (the columns of EVAL_CURVES)
+COMPARE_CURVES = COMPARE_DIR / "curves.csv"
+COMPARE_LOGS = COMPARE_DIR / "logs"
+COMPARE_META = COMPARE_DIR / "meta.json"
+
 # --- report ---------------------------------------------------------------------------------
 REPORT = OUTPUTS / "report.md"
 FIGURES = OUTPUTS / "figures"

@@ -1,0 +1,60 @@
+"""Stage ``backend-compare``: evaluate the reference runs of the backend comparison.
+
+    python -m armrepro.stages.backend_compare --profile paper --backend sb3 --algos td3 ddpg \\
+        --strength 1.0 --n-seeds 16
+
+The reference runs (``outputs/runs/<profile>-reference``, trained by the ``train-reference``
+stage with the other backend) get exactly the evaluate stage's treatment: the same 100 reaches of
+7.5 cm targets with each run's evaluation seed, and their learning curves. Writes
+``outputs/backend_compare/{runs,curves}.csv`` (the columns of the evaluate stage's tables), one MCAP
+log per run under ``outputs/backend_compare/logs/`` and ``meta.json``; the report sets them against
+the main study's runs of the same conditions. Finished reference runs are used, however many there
+are (the report states n); none at all gives empty tables and a report section that says so.
+"""
+
+from __future__ import annotations
+
+from armrepro.stages import tables
+from armrepro.stages.common import Timer, at, map_runs, parser, run_frame, write_csv, write_meta
+from armrepro.stages.evaluate import evaluate_run
+from armrepro.stages.grid import expand_grid, split_finished
+from armrepro.stages.train_reference import add_reference_args, read_request, reference_root
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = parser(__doc__.split("\n\n")[0])
+    add_reference_args(ap)
+    ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller (paper: 100)")
+    ap.add_argument("--radius", type=float, default=0.075, help="target radius [m] (paper: 0.075)")
+    a = ap.parse_args(argv)
+    if a.n_reaches < 1 or not a.radius > 0 or a.n_seeds < 0:
+        ap.error("--n-reaches must be >= 1, --radius > 0 and --n-seeds >= 0")
+    timer = Timer()
+    root = reference_root(a.outputs, a.profile)
+    grid = []
+    if a.n_seeds > 0:
+        grid = expand_grid(a.profile, [f"algo={','.join(sorted(a.algos))}", "her=true",
+                                       f"strength={a.strength}", f"seed=range(0,{a.n_seeds})"])
+    finished, missing = split_finished(grid, root)
+    logs_rel = tables.COMPARE_LOGS.relative_to(tables.OUTPUTS).as_posix()
+    results = map_runs(evaluate_run, [(r, a.outputs, str(root), a.n_reaches, a.radius, logs_rel)
+                                      for r in finished], a.jobs, "backend-compare")
+    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.COMPARE_RUNS, a.outputs))
+    write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),
+              at(tables.COMPARE_CURVES, a.outputs))
+    backends = sorted({r["run"]["backend"] for r in results})
+    write_meta(at(tables.COMPARE_META, a.outputs), {
+        "profile": a.profile, "reference_root": root.as_posix(), "request": read_request(root),
+        "backend": a.backend, "backends_found": backends, "algos": sorted(a.algos),
+        "strength": a.strength, "n_seeds": a.n_seeds, "n_reaches": a.n_reaches, "radius": a.radius,
+        "expected_runs": len(grid), "finished_runs": len(finished),
+        "missing_runs": [f"{r.key.relpath}: {why}" for r, why in missing],
+        "stage_wall_s": round(timer.seconds, 1)})
+    if backends and backends != [a.backend]:
+        print(f"backend-compare: warning: reference runs were trained with {backends}, not {a.backend}")
+    print(f"backend-compare: {len(finished)} of {len(grid)} reference runs evaluated in {timer.seconds:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""Backend comparison: its statistics on hand-checkable data and the report section it yields."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_report import make_outputs, section
+
+from armrepro.report import backends, stats
+from armrepro.report.document import build
+from armrepro.report.inputs import under
+from armrepro.stages import tables
+from armrepro.stages.train_reference import sweep_command
+
+HEADING = "## Training backends compared"
+
+
+def test_hodges_lehmann_and_holm_hand_computed() -> None:
+    # pairwise differences of [1, 2, 3] - [0, 0]: 1, 1, 2, 2, 3, 3 -> median 2
+    assert stats.hodges_lehmann([1, 2, 3], [0, 0]) == 2.0
+    assert stats.hodges_lehmann([1, np.nan], [0.5]) == 0.5
+    assert math.isnan(stats.hodges_lehmann([], [1.0]))
+    # Holm: sorted 0.01, 0.03, 0.04 -> 3 x 0.01, 2 x 0.03, max(0.06, 1 x 0.04)
+    np.testing.assert_allclose(stats.holm([0.01, 0.04, 0.03, np.nan])[:3], [0.03, 0.06, 0.06])
+    assert math.isnan(stats.holm([0.01, np.nan])[1])
+    lo, hi = stats.shift_interval([0.9, 1.0, 1.0, 0.95], [0.9, 1.0, 1.0, 0.95])
+    assert lo <= 0.0 <= hi
+    assert stats.shift_interval([1, 2], [0, 1]) == stats.shift_interval([1, 2], [0, 1])  # deterministic
+
+
+def _reference(root, shift: float = 0.0, seeds: int = 5, strength: float = 1.0) -> None:
+    """Reference tables = the main study's HER runs at ``strength``, success lowered by ``shift``."""
+    runs = pd.read_csv(under(tables.EVAL_RUNS, root))
+    curves = pd.read_csv(under(tables.EVAL_CURVES, root))
+    pick = lambda d: d[d["her"].astype(bool) & np.isclose(d["strength"], strength) & (d["seed"] < seeds)].copy()
+    r, c = pick(runs), pick(curves)
+    r["fraction_success"] = (r["fraction_success"] - shift).clip(0, 1)
+    c["fraction_success"] = np.where(c["step"] > 0, (c["fraction_success"] - shift).clip(0, 1), c["fraction_success"])
+    r["backend"] = "sb3"
+    under(tables.COMPARE_DIR, root).mkdir(parents=True, exist_ok=True)
+    for path, df in ((tables.COMPARE_RUNS, r), (tables.COMPARE_CURVES, c)):
+        df.to_csv(under(path, root), index=False)
+    under(tables.COMPARE_META, root).write_text(json.dumps({"strength": strength, "reference_root": "ref",
+                                                           "n_seeds": seeds}))
+
+
+def test_section_says_not_available_without_reference(tmp_path) -> None:
+    text = build(make_outputs(tmp_path)).read_text()
+    assert "Not available: the backend-compare stage has not run" in section(text, HEADING)
+
+
+def test_identical_reference_shows_no_difference(tmp_path) -> None:
+    root = make_outputs(tmp_path)
+    runs = pd.read_csv(under(tables.EVAL_RUNS, root))
+    runs["backend"] = "batched"
+    runs.to_csv(under(tables.EVAL_RUNS, root), index=False)
+    _reference(root, shift=0.0)
+    text = section(build(root).read_text(), HEADING)
+    assert "backend **batched**" in text and "backend **sb3**" in text
+    assert "fewer than 16 reference runs" in text  # 5 seeds per condition
+    for cond in ("DDPG-HER", "TD3-HER"):
+        row = next(line for line in text.splitlines() if line.startswith(f"| {cond}") and "final fraction" in line)
+        assert "p = 1.000" in row and "| 0.00 [" in row  # same samples: U test p = 1, shift 0
+        assert re.search(rf"\| {cond} +\| 0 of 8 ", text)
+    assert (root / "figures" / "backends_learning_curves.png").is_file()
+
+
+def test_shifted_reference_is_detected() -> None:
+    rng = np.random.default_rng(1)
+    n = 16
+    def frame(success, backend):
+        return pd.DataFrame({"condition": "TD3-HER", "strength": 1.0, "seed": np.arange(n),
+                             "fraction_success": success, "ttt_median": rng.uniform(0.1, 0.2, n),
+                             "trained": True, "backend": backend})
+    main = frame(rng.uniform(0.9, 1.0, n), "batched")
+    ref = frame(rng.uniform(0.4, 0.6, n), "sb3")
+    curves = lambda df: pd.concat([df.assign(step=s, sim_minutes=s / 3000,
+                                             fraction_success=df["fraction_success"] * (s > 0)) for s in (0, 15000, 30000)])
+    cmp = backends.comparison(main, curves(main), ref, curves(ref), 1.0)
+    row = cmp[cmp["metric"] == "final fraction success"].iloc[0]
+    assert row["p"] < 1e-4 and 0.3 < row["shift"] < 0.6 and row["shift_lo"] > 0
+    assert (row["main_n"], row["ref_n"]) == (n, n)
+    tests = backends.checkpoint_tests(curves(main), curves(ref), 1.0)
+    k, m, qmin = backends.curve_verdict(tests, "TD3-HER")
+    assert (k, m) == (2, 3) and qmin < 1e-3  # step 0 is identical (all zero), the later two differ
+    trained = cmp[cmp["metric"].str.startswith("trained")].iloc[0]
+    assert trained["p"] == 1.0
+
+
+def test_reference_sweep_command() -> None:
+    from pathlib import Path
+    cmd = sweep_command("paper", "sb3", ["ddpg", "td3"], 1.0, 16, Path("outputs/runs/paper-reference"), 2)
+    assert cmd[1:] == ["-m", "armrepro", "-m", "profile=paper", "backend=sb3", "algo=ddpg,td3", "her=true",
+                       "strength=1.0", "seed=range(0,16)", "out_root=outputs/runs/paper-reference",
+                       "hydra.launcher.n_jobs=2"]
+    # the batched backend trains a condition's seeds in its seed=0 job
+    assert "seed=0" in sweep_command("paper", "batched", ["td3"], 0.5, 16, Path("r"), 1)
