@@ -100,3 +100,21 @@ def test_reference_sweep_command() -> None:
                        "hydra.launcher.n_jobs=2"]
     # the batched backend trains a condition's seeds in its seed=0 job
     assert "seed=0" in sweep_command("paper", "batched", ["td3"], 0.5, 16, Path("r"), 1)
+
+
+def test_cost_of_batched_runs_reports_the_whole_process(tmp_path) -> None:
+    root = make_outputs(tmp_path)
+    runs = pd.read_csv(under(tables.EVAL_RUNS, root))
+    td3her = runs["condition"] == "TD3-HER"
+    runs["backend"] = np.where(td3her, "batched", "sb3")
+    runs.loc[td3her, ["train_peak_rss_mb", "process_peak_rss_mb", "seeds_per_process"]] = [20.0, 700.0, 5]
+    runs.loc[td3her, ["train_wall_s", "process_wall_s"]] = [60.0, 300.0]
+    runs.to_csv(under(tables.EVAL_RUNS, root), index=False)
+    text = build(root).read_text()
+    cost = section(text, "## Training cost per run")
+    row = next(line for line in cost.splitlines() if line.startswith("| 100 %") and "TD3-HER" in line)
+    assert "batched" in row and "700 [700-700]" in row and "20 [20-20]" in row and "5.00 [5-5]" not in row
+    sb3_row = next(line for line in cost.splitlines() if line.startswith("| 100 %") and "| DDPG " in line)
+    assert "sb3" in sb3_row  # sb3 runs are their own process: process RSS = run RSS
+    claim = next(line for line in section(text, "## The paper's claims").splitlines() if "peak memory" in line)
+    assert "700 MB" in claim and "**agrees**" in claim  # <= 2 x 500 MB

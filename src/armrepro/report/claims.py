@@ -207,9 +207,9 @@ def _shrink_claims(inp: ReportInputs) -> list[Claim]:
 
 
 def _cost_claims(inp: ReportInputs) -> list[Claim]:
-    part = inp.eval_runs[inp.eval_runs["condition"] == "TD3-HER"]
+    part = results.process_columns(inp.eval_runs[inp.eval_runs["condition"] == "TD3-HER"])
     wall = stats.median_range(results.wall_per_paper_run_min(part))[0]
-    rss = stats.median_range(part["train_peak_rss_mb"].to_numpy(float))[0]
+    rss = stats.median_range(part["process_peak_rss_mb"].to_numpy(float))[0]  # a batched process holds K seeds
     with np.errstate(divide="ignore", invalid="ignore"):
         cores_each = part["train_cpu_s"].to_numpy(float) / part["train_wall_s"].to_numpy(float)
     cores = stats.median_range(cores_each)[0]
@@ -217,7 +217,8 @@ def _cost_claims(inp: ReportInputs) -> list[Claim]:
     for name, pv, ours, unit, digits in (
             ("training wall time per run (TD3-HER, scaled to 100 000 steps)", paper.TRAIN_WALL_MINUTES, wall,
              "min", 1),
-            ("peak memory per run (TD3-HER)", paper.TRAIN_MEMORY_MB, rss, "MB", 0),
+            ("peak memory of a training process (TD3-HER; batched: one process trains all seeds of a "
+             "condition)", paper.TRAIN_MEMORY_MB, rss, "MB", 0),
             ("CPU cores busy during training (TD3-HER)", paper.TRAIN_CPU_CORES, cores, "cores", 2)):
         limit = COST_FACTOR * pv.number
         ok = None if not math.isfinite(ours) else ours <= limit + 1e-12

@@ -297,9 +297,13 @@ def _claims(inp: ReportInputs) -> list[str]:
 
 def _cost(inp: ReportInputs) -> list[str]:
     return ["## Training cost per run", "",
-            "Measured by the pipeline during training (columns `train_*` of the evaluate stage): wall-clock "
-            "and CPU time of the whole training run, including its periodic evaluations, and the peak "
-            "resident memory of the training process. Median [min-max] over the runs of a condition.", "",
+            "Measured by the pipeline during training (columns `train_*` and `process_*` of the evaluate "
+            "stage): wall-clock and CPU time of the whole training run, including its periodic evaluations, "
+            "and peak resident memory. Median [min-max] over the runs of a condition. With the batched "
+            "backend one process trains all seeds of a condition together: the per-run columns are each "
+            "seed's share (process total / seeds per process) and the process columns are the whole batch. "
+            "Times are wall-clock on a shared machine (other jobs running beside), so they are upper "
+            "bounds.", "",
             T.training_cost(results.training_cost(inp.eval_runs)), "",
             f"Paper (TD3-HER on a quad-core i7-4810MQ, {paper.TRAIN_WALL_MINUTES.source}, approx., from "
             f"text): wall {paper.TRAIN_WALL_MINUTES.text('{:g}')} per run, memory "

@@ -125,15 +125,35 @@ def shrink_summary(shrink: pd.DataFrame) -> pd.DataFrame:
          "ttt_median", "n_ttt"]]
 
 
+def process_columns(runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` with the training-process columns filled where absent (a run is its own process)."""
+    out = runs.copy()
+    for col, fallback in (("process_wall_s", "train_wall_s"), ("process_cpu_s", "train_cpu_s"),
+                          ("process_peak_rss_mb", "train_peak_rss_mb")):
+        src = out[fallback].astype(float)
+        out[col] = out[col].astype(float).fillna(src) if col in out else src
+    out["seeds_per_process"] = (out["seeds_per_process"].astype(float).fillna(1.0) if "seeds_per_process" in out
+                                else 1.0)
+    if "backend" not in out:
+        out["backend"] = np.nan
+    return out
+
+
 def training_cost(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per strength x condition: median, min, max of wall [min], CPU [min], peak RSS [MB], steps."""
+    """Per strength x condition: median, min, max of wall [min], CPU [min], peak RSS [MB], steps, and
+    of the training process (seeds trained together, its wall [min] and peak RSS [MB])."""
+    runs = process_columns(runs)
     rows = []
     for s in FIGURE_STRENGTHS:
         for c in paper.CONDITIONS:
             part = cell(runs, c, s)
-            row: dict[str, float | int | str] = {"strength": s, "condition": c, "n": int(len(part))}
+            backend = "+".join(sorted({str(b) for b in part["backend"].dropna()})) or "n/a"
+            row: dict[str, float | int | str] = {"strength": s, "condition": c, "n": int(len(part)),
+                                                 "backend": backend}
             for name, col, scale in (("wall_min", "train_wall_s", 1 / 60), ("cpu_min", "train_cpu_s", 1 / 60),
-                                     ("rss_mb", "train_peak_rss_mb", 1.0), ("steps", "train_steps", 1.0)):
+                                     ("rss_mb", "train_peak_rss_mb", 1.0), ("steps", "train_steps", 1.0),
+                                     ("seeds", "seeds_per_process", 1.0), ("pwall_min", "process_wall_s", 1 / 60),
+                                     ("prss_mb", "process_peak_rss_mb", 1.0)):
                 med, lo, hi, _ = stats.median_range(part[col].to_numpy(float) * scale)
                 row.update({f"{name}_median": med, f"{name}_min": lo, f"{name}_max": hi})
             rows.append(row)

@@ -138,10 +138,12 @@ def training_cost(df: pd.DataFrame) -> str:
         med, lo, hi = getattr(r, f"{name}_median"), getattr(r, f"{name}_min"), getattr(r, f"{name}_max")
         return f"{num(med, digits)} [{num(lo, digits)}-{num(hi, digits)}]" if not _bad(med) else NA
 
-    rows = [[pct(r.strength), r.condition, str(r.n), mr(r, "steps", 0), mr(r, "wall_min", 2),
-             mr(r, "cpu_min", 2), mr(r, "rss_mb", 0)] for r in df.itertuples(index=False)]
-    return markdown(["force", "condition", "runs", "training steps", "wall [min], median [range]",
-                     "CPU [min], median [range]", "peak RSS [MB], median [range]"], rows)
+    rows = [[pct(r.strength), r.condition, str(r.n), r.backend, mr(r, "steps", 0), mr(r, "wall_min", 2),
+             mr(r, "cpu_min", 2), mr(r, "rss_mb", 0), mr(r, "seeds", 0), mr(r, "pwall_min", 1), mr(r, "prss_mb", 0)]
+            for r in df.itertuples(index=False)]
+    return markdown(["force", "condition", "runs", "backend", "training steps", "wall [min] per run",
+                     "CPU [min] per run", "peak RSS [MB] per run", "seeds per process", "process wall [min]",
+                     "process peak RSS [MB]"], rows)
 
 
 def claims(rows: Sequence[Any]) -> str:

@@ -59,7 +59,10 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float, str]) -> dict[str, A
     run_row = {**keys, **s, "trained": bool(reaches["success"].any()), "train_steps": done["steps"],
                "train_wall_s": done["wall_s"], "train_cpu_s": done["cpu_s"],
                "train_peak_rss_mb": done["peak_rss_mb"], "mcap": log_rel.as_posix(),
-               "backend": done.get("backend", "sb3")}
+               "backend": done.get("backend", "sb3"), "seeds_per_process": done.get("n_seeds_batched", 1),
+               "process_wall_s": done.get("condition_wall_s", done["wall_s"]),
+               "process_cpu_s": done.get("condition_cpu_s", done["cpu_s"]),
+               "process_peak_rss_mb": done.get("condition_peak_rss_mb", done["peak_rss_mb"])}
     curve = pd.read_csv(rd / layout.CURVE_FILE)
     return {"reaches": [{**keys, **r} for r in reaches.to_dict("records")], "run": run_row,
             "curve": [{**keys, **r} for r in curve.to_dict("records")], "versions": done.get("versions", {})}

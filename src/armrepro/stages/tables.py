@@ -30,6 +30,9 @@ EVAL_RUN_COLUMNS = RUN_COLUMNS + [
     "trained",  # >= 1 target acquired in this evaluation (the paper's "successfully trained")
     "train_steps", "train_wall_s", "train_cpu_s", "train_peak_rss_mb", "mcap",  # mcap: log path
     "backend",  # training backend of the run: sb3 | batched
+    # the training process that trained this run: the run alone (sb3) or the whole batch of
+    # seeds_per_process seeds (batched, whose train_* columns are this seed's share of it)
+    "seeds_per_process", "process_wall_s", "process_cpu_s", "process_peak_rss_mb",
 ]
 #: one row per run x checkpoint: the learning curve written during training
 EVAL_CURVES = EVAL_DIR / "curves.csv"
