@@ -118,3 +118,16 @@ def test_cost_of_batched_runs_reports_the_whole_process(tmp_path) -> None:
     assert "sb3" in sb3_row  # sb3 runs are their own process: process RSS = run RSS
     claim = next(line for line in section(text, "## The paper's claims").splitlines() if "peak memory" in line)
     assert "700 MB" in claim and "**agrees**" in claim  # <= 2 x 500 MB
+
+
+def test_table_i_without_successes_at_start() -> None:
+    from armrepro.report import results
+
+    runs = pd.DataFrame({"condition": "DDPG", "strength": 1.0, "seed": [0, 1, 2], "trained": [True, True, False]})
+    reaches = pd.DataFrame({"condition": "DDPG", "strength": 1.0, "seed": [0, 0, 1, 2],
+                            "success": [True, False, True, False], "time_to_target": [0.0, np.nan, 0.24, np.nan]})
+    t = results.table_i_start_sensitivity(runs, reaches)
+    row = t[(t["condition"] == "DDPG") & (t["strength"] == 1.0)].iloc[0]
+    # seed 0 succeeded only at t = 0 (start inside the target), seed 1 by moving
+    assert (row["k"], row["k_start_only"], row["k_moving"], row["n"]) == (2, 1, 1, 3)
+    assert (row["reaches_ok"], row["reaches_ok_at_start"]) == (2, 1)

@@ -116,9 +116,20 @@ def _table_i(inp: ReportInputs) -> list[str]:
         "derived counts reproduce the paper's 60/64, 62/64, 95 % and 52 %). *Fisher p, ours vs paper* tests "
         "whether our count is compatible with the paper's (two-sided Fisher exact test).", "",
         T.table_i_grid(t1), "", T.table_i(t1), "",
+        *_table_i_sensitivity(inp),
         "HER vs no HER (two-sided Fisher exact test on trained / not trained), per algorithm and force:", "",
         T.her_tests(results.her_tests(inp.eval_runs)), "",
     ]
+
+
+def _table_i_sensitivity(inp: ReportInputs) -> list[str]:
+    if inp.eval_reaches.empty:
+        return []
+    sens = results.table_i_start_sensitivity(inp.eval_runs, inp.eval_reaches)
+    return ["Sensitivity: successes at t = 0. The arm starts each reach where the previous one ended, and "
+            "about 10 % of the targets lie within 7.5 cm of the start, so a reach can succeed with time to "
+            "target 0 s by the arm merely staying put for the dwell time. Table I counted again without "
+            "those reaches (evaluate stage's per-reach table):", "", T.table_i_start_sensitivity(sens), ""]
 
 
 def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:

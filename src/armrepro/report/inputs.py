@@ -22,6 +22,7 @@ REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
 }
 #: tables of the optional backend comparison (absent -> empty, and the report says it was not run)
 OPTIONAL_TABLES: dict[str, tuple[Path, list[str], str]] = {
+    "eval_reaches": (tables.EVAL_REACHES, tables.EVAL_REACH_COLUMNS, "evaluate"),
     "compare_runs": (tables.COMPARE_RUNS, tables.EVAL_RUN_COLUMNS, "backend_compare"),
     "compare_curves": (tables.COMPARE_CURVES, tables.EVAL_CURVE_COLUMNS, "backend_compare"),
 }
@@ -102,6 +103,7 @@ class ReportInputs:
     coact_nactive: pd.DataFrame
     meta: dict[str, dict[str, Any]] = field(default_factory=dict)
     missing_meta: list[str] = field(default_factory=list)
+    eval_reaches: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_REACH_COLUMNS))
     compare_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_RUN_COLUMNS))
     compare_curves: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS))
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run

@@ -42,6 +42,32 @@ def table_i(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def table_i_start_sensitivity(runs: pd.DataFrame, reaches: pd.DataFrame) -> pd.DataFrame:
+    """Table I recounted without the reaches that succeeded at t = 0 (target reached at the start).
+
+    A reach whose start posture already puts the hand in the target succeeds with time to target 0
+    if the arm merely stays there for the dwell time. Per strength x condition: trained k/n as in
+    Table I, runs trained only by such reaches, k/n without them, and Fisher p of that vs the paper.
+    """
+    rows = []
+    for s in paper.STRENGTHS:
+        for c in paper.CONDITIONS:
+            part, rch = cell(runs, c, s), cell(reaches, c, s)
+            ok = rch[rch["success"]]
+            moving = ok[ok["time_to_target"].astype(float) > 1e-9]
+            seeds_any, seeds_moving = set(ok["seed"]), set(moving["seed"])
+            n = int(len(part))
+            k_all = int(part["trained"].sum())
+            k_moving = int(part["seed"].isin(seeds_moving).sum())
+            pk, pn = paper.table_i_count(c, s), int(paper.SEEDS_PER_CONDITION.number)
+            rows.append({"strength": s, "condition": c, "n": n, "k": k_all,
+                         "k_start_only": len(seeds_any - seeds_moving), "k_moving": k_moving,
+                         "reaches_ok": int(len(ok)), "reaches_ok_at_start": int(len(ok) - len(moving)),
+                         "paper": paper.TABLE_I[(c, s)], "paper_k": pk, "paper_n": pn,
+                         "p_vs_paper": stats.fisher_exact(k_moving, n, pk, pn)[1]})
+    return pd.DataFrame(rows)
+
+
 def her_tests(runs: pd.DataFrame) -> pd.DataFrame:
     """HER vs no HER per algorithm x strength: trained counts, Fisher odds ratio and p (ours, paper's)."""
     rows = []

@@ -74,6 +74,15 @@ def table_i_grid(df: pd.DataFrame) -> str:
     return markdown(["Maximum muscle force (%)", *paper.CONDITIONS], rows)
 
 
+def table_i_start_sensitivity(df: pd.DataFrame) -> str:
+    """Table I without successes at t = 0: one row per strength x condition."""
+    rows = [[pct(r.strength), r.condition, f"{r.k}/{r.n}", f"{r.reaches_ok_at_start} of {r.reaches_ok}",
+             str(r.k_start_only), f"{r.k_moving}/{r.n} = {num(r.k_moving / r.n) if r.n else NA}",
+             f"{r.paper:.2f} ({r.paper_k}/{r.paper_n})", pval(r.p_vs_paper)] for r in df.itertuples(index=False)]
+    return markdown(["force", "condition", "trained (Table I)", "successful reaches at t = 0",
+                     "runs trained only by those", "trained without them", "paper", "Fisher p vs paper"], rows)
+
+
 def her_tests(df: pd.DataFrame) -> str:
     """Fisher exact test HER vs no HER per algorithm and strength (ours and on the paper's counts)."""
     rows = [[pct(r.strength), r.algo, f"{r.k_no_her}/{r.n_no_her}", f"{r.k_her}/{r.n_her}",
