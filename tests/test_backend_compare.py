@@ -68,6 +68,9 @@ def test_identical_reference_shows_no_difference(tmp_path) -> None:
         assert "p = 1.000" in row and "| 0.00 [" in row  # same samples: U test p = 1, shift 0
         assert re.search(rf"\| {cond} +\| 0 of 8 ", text)
     assert (root / "figures" / "backends_learning_curves.png").is_file()
+    wall = next(line for line in text.splitlines() if line.startswith("| TD3-HER") and line.rstrip().endswith("|")
+                and len(line.split("|")) == 6)
+    assert wall.split("|")[4].strip() == "1.0"  # the same runs on both sides: reference / main = 1
 
 
 def test_shifted_reference_is_detected() -> None:

@@ -13,7 +13,7 @@ import pandas as pd
 from armrepro.arm import ArmParams
 from armrepro.report import backends
 from armrepro.report import claims as claims_mod
-from armrepro.report import examples, figures, paper, results
+from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
 from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, under
 from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
@@ -371,6 +371,16 @@ def _backends(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figure
                 + ", ".join(f"{c}: {n}" for c, n in counts.items()) + "); the tests have little power.", ""]
     out += [T.markdown(["condition", "metric", f"main ({main_b})", f"reference ({ref_b})", "test", "shift [95 % CI]"],
                        _backend_rows(cmp)), ""]
+    cost_rows = []
+    for c in conds:
+        m, r = results.cell(inp.eval_runs, c, s), results.cell(inp.compare_runs, c, s)
+        wm = stats.median_range(results.wall_per_paper_run_min(m))[0]
+        wr = stats.median_range(results.wall_per_paper_run_min(r))[0]
+        cost_rows.append([c, T.num(wm, 2), T.num(wr, 2), T.num(wr / wm, 1) if wm > 0 else T.NA])  # nan-safe: n/a
+    out += ["Training wall time per run, scaled to 100 000 steps (median; batched: the seed's share of its "
+            "process), as measured during training under whatever else the machine was running then:", "",
+            T.markdown(["condition", f"main ({main_b}) [min]", f"reference ({ref_b}) [min]",
+                        "reference / main"], cost_rows), ""]
     out += [_image("backend learning curves", path, report_dir), "",
             "Learning curves, checkpoint by checkpoint (Mann-Whitney U on per-run success at each checkpoint, "
             "Holm-adjusted over the checkpoints of a condition):", ""]
