@@ -24,7 +24,8 @@ from armrepro.report.results import cell
 ALPHA = 0.05
 
 
-def _backend(df: pd.DataFrame) -> str:
+def backend_names(df: pd.DataFrame) -> str:
+    """The training backends of these runs, joined with "+" ("n/a" if unknown)."""
     names = sorted({str(b) for b in df.get("backend", pd.Series(dtype=str)).dropna()})
     return "+".join(names) if names else "n/a"
 
@@ -51,7 +52,7 @@ def comparison(main_runs: pd.DataFrame, main_curves: pd.DataFrame, ref_runs: pd.
     for c in sorted(ref_runs["condition"].unique()) if len(ref_runs) else []:
         m, r = cell(main_runs, c, strength), cell(ref_runs, c, strength)
         mc, rc = cell(main_curves, c, strength), cell(ref_curves, c, strength)
-        base = {"condition": c, "strength": strength, "main_backend": _backend(m), "ref_backend": _backend(r)}
+        base = {"condition": c, "strength": strength, "main_backend": backend_names(m), "ref_backend": backend_names(r)}
         for name, col in (("final fraction success", "fraction_success"), ("final time to target [s]", "ttt_median")):
             rows.append({**base, **_metric(name, m[col].to_numpy(float), r[col].to_numpy(float))})
         rows.append({**base, **_metric("learning-curve area (mean success over checkpoints)",
