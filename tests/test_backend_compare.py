@@ -8,7 +8,6 @@ import re
 
 import numpy as np
 import pandas as pd
-import pytest
 from test_report import make_outputs, section
 
 from armrepro.report import backends, stats

@@ -121,6 +121,13 @@ def _clip(x: th.Tensor, clip: float | None) -> th.Tensor:
     return x if clip is None else x.clamp(-clip, clip)
 
 
+def _init_layers(layers: nn.ModuleList, spec: NetSpec, k: int, gen: th.Generator) -> None:
+    """Seed ``k`` of every layer from ``gen`` in order; the output layer gets ``spec.output_uniform``."""
+    for i, lin in enumerate(layers):
+        last = i == len(layers) - 1
+        lin.init_seed(k, gen, spec.tf_init, spec.output_uniform if last else None)
+
+
 class StackedActor(nn.Module):
     """K deterministic actors: obs (K, B, 8) -> tanh actions (K, B, 6) in [-1, 1]."""
 
@@ -150,10 +157,7 @@ class StackedActor(nn.Module):
 
     def init_seed(self, k: int, gen: th.Generator) -> None:
         """Initialise seed ``k`` from ``gen`` (layers in order, output layer last)."""
-        s = self.spec
-        for i, lin in enumerate(self.layers):
-            last = i == len(self.layers) - 1
-            lin.init_seed(k, gen, s.tf_init, s.output_uniform if last else None)
+        _init_layers(self.layers, self.spec, k, gen)
 
 
 class StackedQ(nn.Module):
@@ -185,10 +189,7 @@ class StackedQ(nn.Module):
 
     def init_seed(self, k: int, gen: th.Generator) -> None:
         """Initialise seed ``k`` from ``gen`` (layers in order, output layer last)."""
-        s = self.spec
-        for i, lin in enumerate(self.layers):
-            last = i == len(self.layers) - 1
-            lin.init_seed(k, gen, s.tf_init, s.output_uniform if last else None)
+        _init_layers(self.layers, self.spec, k, gen)
 
 
 class StackedCritic(nn.Module):

@@ -18,9 +18,11 @@ Per run directory (same names and columns as ``runs.train``): ``config.yaml``, `
 ``build_model`` makes, so ``runs.load_controller`` loads it), ``final_eval.mcap`` and, last,
 ``done.json`` with ``config_hash`` and ``"backend": "batched"``.
 
-    python -m armrepro.batched.train algo=td3 her=true strength=1.0 profile=quick   # all its seeds ``wall_s`` / ``cpu_s`` (curve and
-done.json) and ``peak_rss_mb`` are this seed's share (condition total / number of seeds trained
-together); the condition totals are in done.json as ``condition_wall_s`` etc.
+    python -m armrepro.batched.train algo=td3 her=true strength=1.0 profile=quick   # all its seeds
+
+Cost: ``wall_s`` / ``cpu_s`` (curve and done.json) and ``peak_rss_mb`` are this seed's share
+(condition total / number of seeds trained together); the condition totals are in done.json as
+``condition_wall_s`` etc.
 
 Randomness: every seed has its own streams (env targets: as Gymnasium's ``reset(seed=seed)``;
 exploration and replay sampling: numpy Generators; weight init and target noise: torch
@@ -37,7 +39,6 @@ with the same config hash) are skipped; the others are trained together.
 from __future__ import annotations
 
 import json
-import logging
 import os
 import shutil
 import sys
@@ -63,20 +64,25 @@ from armrepro.batched.nets import StackedPolicy, scale_action, spec_from_config,
 from armrepro.batched.update import BatchedLearner, draw_target_noise, update_conf_from_config
 from armrepro.config import Config, env_kwargs
 from armrepro.runs import layout
-from armrepro.runs.artifacts import cpu_seconds, peak_rss_mb, read_done, to_yaml, write_atomic
+from armrepro.runs.artifacts import (
+    checkpoint_dir,
+    complete_checkpoints,
+    cpu_seconds,
+    peak_rss_mb,
+    prune_checkpoints,
+    read_done,
+    to_yaml,
+    write_atomic,
+    write_checkpoint,
+)
 from armrepro.runs.evaluation import summarize
 from armrepro.runs.train import config_dict, config_hash, eval_points, eval_seed, library_versions, run_key
 
 BACKEND = "batched"
 _CKPT_FILE = "seed_state.pt"
-_CKPT_COMPLETE = "COMPLETE"
 #: SeedSequence tags of the per-seed streams (the env stream is Gymnasium's, from the seed itself)
 TAG_EXPLORE, TAG_SAMPLE, TAG_INIT, TAG_NOISE = 0xB1, 0xB2, 0xB3, 0xB4
 GATHER_CHUNK = 25  # batches gathered from the buffers at once (memory vs. numpy call overhead)
-
-log = logging.getLogger("armrepro.batched")
-log.propagate = False
-
 
 def seed_rng(seed: int, tag: int) -> np.random.Generator:
     """numpy Generator of one per-seed stream."""
@@ -263,47 +269,19 @@ class BatchedTrainer:
 
 
 # --- run directories ----------------------------------------------------------------------------
-
-
-
-
-
-
-
-
-
-
 def _ckpt_steps(run_dir: Path, chash: str) -> set[int]:
-    root = run_dir / layout.CHECKPOINT_DIR
-    out: set[int] = set()
-    if root.is_dir():
-        for d in root.glob("step_*"):
-            try:
-                if (d / _CKPT_COMPLETE).read_text().strip() == chash and (d / _CKPT_FILE).is_file():
-                    out.add(int(d.name.split("_")[1]))
-            except (OSError, ValueError):
-                continue
-    return out
+    return {step for step, d in complete_checkpoints(run_dir, chash).items() if (d / _CKPT_FILE).is_file()}
 
 
 def _save_checkpoints(trainer: BatchedTrainer, run_dirs: Sequence[Path], hashes: Sequence[str],
                       extra: Sequence[dict[str, Any]]) -> None:
     step = trainer.num_timesteps
+    written = []
     for k, (rd, h) in enumerate(zip(run_dirs, hashes)):
-        root = rd / layout.CHECKPOINT_DIR
-        root.mkdir(exist_ok=True)
-        final = root / f"step_{step:09d}"
-        tmp = root / (final.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir()
-        th.save({**trainer.seed_state(k), "run": extra[k]}, tmp / _CKPT_FILE)
-        (tmp / _CKPT_COMPLETE).write_text(h)
-        shutil.rmtree(final, ignore_errors=True)
-        os.replace(tmp, final)
-    for rd in run_dirs:  # only now that every seed has the new one
-        for old in (rd / layout.CHECKPOINT_DIR).glob("step_*"):
-            if old.name != f"step_{step:09d}":
-                shutil.rmtree(old, ignore_errors=True)
+        state = {**trainer.seed_state(k), "run": extra[k]}
+        written.append(write_checkpoint(rd, step, h, lambda tmp, state=state: th.save(state, tmp / _CKPT_FILE)))
+    for rd, keep in zip(run_dirs, written):  # only now that every seed has the new one
+        prune_checkpoints(rd, keep)
 
 
 def _log_line(run_dirs: Sequence[Path], msg: str) -> None:
@@ -353,7 +331,7 @@ def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: 
     states: list[dict[str, Any]] = [{"curve": [], "wall_s": 0.0, "cpu_s": 0.0} for _ in range(K)]
     if common:
         step = max(common)
-        loaded = [th.load(rd / layout.CHECKPOINT_DIR / f"step_{step:09d}" / _CKPT_FILE, weights_only=False)
+        loaded = [th.load(checkpoint_dir(rd, step) / _CKPT_FILE, weights_only=False)
                   for rd in dirs]
         trainer.load_seed_states(loaded)
         states = [s["run"] for s in loaded]

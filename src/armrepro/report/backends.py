@@ -19,15 +19,9 @@ import numpy as np
 import pandas as pd
 
 from armrepro.report import stats
-from armrepro.report.results import cell
+from armrepro.report.results import backend_names, cell
 
 ALPHA = 0.05
-
-
-def backend_names(df: pd.DataFrame) -> str:
-    """The training backends of these runs, joined with "+" ("n/a" if unknown)."""
-    names = sorted({str(b) for b in df.get("backend", pd.Series(dtype=str)).dropna()})
-    return "+".join(names) if names else "n/a"
 
 
 def _metric(name: str, a: np.ndarray, b: np.ndarray) -> dict:

@@ -354,9 +354,10 @@ def _backends(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figure
     cmp = backends.comparison(inp.eval_runs, inp.eval_curves, inp.compare_runs, inp.compare_curves, s)
     tests = backends.checkpoint_tests(inp.eval_curves, inp.compare_curves, s)
     conds = sorted(inp.compare_runs["condition"].unique())
-    main_b = backends.backend_names(results.cell(inp.eval_runs, conds[0], s)) if conds else "n/a"
-    ref_b = backends.backend_names(inp.compare_runs)
-    path = figures.backend_curves(inp.eval_curves, inp.compare_curves, conds, s,
+    main_b = results.backend_names(results.cell(inp.eval_runs, conds[0], s)) if conds else "n/a"
+    ref_b = results.backend_names(inp.compare_runs)
+    path = figures.backend_curves(results.curve_bands(inp.eval_curves), results.curve_bands(inp.compare_curves),
+                                  conds, s,
                                   (f"main study ({main_b})", f"reference ({ref_b})"), figs / BACKENDS_FIGURE,
                                   dpi=dpi)
     out += [f"The main study's runs (backend **{main_b}**) against reference runs of the same conditions trained "

@@ -301,19 +301,16 @@ def coactivation_counts(nactive: pd.DataFrame, path: Path, dpi: int = DPI) -> Pa
 
 
 @styled
-def backend_curves(main_curves: pd.DataFrame, ref_curves: pd.DataFrame, conditions: list[str],
-                   strength: float, labels: tuple[str, str], path: Path, dpi: int = DPI) -> Path:
-    """Learning curves of the two training backends per condition: success (top), time to target (bottom)."""
-    from armrepro.report.stats import band
+def backend_curves(main_bands: tuple[pd.DataFrame, pd.DataFrame], ref_bands: tuple[pd.DataFrame, pd.DataFrame],
+                   conditions: list[str], strength: float, labels: tuple[str, str], path: Path,
+                   dpi: int = DPI) -> Path:
+    """Learning curves of the two training backends per condition: success (top), time to target (bottom).
 
+    ``main_bands`` / ``ref_bands``: (success band, time-to-target band) of ``results.curve_bands``.
+    """
     ncols = max(1, len(conditions))
     fig, axes = _figure(ncols, 2, size=(5.2 * ncols, 7.0))
-    by = ["condition", "strength"]
-    curves = []
-    for df, label, color in ((main_curves, labels[0], None), (ref_curves, labels[1], "0.15")):
-        d = df.assign(sim_minutes=df["sim_minutes"].astype(float).round(6))
-        curves.append((band(d, by, "sim_minutes", "fraction_success"), band(d, by, "sim_minutes", "ttt_median"),
-                       label, color))
+    curves = [(*main_bands, labels[0], None), (*ref_bands, labels[1], "0.15")]
     for j, c in enumerate(conditions):
         top, bottom = axes[0][j], axes[1][j]
         for sb, tb, label, color in curves:

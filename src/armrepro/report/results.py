@@ -151,6 +151,12 @@ def shrink_summary(shrink: pd.DataFrame) -> pd.DataFrame:
          "ttt_median", "n_ttt"]]
 
 
+def backend_names(df: pd.DataFrame) -> str:
+    """The training backends of these runs, joined with "+" ("n/a" if unknown)."""
+    names = sorted({str(b) for b in df.get("backend", pd.Series(dtype=str)).dropna()})
+    return "+".join(names) if names else "n/a"
+
+
 def process_columns(runs: pd.DataFrame) -> pd.DataFrame:
     """``runs`` with the training-process columns filled where absent (a run is its own process)."""
     out = runs.copy()
@@ -173,9 +179,8 @@ def training_cost(runs: pd.DataFrame) -> pd.DataFrame:
     for s in FIGURE_STRENGTHS:
         for c in paper.CONDITIONS:
             part = cell(runs, c, s)
-            backend = "+".join(sorted({str(b) for b in part["backend"].dropna()})) or "n/a"
             row: dict[str, float | int | str] = {"strength": s, "condition": c, "n": int(len(part)),
-                                                 "backend": backend}
+                                                 "backend": backend_names(part)}
             for name, col, scale in (("wall_min", "train_wall_s", 1 / 60), ("cpu_min", "train_cpu_s", 1 / 60),
                                      ("rss_mb", "train_peak_rss_mb", 1.0), ("steps", "train_steps", 1.0),
                                      ("seeds", "seeds_per_process", 1.0), ("pwall_min", "process_wall_s", 1 / 60),

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import resource
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,49 @@ def read_done(run_dir: Path) -> dict[str, Any] | None:
         return json.loads((run_dir / layout.DONE_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         return None
+
+
+CHECKPOINT_COMPLETE = "COMPLETE"  # marker file of a finished checkpoint; holds the run's config hash
+
+
+def checkpoint_dir(run_dir: Path, step: int) -> Path:
+    """Directory of the checkpoint at env step ``step``: ``checkpoints/step_<9 digits>``."""
+    return run_dir / layout.CHECKPOINT_DIR / f"step_{int(step):09d}"
+
+
+def complete_checkpoints(run_dir: Path, chash: str) -> dict[int, Path]:
+    """{step: directory} of the finished checkpoints written with config hash ``chash``."""
+    root = run_dir / layout.CHECKPOINT_DIR
+    out: dict[int, Path] = {}
+    if root.is_dir():
+        for d in root.glob("step_*"):
+            try:
+                if (d / CHECKPOINT_COMPLETE).read_text().strip() == chash:
+                    out[int(d.name.split("_")[1])] = d
+            except (OSError, ValueError):
+                continue
+    return out
+
+
+def write_checkpoint(run_dir: Path, step: int, chash: str, write: Callable[[Path], None]) -> Path:
+    """Write a checkpoint atomically: ``write(tmp_dir)``, the marker, then one rename; returns its dir."""
+    final = checkpoint_dir(run_dir, step)
+    final.parent.mkdir(exist_ok=True)
+    tmp = final.with_name(final.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    write(tmp)
+    (tmp / CHECKPOINT_COMPLETE).write_text(chash)
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(tmp, final)
+    return final
+
+
+def prune_checkpoints(run_dir: Path, keep: Path) -> None:
+    """Remove every checkpoint directory of the run but ``keep``."""
+    for old in (run_dir / layout.CHECKPOINT_DIR).glob("step_*"):
+        if old != keep:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def cpu_seconds() -> float:

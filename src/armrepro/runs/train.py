@@ -35,7 +35,16 @@ import pandas as pd
 
 from armrepro.config import Config, env_kwargs
 from armrepro.runs import layout
-from armrepro.runs.artifacts import cpu_seconds, peak_rss_mb, read_done, to_yaml, write_atomic
+from armrepro.runs.artifacts import (
+    complete_checkpoints,
+    cpu_seconds,
+    peak_rss_mb,
+    prune_checkpoints,
+    read_done,
+    to_yaml,
+    write_atomic,
+    write_checkpoint,
+)
 from armrepro.runs.evaluation import run_reaches, summarize
 
 log = logging.getLogger("armrepro.train")
@@ -43,7 +52,6 @@ log.propagate = False  # train.log only; the console gets one line per evaluatio
 
 #: Config keys that do not change results (excluded from the config hash).
 _NON_RESULT_KEYS = ("progress_bar", "out_root")
-_CKPT_COMPLETE = "COMPLETE"
 
 
 def config_dict(cfg: Config) -> dict[str, Any]:
@@ -118,36 +126,19 @@ def eval_points(total: int, every: int) -> list[int]:
 # --- checkpoints ------------------------------------------------------------------------------
 def _latest_checkpoint(run_dir: Path, chash: str) -> Path | None:
     """The newest complete checkpoint written with this config, or None."""
-    root = run_dir / layout.CHECKPOINT_DIR
-    if not root.is_dir():
-        return None
-    for d in sorted(root.glob("step_*"), reverse=True):
-        try:
-            if (d / _CKPT_COMPLETE).read_text().strip() == chash:
-                return d
-        except OSError:
-            continue
-    return None
+    found = complete_checkpoints(run_dir, chash)
+    return found[max(found)] if found else None
 
 
 def _save_checkpoint(run_dir: Path, chash: str, model: Any, state: dict[str, Any]) -> None:
-    """Write a checkpoint atomically: a temp dir, renamed when complete; older ones removed."""
+    """Write a checkpoint atomically (see :func:`write_checkpoint`); older ones removed."""
     from armrepro.rl.checkpoint import save_training_state
 
-    root = run_dir / layout.CHECKPOINT_DIR
-    root.mkdir(exist_ok=True)
-    final = root / f"step_{model.num_timesteps:09d}"
-    tmp = root / (final.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    save_training_state(model, tmp)
-    (tmp / "state.json").write_text(json.dumps(state))
-    (tmp / _CKPT_COMPLETE).write_text(chash)
-    shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
-    for old in root.glob("step_*"):
-        if old != final:
-            shutil.rmtree(old, ignore_errors=True)
+    def write(tmp: Path) -> None:
+        save_training_state(model, tmp)
+        (tmp / "state.json").write_text(json.dumps(state))
+
+    prune_checkpoints(run_dir, keep=write_checkpoint(run_dir, model.num_timesteps, chash, write))
 
 
 def _load_checkpoint(ckpt: Path, cfg: Config) -> tuple[Any, dict[str, Any]]:
