@@ -1,0 +1,76 @@
+"""Record (or recompute) the smoke profile's learning curves and weights of both backends.
+
+    python tests/golden.py record     # writes tests/data/golden_smoke.json (deliberate behaviour changes only)
+
+``tests/test_golden.py`` trains the same runs again and compares them bit for bit with the
+recorded file, so a refactor that claims "behaviour unchanged" is checked, not assumed. Runs are
+found by their ``done.json`` and identified by the (algo, her, strength, seed) of their
+``config.yaml``, so the check does not depend on the run-directory layout.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import torch
+import yaml
+
+DATA = Path(__file__).resolve().parent / "data" / "golden_smoke.json"
+#: learning-curve columns that are measurements of the machine, not results
+COST_COLUMNS = ("wall_s", "cpu_s")
+BACKENDS = ("sb3", "batched")
+
+
+def train_smoke(out_root: Path, backend: str) -> None:
+    """The smoke grid of ``backend`` into ``out_root`` (the README's sweep command)."""
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    cmd = [sys.executable, "-m", "armrepro", "-m", "profile=smoke", f"backend={backend}",
+           f"out_root={out_root}"]
+    subprocess.run(cmd, check=True, env=env, capture_output=True, text=True, timeout=1200)
+
+
+def weights_digest(model_zip: Path) -> dict[str, str]:
+    """sha256 of every tensor of the SB3 policy in ``model_zip`` (read with weights_only=True)."""
+    with zipfile.ZipFile(model_zip) as z:
+        state = torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True, map_location="cpu")
+    return {k: hashlib.sha256(v.detach().contiguous().numpy().tobytes()).hexdigest()[:20]
+            for k, v in sorted(state.items())}
+
+
+def collect(out_root: Path) -> dict[str, dict]:
+    """{"algo/her/strength/seed": {"curve": rows without cost columns, "weights": digests}}."""
+    out = {}
+    for done in sorted(Path(out_root).rglob("done.json")):
+        rd = done.parent
+        c = yaml.safe_load((rd / "config.yaml").read_text())
+        key = f"{c['algo']['name']}/{c['her']['enabled']}/{float(c['strength'])}/{int(c['seed'])}"
+        curve = pd.read_csv(rd / "learning_curve.csv").drop(columns=list(COST_COLUMNS))
+        out[key] = {"curve": json.loads(curve.to_json(orient="records", double_precision=15)),
+                    "weights": weights_digest(rd / "model.zip")}
+    return out
+
+
+def record(tmp: Path) -> dict:
+    """Train both backends' smoke grids under ``tmp`` and collect them."""
+    result = {}
+    for b in BACKENDS:
+        train_smoke(tmp / b, b)
+        result[b] = collect(tmp / b)
+    return result
+
+
+if __name__ == "__main__" and sys.argv[1:] == ["record"]:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        data = record(Path(d))
+    DATA.write_text(json.dumps(data, indent=1, sort_keys=True))
+    print(f"wrote {DATA}: " + ", ".join(f"{b} {len(v)} runs" for b, v in data.items()))
