@@ -1,38 +1,45 @@
 # train -> evaluate -> shrink-target -> coactivation -> report   (parameters: params.yaml)
 # train-reference -> backend-compare -> report: the optional backend comparison (reference.n-seeds > 0)
-#   dvc repro                       the profile in params.yaml (quick by default)
+#   dvc repro                       the profile and backend in params.yaml (quick, sb3 by default)
 #   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
+# Runs live in outputs/runs/<profile>/<backend>/, every stage's tables in outputs/<profile>/<backend>/.
+# Dependencies are whole packages: a stage depends on every package it imports (tests/test_dvc_deps.py).
+# A code change reruns `train`, whose sweep retrains the runs the change made stale (their code
+# fingerprint differs) and skips the others; pipeline.keep-stale: true keeps them, labelled stale.
 stages:
   train:
-    cmd: python -m armrepro -m profile=${profile} backend=${backend}
+    cmd: python -m armrepro -m profile=${profile} backend=${backend} keep_stale=${pipeline.keep-stale}
     deps:
       - conf
+      - src/armrepro/__main__.py
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
-      - src/armrepro/runs
       - src/armrepro/batched
-      - src/armrepro/config.py
-      - src/armrepro/__main__.py
+      - src/armrepro/runs
     params:
       - profile
       - backend
+      - pipeline.keep-stale
     outs:
-      - outputs/runs/${profile}:
+      - outputs/runs/${profile}/${backend}:
           persist: true      # finished runs are skipped, crashed ones resume
           cache: false
   train-reference:
     cmd: python -m armrepro.stages.train_reference --profile ${profile} ${workers} ${reference}
     deps:
       - conf
+      - src/armrepro/__main__.py
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
-      - src/armrepro/runs
       - src/armrepro/batched
-      - src/armrepro/config.py
-      - src/armrepro/__main__.py
-      - src/armrepro/stages/train_reference.py
+      - src/armrepro/runs
+      - src/armrepro/stages
     params:
       - profile
       - reference
@@ -41,86 +48,116 @@ stages:
           persist: true
           cache: false
   backend-compare:
-    cmd: python -m armrepro.stages.backend_compare --profile ${profile} ${workers} ${reference} ${evaluate}
+    cmd: python -m armrepro.stages.backend_compare --profile ${profile} --main-backend ${backend} ${pipeline} ${workers} ${reference} ${evaluate}
     deps:
       - outputs/runs/${profile}-reference
-      - src/armrepro/stages/backend_compare.py
-      - src/armrepro/stages/train_reference.py
-      - src/armrepro/stages/evaluate.py
-      - src/armrepro/stages/common.py
-      - src/armrepro/stages/grid.py
-      - src/armrepro/stages/tables.py
-      - src/armrepro/runs/evaluation.py
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
     params:
       - profile
+      - backend
+      - pipeline
       - workers
       - reference
       - evaluate
     outs:
-      - outputs/backend_compare:
+      - outputs/${profile}/${backend}/backend_compare:
           cache: false
   evaluate:
-    cmd: python -m armrepro.stages.evaluate --profile ${profile} ${pipeline} ${workers} ${evaluate}
+    cmd: python -m armrepro.stages.evaluate --profile ${profile} --backend ${backend} ${pipeline} ${workers} ${evaluate}
     deps:
-      - outputs/runs/${profile}
-      - src/armrepro/stages/evaluate.py
-      - src/armrepro/stages/common.py
-      - src/armrepro/stages/grid.py
-      - src/armrepro/stages/tables.py
-      - src/armrepro/runs/evaluation.py
-      - src/armrepro/runs/mcaplog.py
+      - outputs/runs/${profile}/${backend}
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
     params:
       - profile
+      - backend
       - pipeline
       - workers
       - evaluate
     outs:
-      - outputs/eval:
+      - outputs/${profile}/${backend}/eval:
           cache: false
   shrink-target:
-    cmd: python -m armrepro.stages.shrink_target --profile ${profile} ${pipeline} ${workers} ${shrink_target}
+    cmd: python -m armrepro.stages.shrink_target --profile ${profile} --backend ${backend} ${pipeline} ${workers} ${shrink_target}
     deps:
-      - outputs/runs/${profile}
-      - src/armrepro/stages/shrink_target.py
-      - src/armrepro/stages/common.py
-      - src/armrepro/stages/grid.py
-      - src/armrepro/stages/tables.py
-      - src/armrepro/runs/evaluation.py
+      - outputs/runs/${profile}/${backend}
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
     params:
       - profile
+      - backend
       - pipeline
       - workers
       - shrink_target
     outs:
-      - outputs/shrink_target:
+      - outputs/${profile}/${backend}/shrink_target:
           cache: false
   coactivation:
-    cmd: python -m armrepro.stages.coactivation ${coactivation}
+    cmd: python -m armrepro.stages.coactivation --profile ${profile} --backend ${backend} ${coactivation}
     deps:
-      - outputs/eval
-      - src/armrepro/stages/coactivation.py
-      - src/armrepro/stages/tables.py
-      - src/armrepro/runs/mcaplog.py
+      - outputs/${profile}/${backend}/eval
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
     params:
+      - profile
+      - backend
       - coactivation
     outs:
-      - outputs/coactivation:
+      - outputs/${profile}/${backend}/coactivation:
           cache: false
   report:
-    cmd: python -m armrepro.stages.report ${pipeline} ${report}
+    cmd: python -m armrepro.stages.report --profile ${profile} --backend ${backend} ${pipeline} ${report}
     deps:
-      - outputs/eval
-      - outputs/shrink_target
-      - outputs/coactivation
-      - outputs/backend_compare
+      - outputs/${profile}/${backend}/eval
+      - outputs/${profile}/${backend}/shrink_target
+      - outputs/${profile}/${backend}/coactivation
+      - outputs/${profile}/${backend}/backend_compare
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
       - src/armrepro/report
-      - src/armrepro/stages/report.py
-      - src/armrepro/stages/tables.py
     params:
+      - profile
+      - backend
       - pipeline
       - report
     outs:
-      - outputs/report.md:
+      - outputs/${profile}/${backend}/report.md:
           cache: false
-      - outputs/figures:
+      - outputs/${profile}/${backend}/figures:
           cache: false

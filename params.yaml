@@ -7,6 +7,7 @@ backend: sb3             # training backend of the main study: sb3 | batched (th
                          # trains a condition's seeds together in one process, ~7x faster on 2 cores)
 pipeline:
   allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top
+  keep-stale: false      # true: keep runs trained by older code instead of retraining them (the report labels them)
 workers:
   jobs: 2                # worker processes of the evaluation stages (one per core)
 evaluate:

@@ -71,7 +71,7 @@ def child_sb3(algo: str, her: str, steps: int, eval_reaches: int) -> dict[str, f
 
 def child_batched(algo: str, her: str, k: int, steps: int, eval_reaches: int) -> dict[str, float]:
     """K seeds in one batched process: seed-steps per second of training and of evaluation."""
-    from armrepro.batched.train import BatchedTrainer
+    from armrepro.batched.trainer import BatchedTrainer
 
     cfg = _cfg(algo, her)
     tr = BatchedTrainer([replace(cfg, seed=s) for s in range(k)])
@@ -80,7 +80,7 @@ def child_batched(algo: str, her: str, k: int, steps: int, eval_reaches: int) ->
     tr.learn(300 + steps)
     train = k * steps / (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    tr.evaluate(eval_reaches)
+    tr.evaluate(eval_reaches, list(range(k)))
     ev = k * eval_reaches * REACH_STEPS / (time.perf_counter() - t0)
     return {"train": train, "eval": ev, "rss_mb": _rss_mb(), "buffer_mb": tr.buffer.nbytes / 1e6}
 

@@ -27,7 +27,8 @@ def smoke_run(root: Path) -> Path:
     """Train a smoke DDPG-HER controller under ``root``; return its run directory."""
     from armrepro.config import compose_config
     from armrepro.runs import layout
-    from armrepro.runs.train import run_key, train_run
+    from armrepro.runs.driver import train_run
+    from armrepro.runs.identity import run_key
 
     cfg = compose_config(["profile=smoke", f"out_root={root}", "algo=ddpg", "her=true"])
     run_dir = layout.run_dir(root, run_key(cfg))

@@ -17,18 +17,19 @@ strength: 1.0                   # paper: 1.0 and 0.5
 seed: 0
 torch_threads: 1                # rl-spec §5.3: 1 thread per run (speed + bit-identical reruns)
 progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
-out_root: outputs/runs/${profile.name}   # one root per profile: quick and paper runs never overwrite each other
+keep_stale: false               # true: keep finished runs trained by other code (labelled stale) instead of retraining
+out_root: outputs/runs/${profile.name}   # one root per profile; the driver adds <backend>[/<variant>] below it
 
 # env: see EnvConf defaults (paper values); override e.g. env.target_radius=0.05
 
 hydra:
-  output_subdir: null           # no .hydra/ per job: the run writes its own config.yaml (runs/train.py)
+  output_subdir: null           # no .hydra/ per job: the run writes its own config.yaml (runs/driver.py)
   job:
     name: train
-  # A single run and a sweep job with the same config land in the same directory
-  # (pipeline-conventions §1.5; booleans render as True/False).
+  # Hydra's own job directory is the runs root: the run driver chooses each run's directory
+  # (armrepro.runs.identity.run_dir_of: variant included), so Hydra must not create one per job.
   run:
-    dir: ${out_root}/algo=${algo.name}/her=${her.enabled}/strength=${strength}/seed=${seed}
+    dir: ${out_root}
   sweep:
     dir: ${out_root}
-    subdir: algo=${algo.name}/her=${her.enabled}/strength=${strength}/seed=${seed}
+    subdir: .

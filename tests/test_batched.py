@@ -27,14 +27,16 @@ from armrepro.batched.nets import (
     unflatten_obs,
     unscale_action,
 )
-from armrepro.batched.train import BatchedTrainer, train_condition
+from armrepro.batched.trainer import BatchedTrainer
 from armrepro.batched.update import BatchedLearner, update_conf_from_config
 from armrepro.config import Config, compose_config, env_kwargs
 from armrepro.rl.build import build_model
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
 from armrepro.runs.mcaplog import read_reach_log
-from armrepro.runs.train import config_hash, eval_seed, run_key
+from armrepro.runs.driver import train_runs as train_condition
+from armrepro.runs.identity import config_hash, run_key
+from armrepro.runs.schedule import eval_seed
 from armrepro.task import ArmReachEnv
 from armrepro.task.env import PENALTY_KEY
 
@@ -355,7 +357,7 @@ def test_exploration_and_warmup() -> None:
 
 
 def _run(tmp: Path, algo: str, her: str, seeds: list[int]) -> tuple[list[Config], list[Path]]:
-    cfg = smoke(f"algo={algo}", f"her={her}", f"out_root={tmp}")
+    cfg = smoke(f"algo={algo}", f"her={her}", f"out_root={tmp}", "backend=batched")
     cfgs = [replace(cfg, seed=s) for s in seeds]
     return cfgs, [layout.run_dir(tmp, run_key(c)) for c in cfgs]
 
@@ -389,7 +391,7 @@ def test_train_condition_artifacts_and_skip(tmp_path: Path) -> None:
 
 
 def test_resume_equals_uninterrupted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import armrepro.batched.train as bt
+    import armrepro.runs.driver as bt
 
     cfgs, dirs = _run(tmp_path / "a", "ddpg", "true", [0, 1])
     train_condition(cfgs, dirs)

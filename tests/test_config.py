@@ -103,9 +103,9 @@ def test_env_kwargs_build_the_env() -> None:
 # --- output dirs, sweeps, launchers -------------------------------------------------------------
 def test_run_and_sweep_dirs_coincide() -> None:
     cfg = _compose_raw(["algo=ddpg", "her=\"false\"", "strength=0.5", "seed=7"], hydra_node=True)
-    run_dir = cfg.hydra.run.dir
-    assert run_dir == f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}"
-    assert run_dir == "outputs/runs/paper/algo=ddpg/her=False/strength=0.5/seed=7"
+    # Hydra's job directory is the runs root for a single run and a sweep alike: the run driver, not
+    # Hydra, chooses each run's directory (backend and variant included), so Hydra creates no empty ones
+    assert cfg.hydra.run.dir == cfg.hydra.sweep.dir == "outputs/runs/paper" and cfg.hydra.sweep.subdir == "."
     assert cfg.hydra.job.name == "train"
     assert isinstance(to_config(cfg), Config)  # the hydra node is dropped
 

@@ -23,7 +23,8 @@ from armrepro.export import (  # noqa: E402
     main, random_observations, sidecar_path, torch_actor,
 )
 from armrepro.runs import layout, load_controller, load_run_config  # noqa: E402
-from armrepro.runs.train import run_key, train_run  # noqa: E402
+from armrepro.runs.driver import train_run  # noqa: E402
+from armrepro.runs.identity import run_key  # noqa: E402
 from armrepro.task import ArmReachEnv  # noqa: E402
 
 ALGOS = ("ddpg", "td3")

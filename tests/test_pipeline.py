@@ -68,7 +68,8 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
     assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "train-reference",
                                "backend-compare", "report"}
-    report = (repo / "outputs" / "report.md").read_text()
+    study = repo / "outputs" / "smoke" / "sb3"
+    report = (study / "report.md").read_text()
     headings = [line for line in report.splitlines() if line.startswith("## ")]
     for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
                     "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost",
@@ -77,12 +78,12 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert links
     for link in links:
-        png = (repo / "outputs" / link).resolve()
+        png = (study / link).resolve()
         assert png.is_file(), link
         assert png.read_bytes()[:8] == PNG_MAGIC, link
-    runs = pd.read_csv(repo / "outputs" / "eval" / "runs.csv")
+    runs = pd.read_csv(study / "eval" / "runs.csv")
     assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
-    ref = pd.read_csv(repo / "outputs" / "backend_compare" / "runs.csv")
+    ref = pd.read_csv(study / "backend_compare" / "runs.csv")
     assert sorted(ref["condition"]) == ["DDPG-HER", "DDPG-HER", "TD3-HER", "TD3-HER"]
     assert set(ref["backend"]) == {"batched"} and set(runs["backend"]) == {"sb3"}
     backends = report[report.index("## Training backends compared"):]
@@ -116,7 +117,7 @@ def test_report_parameter_reruns_only_report(repo):
 
 @pytest.mark.slow
 def test_missing_run_makes_evaluate_fail_naming_it(repo):
-    victim = repo / "outputs" / "runs" / "smoke" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
+    victim = repo / "outputs" / "runs" / "smoke" / "sb3" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
     (victim / "done.json").unlink()
     res = dvc(repo, "repro", "--single-item", "evaluate", check=False)
     assert res.returncode != 0

@@ -18,7 +18,8 @@ from armrepro.config import compose_config
 from armrepro.replay import GIF_FILE, MCAP_FILE, REPLAY_METADATA, main, replay
 from armrepro.runs import layout
 from armrepro.runs.mcaplog import TOPICS, read_reach_log
-from armrepro.runs.train import run_key, train_run
+from armrepro.runs.driver import train_run
+from armrepro.runs.identity import run_key
 
 N_REACHES = 3
 STEPS_PER_REACH = 51  # t = 0 sample + 50 control steps of a 1 s reach

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -10,7 +12,7 @@ from armrepro.arm import MUSCLE_NAMES
 from armrepro.runs import layout
 from armrepro.runs.evaluation import run_reaches, run_reaches_batch
 from armrepro.stages import coactivation
-from armrepro.stages.common import select_runs
+from armrepro.stages.common import select_runs, study_root, study_variant
 from armrepro.stages.grid import expand_grid, split_finished
 from armrepro.task import ArmReachEnv
 
@@ -27,18 +29,55 @@ def test_grid_sizes_follow_the_profiles():
     assert len(expand_grid("smoke", ["algo=td3", "seed=0"])) == 4
 
 
-def test_missing_runs_are_named(tmp_path, capsys):
-    runs = expand_grid("smoke", ["algo=td3", "her=false", "strength=1.0"])
-    done, missing = split_finished(runs, tmp_path / "runs")
-    assert done == [] and len(missing) == 2 and all(why == "not started" for _, why in missing)
-    # a done.json from another config does not count
-    d = layout.run_dir(tmp_path / "runs", runs[0].key)
+def _grid(tmp_path, *overrides):
+    return expand_grid("smoke", [*overrides, f"out_root={tmp_path / 'runs' / 'smoke'}"])
+
+
+def test_missing_and_stale_runs_are_named(tmp_path):
+    from armrepro.runs.identity import code_fingerprint
+
+    runs = _grid(tmp_path, "algo=td3", "her=false", "strength=1.0")
+    st = split_finished(runs)
+    assert st.finished == [] and len(st.missing) == 2 and all(why == "not started" for _, why in st.missing)
+    # a done.json from another config, or from other code, does not count: the run is stale
+    d = runs[0].run_dir
+    assert d == tmp_path / "runs/smoke/sb3/algo=td3/her=False/strength=1.0/seed=0"
     d.mkdir(parents=True)
     (d / layout.DONE_FILE).write_text('{"config_hash": "other"}')
-    _, missing = split_finished(runs, tmp_path / "runs")
-    assert "another config" in missing[0][1]
+    st = split_finished(runs)
+    assert "another config" in st.stale[0][1] and len(st.missing) == 1
+    (d / layout.DONE_FILE).write_text(json.dumps({"config_hash": runs[0].config_hash, "code_fingerprint": "old"}))
+    st = split_finished(runs)
+    assert [r for r, _ in st.stale] == [runs[0]] and "other code" in st.stale[0][1]
+    (d / layout.DONE_FILE).write_text(json.dumps({"config_hash": runs[0].config_hash,
+                                                  "code_fingerprint": code_fingerprint()["id"]}))
+    assert split_finished(runs).finished == [runs[0]]
     with pytest.raises(SystemExit, match="algo=ddpg/her=False/strength=0.5/seed=0"):
         select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate")
+
+
+def test_stages_refuse_stale_runs_unless_told(tmp_path):
+    runs = _grid(tmp_path)
+    for r in runs:
+        r.run_dir.mkdir(parents=True)
+        (r.run_dir / layout.DONE_FILE).write_text(json.dumps({"config_hash": r.config_hash,
+                                                              "code_fingerprint": "old"}))
+    with pytest.raises(SystemExit, match="16 of 16 runs .* are stale"):
+        select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate")
+    sel = select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate", keep_stale=True)
+    assert len(sel.runs) == 16 and len(sel.stale) == 16 and sel.missing == []
+
+
+def test_a_variant_study_has_its_own_runs_and_tables(tmp_path):
+    base = _grid(tmp_path, "algo=td3", "her=true", "strength=1.0", "seed=0")[0]
+    var = _grid(tmp_path, "algo=td3", "her=true", "strength=1.0", "seed=0", "env.target_radius=0.05")[0]
+    bat = _grid(tmp_path, "algo=td3", "her=true", "strength=1.0", "seed=0", "backend=batched")[0]
+    assert len({base.run_dir, var.run_dir, bat.run_dir}) == 3
+    assert var.run_dir.parents[3].name == "env.target_radius=0.05"
+    assert bat.run_dir.parents[3].name == "batched"
+    assert study_variant([var]) == "env.target_radius=0.05" and study_variant([base]) is None
+    assert study_root(tmp_path, "smoke", "sb3", "env.target_radius=0.05") == \
+        tmp_path / "smoke/sb3/env.target_radius=0.05"
 
 
 def test_lockstep_batch_equals_single_env_evaluations():
@@ -83,20 +122,3 @@ def test_coactivation_counts_on_crafted_commands():
     assert hist.groupby("muscle")["count"].sum().eq(3).all()
     top = hist[(hist["muscle"] == "brachialis") & (hist["bin_hi"] == 1.0)]
     assert int(top["count"].iloc[0]) == 2  # 1.0 and 0.98 land in the last bin
-
-
-def test_runs_of_either_backend_count(tmp_path):
-    import dataclasses
-    import json
-
-    from armrepro.config import Backend
-    from armrepro.runs.train import config_hash
-
-    run = expand_grid("smoke", ["algo=td3", "her=true", "strength=1.0", "seed=0"])[0]
-    d = layout.run_dir(tmp_path, run.key)
-    d.mkdir(parents=True)
-    batched = config_hash(dataclasses.replace(run.config, backend=Backend.batched))
-    assert batched != run.config_hash
-    (d / layout.DONE_FILE).write_text(json.dumps({"config_hash": batched}))
-    done, missing = split_finished([run], tmp_path)
-    assert done == [run] and missing == []

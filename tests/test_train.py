@@ -19,7 +19,9 @@ from armrepro.config import compose_config, env_kwargs
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
 from armrepro.runs.mcaplog import read_reach_log
-from armrepro.runs.train import config_hash, eval_points, eval_seed, run_key, train_run
+from armrepro.runs.driver import train_run
+from armrepro.runs.identity import config_hash, run_dir_of, runs_root_of
+from armrepro.runs.schedule import eval_points, eval_seed
 from armrepro.task import ArmReachEnv
 
 SMOKE = ["profile=smoke"]
@@ -51,9 +53,9 @@ def test_eval_points():
 @pytest.mark.parametrize("algo, her", [("td3", "true"), ("ddpg", "false")])
 def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
     cfg = smoke_cfg(tmp_path, f"algo={algo}", f"her={her}")
-    run = layout.run_dir(tmp_path, run_key(cfg))
-    result = train_run(cfg, run)
-    assert run.relative_to(tmp_path).as_posix() == f"algo={algo}/her={her.capitalize()}/strength=1.0/seed=0"
+    run = run_dir_of(cfg)
+    result = train_run(cfg)
+    assert run.relative_to(tmp_path).as_posix() == f"sb3/algo={algo}/her={her.capitalize()}/strength=1.0/seed=0"
     for name in (layout.CONFIG_FILE, layout.VERSIONS_FILE, layout.CURVE_FILE, layout.MODEL_FILE,
                  layout.EVAL_LOG_FILE, layout.DONE_FILE, layout.TRAIN_LOG_FILE):
         assert (run / name).is_file(), name
@@ -83,33 +85,40 @@ def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
     np.testing.assert_allclose(rerun["target_q1"], rlog.reaches["target_q1"])
     # a finished run is skipped and writes nothing
     before = tree_state(tmp_path)
-    again = train_run(cfg, run)
+    again = train_run(cfg)
     assert again == done
     assert tree_state(tmp_path) == before
 
 
-def test_changed_config_reruns(tmp_path):
-    cfg = smoke_cfg(tmp_path)
-    run = layout.run_dir(tmp_path, run_key(cfg))
-    first = train_run(cfg, run)
-    cfg2 = smoke_cfg(tmp_path, "algo.tau=0.01")
+def test_other_setting_lands_in_its_own_directory_and_leaves_the_first_run_untouched(tmp_path):
+    cfg = smoke_cfg(tmp_path, "algo=ddpg", "her=false")
+    first = train_run(cfg)
+    before = tree_state(tmp_path)
+    cfg2 = smoke_cfg(tmp_path, "algo=ddpg", "her=false", "env.target_radius=0.05")
     assert config_hash(cfg2) != config_hash(cfg)
-    second = train_run(cfg2, run)
+    second = train_run(cfg2)
+    run2 = run_dir_of(cfg2)
+    assert run2 != run_dir_of(cfg)
+    assert run2.relative_to(tmp_path).as_posix() == "sb3/env.target_radius=0.05/algo=ddpg/her=False/strength=1.0/seed=0"
+    assert json.loads((run2.parents[3] / layout.VARIANT_FILE).read_text())["settings"] == {"env.target_radius": 0.05}
     assert second["config_hash"] == config_hash(cfg2) != first["config_hash"]
+    after = tree_state(tmp_path)
+    assert {k: v for k, v in after.items() if k in before} == before  # the first run: not a byte changed
+    assert train_run(cfg) == json.loads((run_dir_of(cfg) / layout.DONE_FILE).read_text())  # skipped: finished
+    assert first["config_hash"] == config_hash(cfg)
 
 
 def test_same_seed_same_results(tmp_path):
     runs = []
     for sub in ("a", "b"):
         cfg = smoke_cfg(tmp_path / sub, "algo=ddpg", "her=true")
-        run = layout.run_dir(tmp_path / sub, run_key(cfg))
-        train_run(cfg, run)
-        runs.append(run)
+        train_run(cfg)
+        runs.append(run_dir_of(cfg))
     pd.testing.assert_frame_equal(curve_without_timing(runs[0]), curve_without_timing(runs[1]))
     assert policy_weights(runs[0]) == policy_weights(runs[1])
     other = smoke_cfg(tmp_path / "c", "algo=ddpg", "her=true", "seed=1")
-    run_c = layout.run_dir(tmp_path / "c", run_key(other))
-    train_run(other, run_c)
+    run_c = run_dir_of(other)
+    train_run(other)
     assert policy_weights(run_c) != policy_weights(runs[0])
 
 
@@ -127,7 +136,7 @@ def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     root = tmp_path / "killed"
     proc = subprocess.Popen(_cli(root, *overrides), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cfg = compose_config([*SMOKE, f"out_root={root}", *overrides])
-    run = layout.run_dir(root, run_key(cfg))
+    run = run_dir_of(cfg)
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
         if list((run / layout.CHECKPOINT_DIR).glob("step_000000400")):
@@ -142,7 +151,7 @@ def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     res = subprocess.run(_cli(root, *overrides), capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "resumed" in (run / layout.TRAIN_LOG_FILE).read_text()
-    ref_run = layout.run_dir(ref_root, run_key(cfg))
+    ref_run = run_dir_of(compose_config([*SMOKE, f"out_root={ref_root}", *overrides]))
     pd.testing.assert_frame_equal(curve_without_timing(run), curve_without_timing(ref_run))
     assert policy_weights(run) == policy_weights(ref_run)
 
@@ -153,13 +162,14 @@ def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
                f"hydra.launcher.submitit_folder={tmp_path}/.submitit/%j", multirun=True)
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
-    keys = layout.find_runs(tmp_path)
+    root = runs_root_of(smoke_cfg(tmp_path, "profile.total_timesteps=200", "profile.eval_every=100"))
+    keys = layout.find_runs(root)
     assert [(k.algo, k.her, k.seed) for k in keys] == [("ddpg", False, 0), ("ddpg", False, 1)]
-    assert all(layout.is_finished(tmp_path, k) for k in keys)
-    before = tree_state(tmp_path / "algo=ddpg")
+    assert all(layout.is_finished(root, k) for k in keys)
+    before = tree_state(root / "algo=ddpg")
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0
-    assert tree_state(tmp_path / "algo=ddpg") == before
+    assert tree_state(root / "algo=ddpg") == before
 
 
 def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
@@ -169,8 +179,9 @@ def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode != 0
     assert "seed" in res.stderr
-    keys = layout.find_runs(tmp_path)
-    assert [(k.seed, layout.is_finished(tmp_path, k)) for k in keys] == [(0, True)]
+    root = runs_root_of(smoke_cfg(tmp_path, "profile.total_timesteps=200", "profile.eval_every=100"))
+    keys = layout.find_runs(root)
+    assert [(k.seed, layout.is_finished(root, k)) for k in keys] == [(0, True)]
 
 
 def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
@@ -180,11 +191,13 @@ def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
                          timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "trained by the seed=0 job" in res.stderr
-    keys = layout.find_runs(tmp_path)
-    assert [k.seed for k in keys] == [0, 1] and all(layout.is_finished(tmp_path, k) for k in keys)
+    root = runs_root_of(smoke_cfg(tmp_path, *common))
+    assert root.relative_to(tmp_path).as_posix() == "batched/profile.n_seeds=2"
+    keys = layout.find_runs(root)
+    assert [k.seed for k in keys] == [0, 1] and all(layout.is_finished(root, k) for k in keys)
     for k in keys:
-        done = json.loads(layout.artifact(tmp_path, k, layout.DONE_FILE).read_text())
+        done = json.loads(layout.artifact(root, k, layout.DONE_FILE).read_text())
         assert done["backend"] == "batched"
         cfg = smoke_cfg(tmp_path, *common, f"seed={k.seed}")
         assert done["config_hash"] == config_hash(cfg) != config_hash(smoke_cfg(tmp_path, f"seed={k.seed}"))
-        assert load_controller(layout.run_dir(tmp_path, k)) is not None
+        assert load_controller(root / k.relpath) is not None

@@ -19,6 +19,8 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
+from armrepro.algorithms import ALGORITHMS, batched_names
+
 CONFIG_MODULE = "armrepro.conf"
 CONFIG_NAME = "config"
 VERSION_BASE = "1.3"
@@ -31,11 +33,8 @@ class RewardMode(StrEnum):
     replace = "replace"  # +1 instead of -0.1 inside the target
 
 
-class AlgoName(StrEnum):
-    """The two off-policy algorithms of the paper."""
-
-    ddpg = "ddpg"
-    td3 = "td3"
+#: The algorithms of the registry (``armrepro.algorithms``): ``algo.name`` must be one of them.
+AlgoName = StrEnum("AlgoName", {name: name for name in ALGORITHMS})  # type: ignore[misc]
 
 
 class Backend(StrEnum):
@@ -166,6 +165,7 @@ class Config:
     strength: float = 1.0  # muscle strength factor (paper: 1.0 and 0.5)
     seed: int = 0
     backend: Backend = Backend.sb3  # batched: the seed=0 job trains all profile.n_seeds seeds of its condition
+    keep_stale: bool = False  # true: a finished run trained by other code is kept (and labelled stale), not retrained
     torch_threads: int = 1  # torch.set_num_threads per run (determinism, speed: rl-spec §5.3)
     progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
     out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
@@ -230,6 +230,10 @@ def validate(c: Config) -> Config:
              p.eval_every)
     fo = a.fidelity.obs_clip
     _require(fo is None or fo > 0, "algo.fidelity.obs_clip", "must be > 0 or null", fo)
+    if c.backend == Backend.batched:
+        _require(ALGORITHMS[str(a.name)].batched, "algo.name",
+                 f"is not implemented by backend=batched (it implements {batched_names()}; use backend=sb3)",
+                 str(a.name))
     if a.name == AlgoName.ddpg:
         # SB3's DDPG hard-codes these (ddpg/ddpg.py): it is TD3 without the three tricks.
         _require(a.policy_delay == 1, "algo.policy_delay", "must be 1 for ddpg", a.policy_delay)

@@ -199,7 +199,7 @@ def _versions() -> dict[str, str]:
 
 
 def _run_info(run_dir: Path, cfg: Any) -> dict[str, Any]:
-    from armrepro.runs.train import config_hash, run_key
+    from armrepro.runs.identity import config_hash, run_key
 
     done: dict[str, Any] = {}
     try:

@@ -130,7 +130,8 @@ def replay(
     from armrepro.runs import load_run_config
     from armrepro.runs.evaluation import run_reaches
     from armrepro.runs.mcaplog import ReachLogWriter, read_reach_log
-    from armrepro.runs.train import config_dict, eval_seed, run_key
+    from armrepro.runs.identity import config_dict, run_key
+    from armrepro.runs.schedule import eval_seed
     from armrepro.task import ArmReachEnv
 
     cfg = load_run_config(run_dir)

@@ -4,7 +4,8 @@
 * :mod:`armrepro.batched.update` -- one batched TD3 / DDPG update with stacked Adam.
 * :mod:`armrepro.batched.buffer` -- K replay buffers with SB3/SB2-compat HER relabelling.
 * :mod:`armrepro.batched.envs` -- K arms stepped with one kernel call per control step.
-* :mod:`armrepro.batched.train` -- ``train_condition``: the SB3 run loop for K seeds at once.
+* :mod:`armrepro.batched.trainer` -- ``BatchedTrainer``: the SB3 training loop for K seeds at once
+  (the run driver, ``armrepro.runs.driver``, runs it).
 
 Heavy imports (torch, numba) happen in the submodules, not here.
 """

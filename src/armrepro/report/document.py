@@ -15,7 +15,7 @@ from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
-from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, under
+from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, stale_runs, under
 from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
 from armrepro.stages import tables
 
@@ -42,12 +42,25 @@ def _image(title: str, path: Path, report_dir: Path) -> str:
     return f"![{title}]({_rel(path, report_dir)})"
 
 
+def _stale_warning(inp: ReportInputs) -> list[str]:
+    stale = stale_runs(inp)
+    if not stale:
+        return []
+    lines = [f"> **⚠ WARNING: {len(stale)} STALE RUN(S).** These runs were trained by other code (or with "
+             "other code defaults) than the code that made this report, and were kept on request "
+             "(`keep_stale` / `pipeline.keep-stale`); their numbers may not be what the current code gives.", ">"]
+    lines += [f"> - `{r}`" for r in stale[:MAX_LISTED_MISSING]]
+    if len(stale) > MAX_LISTED_MISSING:
+        lines.append(f"> - ... and {len(stale) - MAX_LISTED_MISSING} more")
+    return lines + [""]
+
+
 def _warning(inp: ReportInputs) -> list[str]:
     reasons = partial_reasons(inp)
     if not reasons:
-        return []
+        return _stale_warning(inp)
     miss = missing_runs(inp)
-    lines = ["> **⚠ WARNING: PARTIAL RUN SET.** This report does not cover every run the profile asks for; "
+    lines = _stale_warning(inp) + ["> **⚠ WARNING: PARTIAL RUN SET.** This report does not cover every run the profile asks for; "
              "fractions, medians and tests below are computed on the runs present only.", ">"]
     lines += [f"> - {r}" for r in reasons]
     if miss:

@@ -162,6 +162,16 @@ def partial_reasons(inp: ReportInputs) -> list[str]:
     return reasons
 
 
+def stale_runs(inp: ReportInputs) -> list[str]:
+    """Runs the stages accepted although the code changed since they were trained (``--keep-stale``)."""
+    out: list[str] = []
+    for stage in META_FILES:
+        for r in inp.meta.get(stage, {}).get("stale_runs") or []:
+            if r not in out:
+                out.append(r)
+    return out
+
+
 def resolve_log(mcap: Any, outputs: Path) -> Path | None:
     """Path of a run's MCAP log from the ``mcap`` column (relative to the outputs root, the repo
     root or the working directory, or absolute); None if no such file exists."""

@@ -1,11 +1,10 @@
 """Where every artifact of a run lives: the one place that knows the on-disk layout.
 
-A run directory is ``<out_root>/algo=<ddpg|td3>/her=<True|False>/strength=<s>/seed=<n>``, with
-``out_root = outputs/runs/<profile>`` by default, so runs of different profiles never overwrite each
-other (the same
-pattern Hydra's ``hydra.run.dir`` / ``hydra.sweep.subdir`` use in ``conf/config.yaml``, so a
-single run and a sweep job with the same config share a directory). Stages find runs only through
-this module.
+A run directory is ``<out_root>/<backend>[/<variant>]/algo=<name>/her=<True|False>/strength=<s>/seed=<n>``
+with ``out_root = outputs/runs/<profile>`` by default, so runs of different profiles or backends
+never overwrite each other. ``<variant>`` names the settings in which the run's config
+differs from its profile's defaults (``armrepro.runs.identity.variant_of``; absent for the defaults),
+with a ``variant.json`` beside it that lists them. Stages find runs only through this module.
 """
 
 from __future__ import annotations
@@ -22,6 +21,7 @@ EVAL_LOG_FILE = "final_eval.mcap"
 DONE_FILE = "done.json"
 TRAIN_LOG_FILE = "train.log"
 CHECKPOINT_DIR = "checkpoints"
+VARIANT_FILE = "variant.json"
 
 _RUN_RE = re.compile(r"algo=(?P<algo>[^/]+)/her=(?P<her>True|False)/strength=(?P<strength>[^/]+)/seed=(?P<seed>\d+)$")
 
@@ -38,7 +38,9 @@ class RunKey:
     @property
     def condition(self) -> str:
         """Algorithm label as in the paper: DDPG, DDPG-HER, TD3, TD3-HER."""
-        return self.algo.upper() + ("-HER" if self.her else "")
+        from armrepro.algorithms import condition_label
+
+        return condition_label(self.algo, self.her)
 
     @property
     def relpath(self) -> str:
@@ -46,9 +48,15 @@ class RunKey:
         return f"algo={self.algo}/her={self.her}/strength={float(self.strength)}/seed={self.seed}"
 
 
-def run_dir(out_root: str | Path, key: RunKey) -> Path:
-    """Directory of one run."""
-    return Path(out_root) / key.relpath
+def variant_root(out_root: str | Path, backend: str = "sb3", variant: str | None = None) -> Path:
+    """Directory holding the runs of a backend and variant: ``out_root/<backend>[/<variant>]``."""
+    root = Path(out_root) / str(backend)
+    return root / variant if variant else root
+
+
+def run_dir(root: str | Path, key: RunKey) -> Path:
+    """Directory of one run under a runs root (a :func:`variant_root`): ``root / key.relpath``."""
+    return Path(root) / key.relpath
 
 
 def parse_run_dir(path: str | Path, out_root: str | Path) -> RunKey:

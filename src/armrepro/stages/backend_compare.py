@@ -3,10 +3,10 @@
     python -m armrepro.stages.backend_compare --profile paper --backend sb3 --algos td3 ddpg \\
         --strength 1.0 --n-seeds 16
 
-The reference runs (``outputs/runs/<profile>-reference``, trained by the ``train-reference``
+The reference runs (``outputs/runs/<profile>-reference/<backend>``, trained by the ``train-reference``
 stage with the other backend) get exactly the evaluate stage's treatment: the same 100 reaches of
 7.5 cm targets with each run's evaluation seed, and their learning curves. Writes
-``outputs/backend_compare/{runs,curves}.csv`` (the columns of the evaluate stage's tables), one MCAP
+``<study>/backend_compare/{runs,curves}.csv`` (the main study's root, ``--main-backend``) (the columns of the evaluate stage's tables), one MCAP
 log per run under ``outputs/backend_compare/logs/`` and ``meta.json``; the report sets them against
 the main study's runs of the same conditions. Finished reference runs are used, however many there
 are (the report states n); none at all gives empty tables and a report section that says so.
@@ -15,7 +15,7 @@ are (the report states n); none at all gives empty tables and a report section t
 from __future__ import annotations
 
 from armrepro.stages import tables
-from armrepro.stages.common import Timer, at, map_runs, parser, run_frame, write_csv, write_meta
+from armrepro.stages.common import Timer, at, map_runs, parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_run
 from armrepro.stages.grid import expand_grid, split_finished
 from armrepro.stages.train_reference import add_reference_args, read_request, reference_root
@@ -23,7 +23,7 @@ from armrepro.stages.train_reference import add_reference_args, read_request, re
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = parser(__doc__.split("\n\n")[0])
+    ap = parser(__doc__.split("\n\n")[0], backend_flag="--main-backend")
     add_reference_args(ap)
     ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller (paper: 100)")
     ap.add_argument("--radius", type=float, default=0.075, help="target radius [m] (paper: 0.075)")
@@ -35,21 +35,26 @@ def main(argv: list[str] | None = None) -> None:
     grid = []
     if a.n_seeds > 0:
         grid = expand_grid(a.profile, [f"algo={','.join(sorted(a.algos))}", "her=true",
-                                       f"strength={a.strength}", f"seed=range(0,{a.n_seeds})"])
-    finished, missing = split_finished(grid, root)
+                                       f"strength={a.strength}", f"seed=range(0,{a.n_seeds})",
+                                       f"backend={a.backend}", f"out_root={root.as_posix()}", *a.override])
+    st = split_finished(grid)
+    finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
+    missing = st.missing + ([] if a.keep_stale else st.stale)
+    study = study_of(a)
     logs_rel = tables.COMPARE_LOGS.relative_to(tables.OUTPUTS).as_posix()
-    results = map_runs(evaluate_run, [(r, a.outputs, str(root), a.n_reaches, a.radius, logs_rel)
+    results = map_runs(evaluate_run, [(r, str(study), a.n_reaches, a.radius, logs_rel)
                                       for r in finished], a.jobs, "backend-compare")
-    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.COMPARE_RUNS, a.outputs))
+    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.COMPARE_RUNS, study))
     write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),
-              at(tables.COMPARE_CURVES, a.outputs))
+              at(tables.COMPARE_CURVES, study))
     backends = sorted({r["run"]["backend"] for r in results})
-    write_meta(at(tables.COMPARE_META, a.outputs), {
+    write_meta(at(tables.COMPARE_META, study), {
         "profile": a.profile, "reference_root": root.as_posix(), "request": read_request(root),
         "backend": a.backend, "backends_found": backends, "algos": sorted(a.algos),
         "strength": a.strength, "n_seeds": a.n_seeds, "n_reaches": a.n_reaches, "radius": a.radius,
         "expected_runs": len(grid), "finished_runs": len(finished),
         "missing_runs": [f"{r.key.relpath}: {why}" for r, why in missing],
+        "stale_runs": [f"{r.key.relpath}: {why}" for r, why in st.stale] if a.keep_stale else [],
         "stage_wall_s": round(timer.seconds, 1)})
     if backends and backends != [a.backend]:
         print(f"backend-compare: warning: reference runs were trained with {backends}, not {a.backend}")

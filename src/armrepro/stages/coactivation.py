@@ -21,7 +21,7 @@ import pandas as pd
 from armrepro.arm import MUSCLE_NAMES
 from armrepro.runs.mcaplog import read_reach_log
 from armrepro.stages import tables
-from armrepro.stages.common import Timer, at, run_frame, write_csv, write_meta
+from armrepro.stages.common import Timer, add_study_args, at, run_frame, study_of, write_csv, write_meta
 
 GROUP = ["algo", "her", "strength", "condition"]
 N_BINS = 20
@@ -81,7 +81,7 @@ def n_active(cmds: pd.DataFrame, threshold: float) -> pd.DataFrame:
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--outputs", default=str(tables.OUTPUTS))
+    add_study_args(ap)
     ap.add_argument("--min-success", type=float, default=0.9, help="include controllers above this final success")
     ap.add_argument("--active", type=float, default=0.1, help="a muscle is active above this command")
     ap.add_argument("--low", type=float, default=0.05)
@@ -90,15 +90,16 @@ def main(argv: list[str] | None = None) -> None:
     if not (0 <= a.low < a.high <= 1 and 0 <= a.active <= 1 and 0 <= a.min_success <= 1):
         ap.error("need 0 <= low < high <= 1 and active, min-success in [0, 1]")
     timer = Timer()
-    runs_path = at(tables.EVAL_RUNS, a.outputs)
+    study = study_of(a)
+    runs_path = at(tables.EVAL_RUNS, study)
     if not runs_path.exists():
         raise SystemExit(f"coactivation: {runs_path} not found: run the evaluate stage first")
-    sel, cmds = commands(pd.read_csv(runs_path), a.outputs, a.min_success)
-    write_csv(histograms(cmds), at(tables.COACT_HIST, a.outputs))
-    write_csv(extremes(cmds, a.low, a.high), at(tables.COACT_EXTREMES, a.outputs))
-    write_csv(n_active(cmds, a.active), at(tables.COACT_NACTIVE, a.outputs))
-    write_csv(sel[["algo", "her", "strength", "seed", "condition", "fraction_success"]], at(tables.COACT_RUNS, a.outputs))
-    write_meta(at(tables.COACT_META, a.outputs), {
+    sel, cmds = commands(pd.read_csv(runs_path), study, a.min_success)
+    write_csv(histograms(cmds), at(tables.COACT_HIST, study))
+    write_csv(extremes(cmds, a.low, a.high), at(tables.COACT_EXTREMES, study))
+    write_csv(n_active(cmds, a.active), at(tables.COACT_NACTIVE, study))
+    write_csv(sel[["algo", "her", "strength", "seed", "condition", "fraction_success"]], at(tables.COACT_RUNS, study))
+    write_meta(at(tables.COACT_META, study), {
         "min_success": a.min_success, "active_threshold": a.active, "low": a.low, "high": a.high,
         "n_runs": int(len(sel)), "n_time_steps": int(len(cmds)), "signal": "commanded excitation (action)",
         "stage_wall_s": round(timer.seconds, 1)})

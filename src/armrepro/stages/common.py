@@ -8,6 +8,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Callable, Iterable, TypeVar
@@ -17,20 +18,60 @@ import pandas as pd
 from armrepro.stages import tables
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
+BACKENDS = ("sb3", "batched")
+
 T = TypeVar("T")
 R = TypeVar("R")
 
 
-def parser(description: str) -> argparse.ArgumentParser:
-    """Argument parser with the options every stage takes."""
-    ap = argparse.ArgumentParser(description=description)
+def add_study_args(ap: argparse.ArgumentParser, backend_flag: str = "--backend") -> None:
+    """The options that name a study: profile, outputs root, backend and variant overrides."""
     ap.add_argument("--profile", default="quick", help="profile whose sweep grid is reported (paper|quick|smoke)")
     ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root (default: outputs)")
+    ap.add_argument(backend_flag, dest="study_backend", default="sb3", choices=BACKENDS,
+                    help="training backend of the study's runs (their directory level; default sb3)")
+    ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                    help="a training override of the study's runs (e.g. env.target_radius=0.05): the "
+                         "stage reads that variant's runs and writes that variant's tables; repeatable")
+
+
+def parser(description: str, backend_flag: str = "--backend") -> argparse.ArgumentParser:
+    """Argument parser with the options every stage that reads runs takes."""
+    ap = argparse.ArgumentParser(description=description)
+    add_study_args(ap, backend_flag)
     ap.add_argument("--allow-partial", action="store_true",
                     help="go on when runs are missing (the report then says so at its top)")
     ap.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)),
                     help="worker processes (default: up to 2)")
+    ap.add_argument("--keep-stale", action="store_true",
+                    help="accept runs trained by other code (stale); the report then labels them at its top")
     return ap
+
+
+def study_of(a: argparse.Namespace) -> Path:
+    """The study root named by :func:`add_study_args` options (``outputs/<profile>/<backend>[/<variant>]``)."""
+    if not a.override:
+        return study_root(a.outputs, a.profile, a.study_backend)
+    grid = expand_grid(a.profile, grid_overrides(a.outputs, a.profile, a.study_backend, list(a.override)))
+    return study_root(a.outputs, a.profile, a.study_backend, study_variant(grid))
+
+
+def study_root(outputs: str | Path, profile: str, backend: str = "sb3", variant: str | None = None) -> Path:
+    """Where the stage tables of a study live: ``outputs/<profile>/<backend>[/<variant>]``."""
+    root = Path(outputs) / profile / backend
+    return root / variant if variant else root
+
+
+def study_variant(runs: list[GridRun]) -> str | None:
+    """The variant name shared by the runs of a study (None: the profile's defaults)."""
+    from armrepro.runs.identity import variant_name, variant_of
+
+    names = sorted({variant_of(r.config).name or "" for r in runs})
+    if names == [""]:
+        return None
+    if len(names) == 1:
+        return names[0]
+    return variant_name({"variants": names})
 
 
 def at(path: Path, outputs: str | Path) -> Path:
@@ -43,22 +84,59 @@ def runs_root(outputs: str | Path, profile: str) -> Path:
     return at(tables.RUNS_ROOT, outputs) / profile
 
 
-def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str) -> tuple[list[GridRun], list[str]]:
-    """Finished runs of the profile's grid; exits with the list of missing runs unless allowed."""
-    root = runs_root(outputs, profile)
-    finished, missing = split_finished(expand_grid(profile), root)
-    lines = [f"{r.key.relpath}: {why}" for r, why in missing]
-    if missing:
-        msg = (f"{stage}: {len(missing)} of {len(missing) + len(finished)} runs of profile '{profile}' "
-               f"are missing or unfinished under {root}:\n  " + "\n  ".join(lines[:50])
-               + ("\n  ..." if len(lines) > 50 else ""))
+def grid_overrides(outputs: str | Path, profile: str, backend: str, overrides: list[str]) -> list[str]:
+    """The training overrides that describe a study's runs under an outputs root."""
+    return [f"backend={backend}", f"out_root={runs_root(outputs, profile).as_posix()}", *overrides]
+
+
+def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str, backend: str = "sb3",
+                overrides: list[str] | None = None, keep_stale: bool = False) -> "Selection":
+    """The runs a stage uses: the finished runs of the study's grid (stale ones only with ``keep_stale``).
+
+    Exits naming the runs when some are missing (unless ``allow_partial``) or stale (unless
+    ``keep_stale``).
+    """
+    grid = expand_grid(profile, grid_overrides(outputs, profile, backend, list(overrides or [])))
+    st = split_finished(grid)
+    root = grid[0].run_dir.parents[3] if grid else runs_root(outputs, profile)
+    missing = [f"{r.key.relpath}: {why}" for r, why in st.missing]
+    stale = [f"{r.key.relpath}: {why}" for r, why in st.stale]
+    n = len(grid)
+    if st.stale:
+        msg = (f"{stage}: {len(stale)} of {n} runs of profile '{profile}' under {root} are stale "
+               f"(the code changed since they were trained):\n  " + "\n  ".join(stale[:50])
+               + ("\n  ..." if len(stale) > 50 else ""))
+        if not keep_stale:
+            sys.exit(msg + "\nRetrain them (python -m armrepro -m profile=" + profile
+                     + ", or dvc repro) or pass --keep-stale (pipeline.keep-stale) to use them, labelled stale.")
+        print(msg + "\n(--keep-stale: using them, labelled stale)", file=sys.stderr)
+    if st.missing:
+        msg = (f"{stage}: {len(missing)} of {n} runs of profile '{profile}' "
+               f"are missing or unfinished under {root}:\n  " + "\n  ".join(missing[:50])
+               + ("\n  ..." if len(missing) > 50 else ""))
         if not allow_partial:
             sys.exit(msg + "\nTrain them (python -m armrepro -m profile=" + profile
                      + ") or pass --allow-partial for a report that says it is partial.")
         print(msg + "\n(--allow-partial: continuing without them)", file=sys.stderr)
-    if not finished:
+    used = st.finished + ([r for r, _ in st.stale] if keep_stale else [])
+    used.sort(key=lambda r: (r.key.algo, r.key.her, r.key.strength, r.key.seed))
+    if not used:
         sys.exit(f"{stage}: no finished run of profile '{profile}' under {root}")
-    return finished, lines
+    return Selection(used, missing, stale if keep_stale else [], study_variant(grid))
+
+
+@dataclass
+class Selection:
+    """The runs a stage uses, what it left out (missing) or accepted (stale), and the study's variant."""
+
+    runs: list[GridRun]
+    missing: list[str]
+    stale: list[str]
+    variant: str | None
+
+    def study(self, outputs: str | Path, profile: str, backend: str) -> Path:
+        """The study root of these runs (see :func:`study_root`)."""
+        return study_root(outputs, profile, backend, self.variant)
 
 
 def run_frame(rows: list[dict[str, Any]], columns: list[str]) -> pd.DataFrame:

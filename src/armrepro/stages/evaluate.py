@@ -17,36 +17,39 @@ from typing import Any
 import pandas as pd
 
 from armrepro.config import env_kwargs
-from armrepro.runs import layout
+from armrepro.runs import layout  # noqa: F401  (artifact names)
 from armrepro.stages import tables
-from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
-                                    write_csv, write_meta)
+from armrepro.runs.identity import code_fingerprint
+from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, select_runs, write_csv,
+                                    write_meta)
 from armrepro.stages.grid import GridRun
 
 
-def evaluate_run(args: tuple[GridRun, str, str, int, float, str]) -> dict[str, Any]:
+def evaluate_run(args: tuple[GridRun, str, int, float, str]) -> dict[str, Any]:
     """Evaluate one run; returns its reach rows, run row and learning-curve rows.
 
-    ``args`` = (run, outputs root, runs root, reaches, target radius [m], MCAP log directory
-    relative to the outputs root).
+    ``args`` = (run, study root, reaches, target radius [m], MCAP log directory relative to the
+    study root).
     """
     import torch
 
     from armrepro.runs import load_controller
     from armrepro.runs.evaluation import run_reaches, summarize
     from armrepro.runs.mcaplog import ReachLogWriter
-    from armrepro.runs.train import eval_seed, library_versions
+    from armrepro.runs.identity import library_versions
+    from armrepro.runs.schedule import eval_seed
     from armrepro.task import ArmReachEnv
 
-    run, outputs, root, n_reaches, radius, logs_rel = args
+    run, outputs, n_reaches, radius, logs_rel = args
     torch.set_num_threads(1)
-    rd = layout.run_dir(root, run.key)
+    rd = run.run_dir
     model = load_controller(rd)
     env = ArmReachEnv(**{**env_kwargs(run.config), "target_radius": radius})
     log_rel = Path(logs_rel) / f"{run.key.relpath}.mcap"
     log_path = Path(outputs) / log_rel
     log_path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"run": {"relpath": run.key.relpath, "config_hash": run.config_hash, "stage": "evaluate",
+                    "run_dir": rd.as_posix(),
                     "n_reaches": str(n_reaches), "radius_m": repr(radius)},
             "versions": library_versions()}
     with ReachLogWriter(log_path, metadata=meta, upper_arm_length=env.params.upper_arm_length,
@@ -77,24 +80,27 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_reaches < 1 or not a.radius > 0:
         ap.error("--n-reaches must be >= 1 and --radius > 0")
     timer = Timer()
-    runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate")
-    root = str(runs_root(a.outputs, a.profile))
+    sel = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate", a.study_backend, a.override, a.keep_stale)
+    runs, missing = sel.runs, sel.missing
+    study = sel.study(a.outputs, a.profile, a.study_backend)
     logs_rel = tables.EVAL_LOGS.relative_to(tables.OUTPUTS).as_posix()
-    results = map_runs(evaluate_run, [(r, a.outputs, root, a.n_reaches, a.radius, logs_rel) for r in runs],
+    results = map_runs(evaluate_run, [(r, str(study), a.n_reaches, a.radius, logs_rel) for r in runs],
                        a.jobs, "evaluate")
     write_csv(run_frame([x for r in results for x in r["reaches"]], tables.EVAL_REACH_COLUMNS),
-              at(tables.EVAL_REACHES, a.outputs))
-    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.EVAL_RUNS, a.outputs))
+              at(tables.EVAL_REACHES, study))
+    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.EVAL_RUNS, study))
     write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),
-              at(tables.EVAL_CURVES, a.outputs))
+              at(tables.EVAL_CURVES, study))
     versions = results[0]["versions"]
-    write_meta(at(tables.EVAL_META, a.outputs), {
-        "profile": a.profile, "n_seeds": runs[0].config.profile.n_seeds, "n_reaches": a.n_reaches,
+    write_meta(at(tables.EVAL_META, study), {
+        "profile": a.profile, "backend": a.study_backend, "variant": sel.variant, "overrides": a.override,
+        "n_seeds": runs[0].config.profile.n_seeds, "n_reaches": a.n_reaches,
         "radius": a.radius, "expected_runs": len(runs) + len(missing), "finished_runs": len(runs),
-        "missing_runs": missing, "partial": bool(missing), "git_commit": versions.get("git_commit"),
+        "missing_runs": missing, "partial": bool(missing), "stale_runs": sel.stale,
+        "code_fingerprint": code_fingerprint()["id"], "git_commit": versions.get("git_commit"),
         "versions": versions, "stage_wall_s": round(timer.seconds, 1),
     })
-    print(f"evaluate: {len(runs)} runs x {a.n_reaches} reaches in {timer.seconds:.0f} s")
+    print(f"evaluate: {len(runs)} runs x {a.n_reaches} reaches in {timer.seconds:.0f} s -> {study}")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,12 @@
-"""Report stage: every table and figure of the paper into ``outputs/report.md`` + ``outputs/figures/``.
+"""Report stage: every table and figure of the paper into ``<study>/report.md`` + ``<study>/figures/``.
 
-Reads the tables of the evaluate, shrink_target and coactivation stages (paths in
-:mod:`armrepro.stages.tables`, relative to ``--outputs``) and their ``meta.json``. Exits non-zero
+The study root is ``outputs/<profile>/<backend>[/<variant>]``. Reads the tables of the evaluate,
+shrink_target and coactivation stages there (paths in :mod:`armrepro.stages.tables`, relative to
+the study root) and their ``meta.json``. Exits non-zero
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
 was not given (with it, the report carries a warning at its top listing the missing runs).
 
-    python -m armrepro.stages.report [--outputs outputs] [--allow-partial] [--dpi 110]
+    python -m armrepro.stages.report --profile quick [--backend sb3] [--allow-partial] [--dpi 110]
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import sys
 from armrepro.report import figures
 from armrepro.report.document import write_report
 from armrepro.report.inputs import MissingInputError, load, missing_runs, partial_reasons
-from armrepro.stages import tables
+from armrepro.stages.common import add_study_args, study_of
 
 EXIT_MISSING_TABLE = 2
 EXIT_PARTIAL = 3
@@ -25,15 +26,17 @@ EXIT_PARTIAL = 3
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status (0 = report written)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root (default: outputs)")
+    add_study_args(ap)
     ap.add_argument("--allow-partial", action="store_true",
                     help="write the report even if runs are missing (it then says so at its top)")
+    ap.add_argument("--keep-stale", action="store_true",
+                    help="(accepted for the pipeline's flags) stale runs the stages accepted are labelled at the top")
     ap.add_argument("--dpi", type=int, default=figures.DPI, help=f"figure resolution (default {figures.DPI})")
     a = ap.parse_args(argv)
     if a.dpi < 20:
         ap.error("--dpi must be at least 20")
     try:
-        inp = load(a.outputs)
+        inp = load(study_of(a))
     except MissingInputError as exc:
         print(f"report: {exc}", file=sys.stderr)
         return EXIT_MISSING_TABLE

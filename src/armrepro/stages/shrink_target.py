@@ -12,27 +12,26 @@ from __future__ import annotations
 from typing import Any
 
 from armrepro.config import env_kwargs
-from armrepro.runs import layout
 from armrepro.stages import tables
-from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
-                                    write_csv, write_meta)
+from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, select_runs, write_csv,
+                                    write_meta)
 from armrepro.stages.grid import GridRun
 
 PAPER_RADII = (0.075, 0.05, 0.025, 0.0125, 0.00625)  # m, paper §II.E: 7.5, 5.0, 2.5, 1.25, 0.625 cm
 
 
-def shrink_run(args: tuple[GridRun, str, int, tuple[float, ...]]) -> dict[str, Any]:
+def shrink_run(args: tuple[GridRun, int, tuple[float, ...]]) -> dict[str, Any]:
     """All radii for one run: reach rows and one summary row per radius."""
     import torch
 
     from armrepro.runs import load_controller
     from armrepro.runs.evaluation import run_reaches_batch, summarize
-    from armrepro.runs.train import eval_seed
+    from armrepro.runs.schedule import eval_seed
     from armrepro.task import ArmReachEnv
 
-    run, root, n_reaches, radii = args
+    run, n_reaches, radii = args
     torch.set_num_threads(1)
-    model = load_controller(layout.run_dir(root, run.key))
+    model = load_controller(run.run_dir)
     envs = [ArmReachEnv(**{**env_kwargs(run.config), "target_radius": r}) for r in radii]
     df = run_reaches_batch(lambda o: model.predict(o, deterministic=True)[0], envs, n_reaches,
                            eval_seed(run.config.seed))
@@ -55,17 +54,19 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_reaches < 1 or any(not r > 0 for r in a.radii):
         ap.error("--n-reaches must be >= 1 and every radius > 0 [m]")
     timer = Timer()
-    runs, missing = select_runs(a.profile, a.outputs, a.allow_partial, "shrink-target")
-    root = str(runs_root(a.outputs, a.profile))
-    results = map_runs(shrink_run, [(r, root, a.n_reaches, tuple(a.radii)) for r in runs], a.jobs,
-                       "shrink-target")
+    sel = select_runs(a.profile, a.outputs, a.allow_partial, "shrink-target", a.study_backend, a.override,
+                      a.keep_stale)
+    runs, missing = sel.runs, sel.missing
+    study = sel.study(a.outputs, a.profile, a.study_backend)
+    results = map_runs(shrink_run, [(r, a.n_reaches, tuple(a.radii)) for r in runs], a.jobs, "shrink-target")
     write_csv(run_frame([x for r in results for x in r["reaches"]], tables.SHRINK_REACH_COLUMNS),
-              at(tables.SHRINK_REACHES, a.outputs))
+              at(tables.SHRINK_REACHES, study))
     write_csv(run_frame([x for r in results for x in r["runs"]], tables.SHRINK_RUN_COLUMNS),
-              at(tables.SHRINK_RUNS, a.outputs))
-    write_meta(at(tables.SHRINK_META, a.outputs), {
-        "profile": a.profile, "radii": a.radii, "n_reaches": a.n_reaches, "finished_runs": len(runs),
-        "missing_runs": missing, "partial": bool(missing), "stage_wall_s": round(timer.seconds, 1)})
+              at(tables.SHRINK_RUNS, study))
+    write_meta(at(tables.SHRINK_META, study), {
+        "profile": a.profile, "backend": a.study_backend, "variant": sel.variant, "radii": a.radii,
+        "n_reaches": a.n_reaches, "finished_runs": len(runs), "missing_runs": missing, "partial": bool(missing),
+        "stale_runs": sel.stale, "stage_wall_s": round(timer.seconds, 1)})
     print(f"shrink-target: {len(runs)} runs x {len(a.radii)} radii x {a.n_reaches} reaches "
           f"in {timer.seconds:.0f} s")
 

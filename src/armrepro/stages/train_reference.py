@@ -5,7 +5,7 @@
 
 Runs ``python -m armrepro -m`` (the ordinary training sweep) for the HER conditions ``--algos`` at
 ``--strength``, seeds ``0 .. n-seeds-1``, with ``backend=--backend``, into
-``outputs/runs/<profile>-reference`` (the ``backend-compare`` stage then sets them against the
+``outputs/runs/<profile>-reference/<backend>`` (the ``backend-compare`` stage then sets them against the
 main study's runs of the same conditions). Finished runs are skipped and crashed ones resume, as in
 the train stage. With ``--n-seeds 0`` (the quick default) nothing is trained. Either way the
 request is written to ``outputs/runs/<profile>-reference/reference.json``.
@@ -54,7 +54,7 @@ def add_reference_args(ap) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the training sweep's exit status."""
-    ap = parser(__doc__.split("\n\n")[0])
+    ap = parser(__doc__.split("\n\n")[0], backend_flag="--main-backend")
     add_reference_args(ap)
     a = ap.parse_args(argv)
     if a.n_seeds < 0:

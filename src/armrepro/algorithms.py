@@ -1,0 +1,69 @@
+"""The algorithm registry: one row per algorithm, read by the config, training, the backends and the report.
+
+Adding an algorithm (e.g. SAC) means: a row here, its hyperparameters in ``conf/algo/<name>.yaml``,
+and its stable-baselines3 class in ``armrepro.rl.algos`` (plus, only if it takes keyword arguments
+that DDPG/TD3 do not, their fields in ``armrepro.config.AlgoConf``). ``backend=batched`` accepts
+only the rows with ``batched=True`` and says so at composition for the others.
+
+Keep this module free of heavy imports: the config schema builds its ``AlgoName`` enum from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """One off-policy algorithm the study can train."""
+
+    name: str  # config choice (``algo=<name>``) and run-directory value
+    sb3_class: str  # attribute of ``armrepro.rl.algos`` that implements it with stable-baselines3
+    batched: bool  # implemented by the batched backend (``armrepro.batched``)
+    label: str  # label in tables and figures; "-HER" is appended for runs with HER
+    color: str  # figure colour without HER (matplotlib colour)
+    her_color: str  # figure colour with HER
+    #: ``AlgoConf`` fields passed to the SB3 class as keyword arguments of the same name, on top of
+    #: the ones every algorithm takes (see ``armrepro.rl.build.model_kwargs``)
+    sb3_kwargs: tuple[str, ...] = ()
+
+
+#: Every algorithm, in the order of the paper's tables (colours: the paper's Figs 3-7).
+ALGORITHMS: dict[str, Algorithm] = {
+    a.name: a
+    for a in (
+        Algorithm("ddpg", "SB2DDPG", batched=True, label="DDPG", color="#2ca02c", her_color="#ff7f0e"),
+        Algorithm("td3", "SB2TD3", batched=True, label="TD3", color="#1f77b4", her_color="#d62728",
+                  sb3_kwargs=("policy_delay", "target_policy_noise", "target_noise_clip")),
+    )
+}
+
+
+def get(name: str) -> Algorithm:
+    """The registry row of ``name``; ValueError naming the known algorithms otherwise."""
+    try:
+        return ALGORITHMS[str(name)]
+    except KeyError:
+        raise ValueError(f"unknown algorithm {name!r}; known: {sorted(ALGORITHMS)}") from None
+
+
+def condition_label(algo: str, her: bool) -> str:
+    """Label of a condition as in the paper: DDPG, DDPG-HER, TD3, TD3-HER."""
+    return get(algo).label + ("-HER" if her else "")
+
+
+def condition_colors() -> dict[str, str]:
+    """{condition label: figure colour} of every algorithm with and without HER."""
+    out: dict[str, str] = {}
+    for a in ALGORITHMS.values():
+        out[condition_label(a.name, False)] = a.color
+        out[condition_label(a.name, True)] = a.her_color
+    return out
+
+
+def batched_names() -> list[str]:
+    """Names of the algorithms the batched backend implements."""
+    return [a.name for a in ALGORITHMS.values() if a.batched]
+
+
+__all__ = ["ALGORITHMS", "Algorithm", "batched_names", "condition_colors", "condition_label", "get"]
