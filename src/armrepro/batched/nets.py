@@ -78,7 +78,10 @@ class NetSpec:
 
 def spec_from_config(cfg: Config) -> NetSpec:
     """The :class:`NetSpec` that :func:`armrepro.rl.build.build_model` builds for ``cfg``."""
+    from armrepro.batched.update import require_supported
+
     a = cfg.algo
+    require_supported(a.name)
     f = a.fidelity
     return NetSpec(
         net_arch=tuple(int(n) for n in a.net_arch),

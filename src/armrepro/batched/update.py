@@ -45,9 +45,21 @@ class UpdateConf:
     actor_grad_before_critic_step: bool = False
 
 
+#: The algorithms this update implements (``armrepro.algorithms`` marks the same ones ``batched``).
+SUPPORTED: tuple[str, ...] = ("ddpg", "td3")
+
+
+def require_supported(name: str) -> None:
+    """ValueError unless the batched backend implements algorithm ``name``."""
+    if str(name) not in SUPPORTED:
+        raise ValueError(f"the batched backend implements {list(SUPPORTED)}, not algorithm {str(name)!r}; "
+                         "use backend=sb3")
+
+
 def update_conf_from_config(cfg: Config) -> UpdateConf:
     """The SB3 model's effective settings for ``cfg`` (``SB2DDPG``: no smoothing, split lrs)."""
     a = cfg.algo
+    require_supported(a.name)
     ddpg = a.name == AlgoName.ddpg
     return UpdateConf(
         gamma=float(a.gamma),

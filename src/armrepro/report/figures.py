@@ -18,7 +18,9 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+
+from armrepro.algorithms import condition_colors  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.patches import Circle, Ellipse  # noqa: E402
 
@@ -26,7 +28,7 @@ from armrepro.arm import MUSCLE_NAMES, ArmParams  # noqa: E402
 from armrepro.report import paper  # noqa: E402
 
 DPI = 110
-COLORS: dict[str, str] = {"DDPG": "#2ca02c", "TD3": "#1f77b4", "DDPG-HER": "#ff7f0e", "TD3-HER": "#d62728"}
+COLORS: dict[str, str] = condition_colors()  # the algorithm registry's colours (the paper's)
 PAPER_COLOR = "0.35"
 STYLE: dict[str, object] = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 7.5,
                             "figure.facecolor": "white", "axes.grid": True, "grid.alpha": 0.3}

@@ -9,6 +9,8 @@ from typing import Any
 
 import pandas as pd
 
+from armrepro.algorithms import condition_label
+
 from armrepro.stages import tables
 
 #: table name -> (path under the default outputs root, columns, stage that writes it)
@@ -56,7 +58,7 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
     if "strength" in df.columns:
         df["strength"] = pd.to_numeric(df["strength"], errors="coerce").astype(float).round(4)
     if "algo" in df.columns and "condition" not in df.columns and "her" in df.columns:
-        df["condition"] = df["algo"].str.upper() + df["her"].map({True: "-HER", False: ""})
+        df["condition"] = [condition_label(a, bool(h)) for a, h in zip(df["algo"], df["her"])]
     if "condition" in df.columns:
         df["condition"] = df["condition"].astype(str)
     for c in ("trained", "success"):

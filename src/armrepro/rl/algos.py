@@ -18,6 +18,8 @@ import numpy as np
 from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.utils import update_learning_rate
 
+from armrepro.algorithms import ALGORITHMS
+
 
 class RandomExplorationMixin:
     """SB2 ``random_exploration``: uniform random actions with this probability during training."""
@@ -79,6 +81,14 @@ class SB2TD3(RandomExplorationMixin, SplitLRMixin, TD3):
     """SB3 TD3 + SB2 ``random_exploration`` (split learning rates available, unused by SB2 TD3)."""
 
 
-ALGOS: dict[str, type[SB2DDPG] | type[SB2TD3]] = {"ddpg": SB2DDPG, "td3": SB2TD3}
+def sb3_class(name: str) -> type:
+    """The SB3 class of algorithm ``name``: the class the registry (``armrepro.algorithms``) names."""
+    from armrepro.algorithms import get
 
-__all__ = ["ALGOS", "RandomExplorationMixin", "SB2DDPG", "SB2TD3", "SplitLRMixin"]
+    return globals()[get(name).sb3_class]  # a class defined in (or imported into) this module
+
+
+#: {algorithm name: SB3 class} of every registered algorithm
+ALGOS: dict[str, type] = {n: sb3_class(n) for n in ALGORITHMS}
+
+__all__ = ["ALGOS", "RandomExplorationMixin", "SB2DDPG", "SB2TD3", "SplitLRMixin", "sb3_class"]

@@ -31,8 +31,9 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 
+from armrepro.algorithms import get as get_algorithm
 from armrepro.config import AlgoName, Config, env_kwargs
-from armrepro.rl.algos import ALGOS, SB2DDPG, SB2TD3
+from armrepro.rl.algos import SB2DDPG, SB2TD3, sb3_class
 from armrepro.rl.her import PenaltyHerReplayBuffer, SB2HerReplayBuffer
 from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, SB2DDPGPolicy, tf_init
 
@@ -85,13 +86,10 @@ def model_kwargs(cfg: Config) -> dict[str, Any]:
         "critic_lr": a.critic_lr,
         "verbose": 0,
     }
-    if a.name == AlgoName.td3:
-        kw.update(
-            policy_delay=int(a.policy_delay),
-            target_policy_noise=float(a.target_policy_noise),
-            target_noise_clip=float(a.target_noise_clip),
-        )
-    # ddpg: SB3's DDPG fixes policy_delay=1 and zero target noise (checked by config.validate)
+    # the algorithm's own keyword arguments (registry); SB3's DDPG fixes policy_delay=1 and zero
+    # target noise itself (checked by config.validate)
+    for name in get_algorithm(str(a.name)).sb3_kwargs:
+        kw[name] = getattr(a, name)
     return kw
 
 
@@ -99,7 +97,7 @@ def build_model(cfg: Config, env: gym.Env | VecEnv, seed: int, device: str = "cp
     """Build the (untrained) SB3 model for ``cfg`` on ``env``, seeded with ``seed``."""
     th.set_num_threads(int(cfg.torch_threads))
     _check_first_episode_ends(cfg, env)
-    cls = ALGOS[str(cfg.algo.name)]
+    cls = sb3_class(str(cfg.algo.name))
     model = cls(env=env, seed=int(seed), device=device, **model_kwargs(cfg))
     if cfg.algo.fidelity.tf_init:
         tf_init(model, output_uniform=TF_OUTPUT_INIT if cfg.algo.name == AlgoName.ddpg else None)
@@ -146,7 +144,7 @@ def load_model(
     ``model.zip``: restore it with ``model.load_replay_buffer(...)``.
     """
     name = str(algo.algo.name) if isinstance(algo, Config) else str(algo)
-    return ALGOS[name].load(path, env=env, device=device)
+    return sb3_class(name).load(path, env=env, device=device)
 
 
 __all__ = ["ADAM_KWARGS", "build_model", "load_model", "make_vec_env", "model_kwargs"]

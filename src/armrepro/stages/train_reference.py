@@ -21,11 +21,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+from armrepro.algorithms import ALGORITHMS
 from armrepro.config import Backend
 from armrepro.stages import tables
 from armrepro.stages.common import parser, runs_root, write_meta
 
-ALGOS = ("ddpg", "td3")
+ALGOS = tuple(ALGORITHMS)  # every registered algorithm can be compared
 
 
 def reference_root(outputs: str | Path, profile: str) -> Path:

@@ -1,0 +1,57 @@
+"""The algorithm registry: one table that the config, training, the batched backend and the report read."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from armrepro import algorithms
+from armrepro.algorithms import ALGORITHMS, condition_colors, condition_label
+from armrepro.config import AlgoName, Backend, compose_config, validate
+
+
+def test_config_choices_are_the_registry():
+    assert sorted(a.value for a in AlgoName) == sorted(ALGORITHMS)
+    with pytest.raises(Exception, match="sac"):
+        compose_config(["algo=sac"])
+
+
+def test_labels_and_colours_come_from_the_registry():
+    assert [condition_label(a, h) for a in ("ddpg", "td3") for h in (False, True)] == \
+        ["DDPG", "DDPG-HER", "TD3", "TD3-HER"]
+    assert condition_colors() == {"DDPG": "#2ca02c", "DDPG-HER": "#ff7f0e", "TD3": "#1f77b4", "TD3-HER": "#d62728"}
+    from armrepro.report.figures import COLORS
+    from armrepro.runs.layout import RunKey
+
+    assert COLORS == condition_colors()
+    assert RunKey("td3", True, 1.0, 0).condition == "TD3-HER"
+    with pytest.raises(ValueError, match="unknown algorithm 'sac'.*known: \\['ddpg', 'td3'\\]"):
+        algorithms.get("sac")
+
+
+def test_sb3_classes_and_kwargs_come_from_the_registry():
+    from armrepro.rl.algos import ALGOS, SB2DDPG, SB2TD3
+    from armrepro.rl.build import model_kwargs
+
+    assert ALGOS == {"ddpg": SB2DDPG, "td3": SB2TD3}
+    td3, ddpg = compose_config(["algo=td3"]), compose_config(["algo=ddpg"])
+    assert {"policy_delay", "target_policy_noise", "target_noise_clip"} <= set(model_kwargs(td3))
+    assert not {"policy_delay", "target_policy_noise", "target_noise_clip"} & set(model_kwargs(ddpg))
+    assert model_kwargs(td3)["policy_delay"] == td3.algo.policy_delay == 2
+
+
+def test_batched_backend_supports_exactly_the_rows_marked_batched():
+    from armrepro.batched.update import SUPPORTED, require_supported
+
+    assert sorted(SUPPORTED) == sorted(algorithms.batched_names())
+    with pytest.raises(ValueError, match="not algorithm 'sac'"):
+        require_supported("sac")
+
+
+def test_batched_with_an_unsupported_algorithm_fails_at_composition_naming_it(monkeypatch):
+    cfg = compose_config(["algo=td3", "backend=batched"])  # supported: composes
+    monkeypatch.setitem(ALGORITHMS, "td3", dataclasses.replace(ALGORITHMS["td3"], batched=False))
+    with pytest.raises(ValueError, match="algo.name.*not implemented by backend=batched.*'td3'"):
+        validate(cfg)
+    validate(dataclasses.replace(cfg, backend=Backend.sb3))  # the sb3 backend still takes it
