@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import re
 import subprocess
 import sys
@@ -210,7 +211,7 @@ def claim_variant(cfg: Config) -> Variant:
                              f"(this run: {v.settings}); remove that directory or choose another out_root")
         return v
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # sweep jobs may claim it at the same time
     tmp.write_text(json.dumps(record, indent=2, sort_keys=True))
     tmp.replace(path)
     return v
