@@ -68,7 +68,7 @@ stages:
       - src/armrepro/stages/grid.py
       - src/armrepro/stages/tables.py
       - src/armrepro/runs/evaluation.py
-      - src/armrepro/runs/mcaplog.py
+      - src/armrepro/logs
     params:
       - profile
       - pipeline
@@ -100,7 +100,7 @@ stages:
       - outputs/eval
       - src/armrepro/stages/coactivation.py
       - src/armrepro/stages/tables.py
-      - src/armrepro/runs/mcaplog.py
+      - src/armrepro/logs
     params:
       - coactivation
     outs:

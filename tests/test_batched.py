@@ -33,7 +33,7 @@ from armrepro.config import Config, compose_config, env_kwargs
 from armrepro.rl.build import build_model
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
-from armrepro.runs.mcaplog import read_reach_log
+from armrepro.logs import read_reach_log
 from armrepro.runs.train import config_hash, eval_seed, run_key
 from armrepro.task import ArmReachEnv
 from armrepro.task.env import PENALTY_KEY

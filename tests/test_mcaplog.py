@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 
 from armrepro.arm.kinematics import elbow_position, endpoint
 from armrepro.arm.params import MUSCLE_NAMES, ArmParams
-from armrepro.runs.mcaplog import (
+from armrepro.logs import (
     REACH_COLUMNS,
     REACH_GAP_NS,
     STEP_COLUMNS,
@@ -315,7 +315,7 @@ def test_killed_writer_leaves_a_readable_part(tmp_path):
 import os, sys
 sys.path.insert(0, {str(__file__.rsplit('/', 1)[0])!r})
 from test_mcaplog import make_reaches
-from armrepro.runs.mcaplog import ReachLogWriter
+from armrepro.logs import ReachLogWriter
 w = ReachLogWriter({str(path)!r}, chunk_size=32 * 1024)
 reaches = make_reaches(10, 20, seed=2)
 for steps, end in reaches[:9]:

@@ -18,7 +18,7 @@ from armrepro.arm import MUSCLE_NAMES, ArmParams, endpoint
 from armrepro.report import claims, examples, paper, results, stats
 from armrepro.report.document import FIGURE_FILES, build
 from armrepro.report.inputs import load, under
-from armrepro.runs.mcaplog import ReachLogWriter
+from armrepro.logs import ReachLogWriter
 from armrepro.stages import report as stage
 from armrepro.stages import tables
 

@@ -2,7 +2,7 @@
 
     python -m armrepro.animation LOG.mcap [--out reaches.gif] [--every 2] [--dpi 100]
 
-Works on any reach log of :mod:`armrepro.runs.mcaplog` (``final_eval.mcap``, ``replay.mcap``).
+Works on any reach log of :mod:`armrepro.logs` (``final_eval.mcap``, ``replay.mcap``).
 Frame: the right arm in the horizontal plane, shoulder at the origin, +x lateral, +y straight ahead
 (``arm-model.md`` §1.1); the body (ellipse, head circle) lies medial to the shoulder. Drawn: the
 target circle of the reach's radius (green while the hand is inside), upper arm and forearm, the
@@ -208,7 +208,7 @@ def _palette(first: Image.Image) -> Image.Image:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
+    from armrepro.logs import FORMAT_METADATA, read_reach_log
 
     ap = argparse.ArgumentParser(prog="python -m armrepro.animation", description=__doc__.split("\n\n")[0])
     ap.add_argument("log", type=Path, help="a reach log (.mcap) written by armrepro")

@@ -10,7 +10,7 @@ The default seed is the run's evaluation seed: with the default radius and stren
 reaches are those of the run's ``final_eval.mcap``.
 
 Writes into ``--out`` (default ``RUN_DIR/replay/``): ``replay.mcap`` (the channels of the
-evaluation logs, :mod:`armrepro.runs.mcaplog`; open it in Foxglove) and ``replay.gif`` (the arm
+evaluation logs, :mod:`armrepro.logs`; open it in Foxglove) and ``replay.gif`` (the arm
 from above, :mod:`armrepro.animation`), and prints one row per reach: success, time to target,
 start and closest distance to the target.
 """
@@ -129,7 +129,7 @@ def replay(
     from armrepro.config import env_kwargs
     from armrepro.runs import load_run_config
     from armrepro.runs.evaluation import run_reaches
-    from armrepro.runs.mcaplog import ReachLogWriter, read_reach_log
+    from armrepro.logs import ReachLogWriter, read_reach_log
     from armrepro.runs.train import config_dict, eval_seed, run_key
     from armrepro.task import ArmReachEnv
 

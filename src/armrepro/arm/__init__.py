@@ -11,7 +11,7 @@ from armrepro.arm.dynamics import (
     mass_matrix,
     step_reference,
 )
-from armrepro.arm.kinematics import elbow_position, endpoint, jacobian
+from armrepro.arm.kinematics import arm_points, elbow_position, endpoint, hand_point, jacobian
 from armrepro.arm.muscle import (
     activation_rate,
     force_length,
@@ -30,12 +30,14 @@ __all__ = [
     "N_MUSCLES",
     "STATE_SIZE",
     "activation_rate",
+    "arm_points",
     "coriolis",
     "derivatives",
     "elbow_position",
     "endpoint",
     "force_length",
     "force_velocity",
+    "hand_point",
     "jacobian",
     "joint_torques",
     "kinetic_energy",

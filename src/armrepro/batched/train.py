@@ -293,7 +293,7 @@ def _log_line(run_dirs: Sequence[Path], msg: str) -> None:
 
 def train_condition(cfg_per_seed: list[Config], run_dirs: list[Path], progress: bool = False) -> list[dict[str, Any]]:
     """Train the seeds of one condition together into their run directories; one result per seed."""
-    from armrepro.runs.mcaplog import ReachLogWriter
+    from armrepro.logs import ReachLogWriter
 
     if len(cfg_per_seed) != len(run_dirs):
         raise ValueError("need one run directory per config")

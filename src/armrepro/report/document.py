@@ -16,7 +16,7 @@ from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
 from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, under
-from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
+from armrepro.logs import FORMAT_METADATA, read_reach_log
 from armrepro.stages import tables
 
 FIGURE_FILES: dict[str, str] = {

@@ -28,7 +28,7 @@ def run_reaches(
 ) -> pd.DataFrame:
     """Run ``n_reaches`` reaches; one row per reach (success, time to target [s], return, ...).
 
-    ``log``, if given, is a :class:`armrepro.runs.mcaplog.ReachLogWriter` that receives every
+    ``log``, if given, is a :class:`armrepro.logs.ReachLogWriter` that receives every
     sample (step 0 = the start posture at t = 0, logged with excitation 0 since no command of
     this reach has acted yet, then steps 1..50) and every reach summary.
     """

@@ -177,7 +177,7 @@ def _train(cfg: Config, run_dir: Path, chash: str, progress: bool) -> dict[str, 
 
     from armrepro.rl.build import build_model, make_vec_env
     from armrepro.rl.callbacks import StepCallback
-    from armrepro.runs.mcaplog import ReachLogWriter
+    from armrepro.logs import ReachLogWriter
     from armrepro.task import ArmReachEnv
 
     torch.set_num_threads(cfg.torch_threads)

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from armrepro.arm import MUSCLE_NAMES
-from armrepro.runs.mcaplog import read_reach_log
+from armrepro.logs import read_reach_log
 from armrepro.stages import tables
 from armrepro.stages.common import Timer, at, run_frame, write_csv, write_meta
 

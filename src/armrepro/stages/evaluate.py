@@ -34,7 +34,7 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float, str]) -> dict[str, A
 
     from armrepro.runs import load_controller
     from armrepro.runs.evaluation import run_reaches, summarize
-    from armrepro.runs.mcaplog import ReachLogWriter
+    from armrepro.logs import ReachLogWriter
     from armrepro.runs.train import eval_seed, library_versions
     from armrepro.task import ArmReachEnv
 
