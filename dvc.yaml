@@ -49,7 +49,7 @@ stages:
       - src/armrepro/stages/evaluate.py
       - src/armrepro/stages/common.py
       - src/armrepro/stages/grid.py
-      - src/armrepro/stages/tables.py
+      - src/armrepro/tables.py
       - src/armrepro/runs/evaluation.py
     params:
       - profile
@@ -66,7 +66,7 @@ stages:
       - src/armrepro/stages/evaluate.py
       - src/armrepro/stages/common.py
       - src/armrepro/stages/grid.py
-      - src/armrepro/stages/tables.py
+      - src/armrepro/tables.py
       - src/armrepro/runs/evaluation.py
       - src/armrepro/logs
     params:
@@ -84,7 +84,7 @@ stages:
       - src/armrepro/stages/shrink_target.py
       - src/armrepro/stages/common.py
       - src/armrepro/stages/grid.py
-      - src/armrepro/stages/tables.py
+      - src/armrepro/tables.py
       - src/armrepro/runs/evaluation.py
     params:
       - profile
@@ -99,7 +99,7 @@ stages:
     deps:
       - outputs/eval
       - src/armrepro/stages/coactivation.py
-      - src/armrepro/stages/tables.py
+      - src/armrepro/tables.py
       - src/armrepro/logs
     params:
       - coactivation
@@ -115,7 +115,7 @@ stages:
       - outputs/backend_compare
       - src/armrepro/report
       - src/armrepro/stages/report.py
-      - src/armrepro/stages/tables.py
+      - src/armrepro/tables.py
     params:
       - pipeline
       - report

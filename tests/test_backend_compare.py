@@ -10,10 +10,10 @@ import numpy as np
 import pandas as pd
 from test_report import make_outputs, section
 
+from armrepro import tables
 from armrepro.report import backends, stats
 from armrepro.report.document import build
 from armrepro.report.inputs import under
-from armrepro.stages import tables
 from armrepro.stages.train_reference import sweep_command
 
 HEADING = "## Training backends compared"

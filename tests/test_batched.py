@@ -30,10 +30,10 @@ from armrepro.batched.nets import (
 from armrepro.batched.train import BatchedTrainer, train_condition
 from armrepro.batched.update import BatchedLearner, update_conf_from_config
 from armrepro.config import Config, compose_config, env_kwargs
+from armrepro.logs import read_reach_log
 from armrepro.rl.build import build_model
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
-from armrepro.logs import read_reach_log
 from armrepro.runs.train import config_hash, eval_seed, run_key
 from armrepro.task import ArmReachEnv
 from armrepro.task.env import PENALTY_KEY

@@ -15,9 +15,9 @@ from PIL import Image
 
 from armrepro.animation import REACH_END_PAUSE_MS, frame_rows
 from armrepro.config import compose_config
+from armrepro.logs import TOPICS, read_reach_log
 from armrepro.replay import GIF_FILE, MCAP_FILE, REPLAY_METADATA, main, replay
 from armrepro.runs import layout
-from armrepro.logs import TOPICS, read_reach_log
 from armrepro.runs.train import run_key, train_run
 
 N_REACHES = 3

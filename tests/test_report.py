@@ -14,13 +14,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES, ArmParams, endpoint
+from armrepro.logs import ReachLogWriter
 from armrepro.report import claims, examples, paper, results, stats
 from armrepro.report.document import FIGURE_FILES, build
 from armrepro.report.inputs import load, under
-from armrepro.logs import ReachLogWriter
 from armrepro.stages import report as stage
-from armrepro.stages import tables
 
 ARM = ArmParams()
 DT = 0.02

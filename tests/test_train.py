@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 
 from armrepro.config import compose_config, env_kwargs
+from armrepro.logs import read_reach_log
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
-from armrepro.logs import read_reach_log
 from armrepro.runs.train import config_hash, eval_points, eval_seed, run_key, train_run
 from armrepro.task import ArmReachEnv
 

@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from armrepro import tables
 from armrepro.arm import ArmParams
+from armrepro.logs import FORMAT_METADATA, read_reach_log
 from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
 from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, under
-from armrepro.logs import FORMAT_METADATA, read_reach_log
-from armrepro.stages import tables
 
 FIGURE_FILES: dict[str, str] = {
     "fig3": "fig3_learning_curves_100.png",

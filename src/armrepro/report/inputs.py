@@ -1,4 +1,4 @@
-"""Load the stage tables and metadata the report is built from (paths from ``stages/tables.py``)."""
+"""Load the stage tables and metadata the report is built from (paths from ``armrepro/tables.py``)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from armrepro.stages import tables
+from armrepro import tables
 
 #: table name -> (path under the default outputs root, columns, stage that writes it)
 REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
@@ -38,7 +38,7 @@ class MissingInputError(RuntimeError):
 
 
 def under(path: Path, outputs: str | Path) -> Path:
-    """A path of ``stages/tables.py`` (relative to ``tables.OUTPUTS``) relocated under ``outputs``."""
+    """A path of ``armrepro/tables.py`` (relative to ``tables.OUTPUTS``) relocated under ``outputs``."""
     return Path(outputs) / Path(path).relative_to(tables.OUTPUTS)
 
 

@@ -14,7 +14,7 @@ are (the report states n); none at all gives empty tables and a report section t
 
 from __future__ import annotations
 
-from armrepro.stages import tables
+from armrepro import tables
 from armrepro.stages.common import Timer, at, map_runs, parser, run_frame, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_run
 from armrepro.stages.grid import expand_grid, split_finished

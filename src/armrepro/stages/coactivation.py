@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES
 from armrepro.logs import read_reach_log
-from armrepro.stages import tables
 from armrepro.stages.common import Timer, at, run_frame, write_csv, write_meta
 
 GROUP = ["algo", "her", "strength", "condition"]

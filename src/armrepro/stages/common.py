@@ -14,7 +14,7 @@ from typing import Any, Callable, Iterable, TypeVar
 
 import pandas as pd
 
-from armrepro.stages import tables
+from armrepro import tables
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
 T = TypeVar("T")

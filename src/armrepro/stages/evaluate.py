@@ -5,7 +5,7 @@
 Exploration is off and the arm continues from reach to reach, as in training; the evaluation env
 uses the run's own evaluation seed (the same targets as its training-time evaluations). Writes
 ``outputs/eval/{reaches,runs,curves}.csv``, one MCAP log per run under ``outputs/eval/logs/`` and
-``outputs/eval/meta.json`` (see :mod:`armrepro.stages.tables`).
+``outputs/eval/meta.json`` (see :mod:`armrepro.tables`).
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any
 
 import pandas as pd
 
+from armrepro import tables
 from armrepro.config import env_kwargs
 from armrepro.runs import layout
-from armrepro.stages import tables
 from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
                                     write_csv, write_meta)
 from armrepro.stages.grid import GridRun

@@ -1,7 +1,7 @@
 """Report stage: every table and figure of the paper into ``outputs/report.md`` + ``outputs/figures/``.
 
 Reads the tables of the evaluate, shrink_target and coactivation stages (paths in
-:mod:`armrepro.stages.tables`, relative to ``--outputs``) and their ``meta.json``. Exits non-zero
+:mod:`armrepro.tables`, relative to ``--outputs``) and their ``meta.json``. Exits non-zero
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
 was not given (with it, the report carries a warning at its top listing the missing runs).
 
@@ -13,10 +13,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from armrepro import tables
 from armrepro.report import figures
 from armrepro.report.document import write_report
 from armrepro.report.inputs import MissingInputError, load, missing_runs, partial_reasons
-from armrepro.stages import tables
 
 EXIT_MISSING_TABLE = 2
 EXIT_PARTIAL = 3

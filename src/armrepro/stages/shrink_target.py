@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from armrepro import tables
 from armrepro.config import env_kwargs
 from armrepro.runs import layout
-from armrepro.stages import tables
 from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
                                     write_csv, write_meta)
 from armrepro.stages.grid import GridRun

@@ -21,8 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from armrepro import tables
 from armrepro.config import Backend
-from armrepro.stages import tables
 from armrepro.stages.common import parser, runs_root, write_meta
 
 ALGOS = ("ddpg", "td3")
