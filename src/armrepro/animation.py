@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from PIL import Image, ImageColor
 
+from armrepro.arm.kinematics import arm_points
 from armrepro.arm.params import MUSCLE_CODES, MUSCLE_NAMES, ArmParams
 
 _ARM = ArmParams()
@@ -150,8 +151,7 @@ def render_gif(
     palette: Image.Image | None = None
     for i in rows:
         reach = int(reach_col[i])
-        ex, ey = l1 * math.cos(q1[i]), l1 * math.sin(q1[i])
-        px, py = ex + l2 * math.cos(q1[i] + q2[i]), ey + l2 * math.sin(q1[i] + q2[i])
+        ex, ey, px, py = arm_points(l1, l2, q1[i], q2[i])
         arm_line.set_data([0.0, ex, px], [0.0, ey, py])
         joints.set_data([0.0, ex, px], [0.0, ey, py])
         a = first_row[reach]
