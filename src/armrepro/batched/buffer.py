@@ -79,7 +79,7 @@ class RewardFn:
         ag = np.asarray(achieved, dtype=np.float64)
         dg = np.asarray(desired, dtype=np.float64)
         dist = np.linalg.norm(endpoint(e.params, ag) - endpoint(e.params, dg), axis=-1)
-        return e._base_reward(dist < e.target_radius) + np.asarray(penalty, dtype=np.float64)
+        return e.base_reward(dist < e.target_radius) + np.asarray(penalty, dtype=np.float64)
 
 
 class Batches(NamedTuple):

@@ -65,13 +65,13 @@ class BatchedArmEnv:
 
     # --- per-seed helpers -----------------------------------------------------------------
     def _inside(self, k: int, ag: np.ndarray) -> bool:
-        hx, hy = self.task._hand(float(ag[0]), float(ag[1]))
+        hx, hy = self.task.hand(float(ag[0]), float(ag[1]))
         return math.hypot(hx - self.goal_xy[k, 0], hy - self.goal_xy[k, 1]) < self.task.target_radius
 
     def _new_goal(self, k: int) -> None:
         g = sample_goals(self.rngs[k], self.task.goal_low, self.task.goal_high).astype(np.float32)
         self.goal[k] = g
-        self.goal_xy[k] = self.task._hand(float(g[0]), float(g[1]))
+        self.goal_xy[k] = self.task.hand(float(g[0]), float(g[1]))
         self.t[k] = 0
 
     def obs(self) -> np.ndarray:
@@ -130,17 +130,13 @@ class BatchedArmEnv:
             self.flags[k].append(ins)
             pen = -task.activation_weight * math.sqrt(float(u[k] @ u[k]))
             penalty[k] = pen
-            reward[k] = float(task._base_reward(ins)) + pen
+            reward[k] = float(task.base_reward(ins)) + pen
             if task.terminate_on_success or truncated[k]:
                 ok, tt = reach_outcome(self.flags[k], self.dt, task.dwell, task.timeout)
                 terminated[k] = task.terminate_on_success and ok
                 if terminated[k] or truncated[k]:
                     success[k], ttt[k] = ok, tt
         return StepOut(obs, reward, terminated, truncated, penalty, inside, success, ttt)
-
-    def hand_positions(self) -> np.ndarray:
-        """Hand endpoints (K, 2) [m]."""
-        return np.array([self.task._hand(self.x[k, 0], self.x[k, 1]) for k in range(self.n_seeds)])
 
     def state_dict(self) -> dict[str, Any]:
         """Arm states, targets, reach clocks and RNG states (for checkpoints)."""

@@ -50,7 +50,7 @@ def run_reaches_batched(policy: BatchPolicy, env_kwargs: dict[str, Any], n_reach
         start_q[k], target_q[k], target_xy[k] = env.x[k, :2], env.goal[k], env.goal_xy[k]
         if logs[k] is not None:
             _log_step(logs[k], env, k, int(reach[k]), 0, np.zeros(6), bool(env.flags[k][0]),
-                      np.array(env.task._hand(env.x[k, 0], env.x[k, 1])))
+                      np.array(env.task.hand(env.x[k, 0], env.x[k, 1])))
 
     for k in range(K):
         begin(k)
@@ -65,7 +65,7 @@ def run_reaches_batched(policy: BatchPolicy, env_kwargs: dict[str, Any], n_reach
                 continue
             if logs[k] is not None:
                 _log_step(logs[k], env, k, int(reach[k]), int(steps[k]), u[k], bool(out.in_target[k]),
-                          np.array(env.task._hand(env.x[k, 0], env.x[k, 1])))
+                          np.array(env.task.hand(env.x[k, 0], env.x[k, 1])))
             if not ended[k]:
                 continue
             ttt = float(out.time_to_target[k])

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from armrepro.arm import ArmParams, endpoint, kernel
+from armrepro.arm import ArmParams, endpoint, hand_point, kernel
 from armrepro.arm.params import N_MUSCLES, STATE_SIZE
 from armrepro.task.protocol import _steps, reach_outcome, sample_goals
 
@@ -109,16 +109,21 @@ class ArmReachEnv(gym.Env):
         self._t = 0
         self._done = True
 
-    # --- geometry -------------------------------------------------------------------------
-    def _hand(self, q1: float, q2: float) -> tuple[float, float]:
-        l1, l2 = self.params.upper_arm_length, self.params.endpoint_from_elbow
-        return l1 * math.cos(q1) + l2 * math.cos(q1 + q2), l1 * math.sin(q1) + l2 * math.sin(q1 + q2)
+    # --- geometry and reward --------------------------------------------------------------
+    def hand(self, q1: float, q2: float) -> tuple[float, float]:
+        """Hand endpoint (x, y) [m] of the joint angles q1, q2 [rad] of this env's arm (shoulder at 0)."""
+        return hand_point(self.params.upper_arm_length, self.params.endpoint_from_elbow, q1, q2)
 
     def _inside(self, achieved: np.ndarray) -> bool:
-        hx, hy = self._hand(float(achieved[0]), float(achieved[1]))
+        hx, hy = self.hand(float(achieved[0]), float(achieved[1]))
         return math.hypot(hx - self._goal_xy[0], hy - self._goal_xy[1]) < self.target_radius
 
-    def _base_reward(self, inside: np.ndarray | bool) -> np.ndarray | float:
+    def base_reward(self, inside: np.ndarray | bool) -> np.ndarray | float:
+        """Step reward before the activation penalty [-], from in-target flag(s) (bool or (...,) bool).
+
+        ``step_reward`` (-0.1) plus ``target_reward`` (+1) inside (``reward_mode="additive"``), or
+        ``target_reward`` inside instead of ``step_reward`` (``"replace"``); float64.
+        """
         if self.reward_mode == "additive":
             return self.step_reward + self.target_reward * np.asarray(inside, dtype=np.float64)
         return np.where(inside, self.target_reward, self.step_reward)
@@ -142,7 +147,7 @@ class ArmReachEnv(gym.Env):
     @property
     def hand_position(self) -> np.ndarray:
         """Current hand endpoint [m]."""
-        return np.array(self._hand(self._x[0, 0], self._x[0, 1]))
+        return np.array(self.hand(self._x[0, 0], self._x[0, 1]))
 
     def _obs(self) -> dict[str, np.ndarray]:
         x = self._x[0]
@@ -183,7 +188,7 @@ class ArmReachEnv(gym.Env):
         else:
             goal = sample_goals(self.np_random, self.goal_low, self.goal_high)
         self._goal = goal.astype(np.float32)
-        self._goal_xy = self._hand(float(self._goal[0]), float(self._goal[1]))
+        self._goal_xy = self.hand(float(self._goal[0]), float(self._goal[1]))
         self._t = 0
         self._done = False
         obs = self._obs()
@@ -206,7 +211,7 @@ class ArmReachEnv(gym.Env):
         inside = self._inside(obs["achieved_goal"])
         self._flags.append(inside)
         penalty = -self.activation_weight * math.sqrt(float(u @ u))
-        reward = float(self._base_reward(inside)) + penalty
+        reward = float(self.base_reward(inside)) + penalty
         info: dict[str, Any] = {PENALTY_KEY: penalty, "in_target": inside}
         terminated = False
         truncated = self._t >= self.n_steps
@@ -230,7 +235,7 @@ class ArmReachEnv(gym.Env):
         ag = np.asarray(achieved_goal, dtype=np.float64)
         dg = np.asarray(desired_goal, dtype=np.float64)
         dist = np.linalg.norm(endpoint(self.params, ag) - endpoint(self.params, dg), axis=-1)
-        base = self._base_reward(dist < self.target_radius)
+        base = self.base_reward(dist < self.target_radius)
         if info is None:
             raise ValueError(
                 f"compute_reward needs info[{PENALTY_KEY!r}] (with SB3 HER set copy_info_dict=True)"
