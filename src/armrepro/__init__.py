@@ -1,3 +1,5 @@
 """armrepro: reproduction of Crowder, Abreu & Kirsch (IEEE TNSRE 2021), HER for a 6-muscle arm."""
 
-__version__ = "0.1.0"
+from armrepro.version import __version__
+
+__all__ = ["__version__"]

@@ -19,7 +19,6 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding
 from mcap.writer import CompressionType, Writer
 
-from armrepro import __version__
 from armrepro.arm.params import MUSCLE_NAMES
 from armrepro.logs.schema import (
     ABORT_METADATA,
@@ -37,6 +36,7 @@ from armrepro.logs.schema import (
     TOPIC_SUMMARY,
     TOPIC_TARGET,
 )
+from armrepro.version import __version__
 
 __all__ = ["IncompleteLogWarning", "ReachLog", "TruncatedLogWarning", "iter_topic", "read_reach_log", "recover"]
 

@@ -14,7 +14,6 @@ import numpy as np
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from armrepro import __version__
 from armrepro.arm.params import MUSCLE_NAMES, ArmParams
 from armrepro.logs.scene import frame_transforms, path_point, scene_update
 from armrepro.logs.schema import (
@@ -35,6 +34,7 @@ from armrepro.logs.schema import (
     scene_update_schema,
     schema_bytes,
 )
+from armrepro.version import __version__
 
 __all__ = ["ReachLogWriter"]
 

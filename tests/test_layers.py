@@ -1,0 +1,148 @@
+"""Import layers of armrepro: a module imports modules of its own layer or lower ones, never higher."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "armrepro"
+
+#: Layers, lowest first; a module may import its own layer and the layers below it.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
+    ("armrepro.task",),
+    ("armrepro.config", "armrepro.algorithms"),
+    ("armrepro.tables", "armrepro.logs"),
+    ("armrepro.rl",),
+    ("armrepro.batched",),
+    ("armrepro.runs",),
+    ("armrepro.report",),
+    ("armrepro.stages",),
+    ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.animation", "armrepro.demo",
+     "armrepro"),
+)
+
+#: (importing package, imported package) pairs that are known and being removed; keep this short.
+KNOWN_VIOLATIONS: set[tuple[str, str]] = {
+    # batched/train.py drives a run with armrepro.runs; the run driver is being moved below batched.
+    # Delete this entry once that move has landed.
+    ("armrepro.batched", "armrepro.runs"),
+    # runs/train.py (being rewritten with the run driver) reads armrepro.__version__ from the root
+    # package; it should import it from armrepro.version. Delete this entry once it does.
+    ("armrepro.runs", "armrepro"),
+}
+
+
+def module_name(path: Path, root: Path = SRC) -> str:
+    """Dotted module name of a file under ``src/armrepro`` (a package's ``__init__`` is the package)."""
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def all_modules(root: Path = SRC) -> dict[str, Path]:
+    """Every module of the package, by dotted name."""
+    return {module_name(p, root): p for p in sorted(root.rglob("*.py"))}
+
+
+MODULES = all_modules()
+
+
+def layer_of(module: str) -> tuple[int, str]:
+    """(layer index, layer entry) of a module: the longest entry it equals or lies under."""
+    best: tuple[int, str] | None = None
+    for i, entries in enumerate(LAYERS):
+        for entry in entries:
+            under = entry != "armrepro" and module.startswith(entry + ".")
+            if (module == entry or under) and (best is None or len(entry) > len(best[1])):
+                best = (i, entry)
+    if best is None:
+        raise LookupError(f"{module} is in no layer: add it to LAYERS in tests/test_layers.py")
+    return best
+
+
+def imports_of(module: str, source: str, is_package: bool = False,
+               known: set[str] | frozenset[str] = frozenset(MODULES)) -> list[tuple[int, str]]:
+    """(line, imported armrepro module) of every import in ``source``, at any depth (functions too)."""
+    package = module if is_package else module.rpartition(".")[0]
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base_parts = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                base = ".".join(base_parts + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            for a in node.names:
+                sub = f"{base}.{a.name}"
+                found.append((node.lineno, sub if sub in known else base))
+    return sorted((line, name) for line, name in found if name == "armrepro" or name.startswith("armrepro."))
+
+
+def violations(module: str, source: str, is_package: bool = False,
+               known: set[str] | frozenset[str] = frozenset(MODULES),
+               allowed: set[tuple[str, str]] = KNOWN_VIOLATIONS) -> list[str]:
+    """One message per import of ``module`` that reaches a higher layer (minus ``allowed`` pairs)."""
+    own, own_entry = layer_of(module)
+    out = []
+    for line, target in imports_of(module, source, is_package, known):
+        layer, entry = layer_of(target)
+        if layer > own and (own_entry, entry) not in allowed:
+            out.append(f"{module} (layer {own + 1}, {own_entry}) imports {target} (layer {layer + 1}, "
+                       f"{entry}) at line {line}")
+    return out
+
+
+def test_every_module_is_in_a_layer() -> None:
+    unplaced = []
+    for name in MODULES:
+        try:
+            layer_of(name)
+        except LookupError as err:
+            unplaced.append(str(err))
+    assert not unplaced, "\n".join(unplaced)
+
+
+def test_no_module_imports_a_higher_layer() -> None:
+    found = []
+    for name, path in MODULES.items():
+        found += violations(name, path.read_text(), is_package=path.name == "__init__.py")
+    assert not found, "imports of a higher layer:\n" + "\n".join(found)
+
+
+def test_known_violations_are_still_there() -> None:
+    """An entry of KNOWN_VIOLATIONS that no longer occurs must be deleted."""
+    seen = set()
+    for name, path in MODULES.items():
+        for msg in violations(name, path.read_text(), path.name == "__init__.py", allowed=set()):
+            own, target = layer_of(name)[1], msg.split(" imports ")[1].split(" ")[0]
+            seen.add((own, layer_of(target)[1]))
+    assert KNOWN_VIOLATIONS <= seen, f"no longer violated, delete from KNOWN_VIOLATIONS: {KNOWN_VIOLATIONS - seen}"
+
+
+def test_the_check_is_not_vacuous() -> None:
+    n = sum(len(imports_of(name, path.read_text(), path.name == "__init__.py")) for name, path in MODULES.items())
+    assert n > 100, f"only {n} armrepro imports found: the parser misses imports"
+    crafted = (
+        "from armrepro.arm import ArmParams\n"
+        "import numpy as np\n"
+        "from armrepro import tables\n"
+        "def f():\n"
+        "    from armrepro.stages import report\n"
+        "    import armrepro.runs.layout\n"
+        "    from . import env\n"
+        "    from ..report.figures import plot\n"
+    )
+    known = set(MODULES) | {"armrepro.task.env"}
+    found = violations("armrepro.task.foo", crafted, known=known)
+    assert len(found) == 4, found  # tables, stages.report, runs.layout, report.figures
+    assert "armrepro.task.foo (layer 2, armrepro.task) imports armrepro.stages.report" in found[1]
+    assert any("imports armrepro.report.figures" in f for f in found), found
+    assert not violations("armrepro.stages.foo", crafted, known=known)  # all of them are lower or equal
+    assert not violations("armrepro.__main__", crafted, known=known)
+    # the known violation is reported when it is not allowed
+    assert violations("armrepro.batched.train", "from armrepro.runs import layout\n", allowed=set())
+    assert not violations("armrepro.batched.train", "from armrepro.runs import layout\n")
