@@ -5,18 +5,9 @@
 Only the actor is needed at run time (paper §IV.D). The ONNX graph contains everything between the
 environment's observation and the muscle command, so a runtime only has to fill one float buffer:
 
-* input ``obs``: float32 ``[batch, 8]``, SB3's ``CombinedExtractor`` order (sorted Dict keys)::
-
-      0 achieved_goal.q1   current shoulder angle          rad
-      1 achieved_goal.q2   current elbow angle             rad
-      2 desired_goal.q1    target shoulder angle           rad
-      3 desired_goal.q2    target elbow angle              rad
-      4 observation.q1     current shoulder angle          rad
-      5 observation.q2     current elbow angle             rad
-      6 observation.dq1    shoulder angular velocity       rad/s
-      7 observation.dq2    elbow angular velocity          rad/s
-
-  (``achieved_goal`` repeats ``observation[:2]`` in ``ArmReachEnv``; both are inputs of the net.)
+* input ``obs``: float32 ``[batch, 8]``, SB3's ``CombinedExtractor`` order (sorted Dict keys:
+  ``achieved_goal``, ``desired_goal``, ``observation``); the element table (index, name, unit,
+  range) is the "Observation Space" of :class:`armrepro.task.env.ArmReachEnv`'s docstring.
 * inside the graph: the optional clip of every input to [-obs_clip, obs_clip] (SB2 DDPG fidelity,
   ``algo.fidelity.obs_clip``), the actor MLP with its tanh squash, the rescale from [-1, 1] to the
   action box [0, 1] and a clip to that box (float rounding can otherwise leave it by ~1e-7).
@@ -58,7 +49,7 @@ DEFAULT_ONNX_FILE = "actor.onnx"
 #: Tolerance of the torch vs onnxruntime check at export (excitations, 0..1).
 EXPORT_TOLERANCE = 1e-5
 
-#: Names, units and meanings of the elements of the known observation keys.
+#: Names, units and meanings of the elements of the known observation keys (ArmReachEnv's Observation Space table).
 ELEMENTS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "achieved_goal": (("q1", "rad", "current shoulder angle"), ("q2", "rad", "current elbow angle")),
     "desired_goal": (("q1", "rad", "target shoulder angle"), ("q2", "rad", "target elbow angle")),

@@ -1,22 +1,4 @@
-"""ArmReachEnv: the paper's reaching task on the 6-muscle arm as a Gymnasium goal environment.
-
-* Observation ``Dict``: ``observation`` = (q1, q2, dq1, dq2) [rad, rad/s]; ``achieved_goal`` =
-  current (q1, q2); ``desired_goal`` = target joint angles (the paper's "goal state"). Muscle
-  activations are never observed.
-* Action: ``Box(0, 1, (6,))`` muscle excitations (order: AD, PD, BRA, TRIsh, BIC, TRIl), held for
-  one 20 ms control step.
-* One episode = one reach of ``timeout`` seconds (50 steps), ending ``truncated``; never terminal
-  unless ``terminate_on_success``. The arm **starts each reach where the previous one ended**:
-  ``reset()`` only draws a new target. A first reset, ``reset(seed=...)`` or
-  ``reset(options={"hard": True})`` draws the start posture from the goal distribution at rest.
-* Success region: hand endpoint closer than ``target_radius`` to the target's endpoint.
-* Reward per step (after the action): ``step_reward`` (-0.1) every step, ``target_reward`` (+1)
-  when the endpoint is inside the target, and ``-activation_weight * ||u||_2`` (0.245) of the
-  commanded excitations. The paper's sentence admits two readings of the +1:
-  ``reward_mode="additive"`` (default) gives -0.1 + 1 = 0.9 inside, ``"replace"`` gives +1 inside
-  instead of -0.1. The activation term travels in ``info["activation_penalty"]``, so that
-  :meth:`compute_reward` (used by HER relabelling) reproduces the step reward exactly.
-"""
+"""ArmReachEnv: the paper's reaching task on the 6-muscle arm as a Gymnasium goal environment."""
 
 from __future__ import annotations
 
@@ -37,7 +19,57 @@ PENALTY_KEY = "activation_penalty"
 
 
 class ArmReachEnv(gym.Env):
-    """Reach to random targets with the planar 6-muscle arm (see the module docstring)."""
+    """Reach to random targets with the planar 6-muscle arm (Crowder et al. 2021).
+
+    ## Action Space
+
+    ``Box(0, 1, (6,), float32)``: muscle excitations in the order of ``MUSCLE_NAMES`` (AD, PD, BRA,
+    TRIsh, BIC, TRIl), clipped to [0, 1] and held for one control step of ``dt`` = 0.02 s.
+
+    ## Observation Space
+
+    A ``Dict`` of three float32 ``Box`` entries. Muscle activations are never observed. Flattened with
+    sorted keys (SB3's ``CombinedExtractor``, the batched backend and the exported ONNX actor), the
+    elements are:
+
+    | Index | Key and element      | Meaning                    | Unit  | Range (box bounds)       |
+    |-------|----------------------|----------------------------|-------|--------------------------|
+    | 0     | achieved_goal.q1     | current shoulder angle     | rad   | [0, 2.443] (0..140 deg)  |
+    | 1     | achieved_goal.q2     | current elbow angle        | rad   | [0, 2.793] (0..160 deg)  |
+    | 2     | desired_goal.q1      | target shoulder angle      | rad   | [0, 2.443]               |
+    | 3     | desired_goal.q2      | target elbow angle         | rad   | [0, 2.793]               |
+    | 4     | observation.q1       | current shoulder angle     | rad   | [0, 2.443]               |
+    | 5     | observation.q2       | current elbow angle        | rad   | [0, 2.793]               |
+    | 6     | observation.dq1      | shoulder angular velocity  | rad/s | (-inf, inf)              |
+    | 7     | observation.dq2      | elbow angular velocity     | rad/s | (-inf, inf)              |
+
+    The angle bounds are the joint limits ``params.q_min`` .. ``params.q_max`` (defaults shown).
+    ``achieved_goal`` repeats ``observation[:2]``; ``desired_goal`` holds the target joint angles (the
+    paper's "goal state"), drawn uniformly in [``goal_low``, ``goal_high``]^2 (20..90 deg by default).
+
+    ## Rewards
+
+    Per step, after the action: ``step_reward`` (-0.1) every step, ``target_reward`` (+1) when the
+    hand endpoint is inside the target, and ``-activation_weight * ||u||_2`` (0.245) of the
+    commanded excitations u. The paper's sentence admits two readings of the +1:
+    ``reward_mode="additive"`` (default) gives -0.1 + 1 = 0.9 inside, ``"replace"`` gives +1 inside
+    instead of -0.1 (:meth:`base_reward`). The activation term travels in
+    ``info["activation_penalty"]``, so that :meth:`compute_reward` (used by HER relabelling)
+    reproduces the step reward exactly.
+
+    ## Success
+
+    The hand endpoint is inside the target when it is closer than ``target_radius`` (0.075 m) to the
+    target's endpoint; a reach succeeds when it stays inside for ``dwell`` (0.1 s), see
+    :func:`armrepro.task.protocol.reach_outcome` (``info["is_success"]``, ``info["time_to_target"]``).
+
+    ## Starting State and Episode End
+
+    One episode = one reach of ``timeout`` seconds (50 steps), ending ``truncated``; never terminal
+    unless ``terminate_on_success``. The arm **starts each reach where the previous one ended**:
+    ``reset()`` only draws a new target. A first reset, ``reset(seed=...)`` or
+    ``reset(options={"hard": True})`` draws the start posture from the goal distribution at rest.
+    """
 
     metadata = {"render_modes": []}
 
@@ -196,7 +228,7 @@ class ArmReachEnv(gym.Env):
         return obs, {"in_target": self._flags[0]}
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        """Apply excitations for one 20 ms control step; see the module docstring for the reward."""
+        """Apply excitations for one 20 ms control step; see the class docstring for the reward."""
         if self._done:
             raise RuntimeError("the reach has ended: call reset() to start the next one")
         u = self._u[0]
