@@ -79,21 +79,29 @@ def imports_of(module: str, source: str, is_package: bool = False,
             for a in node.names:
                 sub = f"{base}.{a.name}"
                 found.append((node.lineno, sub if sub in known else base))
-    return sorted((line, name) for line, name in found if name == "armrepro" or name.startswith("armrepro."))
+    return sorted({(line, name) for line, name in found if name == "armrepro" or name.startswith("armrepro.")})
+
+
+def upward_imports(module: str, source: str, is_package: bool = False,
+                   known: set[str] | frozenset[str] = frozenset(MODULES)) -> list[tuple[int, str, str, str]]:
+    """(line, imported module, own layer entry, its layer entry) of each import of a higher layer."""
+    own, own_entry = layer_of(module)
+    out = []
+    for line, target in imports_of(module, source, is_package, known):
+        layer, entry = layer_of(target)
+        if layer > own:
+            out.append((line, target, own_entry, entry))
+    return out
 
 
 def violations(module: str, source: str, is_package: bool = False,
                known: set[str] | frozenset[str] = frozenset(MODULES),
                allowed: set[tuple[str, str]] = KNOWN_VIOLATIONS) -> list[str]:
     """One message per import of ``module`` that reaches a higher layer (minus ``allowed`` pairs)."""
-    own, own_entry = layer_of(module)
-    out = []
-    for line, target in imports_of(module, source, is_package, known):
-        layer, entry = layer_of(target)
-        if layer > own and (own_entry, entry) not in allowed:
-            out.append(f"{module} (layer {own + 1}, {own_entry}) imports {target} (layer {layer + 1}, "
-                       f"{entry}) at line {line}")
-    return out
+    return [f"{module} ({own}, layer {layer_of(module)[0] + 1}) imports {target} ({entry}, layer "
+            f"{layer_of(target)[0] + 1}) at line {line}"
+            for line, target, own, entry in upward_imports(module, source, is_package, known)
+            if (own, entry) not in allowed]
 
 
 def test_every_module_is_in_a_layer() -> None:
@@ -115,16 +123,16 @@ def test_no_module_imports_a_higher_layer() -> None:
 
 def test_known_violations_are_still_there() -> None:
     """An entry of KNOWN_VIOLATIONS that no longer occurs must be deleted."""
-    seen = set()
-    for name, path in MODULES.items():
-        for msg in violations(name, path.read_text(), path.name == "__init__.py", allowed=set()):
-            own, target = layer_of(name)[1], msg.split(" imports ")[1].split(" ")[0]
-            seen.add((own, layer_of(target)[1]))
-    assert KNOWN_VIOLATIONS <= seen, f"no longer violated, delete from KNOWN_VIOLATIONS: {KNOWN_VIOLATIONS - seen}"
+    seen = {(own, entry) for name, path in MODULES.items()
+            for _line, _target, own, entry in upward_imports(name, path.read_text(),
+                                                             path.name == "__init__.py")}
+    gone = KNOWN_VIOLATIONS - seen
+    assert not gone, f"no longer violated, delete from KNOWN_VIOLATIONS: {sorted(gone)}"
 
 
 def test_the_check_is_not_vacuous() -> None:
-    n = sum(len(imports_of(name, path.read_text(), path.name == "__init__.py")) for name, path in MODULES.items())
+    n = sum(len(imports_of(name, path.read_text(), path.name == "__init__.py"))
+            for name, path in MODULES.items())
     assert n > 100, f"only {n} armrepro imports found: the parser misses imports"
     crafted = (
         "from armrepro.arm import ArmParams\n"
@@ -139,7 +147,7 @@ def test_the_check_is_not_vacuous() -> None:
     known = set(MODULES) | {"armrepro.task.env"}
     found = violations("armrepro.task.foo", crafted, known=known)
     assert len(found) == 4, found  # tables, stages.report, runs.layout, report.figures
-    assert "armrepro.task.foo (layer 2, armrepro.task) imports armrepro.stages.report" in found[1]
+    assert "armrepro.task.foo (armrepro.task, layer 2) imports armrepro.stages.report" in found[1]
     assert any("imports armrepro.report.figures" in f for f in found), found
     assert not violations("armrepro.stages.foo", crafted, known=known)  # all of them are lower or equal
     assert not violations("armrepro.__main__", crafted, known=known)

@@ -49,7 +49,8 @@ DEFAULT_ONNX_FILE = "actor.onnx"
 #: Tolerance of the torch vs onnxruntime check at export (excitations, 0..1).
 EXPORT_TOLERANCE = 1e-5
 
-#: Names, units and meanings of the elements of the known observation keys (ArmReachEnv's Observation Space table).
+#: Names, units and meanings of the elements of the known observation keys
+#: (the Observation Space table of ArmReachEnv's docstring).
 ELEMENTS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "achieved_goal": (("q1", "rad", "current shoulder angle"), ("q2", "rad", "current elbow angle")),
     "desired_goal": (("q1", "rad", "target shoulder angle"), ("q2", "rad", "target elbow angle")),

@@ -38,7 +38,9 @@ from armrepro.logs.schema import (
 )
 from armrepro.version import __version__
 
-__all__ = ["IncompleteLogWarning", "ReachLog", "TruncatedLogWarning", "iter_topic", "read_reach_log", "recover"]
+__all__ = [
+    "IncompleteLogWarning", "ReachLog", "TruncatedLogWarning", "iter_topic", "read_reach_log", "recover",
+]
 
 _MAGIC = b"\x89MCAP0\r\n"
 

@@ -1,4 +1,4 @@
-"""The Foxglove 3D scene of a reach log: ``/arm/scene`` and ``/tf`` message text (lengths in m, angles in rad)."""
+"""The Foxglove 3D scene of a reach log: ``/arm/scene`` and ``/tf`` messages (lengths in m, angles in rad)."""
 
 from __future__ import annotations
 
