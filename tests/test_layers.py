@@ -79,7 +79,8 @@ def imports_of(module: str, source: str, is_package: bool = False,
             for a in node.names:
                 sub = f"{base}.{a.name}"
                 found.append((node.lineno, sub if sub in known else base))
-    return sorted({(line, name) for line, name in found if name == "armrepro" or name.startswith("armrepro.")})
+    ours = {(line, name) for line, name in found if name == "armrepro" or name.startswith("armrepro.")}
+    return sorted(ours)
 
 
 def upward_imports(module: str, source: str, is_package: bool = False,
