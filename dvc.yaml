@@ -14,6 +14,9 @@ stages:
       - src/armrepro/__main__.py
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
@@ -34,6 +37,9 @@ stages:
       - src/armrepro/__main__.py
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
@@ -54,6 +60,9 @@ stages:
       - conf
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
@@ -77,6 +86,9 @@ stages:
       - conf
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
@@ -99,6 +111,9 @@ stages:
       - conf
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
@@ -121,6 +136,9 @@ stages:
       - conf
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl
@@ -144,6 +162,9 @@ stages:
       - conf
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
       - src/armrepro/rl

@@ -30,10 +30,10 @@ from armrepro.batched.nets import (
 from armrepro.batched.trainer import BatchedTrainer
 from armrepro.batched.update import BatchedLearner, update_conf_from_config
 from armrepro.config import Config, compose_config, env_kwargs
+from armrepro.logs import read_reach_log
 from armrepro.rl.build import build_model
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
-from armrepro.runs.mcaplog import read_reach_log
 from armrepro.runs.driver import train_runs as train_condition
 from armrepro.runs.identity import config_hash, run_key
 from armrepro.runs.schedule import eval_seed

@@ -14,13 +14,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES, ArmParams, endpoint
+from armrepro.logs import ReachLogWriter
 from armrepro.report import claims, examples, paper, results, stats
 from armrepro.report.document import FIGURE_FILES, build
 from armrepro.report.inputs import load, under
-from armrepro.runs.mcaplog import ReachLogWriter
 from armrepro.stages import report as stage
-from armrepro.stages import tables
 
 ARM = ArmParams()
 DT = 0.02
@@ -338,11 +338,11 @@ def test_rerun_is_byte_identical(built: tuple[Path, str], tmp_path: Path) -> Non
 
 def test_partial_run_set_warns_at_top(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     root = make_outputs(tmp_path / "p", partial=True, logs=0)
-    assert stage.main(["--outputs", str(root)]) == stage.EXIT_PARTIAL
+    assert stage.main(["--study", str(root)]) == stage.EXIT_PARTIAL
     err = capsys.readouterr().err
     assert "partial" in err and "seed=9" in err
     assert not under(tables.REPORT, root).exists()
-    assert stage.main(["--outputs", str(root), "--allow-partial"]) == 0
+    assert stage.main(["--study", str(root), "--allow-partial"]) == 0
     text = under(tables.REPORT, root).read_text()
     warn = text.index("WARNING: PARTIAL RUN SET")
     assert warn < text.index("## Run set") and warn < text.index("## Table I")
@@ -352,6 +352,6 @@ def test_partial_run_set_warns_at_top(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_missing_table_exits_nonzero(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     root = make_outputs(tmp_path / "m", logs=0)
     under(tables.SHRINK_RUNS, root).unlink()
-    assert stage.main(["--outputs", str(root)]) == stage.EXIT_MISSING_TABLE
+    assert stage.main(["--study", str(root)]) == stage.EXIT_MISSING_TABLE
     err = capsys.readouterr().err
     assert "shrink_target/runs.csv" in err and "shrink_target stage" in err

@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 
 from armrepro.config import compose_config, env_kwargs
+from armrepro.logs import read_reach_log
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
-from armrepro.runs.mcaplog import read_reach_log
 from armrepro.runs.driver import train_run
 from armrepro.runs.identity import config_hash, run_dir_of, runs_root_of
 from armrepro.runs.schedule import eval_points, eval_seed

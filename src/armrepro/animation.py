@@ -2,7 +2,7 @@
 
     python -m armrepro.animation LOG.mcap [--out reaches.gif] [--every 2] [--dpi 100]
 
-Works on any reach log of :mod:`armrepro.runs.mcaplog` (``final_eval.mcap``, ``replay.mcap``).
+Works on any reach log of :mod:`armrepro.logs` (``final_eval.mcap``, ``replay.mcap``).
 Frame: the right arm in the horizontal plane, shoulder at the origin, +x lateral, +y straight ahead
 (``arm-model.md`` §1.1); the body (ellipse, head circle) lies medial to the shoulder. Drawn: the
 target circle of the reach's radius (green while the hand is inside), upper arm and forearm, the
@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from PIL import Image, ImageColor
 
+from armrepro.arm.kinematics import arm_points
 from armrepro.arm.params import MUSCLE_CODES, MUSCLE_NAMES, ArmParams
 
 _ARM = ArmParams()
@@ -150,8 +151,7 @@ def render_gif(
     palette: Image.Image | None = None
     for i in rows:
         reach = int(reach_col[i])
-        ex, ey = l1 * math.cos(q1[i]), l1 * math.sin(q1[i])
-        px, py = ex + l2 * math.cos(q1[i] + q2[i]), ey + l2 * math.sin(q1[i] + q2[i])
+        ex, ey, px, py = arm_points(l1, l2, q1[i], q2[i])
         arm_line.set_data([0.0, ex, px], [0.0, ey, py])
         joints.set_data([0.0, ex, px], [0.0, ey, py])
         a = first_row[reach]
@@ -208,7 +208,7 @@ def _palette(first: Image.Image) -> Image.Image:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
+    from armrepro.logs import FORMAT_METADATA, read_reach_log
 
     ap = argparse.ArgumentParser(prog="python -m armrepro.animation", description=__doc__.split("\n\n")[0])
     ap.add_argument("log", type=Path, help="a reach log (.mcap) written by armrepro")

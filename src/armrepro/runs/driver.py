@@ -144,7 +144,7 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, progress: bool = F
 
 def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[str, Any]]:
     """Train (or resume) the given unfinished runs of one condition together."""
-    from armrepro.runs.mcaplog import ReachLogWriter
+    from armrepro.logs import ReachLogWriter
     from armrepro.runs.backends import make_backend
 
     for rd in dirs:

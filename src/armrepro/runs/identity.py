@@ -61,9 +61,7 @@ def run_key(cfg: Config) -> layout.RunKey:
 
 # --- code ---------------------------------------------------------------------------------------
 def _package_root() -> Path:
-    import armrepro
-
-    return Path(armrepro.__file__).resolve().parent
+    return Path(__file__).resolve().parents[1]  # src/armrepro (this file: src/armrepro/runs/identity.py)
 
 
 def source_files(root: Path | None = None) -> list[Path]:
@@ -108,9 +106,9 @@ def library_versions() -> dict[str, str]:
     """Versions of the libraries that determine the numbers, plus the git commit if known."""
     import pandas as pd
 
-    import armrepro
+    from armrepro.version import __version__
 
-    v = {"python": sys.version.split()[0], "armrepro": armrepro.__version__, **numeric_versions(),
+    v = {"python": sys.version.split()[0], "armrepro": __version__, **numeric_versions(),
          "pandas": pd.__version__}
     try:
         root = _package_root().parents[1]

@@ -18,10 +18,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES
-from armrepro.runs.mcaplog import read_reach_log
-from armrepro.stages import tables
-from armrepro.stages.common import Timer, add_study_args, at, run_frame, study_of, write_csv, write_meta
+from armrepro.logs import read_reach_log
+from armrepro.stages.common import (Timer, add_study_args, add_study_dir_arg, at, run_frame, study_of, write_csv,
+                                    write_meta)
 
 GROUP = ["algo", "her", "strength", "condition"]
 N_BINS = 20
@@ -82,6 +83,7 @@ def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_study_args(ap)
+    add_study_dir_arg(ap)
     ap.add_argument("--min-success", type=float, default=0.9, help="include controllers above this final success")
     ap.add_argument("--active", type=float, default=0.1, help="a muscle is active above this command")
     ap.add_argument("--low", type=float, default=0.05)

@@ -15,7 +15,7 @@ from typing import Any, Callable, Iterable, TypeVar
 
 import pandas as pd
 
-from armrepro.stages import tables
+from armrepro import tables
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
 BACKENDS = ("sb3", "batched")
@@ -35,6 +35,12 @@ def add_study_args(ap: argparse.ArgumentParser, backend_flag: str = "--backend")
                          "stage reads that variant's runs and writes that variant's tables; repeatable")
 
 
+def add_study_dir_arg(ap: argparse.ArgumentParser) -> None:
+    """``--study DIR``: the study root itself, for stages that read only tables (coactivation, report)."""
+    ap.add_argument("--study", default=None,
+                    help="the study directory itself (default: outputs/<profile>/<backend>[/<variant>])")
+
+
 def parser(description: str, backend_flag: str = "--backend") -> argparse.ArgumentParser:
     """Argument parser with the options every stage that reads runs takes."""
     ap = argparse.ArgumentParser(description=description)
@@ -50,6 +56,8 @@ def parser(description: str, backend_flag: str = "--backend") -> argparse.Argume
 
 def study_of(a: argparse.Namespace) -> Path:
     """The study root named by :func:`add_study_args` options (``outputs/<profile>/<backend>[/<variant>]``)."""
+    if getattr(a, "study", None):
+        return Path(a.study)
     if not a.override:
         return study_root(a.outputs, a.profile, a.study_backend)
     grid = expand_grid(a.profile, grid_overrides(a.outputs, a.profile, a.study_backend, list(a.override)))

@@ -14,7 +14,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from armrepro.config import CONFIG_MODULE, VERSION_BASE, Backend, Config, normalize_overrides, to_config
+from armrepro.config import CONFIG_MODULE, VERSION_BASE, Config, normalize_overrides, to_config
 from armrepro.runs import layout
 from armrepro.runs.identity import config_hash, run_dir_of, run_key
 

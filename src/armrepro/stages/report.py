@@ -1,7 +1,7 @@
 """Report stage: every table and figure of the paper into ``<study>/report.md`` + ``<study>/figures/``.
 
 The study root is ``outputs/<profile>/<backend>[/<variant>]``. Reads the tables of the evaluate,
-shrink_target and coactivation stages there (paths in :mod:`armrepro.stages.tables`, relative to
+shrink_target and coactivation stages there (paths in :mod:`armrepro.tables`, relative to
 the study root) and their ``meta.json``. Exits non-zero
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
 was not given (with it, the report carries a warning at its top listing the missing runs).
@@ -17,7 +17,7 @@ import sys
 from armrepro.report import figures
 from armrepro.report.document import write_report
 from armrepro.report.inputs import MissingInputError, load, missing_runs, partial_reasons
-from armrepro.stages.common import add_study_args, study_of
+from armrepro.stages.common import add_study_args, add_study_dir_arg, study_of
 
 EXIT_MISSING_TABLE = 2
 EXIT_PARTIAL = 3
@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status (0 = report written)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_study_args(ap)
+    add_study_dir_arg(ap)
     ap.add_argument("--allow-partial", action="store_true",
                     help="write the report even if runs are missing (it then says so at its top)")
     ap.add_argument("--keep-stale", action="store_true",

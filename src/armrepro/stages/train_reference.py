@@ -21,9 +21,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from armrepro import tables
 from armrepro.algorithms import ALGORITHMS
 from armrepro.config import Backend
-from armrepro.stages import tables
 from armrepro.stages.common import parser, runs_root, write_meta
 
 ALGOS = tuple(ALGORITHMS)  # every registered algorithm can be compared
