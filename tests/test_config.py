@@ -80,6 +80,24 @@ def test_her_true_false_on_the_command_line() -> None:
     assert compose_config(['her="false"']).her.enabled is False  # quoted form works without the shim
 
 
+@pytest.mark.parametrize("group, schema", [("algo", "AlgoConf"), ("her", "HerConf")])
+def test_algo_and_her_yaml_set_every_field(group: str, schema: str) -> None:
+    """YAML is the only source of algo / HER values: the schemas have no defaults to fall back on."""
+    import dataclasses
+
+    import armrepro.config as config
+
+    conf = importlib.resources.files("armrepro.conf").joinpath(group)
+    names = {f.name for f in dataclasses.fields(getattr(config, schema))}
+    for yaml_file in (p for p in conf.iterdir() if p.name.endswith(".yaml")):
+        values = OmegaConf.create(yaml_file.read_text())
+        assert set(values) == names, yaml_file.name
+        if group == "algo":
+            assert set(values.fidelity) == {f.name for f in dataclasses.fields(config.FidelityConf)}
+    assert all(f.default is dataclasses.MISSING or OmegaConf.is_missing(
+        OmegaConf.structured(getattr(config, schema)), f.name) for f in dataclasses.fields(getattr(config, schema)))
+
+
 @pytest.mark.parametrize(
     "name, steps, every, reaches, seeds",
     [("paper", 100_000, 15_000, 100, 32), ("quick", 20_000, 5_000, 50, 4), ("smoke", 400, 200, 3, 2)],

@@ -98,49 +98,49 @@ class ArmConf:
 
 @dataclass
 class FidelityConf:
-    """Optional SB2 architecture details (rl-spec §3.3)."""
+    """Optional SB2 architecture details (rl-spec §3.3); values in ``conf/algo/*.yaml``."""
 
-    obs_clip: Optional[float] = None  # SB2 DDPG clips the network inputs to [-5, 5]; None = no clip
-    tf_init: bool = True  # glorot-uniform kernels, zero biases (DDPG: output layers U(+-3e-3))
-    critic_action_after_first_layer: bool = False  # SB2 DDPG critic: action enters after fc0
+    obs_clip: Optional[float] = MISSING  # SB2 DDPG clips the network inputs to [-5, 5]; null = no clip
+    tf_init: bool = MISSING  # glorot-uniform kernels, zero biases (DDPG: output layers U(+-3e-3))
+    critic_action_after_first_layer: bool = MISSING  # SB2 DDPG critic: action enters after fc0
 
 
 @dataclass
 class AlgoConf:
-    """DDPG / TD3 hyperparameters (SB2 2.10.0 defaults live in ``conf/algo/*.yaml``; rl-spec §4)."""
+    """DDPG / TD3 hyperparameters; every value is set in ``conf/algo/*.yaml`` (SB2 2.10.0, rl-spec §4)."""
 
     name: AlgoName = MISSING
-    random_exploration: float = 0.0  # SB2 hack: P(uniform random action) per training step
-    gamma: float = 0.99
-    learning_rate: float = 1e-3  # SB3 ``learning_rate`` (used for any net without its own lr)
-    actor_lr: Optional[float] = None  # SB2 DDPG actor_lr; None = learning_rate
-    critic_lr: Optional[float] = None  # SB2 DDPG critic_lr; None = learning_rate
-    buffer_size: int = 50_000  # real transitions without HER (HER runs: ``her.buffer_size``)
-    batch_size: int = 128
-    tau: float = 0.005
-    train_freq: int = 100  # env steps between training phases (across episode ends)
-    gradient_steps: int = 100  # gradient steps per training phase
-    learning_starts: int = 100  # uniform-random warm-up steps (SB3 trains once num_timesteps > this)
-    policy_delay: int = 2  # critic updates per actor/target update (DDPG: 1)
-    target_policy_noise: float = 0.2  # TD3 target smoothing noise std (DDPG: 0)
-    target_noise_clip: float = 0.5  # TD3 target smoothing noise clip (DDPG: 0)
-    net_arch: list[int] = field(default_factory=lambda: [64, 64])
-    n_critics: int = 2
-    fidelity: FidelityConf = field(default_factory=FidelityConf)
+    random_exploration: float = MISSING  # SB2 hack: P(uniform random action) per training step
+    gamma: float = MISSING
+    learning_rate: float = MISSING  # SB3 ``learning_rate`` (used for any net without its own lr)
+    actor_lr: Optional[float] = MISSING  # SB2 DDPG actor_lr; null = learning_rate
+    critic_lr: Optional[float] = MISSING  # SB2 DDPG critic_lr; null = learning_rate
+    buffer_size: int = MISSING  # real transitions without HER (HER runs: ``her.buffer_size``)
+    batch_size: int = MISSING
+    tau: float = MISSING
+    train_freq: int = MISSING  # env steps between training phases (across episode ends)
+    gradient_steps: int = MISSING  # gradient steps per training phase
+    learning_starts: int = MISSING  # uniform-random warm-up steps (SB3 trains once num_timesteps > this)
+    policy_delay: int = MISSING  # critic updates per actor/target update (DDPG: 1)
+    target_policy_noise: float = MISSING  # TD3 target smoothing noise std (DDPG: 0)
+    target_noise_clip: float = MISSING  # TD3 target smoothing noise clip (DDPG: 0)
+    net_arch: list[int] = MISSING  # hidden layer sizes
+    n_critics: int = MISSING
+    fidelity: FidelityConf = MISSING
 
 
 @dataclass
 class HerConf:
-    """Hindsight experience replay options (rl-spec §3.2, §4)."""
+    """Hindsight experience replay options; every value is set in ``conf/her/*.yaml`` (rl-spec §3.2, §4)."""
 
     enabled: bool = MISSING
-    sb2_compat: bool = True  # virtual dones = 0 and ``future`` never uses s_T (SB2 HER)
-    n_sampled_goal: int = 4  # SB3: 4/(4+1) = 80 % of every batch is relabelled
-    goal_selection_strategy: GoalSelection = GoalSelection.future
-    copy_info_dict: bool = True  # store infos so relabelled rewards keep their activation penalty
-    relabel_penalty: bool = True  # false: relabelled rewards without the penalty (SB2 2.10.0, info=None)
-    handle_timeout_termination: bool = False  # SB2: every episode end is terminal
-    buffer_size: Optional[int] = None  # real-transition capacity; None = ``algo.buffer_size``
+    sb2_compat: bool = MISSING  # virtual dones = 0 and ``future`` never uses s_T (SB2 HER)
+    n_sampled_goal: int = MISSING  # SB3: 4/(4+1) = 80 % of every batch is relabelled
+    goal_selection_strategy: GoalSelection = MISSING
+    copy_info_dict: bool = MISSING  # store infos so relabelled rewards keep their activation penalty
+    relabel_penalty: bool = MISSING  # false: relabelled rewards without the penalty (SB2 2.10.0, info=None)
+    handle_timeout_termination: bool = MISSING  # SB2: every episode end is terminal
+    buffer_size: Optional[int] = MISSING  # real-transition capacity; null = ``algo.buffer_size``
 
 
 @dataclass
