@@ -19,7 +19,7 @@ torch_threads: 1                # rl-spec §5.3: 1 thread per run (speed + bit-i
 progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
 out_root: outputs/runs/${profile.name}   # one root per profile: quick and paper runs never overwrite each other
 
-# env: see EnvConf defaults (paper values); override e.g. env.target_radius=0.05
+# env: see EnvConf defaults (src/armrepro/task/settings.py, paper values); override e.g. env.target_radius=0.05
 
 hydra:
   output_subdir: null           # no .hydra/ per job: the run writes its own config.yaml (runs/train.py)

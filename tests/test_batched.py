@@ -35,7 +35,7 @@ from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
 from armrepro.runs.mcaplog import read_reach_log
 from armrepro.runs.train import config_hash, eval_seed, run_key
-from armrepro.task import ArmReachEnv
+from armrepro.task import ArmReachEnv, EnvConf
 from armrepro.task.env import PENALTY_KEY
 
 ATOL = 1e-6  # float32 rounding after a few Adam steps
@@ -176,7 +176,7 @@ def test_batched_update_equals_sb3_per_seed(algo: str) -> None:
 
 # --- environment --------------------------------------------------------------------------------
 def test_batched_env_equals_arm_reach_envs() -> None:
-    kw = {"terminate_on_success": False}
+    kw = {"config": EnvConf(terminate_on_success=False)}
     seeds = [3, 11, 12]
     benv = BatchedArmEnv(len(seeds), kw)
     envs = [ArmReachEnv(**kw) for _ in seeds]

@@ -113,9 +113,11 @@ def test_env_kwargs_build_the_env() -> None:
 
     c = compose_config(["strength=0.5", "env.reward_mode=replace", "env.target_radius=0.05"])
     kw = env_kwargs(c)
-    assert kw["reward_mode"] == "replace" and type(kw["reward_mode"]) is str and kw["strength"] == 0.5
+    assert kw["config"] == c.env and kw["config"] is not c.env and kw["strength"] == 0.5
     env = ArmReachEnv(**kw)
-    assert env.reward_mode == "replace" and env.target_radius == 0.05 and env.params.strength == 0.5
+    assert env.reward_mode == "replace" and type(env.reward_mode) is str
+    assert env.target_radius == 0.05 and env.params.strength == 0.5
+    assert ArmReachEnv(**env_kwargs(c, target_radius=0.02)).target_radius == 0.02 and c.env.target_radius == 0.05
 
 
 # --- output dirs, sweeps, launchers -------------------------------------------------------------
@@ -270,6 +272,24 @@ def test_conf_is_a_package_resource() -> None:
         assert conf.joinpath(rel).is_file(), rel
 
 
+@pytest.mark.parametrize("strength", [1.0, 0.5])
+def test_default_arm_config_is_arm_params_defaults(strength: float) -> None:
+    """The composed arm shows ArmParams' own values (never null) and rebuilds them field by field."""
+    import dataclasses
+
+    from armrepro.arm import ArmParams
+    from armrepro.config import ARM_FIELDS, arm_params
+
+    c = compose_config([f"strength={strength}"])
+    built, ref = arm_params(c), ArmParams(strength=strength)
+    for f in dataclasses.fields(ArmParams):
+        assert getattr(built, f.name) == getattr(ref, f.name), f.name
+    assert set(ARM_FIELDS) == {f.name for f in dataclasses.fields(ArmParams)} - {"strength"}
+    yaml_arm = OmegaConf.to_container(_compose_raw([f"strength={strength}"]).arm)
+    assert set(yaml_arm) == set(ARM_FIELDS) and None not in yaml_arm.values()
+    assert yaml_arm["t_act"] == ref.t_act and yaml_arm["moment_arms"][5] == list(ref.moment_arms[5])
+
+
 def test_config_module_is_light(tmp_path: Path) -> None:
     code = ("import sys, armrepro.config, armrepro.conf; "
             "heavy = [m for m in ('torch', 'stable_baselines3', 'numba') if m in sys.modules]; "
@@ -284,6 +304,7 @@ def test_arm_overrides_reach_the_model_and_bad_ones_fail_at_composition():
     c = compose_config(["arm.t_act=0.02", "arm.height=1.6"])
     env = ArmReachEnv(**env_kwargs(c))
     assert env.params.t_act == 0.02 and env.params.upper_arm_length == pytest.approx(0.186 * 1.6)
-    assert "params" not in env_kwargs(compose_config([]))  # defaults: the paper's arm
+    with pytest.raises(ValueError, match="arm.*t_act must be a positive"):
+        compose_config(["arm.t_act=-1"])
     with pytest.raises(ValueError, match="arm.*f_max needs one entry per muscle"):
         compose_config(["arm.f_max=[1,2]"])

@@ -12,7 +12,7 @@ from armrepro.runs.evaluation import run_reaches, run_reaches_batch
 from armrepro.stages import coactivation
 from armrepro.stages.common import select_runs
 from armrepro.stages.grid import expand_grid, split_finished
-from armrepro.task import ArmReachEnv
+from armrepro.task import ArmReachEnv, EnvConf
 
 
 def test_grid_sizes_follow_the_profiles():
@@ -50,9 +50,9 @@ def test_lockstep_batch_equals_single_env_evaluations():
         return 1 / (1 + np.exp(-(x @ w)))
 
     radii = (0.2, 0.075, 0.025)
-    batch = run_reaches_batch(policy, [ArmReachEnv(target_radius=r) for r in radii], 6, seed=3)
+    batch = run_reaches_batch(policy, [ArmReachEnv(EnvConf(target_radius=r)) for r in radii], 6, seed=3)
     for i, r in enumerate(radii):
-        single = run_reaches(policy, ArmReachEnv(target_radius=r), 6, seed=3)
+        single = run_reaches(policy, ArmReachEnv(EnvConf(target_radius=r)), 6, seed=3)
         part = batch[batch["env"] == i].reset_index(drop=True)
         np.testing.assert_array_equal(part["success"], single["success"])
         np.testing.assert_allclose(part["return"], single["return"], rtol=1e-12)

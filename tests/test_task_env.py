@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from armrepro.arm import endpoint
-from armrepro.task import ENV_ID, ArmReachEnv
+from armrepro.task import ENV_ID, ArmReachEnv, EnvConf
 from armrepro.task.protocol import reach_outcome
 
 
@@ -83,10 +83,10 @@ def test_reward_terms_and_readings():
     assert info["in_target"]
     assert info["activation_penalty"] == pytest.approx(-0.245 * 1.0)
     assert r == pytest.approx(-0.1 + 1.0 - 0.245)
-    env2 = ArmReachEnv(reward_mode="replace")
+    env2 = ArmReachEnv(EnvConf(reward_mode="replace"))
     env2.reset(seed=0, options={"state": state, "goal": q})
     assert env2.step(u)[1] == pytest.approx(1.0 - 0.245)
-    env3 = ArmReachEnv(step_reward=-0.2, target_reward=2.0, activation_weight=0.0)
+    env3 = ArmReachEnv(EnvConf(step_reward=-0.2, target_reward=2.0, activation_weight=0.0))
     env3.reset(seed=0, options={"state": state, "goal": np.radians([90.0, 90.0])})
     _, r3, *_, info3 = env3.step(u)
     assert not info3["in_target"] and r3 == pytest.approx(-0.2)
@@ -99,7 +99,7 @@ def test_reward_terms_and_readings():
 def test_compute_reward_matches_step_reward_on_batches():
     rng = np.random.default_rng(0)
     for mode in ("additive", "replace"):
-        env = ArmReachEnv(reward_mode=mode, target_radius=0.15)  # larger region: many inside steps
+        env = ArmReachEnv(EnvConf(reward_mode=mode, target_radius=0.15))  # larger region: many inside steps
         recs = rollout(env, 20, rng, first_seed=3)
         ag = np.array([r[3]["achieved_goal"] for r in recs])
         dg = np.array([r[3]["desired_goal"] for r in recs])
@@ -164,7 +164,7 @@ def test_outcome_info_follows_protocol():
 
 def test_terminate_on_success_option():
     q = np.radians([55.0, 55.0])
-    env = ArmReachEnv(terminate_on_success=True)
+    env = ArmReachEnv(EnvConf(terminate_on_success=True))
     env.reset(seed=0, options={"state": np.concatenate([q, np.zeros(8)]), "goal": q})
     steps = 0
     while True:
@@ -224,8 +224,9 @@ def test_seeding_reproduces_targets_and_trajectory():
     ],
 )
 def test_invalid_env_arguments(kwargs, match):
+    strength = kwargs.pop("strength", 1.0)
     with pytest.raises(ValueError, match=match):
-        ArmReachEnv(**kwargs)
+        ArmReachEnv(EnvConf(**kwargs), strength=strength)
 
 
 def test_invalid_reset_options_and_actions():
@@ -241,3 +242,11 @@ def test_invalid_reset_options_and_actions():
 
 def test_strength_scales_forces():
     assert ArmReachEnv(strength=0.5).params.f_max_scaled[0] == pytest.approx(0.5 * 2044.65 / 3)
+
+
+def test_env_settings_have_one_source() -> None:
+    """``ArmReachEnv()`` uses ``EnvConf()`` (the config's defaults); gym.make builds the same env."""
+    env = ArmReachEnv()
+    assert env.config == EnvConf()
+    made = gym.make(ENV_ID).unwrapped
+    assert made.config == EnvConf() and made.target_radius == EnvConf().target_radius

@@ -11,24 +11,22 @@ from __future__ import annotations
 
 import copy
 import re
+import typing
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dataclass, replace
 from enum import StrEnum
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
+# armrepro.arm.params and armrepro.task.settings are light (numpy only): the kernel and the env load lazily.
+from armrepro.arm.params import ArmParams
+from armrepro.task.settings import EnvConf, RewardMode
+
 CONFIG_MODULE = "armrepro.conf"
 CONFIG_NAME = "config"
 VERSION_BASE = "1.3"
-
-
-class RewardMode(StrEnum):
-    """How the +1 target reward combines with the -0.1 step reward (see ``ArmReachEnv``)."""
-
-    additive = "additive"  # -0.1 + 1 = 0.9 inside the target
-    replace = "replace"  # +1 instead of -0.1 inside the target
 
 
 class AlgoName(StrEnum):
@@ -53,47 +51,39 @@ class GoalSelection(StrEnum):
     episode = "episode"
 
 
-@dataclass
-class EnvConf:
-    """Keyword arguments of ``ArmReachEnv`` (strength comes from ``Config.strength``)."""
-
-    target_radius: float = 0.075  # m
-    timeout: float = 1.0  # s, one reach (50 control steps of 20 ms)
-    dwell: float = 0.1  # s, time inside the target that counts as success
-    n_sub: int = 20  # Euler sub-steps per 20 ms control step
-    step_reward: float = -0.1
-    target_reward: float = 1.0
-    activation_weight: float = 0.245
-    reward_mode: RewardMode = RewardMode.additive
-    terminate_on_success: bool = False
+def _conf_type(hint: Any) -> Any:
+    """The OmegaConf-compatible type of an ArmParams field: tuples become lists."""
+    if typing.get_origin(hint) is tuple:
+        return list[_conf_type(typing.get_args(hint)[0])]
+    return hint
 
 
-@dataclass
-class ArmConf:
-    """Arm-model overrides: any field of ``armrepro.arm.ArmParams`` (SI units, radians); null = default.
+def _conf_default(value: Any) -> Any:
+    """An ArmParams default as a config value: tuples become (nested) lists."""
+    return [_conf_default(v) for v in value] if isinstance(value, tuple) else value
 
-    ``strength`` is not here: it is ``Config.strength``. Lists replace the default tuple whole
-    (e.g. ``f_max`` needs all six muscles, order AD, PD, BRA, TRIsh, BIC, TRIl).
-    """
 
-    body_mass: Optional[float] = None  # kg
-    height: Optional[float] = None  # m
-    endpoint_from_elbow: Optional[float] = None  # m
-    f_max: Optional[list[float]] = None  # N, per muscle at strength 1
-    l_opt: Optional[list[float]] = None  # m, per muscle
-    moment_arms: Optional[list[list[float]]] = None  # m, per muscle (shoulder, elbow)
-    q_opt: Optional[list[float]] = None  # rad, optimal-length posture
-    t_act: Optional[float] = None  # s
-    t_deact: Optional[float] = None  # s
-    fl_width: Optional[float] = None
-    fv_a_hill: Optional[float] = None
-    fv_g_max: Optional[float] = None
-    vmax_per_lopt: Optional[float] = None  # 1/s
-    pee_slack: Optional[float] = None
-    pee_stiffness: Optional[float] = None
-    pee_cap: Optional[float] = None
-    q_min: Optional[list[float]] = None  # rad
-    q_max: Optional[list[float]] = None  # rad
+def _arm_conf_field(f: Any, hint: Any, default: Any) -> tuple[str, Any, Any]:
+    if isinstance(default, tuple):
+        return f.name, _conf_type(hint), field(default_factory=lambda d=default: _conf_default(d))
+    return f.name, _conf_type(hint), field(default=default)
+
+
+_ARM_HINTS = typing.get_type_hints(ArmParams)
+_ARM_DEFAULTS = ArmParams()
+#: Fields of ``armrepro.arm.ArmParams`` except ``strength`` (that is ``Config.strength``).
+ARM_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ArmParams) if f.name != "strength")
+
+ArmConf = make_dataclass(
+    "ArmConf",
+    [_arm_conf_field(f, _ARM_HINTS[f.name], getattr(_ARM_DEFAULTS, f.name))
+     for f in fields(ArmParams) if f.name in ARM_FIELDS],
+)
+ArmConf.__module__ = __name__
+ArmConf.__doc__ = (
+    "The arm model: every field of ``armrepro.arm.ArmParams`` but ``strength`` (SI units, radians), "
+    "defaulting to ArmParams' own values; tuples are lists (muscle order AD, PD, BRA, TRIsh, BIC, TRIl)."
+)
 
 
 @dataclass
@@ -236,8 +226,7 @@ def validate(c: Config) -> Config:
         _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
                  "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
 
-    if any(v is not None for v in asdict(c.arm).values()):
-        env_kwargs(c)  # builds ArmParams: a bad arm override fails here, naming the field
+    arm_params(c)  # builds ArmParams: a bad arm override fails here, naming the field
 
     h = c.her
     _require(h.buffer_size is None or h.buffer_size >= 1, "her.buffer_size", "must be >= 1 or null",
@@ -307,24 +296,21 @@ def compose_config(overrides: list[str] | None = None, config_name: str = CONFIG
         return to_config(compose(config_name, overrides=ovs))
 
 
-def env_kwargs(c: Config) -> dict[str, Any]:
-    """Keyword arguments for ``ArmReachEnv`` (plain Python values, strength included)."""
-    from armrepro.arm import ArmParams  # imported here: this module stays light (no numba)
+def arm_params(c: Config) -> ArmParams:
+    """The run's ``ArmParams``: ``c.arm`` at ``c.strength``; a bad value fails naming the field."""
+    try:
+        return ArmParams(strength=float(c.strength), **asdict(c.arm))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"config group 'arm': {err}") from err
 
-    kw = asdict(c.env)
-    kw["reward_mode"] = str(c.env.reward_mode)
-    kw["strength"] = float(c.strength)
-    overrides = {k: v for k, v in asdict(c.arm).items() if v is not None}
-    if overrides:
-        try:
-            kw["params"] = ArmParams(**overrides)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"config group 'arm': {err}") from err
-    return kw
+
+def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
+    """Keyword arguments for ``ArmReachEnv`` (config, strength, params); ``env`` replaces env fields."""
+    return {"config": replace(c.env, **env), "strength": float(c.strength), "params": arm_params(c)}
 
 
 __all__ = [
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
-    "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
+    "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
     "validate",
 ]

@@ -135,9 +135,7 @@ def replay(
 
     cfg = load_run_config(run_dir)
     torch.set_num_threads(int(cfg.torch_threads))
-    kwargs = env_kwargs(cfg)
-    if radius is not None:
-        kwargs["target_radius"] = float(radius)
+    kwargs = env_kwargs(cfg) if radius is None else env_kwargs(cfg, target_radius=float(radius))
     if strength is not None:
         kwargs["strength"] = float(strength)
     env = ArmReachEnv(**kwargs)

@@ -2,7 +2,12 @@
 
 >>> from armrepro.arm import ArmParams, step, endpoint
 >>> p = ArmParams(strength=1.0)
+
+``step`` and ``rest_state`` (the numba kernel) load on first use, so importing the parameters
+(e.g. from ``armrepro.config``) does not load numba.
 """
+
+from typing import Any
 
 from armrepro.arm.dynamics import (
     coriolis,
@@ -21,7 +26,17 @@ from armrepro.arm.muscle import (
     passive_force,
 )
 from armrepro.arm.params import MUSCLE_CODES, MUSCLE_NAMES, N_MUSCLES, STATE_SIZE, ArmParams
-from armrepro.arm.simulate import rest_state, step
+
+_SIMULATE = ("rest_state", "step")
+
+
+def __getattr__(name: str) -> Any:
+    """Load the numba-backed stepping functions on first access."""
+    if name in _SIMULATE:
+        from armrepro.arm import simulate
+
+        return getattr(simulate, name)
+    raise AttributeError(f"module 'armrepro.arm' has no attribute {name!r}")
 
 __all__ = [
     "ArmParams",

@@ -42,7 +42,7 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float, str]) -> dict[str, A
     torch.set_num_threads(1)
     rd = layout.run_dir(root, run.key)
     model = load_controller(rd)
-    env = ArmReachEnv(**{**env_kwargs(run.config), "target_radius": radius})
+    env = ArmReachEnv(**env_kwargs(run.config, target_radius=radius))
     log_rel = Path(logs_rel) / f"{run.key.relpath}.mcap"
     log_path = Path(outputs) / log_rel
     log_path.parent.mkdir(parents=True, exist_ok=True)

@@ -33,7 +33,7 @@ def shrink_run(args: tuple[GridRun, str, int, tuple[float, ...]]) -> dict[str, A
     run, root, n_reaches, radii = args
     torch.set_num_threads(1)
     model = load_controller(layout.run_dir(root, run.key))
-    envs = [ArmReachEnv(**{**env_kwargs(run.config), "target_radius": r}) for r in radii]
+    envs = [ArmReachEnv(**env_kwargs(run.config, target_radius=r)) for r in radii]
     df = run_reaches_batch(lambda o: model.predict(o, deterministic=True)[0], envs, n_reaches,
                            eval_seed(run.config.seed))
     keys = key_columns(run)

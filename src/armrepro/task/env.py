@@ -9,6 +9,7 @@
   unless ``terminate_on_success``. The arm **starts each reach where the previous one ended**:
   ``reset()`` only draws a new target. A first reset, ``reset(seed=...)`` or
   ``reset(options={"hard": True})`` draws the start posture from the goal distribution at rest.
+* Settings: :class:`armrepro.task.settings.EnvConf` (paper defaults), the arm's ``ArmParams``.
 * Success region: hand endpoint closer than ``target_radius`` to the target's endpoint.
 * Reward per step (after the action): ``step_reward`` (-0.1) every step, ``target_reward`` (+1)
   when the endpoint is inside the target, and ``-activation_weight * ||u||_2`` (0.245) of the
@@ -31,8 +32,9 @@ from gymnasium import spaces
 from armrepro.arm import ArmParams, endpoint, kernel
 from armrepro.arm.params import N_MUSCLES, STATE_SIZE
 from armrepro.task.protocol import _steps, reach_outcome, sample_goals
+from armrepro.task.settings import EnvConf, RewardMode
 
-REWARD_MODES = ("additive", "replace")
+REWARD_MODES = tuple(m.value for m in RewardMode)
 PENALTY_KEY = "activation_penalty"
 
 
@@ -43,47 +45,45 @@ class ArmReachEnv(gym.Env):
 
     def __init__(
         self,
+        config: EnvConf | None = None,
+        *,
         strength: float = 1.0,
-        target_radius: float = 0.075,
-        n_sub: int = 20,
-        timeout: float = 1.0,
-        dwell: float = 0.1,
-        step_reward: float = -0.1,
-        target_reward: float = 1.0,
-        activation_weight: float = 0.245,
-        reward_mode: str = "additive",
-        goal_low: float = math.radians(20.0),
-        goal_high: float = math.radians(90.0),
-        terminate_on_success: bool = False,
         params: ArmParams | None = None,
+        render_mode: str | None = None,
     ) -> None:
+        """Task settings ``config`` (default ``EnvConf()``), arm ``params`` (default the paper's) at ``strength``."""
+        c = EnvConf() if config is None else config
+        reward_mode = str(c.reward_mode)
         if reward_mode not in REWARD_MODES:
-            raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
-        if not target_radius > 0.0:
-            raise ValueError(f"target_radius must be positive [m], got {target_radius!r}")
-        if not isinstance(n_sub, (int, np.integer)) or n_sub < 1:
-            raise ValueError(f"n_sub must be a positive integer, got {n_sub!r}")
+            raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {c.reward_mode!r}")
+        if not c.target_radius > 0.0:
+            raise ValueError(f"target_radius must be positive [m], got {c.target_radius!r}")
+        if not isinstance(c.n_sub, (int, np.integer)) or c.n_sub < 1:
+            raise ValueError(f"n_sub must be a positive integer, got {c.n_sub!r}")
+        self.config = c
+        self.render_mode = render_mode
         self.params = ArmParams(strength=strength) if params is None else replace(params, strength=strength)
         p = self.params
+        goal_low, goal_high = c.goal_low, c.goal_high
         if not (goal_low < goal_high and all(p.q_min[j] <= goal_low and goal_high <= p.q_max[j]
                                              for j in range(2))):
             raise ValueError(
                 f"goal range [{goal_low}, {goal_high}] rad must lie inside the joint limits "
                 f"{p.q_min}..{p.q_max} rad"
             )
-        self.target_radius = float(target_radius)
-        self.n_sub = int(n_sub)
-        self.timeout = float(timeout)
-        self.dwell = float(dwell)
-        self.n_steps = _steps(timeout, p.dt, "timeout")
-        if self.n_steps < 1 or _steps(dwell, p.dt, "dwell") > self.n_steps:
-            raise ValueError(f"need 0 <= dwell ({dwell}) <= timeout ({timeout}) and timeout >= dt")
-        self.step_reward = float(step_reward)
-        self.target_reward = float(target_reward)
-        self.activation_weight = float(activation_weight)
+        self.target_radius = float(c.target_radius)
+        self.n_sub = int(c.n_sub)
+        self.timeout = float(c.timeout)
+        self.dwell = float(c.dwell)
+        self.n_steps = _steps(c.timeout, p.dt, "timeout")
+        if self.n_steps < 1 or _steps(c.dwell, p.dt, "dwell") > self.n_steps:
+            raise ValueError(f"need 0 <= dwell ({c.dwell}) <= timeout ({c.timeout}) and timeout >= dt")
+        self.step_reward = float(c.step_reward)
+        self.target_reward = float(c.target_reward)
+        self.activation_weight = float(c.activation_weight)
         self.reward_mode = reward_mode
         self.goal_low, self.goal_high = float(goal_low), float(goal_high)
-        self.terminate_on_success = bool(terminate_on_success)
+        self.terminate_on_success = bool(c.terminate_on_success)
 
         q_lo = np.array(p.q_min, dtype=np.float32)
         q_hi = np.array(p.q_max, dtype=np.float32)
