@@ -1,14 +1,14 @@
 # One training run = one Hydra job.  Schemas: src/armrepro/config.py (typed; typos fail).
 #   python -m armrepro algo=ddpg her=false strength=0.5 seed=3 profile=quick
-#   python -m armrepro -m                       # the grid of conf/sweep/<profile>.yaml
-#   python -m armrepro -m profile=smoke         # smoke budget + smoke grid (sweep follows profile)
+#   python -m armrepro -m                       # the grid of conf/sweep/grid.yaml (seeds: profile.n_seeds)
+#   python -m armrepro -m profile=smoke         # smoke budget, the same grid with the smoke seed count
 defaults:
   - base_config                 # schema first: everything below is merged into the typed Config
   - algo: td3
   - her: "true"                 # quoted: a bare true is a YAML bool, not the option name
   - profile: paper
   - arm: default                # the paper's arm (arm-model.md); add conf/arm/<name>.yaml for your own
-  - sweep: ${profile}           # the grid follows the profile unless sweep=... is given
+  - sweep: grid                 # one grid; its seed axis follows profile.n_seeds
   - override hydra/launcher: local
   - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing
   - _self_

@@ -268,7 +268,7 @@ def test_every_subpackage_is_listed_in_pyproject() -> None:
 def test_conf_is_a_package_resource() -> None:
     conf = importlib.resources.files("armrepro.conf")
     for rel in ["config.yaml", "algo/ddpg.yaml", "her/true.yaml", "profile/smoke.yaml",
-                "sweep/paper.yaml", "hydra/launcher/slurm.yaml"]:
+                "sweep/grid.yaml", "hydra/launcher/slurm.yaml"]:
         assert conf.joinpath(rel).is_file(), rel
 
 

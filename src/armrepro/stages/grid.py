@@ -1,6 +1,6 @@
 """The runs a profile's sweep asks for, and which of them are finished with the current config.
 
-The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/<profile>.yaml`` (this uses
+The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/grid.yaml`` (this uses
 Hydra's internal sweeper API; hydra-core is pinned < 1.4), so a stage reports on exactly the runs
 the profile trains: stale directories of dropped grid values are ignored, and a run whose
 ``done.json`` carries another config hash counts as unfinished. Runs of either training backend
