@@ -131,3 +131,18 @@ def test_params_frozen_and_hashable():
     with pytest.raises(AttributeError):
         P.strength = 0.5  # type: ignore[misc]
     assert hash(ArmParams()) == hash(ArmParams())
+
+
+def test_kernel_layout_is_by_name() -> None:
+    """``packed`` follows the kernel's name tuples; each index constant names its own slot."""
+    from armrepro.arm import kernel
+
+    p = ArmParams(strength=0.5, t_act=0.013)
+    mus, sc = p.packed
+    scalars, cols = p.kernel_scalars(), p.kernel_muscle_columns()
+    assert sc.shape == (len(kernel.SCALARS),) and mus.shape == (6, len(kernel.MUSCLE_COLUMNS))
+    for name, value in scalars.items():
+        assert sc[getattr(kernel, "S_" + name.upper())] == value, name
+    for name, column in cols.items():
+        np.testing.assert_array_equal(mus[:, getattr(kernel, "M_" + name.upper())], column)
+    assert sc[kernel.S_T_ACT] == 0.013 and mus[0, kernel.M_F_MAX] == 0.5 * p.f_max[0]

@@ -1,7 +1,10 @@
 """Compiled (numba) form of the arm's control step: the same equations as
 :mod:`armrepro.arm.dynamics`, written per arm on scalars so that 20 sub-steps cost a few
 microseconds. ``step_batch`` runs N arms serially; ``step_batch_parallel`` spreads them over
-numba's threads. Parameters arrive as the flat arrays of :attr:`ArmParams.packed`.
+numba's threads. Parameters arrive as the flat arrays of :attr:`ArmParams.packed`, laid out by
+the names in :data:`SCALARS` and :data:`MUSCLE_COLUMNS` (the index constants below are derived
+from them by name, so packing and kernel cannot disagree about a position). The layout lives in
+this file on purpose: numba's cache is keyed on this file, and a layout change must recompile.
 """
 
 from __future__ import annotations
@@ -12,6 +15,38 @@ import numba as nb
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
+#: Order of the scalar parameter vector ``sc`` (names of :meth:`ArmParams.kernel_scalars`).
+SCALARS: tuple[str, ...] = (
+    "mass_a", "mass_b", "mass_d", "t_act", "t_deact", "fl_width", "fv_a_hill", "fv_g_max",
+    "pee_slack", "pee_stiffness", "pee_cap", "q_opt1", "q_opt2", "q_min1", "q_min2", "q_max1", "q_max2",
+)
+#: Columns of the per-muscle table ``mus`` (names of :meth:`ArmParams.kernel_muscle_columns`).
+MUSCLE_COLUMNS: tuple[str, ...] = ("f_max", "l_opt", "v_max", "r_shoulder", "r_elbow")
+
+# Index constants (numba folds module-level integers into the compiled code).
+S_MASS_A = SCALARS.index("mass_a")  # kg m^2, M11 = a + 2 b cos q2
+S_MASS_B = SCALARS.index("mass_b")  # kg m^2
+S_MASS_D = SCALARS.index("mass_d")  # kg m^2, M22
+S_T_ACT = SCALARS.index("t_act")  # s
+S_T_DEACT = SCALARS.index("t_deact")  # s
+S_FL_WIDTH = SCALARS.index("fl_width")
+S_FV_A_HILL = SCALARS.index("fv_a_hill")
+S_FV_G_MAX = SCALARS.index("fv_g_max")
+S_PEE_SLACK = SCALARS.index("pee_slack")
+S_PEE_STIFFNESS = SCALARS.index("pee_stiffness")
+S_PEE_CAP = SCALARS.index("pee_cap")
+S_Q_OPT1 = SCALARS.index("q_opt1")  # rad
+S_Q_OPT2 = SCALARS.index("q_opt2")  # rad
+S_Q_MIN1 = SCALARS.index("q_min1")  # rad
+S_Q_MIN2 = SCALARS.index("q_min2")  # rad
+S_Q_MAX1 = SCALARS.index("q_max1")  # rad
+S_Q_MAX2 = SCALARS.index("q_max2")  # rad
+M_F_MAX = MUSCLE_COLUMNS.index("f_max")  # N, strength included
+M_L_OPT = MUSCLE_COLUMNS.index("l_opt")  # m
+M_V_MAX = MUSCLE_COLUMNS.index("v_max")  # m/s
+M_R_SHOULDER = MUSCLE_COLUMNS.index("r_shoulder")  # m
+M_R_ELBOW = MUSCLE_COLUMNS.index("r_elbow")  # m
+
 
 @nb.njit(**_JIT)
 def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
@@ -19,10 +54,12 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
 
     Activations are integrated in place in ``out[4:]`` (no allocation per call).
     """
-    a_m, b_m, d_m = sc[0], sc[1], sc[2]
-    inv_t_act, inv_t_deact, width, a_hill, g_max = 1.0 / sc[3], 1.0 / sc[4], sc[5], sc[6], sc[7]
-    slack, k_pe, cap = sc[8], sc[9], sc[10]
-    q_opt1, q_opt2, q_min1, q_min2, q_max1, q_max2 = sc[11], sc[12], sc[13], sc[14], sc[15], sc[16]
+    a_m, b_m, d_m = sc[S_MASS_A], sc[S_MASS_B], sc[S_MASS_D]
+    inv_t_act, inv_t_deact = 1.0 / sc[S_T_ACT], 1.0 / sc[S_T_DEACT]
+    width, a_hill, g_max = sc[S_FL_WIDTH], sc[S_FV_A_HILL], sc[S_FV_G_MAX]
+    slack, k_pe, cap = sc[S_PEE_SLACK], sc[S_PEE_STIFFNESS], sc[S_PEE_CAP]
+    q_opt1, q_opt2 = sc[S_Q_OPT1], sc[S_Q_OPT2]
+    q_min1, q_min2, q_max1, q_max2 = sc[S_Q_MIN1], sc[S_Q_MIN2], sc[S_Q_MAX1], sc[S_Q_MAX2]
     ecc = a_hill * (g_max - 1.0) / (a_hill + 1.0)  # eccentric constant c / V_max
     h = dt / n_sub
     q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
@@ -34,7 +71,8 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
         e1 = q1 - q_opt1
         e2 = q2 - q_opt2
         for i in range(6):
-            f_max, l_opt, v_max, r1, r2 = mus[i, 0], mus[i, 1], mus[i, 2], mus[i, 3], mus[i, 4]
+            f_max, l_opt, v_max = mus[i, M_F_MAX], mus[i, M_L_OPT], mus[i, M_V_MAX]
+            r1, r2 = mus[i, M_R_SHOULDER], mus[i, M_R_ELBOW]
             l_norm = (l_opt - (r1 * e1 + r2 * e2)) / l_opt
             v = -(r1 * dq1 + r2 * dq2)
             z = (l_norm - 1.0) / width

@@ -238,21 +238,35 @@ class ArmParams:
         v.setflags(write=False)
         return v
 
+    def kernel_scalars(self) -> dict[str, float]:
+        """The scalar parameters of the compiled kernel by name (SI units, radians)."""
+        a, b, d = self.mass_coeffs
+        return {
+            "mass_a": a, "mass_b": b, "mass_d": d, "t_act": self.t_act, "t_deact": self.t_deact,
+            "fl_width": self.fl_width, "fv_a_hill": self.fv_a_hill, "fv_g_max": self.fv_g_max,
+            "pee_slack": self.pee_slack, "pee_stiffness": self.pee_stiffness, "pee_cap": self.pee_cap,
+            "q_opt1": self.q_opt[0], "q_opt2": self.q_opt[1], "q_min1": self.q_min[0],
+            "q_min2": self.q_min[1], "q_max1": self.q_max[0], "q_max2": self.q_max[1],
+        }
+
+    def kernel_muscle_columns(self) -> dict[str, np.ndarray]:
+        """The per-muscle columns of the compiled kernel by name, each shape (6,) (N, m, m/s, m, m)."""
+        r = self.moment_arm_matrix
+        return {"f_max": self.f_max_scaled, "l_opt": self.l_opt_array, "v_max": self.v_max,
+                "r_shoulder": r[:, 0], "r_elbow": r[:, 1]}
+
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (17,))."""
-        mus = np.empty((N_MUSCLES, 5), dtype=np.float64)
-        mus[:, 0] = self.f_max_scaled
-        mus[:, 1] = self.l_opt_array
-        mus[:, 2] = self.v_max
-        mus[:, 3:5] = self.moment_arm_matrix
-        a, b, d = self.mass_coeffs
-        sc = np.array(
-            [a, b, d, self.t_act, self.t_deact, self.fl_width, self.fv_a_hill, self.fv_g_max,
-             self.pee_slack, self.pee_stiffness, self.pee_cap, self.q_opt[0], self.q_opt[1],
-             self.q_min[0], self.q_min[1], self.q_max[0], self.q_max[1]],
-            dtype=np.float64,
-        )
+        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (17,)), laid out by name."""
+        from armrepro.arm.kernel import MUSCLE_COLUMNS, SCALARS  # the layout lives with the kernel
+
+        cols, scalars = self.kernel_muscle_columns(), self.kernel_scalars()
+        if set(cols) != set(MUSCLE_COLUMNS) or set(scalars) != set(SCALARS):
+            raise AssertionError("ArmParams kernel values and the kernel layout name different parameters")
+        mus = np.empty((N_MUSCLES, len(MUSCLE_COLUMNS)), dtype=np.float64)
+        for j, name in enumerate(MUSCLE_COLUMNS):
+            mus[:, j] = cols[name]
+        sc = np.array([scalars[name] for name in SCALARS], dtype=np.float64)
         mus.setflags(write=False)
         sc.setflags(write=False)
         return mus, sc
