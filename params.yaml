@@ -1,7 +1,9 @@
-# Parameters of the DVC pipeline (dvc.yaml). `profile` selects the training budget and the sweep
-# grid (conf/profile/*.yaml, conf/sweep/*.yaml): paper = the published study (256 runs),
+# Parameters of the DVC pipeline (dvc.yaml). `profile` selects the training budget and the seeds of
+# the sweep grid (conf/profile/*.yaml, conf/sweep/grid.yaml): paper = the published study (256 runs),
 # quick = minutes on a laptop, smoke = seconds (tests). Each stage's dict is passed to its command
-# as --key value flags (DVC dict unpacking; a false boolean is left out).
+# as --key value flags (DVC dict unpacking; a false boolean is left out). This file is also the
+# only source of the stages' defaults: `python -m armrepro.stages.<name>` run by hand reads the
+# params.yaml of the working directory (or --params PATH); `--help` shows the values.
 profile: quick
 backend: sb3             # training backend of the main study: sb3 | batched (the same algorithm; batched
                          # trains a condition's seeds together in one process, ~7x faster on 2 cores)

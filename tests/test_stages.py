@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -100,3 +104,49 @@ def test_runs_of_either_backend_count(tmp_path):
     (d / layout.DONE_FILE).write_text(json.dumps({"config_hash": batched}))
     done, missing = split_finished([run], tmp_path)
     assert done == [run] and missing == []
+
+
+# --- stage options: defaults only in params.yaml ---------------------------------------------
+def test_stage_defaults_come_from_params_yaml(tmp_path, monkeypatch) -> None:
+    import yaml
+
+    from armrepro.stages.common import parser
+    from armrepro.stages.defaults import StageParser
+
+    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump({**params, "evaluate": {"n-reaches": 7, "radius": 0.01}}))
+    ap = parser("python -m armrepro.stages.evaluate", "d", ("pipeline", "workers", "evaluate"),
+                ["--params", str(path)])
+    ap.add_param("--n-reaches", type=int, help="reaches")
+    ap.add_param("--radius", type=float, help="radius")
+    a = ap.parse_args(["--params", str(path), "--jobs", "3"])
+    assert (a.profile, a.jobs, a.allow_partial, a.n_reaches, a.radius) == (params["profile"], 3, False, 7, 0.01)
+    assert "(default: 7)" in ap.format_help() and ap.prog == "python -m armrepro.stages.evaluate"
+    monkeypatch.chdir(tmp_path)  # no params.yaml here: the options are required
+    bare = StageParser("python -m armrepro.stages.coactivation", "d", ("coactivation",), [])
+    bare.add_param("--low", type=float, help="low")
+    with pytest.raises(SystemExit):
+        bare.parse_args([])
+    assert bare.parse_args(["--low", "0.1"]).low == 0.1
+
+
+def test_dvc_flags_are_the_stage_options() -> None:
+    """Every key dvc.yaml passes to a stage (its params.yaml sections) is an option of that stage."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    stages = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
+    for name, st in stages.items():
+        cmd = st["cmd"]
+        if "armrepro.stages." not in cmd:
+            continue
+        module = cmd.split()[2]
+        out = subprocess.run([sys.executable, "-m", module, "--help"], cwd=root, capture_output=True,
+                             text=True, check=True).stdout
+        assert f"python -m {module}" in out
+        for sec in (w[2:-1] for w in cmd.split() if w.startswith("${") and w[2:-1] in params):
+            keys = params[sec] if isinstance(params[sec], dict) else {sec: params[sec]}
+            for key in keys:
+                assert f"--{key}" in out, (name, key)

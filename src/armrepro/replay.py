@@ -183,8 +183,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reaches", type=int, default=DEFAULT_REACHES,
                     help=f"number of reaches, >= 1 (default {DEFAULT_REACHES})")
     ap.add_argument("--radius", type=float, default=None,
-                    help="target radius in metres (default: the run's, 0.075); the paper also uses "
-                         "0.05, 0.025, 0.0125, 0.00625")
+                    help="target radius in metres (default: the run's env.target_radius); the paper's "
+                         "smaller targets are params.yaml shrink_target.radii")
     ap.add_argument("--strength", type=float, default=None,
                     help="muscle strength factor (default: the run's; paper: 1.0, 0.5)")
     ap.add_argument("--out", type=Path, default=None, help="output directory (default RUN_DIR/replay)")

@@ -1,7 +1,7 @@
 """Stage ``backend-compare``: evaluate the reference runs of the backend comparison.
 
     python -m armrepro.stages.backend_compare --profile paper --backend sb3 --algos td3 ddpg \\
-        --strength 1.0 --n-seeds 16
+        --strength 1.0 --n-seeds 16        # every option defaults to params.yaml (reference, evaluate)
 
 The reference runs (``outputs/runs/<profile>-reference``, trained by the ``train-reference``
 stage with the other backend) get exactly the evaluate stage's treatment: the same 100 reaches of
@@ -23,10 +23,11 @@ from armrepro.stages.train_reference import add_reference_args, read_request, re
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = parser(__doc__.split("\n\n")[0])
+    ap = parser("python -m armrepro.stages.backend_compare", __doc__.split("\n\n")[0],
+                ("workers", "reference", "evaluate"), argv)
     add_reference_args(ap)
-    ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller (paper: 100)")
-    ap.add_argument("--radius", type=float, default=0.075, help="target radius [m] (paper: 0.075)")
+    ap.add_param("--n-reaches", type=int, help="reaches per controller")
+    ap.add_param("--radius", type=float, help="target radius [m]")
     a = ap.parse_args(argv)
     if a.n_reaches < 1 or not a.radius > 0 or a.n_seeds < 0:
         ap.error("--n-reaches must be >= 1, --radius > 0 and --n-seeds >= 0")

@@ -12,7 +12,6 @@ HER and strength. Writes ``outputs/coactivation/*.csv`` and ``meta.json``.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from armrepro.arm import MUSCLE_NAMES
 from armrepro.runs.mcaplog import read_reach_log
 from armrepro.stages import tables
 from armrepro.stages.common import Timer, at, run_frame, write_csv, write_meta
+from armrepro.stages.defaults import StageParser
 
 GROUP = ["algo", "her", "strength", "condition"]
 N_BINS = 20
@@ -80,12 +80,12 @@ def n_active(cmds: pd.DataFrame, threshold: float) -> pd.DataFrame:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--outputs", default=str(tables.OUTPUTS))
-    ap.add_argument("--min-success", type=float, default=0.9, help="include controllers above this final success")
-    ap.add_argument("--active", type=float, default=0.1, help="a muscle is active above this command")
-    ap.add_argument("--low", type=float, default=0.05)
-    ap.add_argument("--high", type=float, default=0.95)
+    ap = StageParser("python -m armrepro.stages.coactivation", __doc__.split("\n\n")[0], ("coactivation",), argv)
+    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root")
+    ap.add_param("--min-success", type=float, help="include controllers above this final success")
+    ap.add_param("--active", type=float, help="a muscle is active above this command")
+    ap.add_param("--low", type=float, help="share of commands below this")
+    ap.add_param("--high", type=float, help="share of commands above this")
     a = ap.parse_args(argv)
     if not (0 <= a.low < a.high <= 1 and 0 <= a.active <= 1 and 0 <= a.min_success <= 1):
         ap.error("need 0 <= low < high <= 1 and active, min-success in [0, 1]")

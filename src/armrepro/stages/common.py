@@ -3,33 +3,32 @@ check that the profile's runs are all there, metadata files, and a process pool 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, Callable, Iterable, TypeVar
+from typing import Any, Callable, Iterable, Sequence, TypeVar
 
 import pandas as pd
 
 from armrepro.stages import tables
+from armrepro.stages.defaults import StageParser
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 
-def parser(description: str) -> argparse.ArgumentParser:
-    """Argument parser with the options every stage takes."""
-    ap = argparse.ArgumentParser(description=description)
-    ap.add_argument("--profile", default="quick", help="profile whose sweep grid is reported (paper|quick|smoke)")
-    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root (default: outputs)")
-    ap.add_argument("--allow-partial", action="store_true",
-                    help="go on when runs are missing (the report then says so at its top)")
-    ap.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)),
-                    help="worker processes (default: up to 2)")
+def parser(prog: str, description: str, sources: Sequence[str], argv: Sequence[str] | None = None) -> StageParser:
+    """Argument parser with the options every stage over runs takes (defaults: ``sources`` of params.yaml)."""
+    ap = StageParser(prog, description, ("profile", *sources), argv)
+    ap.add_param("--profile", help="profile whose sweep grid is reported (paper|quick|smoke)")
+    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root")
+    ap.add_param("--allow-partial", action="store_true",
+                 help="go on when runs are missing (the report then says so at its top)")
+    ap.add_param("--jobs", type=int, help="worker processes")
     return ap
 
 

@@ -1,6 +1,6 @@
 """Stage ``evaluate``: every trained controller on 100 reaches of 7.5 cm targets, to tables and MCAP.
 
-    python -m armrepro.stages.evaluate --profile quick [--n-reaches 100] [--radius 0.075]
+    python -m armrepro.stages.evaluate [--profile quick] [--n-reaches N] [--radius R]   # defaults: params.yaml
 
 Exploration is off and the arm continues from reach to reach, as in training; the evaluation env
 uses the run's own evaluation seed (the same targets as its training-time evaluations). Writes
@@ -70,9 +70,10 @@ def evaluate_run(args: tuple[GridRun, str, str, int, float, str]) -> dict[str, A
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = parser(__doc__.split("\n\n")[0])
-    ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller (paper: 100)")
-    ap.add_argument("--radius", type=float, default=0.075, help="target radius [m] (paper: 0.075)")
+    ap = parser("python -m armrepro.stages.evaluate", __doc__.split("\n\n")[0],
+                ("pipeline", "workers", "evaluate"), argv)
+    ap.add_param("--n-reaches", type=int, help="reaches per controller")
+    ap.add_param("--radius", type=float, help="target radius [m]")
     a = ap.parse_args(argv)
     if a.n_reaches < 1 or not a.radius > 0:
         ap.error("--n-reaches must be >= 1 and --radius > 0")

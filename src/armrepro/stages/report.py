@@ -5,18 +5,17 @@ Reads the tables of the evaluate, shrink_target and coactivation stages (paths i
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
 was not given (with it, the report carries a warning at its top listing the missing runs).
 
-    python -m armrepro.stages.report [--outputs outputs] [--allow-partial] [--dpi 110]
+    python -m armrepro.stages.report [--outputs outputs] [--allow-partial] [--dpi N]   # defaults: params.yaml
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from armrepro.report import figures
 from armrepro.report.document import write_report
 from armrepro.report.inputs import MissingInputError, load, missing_runs, partial_reasons
 from armrepro.stages import tables
+from armrepro.stages.defaults import StageParser
 
 EXIT_MISSING_TABLE = 2
 EXIT_PARTIAL = 3
@@ -24,11 +23,11 @@ EXIT_PARTIAL = 3
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status (0 = report written)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root (default: outputs)")
-    ap.add_argument("--allow-partial", action="store_true",
-                    help="write the report even if runs are missing (it then says so at its top)")
-    ap.add_argument("--dpi", type=int, default=figures.DPI, help=f"figure resolution (default {figures.DPI})")
+    ap = StageParser("python -m armrepro.stages.report", __doc__.split("\n\n")[0], ("pipeline", "report"), argv)
+    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root")
+    ap.add_param("--allow-partial", action="store_true",
+                 help="write the report even if runs are missing (it then says so at its top)")
+    ap.add_param("--dpi", type=int, help="figure resolution (PNG dots per inch)")
     a = ap.parse_args(argv)
     if a.dpi < 20:
         ap.error("--dpi must be at least 20")

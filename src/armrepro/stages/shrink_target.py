@@ -1,6 +1,6 @@
 """Stage ``shrink-target``: every controller on smaller targets, without retraining (paper §II.E).
 
-    python -m armrepro.stages.shrink_target --profile quick [--radii 0.075 0.05 0.025 0.0125 0.00625]
+    python -m armrepro.stages.shrink_target [--profile quick] [--n-reaches N] [--radii R ...]   # defaults: params.yaml
 
 One env per radius, all with the run's evaluation seed (the same start posture and targets for
 every radius), stepped in lockstep with one batched policy call. Writes
@@ -17,8 +17,6 @@ from armrepro.stages import tables
 from armrepro.stages.common import (Timer, at, key_columns, map_runs, parser, run_frame, runs_root, select_runs,
                                     write_csv, write_meta)
 from armrepro.stages.grid import GridRun
-
-PAPER_RADII = (0.075, 0.05, 0.025, 0.0125, 0.00625)  # m, paper §II.E: 7.5, 5.0, 2.5, 1.25, 0.625 cm
 
 
 def shrink_run(args: tuple[GridRun, str, int, tuple[float, ...]]) -> dict[str, Any]:
@@ -48,9 +46,10 @@ def shrink_run(args: tuple[GridRun, str, int, tuple[float, ...]]) -> dict[str, A
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = parser(__doc__.split("\n\n")[0])
-    ap.add_argument("--n-reaches", type=int, default=100, help="reaches per controller and radius")
-    ap.add_argument("--radii", type=float, nargs="+", default=list(PAPER_RADII), help="target radii [m]")
+    ap = parser("python -m armrepro.stages.shrink_target", __doc__.split("\n\n")[0],
+                ("pipeline", "workers", "shrink_target"), argv)
+    ap.add_param("--n-reaches", type=int, help="reaches per controller and radius")
+    ap.add_param("--radii", type=float, nargs="+", help="target radii [m]")
     a = ap.parse_args(argv)
     if a.n_reaches < 1 or any(not r > 0 for r in a.radii):
         ap.error("--n-reaches must be >= 1 and every radius > 0 [m]")

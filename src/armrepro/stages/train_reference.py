@@ -1,7 +1,7 @@
 """Stage ``train-reference``: the conditions of the backend comparison, trained with the other backend.
 
     python -m armrepro.stages.train_reference --profile paper --backend sb3 --algos td3 ddpg \\
-        --strength 1.0 --n-seeds 16
+        --strength 1.0 --n-seeds 16        # every option defaults to params.yaml (reference: ...)
 
 Runs ``python -m armrepro -m`` (the ordinary training sweep) for the HER conditions ``--algos`` at
 ``--strength``, seeds ``0 .. n-seeds-1``, with ``backend=--backend``, into
@@ -24,6 +24,7 @@ from pathlib import Path
 from armrepro.config import Backend
 from armrepro.stages import tables
 from armrepro.stages.common import parser, runs_root, write_meta
+from armrepro.stages.defaults import StageParser
 
 ALGOS = ("ddpg", "td3")
 
@@ -42,19 +43,17 @@ def sweep_command(profile: str, backend: str, algos: list[str], strength: float,
             f"out_root={out_root.as_posix()}", f"hydra.launcher.n_jobs={jobs}"]
 
 
-def add_reference_args(ap) -> None:
+def add_reference_args(ap: StageParser) -> None:
     """The options that say which reference is wanted (shared with the backend-compare stage)."""
-    ap.add_argument("--backend", default=Backend.sb3.value, choices=[b.value for b in Backend],
-                    help="training backend of the reference runs (default sb3)")
-    ap.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS,
-                    help="algorithms compared, each with HER (default: ddpg td3)")
-    ap.add_argument("--strength", type=float, default=1.0, help="muscle strength (default 1.0)")
-    ap.add_argument("--n-seeds", type=int, default=0, help="reference seeds per condition (0 = none)")
+    ap.add_param("--backend", choices=[b.value for b in Backend], help="training backend of the reference runs")
+    ap.add_param("--algos", nargs="+", choices=ALGOS, help="algorithms compared, each with HER")
+    ap.add_param("--strength", type=float, help="muscle strength")
+    ap.add_param("--n-seeds", type=int, help="reference seeds per condition (0 = none)")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the training sweep's exit status."""
-    ap = parser(__doc__.split("\n\n")[0])
+    ap = parser("python -m armrepro.stages.train_reference", __doc__.split("\n\n")[0], ("workers", "reference"), argv)
     add_reference_args(ap)
     a = ap.parse_args(argv)
     if a.n_seeds < 0:
