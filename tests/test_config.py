@@ -80,6 +80,24 @@ def test_her_true_false_on_the_command_line() -> None:
     assert compose_config(['her="false"']).her.enabled is False  # quoted form works without the shim
 
 
+@pytest.mark.parametrize("group, schema", [("algo", "AlgoConf"), ("her", "HerConf")])
+def test_algo_and_her_yaml_set_every_field(group: str, schema: str) -> None:
+    """YAML is the only source of algo / HER values: the schemas have no defaults to fall back on."""
+    import dataclasses
+
+    import armrepro.config as config
+
+    conf = importlib.resources.files("armrepro.conf").joinpath(group)
+    names = {f.name for f in dataclasses.fields(getattr(config, schema))}
+    for yaml_file in (p for p in conf.iterdir() if p.name.endswith(".yaml")):
+        values = OmegaConf.create(yaml_file.read_text())
+        assert set(values) == names, yaml_file.name
+        if group == "algo":
+            assert set(values.fidelity) == {f.name for f in dataclasses.fields(config.FidelityConf)}
+    assert all(f.default is dataclasses.MISSING or OmegaConf.is_missing(
+        OmegaConf.structured(getattr(config, schema)), f.name) for f in dataclasses.fields(getattr(config, schema)))
+
+
 @pytest.mark.parametrize(
     "name, steps, every, reaches, seeds",
     [("paper", 100_000, 15_000, 100, 32), ("quick", 20_000, 5_000, 50, 4), ("smoke", 400, 200, 3, 2)],
@@ -95,9 +113,11 @@ def test_env_kwargs_build_the_env() -> None:
 
     c = compose_config(["strength=0.5", "env.reward_mode=replace", "env.target_radius=0.05"])
     kw = env_kwargs(c)
-    assert kw["reward_mode"] == "replace" and type(kw["reward_mode"]) is str and kw["strength"] == 0.5
+    assert kw["config"] == c.env and kw["config"] is not c.env and kw["strength"] == 0.5
     env = ArmReachEnv(**kw)
-    assert env.reward_mode == "replace" and env.target_radius == 0.05 and env.params.strength == 0.5
+    assert env.reward_mode == "replace" and type(env.reward_mode) is str
+    assert env.target_radius == 0.05 and env.params.strength == 0.5
+    assert ArmReachEnv(**env_kwargs(c, target_radius=0.02)).target_radius == 0.02 and c.env.target_radius == 0.05
 
 
 # --- output dirs, sweeps, launchers -------------------------------------------------------------
@@ -248,8 +268,26 @@ def test_every_subpackage_is_listed_in_pyproject() -> None:
 def test_conf_is_a_package_resource() -> None:
     conf = importlib.resources.files("armrepro.conf")
     for rel in ["config.yaml", "algo/ddpg.yaml", "her/true.yaml", "profile/smoke.yaml",
-                "sweep/paper.yaml", "hydra/launcher/slurm.yaml"]:
+                "sweep/grid.yaml", "hydra/launcher/slurm.yaml"]:
         assert conf.joinpath(rel).is_file(), rel
+
+
+@pytest.mark.parametrize("strength", [1.0, 0.5])
+def test_default_arm_config_is_arm_params_defaults(strength: float) -> None:
+    """The composed arm shows ArmParams' own values (never null) and rebuilds them field by field."""
+    import dataclasses
+
+    from armrepro.arm import ArmParams
+    from armrepro.config import ARM_FIELDS, arm_params
+
+    c = compose_config([f"strength={strength}"])
+    built, ref = arm_params(c), ArmParams(strength=strength)
+    for f in dataclasses.fields(ArmParams):
+        assert getattr(built, f.name) == getattr(ref, f.name), f.name
+    assert set(ARM_FIELDS) == {f.name for f in dataclasses.fields(ArmParams)} - {"strength"}
+    yaml_arm = OmegaConf.to_container(_compose_raw([f"strength={strength}"]).arm)
+    assert set(yaml_arm) == set(ARM_FIELDS) and None not in yaml_arm.values()
+    assert yaml_arm["t_act"] == ref.t_act and yaml_arm["moment_arms"][5] == list(ref.moment_arms[5])
 
 
 def test_config_module_is_light(tmp_path: Path) -> None:
@@ -266,6 +304,7 @@ def test_arm_overrides_reach_the_model_and_bad_ones_fail_at_composition():
     c = compose_config(["arm.t_act=0.02", "arm.height=1.6"])
     env = ArmReachEnv(**env_kwargs(c))
     assert env.params.t_act == 0.02 and env.params.upper_arm_length == pytest.approx(0.186 * 1.6)
-    assert "params" not in env_kwargs(compose_config([]))  # defaults: the paper's arm
+    with pytest.raises(ValueError, match="arm.*t_act must be a positive"):
+        compose_config(["arm.t_act=-1"])
     with pytest.raises(ValueError, match="arm.*f_max needs one entry per muscle"):
         compose_config(["arm.f_max=[1,2]"])

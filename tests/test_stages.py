@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -14,7 +17,7 @@ from armrepro.runs.evaluation import run_reaches, run_reaches_batch
 from armrepro.stages import coactivation
 from armrepro.stages.common import select_runs, study_root, study_variant
 from armrepro.stages.grid import expand_grid, split_finished
-from armrepro.task import ArmReachEnv
+from armrepro.task import ArmReachEnv, EnvConf
 
 
 def test_grid_sizes_follow_the_profiles():
@@ -89,9 +92,9 @@ def test_lockstep_batch_equals_single_env_evaluations():
         return 1 / (1 + np.exp(-(x @ w)))
 
     radii = (0.2, 0.075, 0.025)
-    batch = run_reaches_batch(policy, [ArmReachEnv(target_radius=r) for r in radii], 6, seed=3)
+    batch = run_reaches_batch(policy, [ArmReachEnv(EnvConf(target_radius=r)) for r in radii], 6, seed=3)
     for i, r in enumerate(radii):
-        single = run_reaches(policy, ArmReachEnv(target_radius=r), 6, seed=3)
+        single = run_reaches(policy, ArmReachEnv(EnvConf(target_radius=r)), 6, seed=3)
         part = batch[batch["env"] == i].reset_index(drop=True)
         np.testing.assert_array_equal(part["success"], single["success"])
         np.testing.assert_allclose(part["return"], single["return"], rtol=1e-12)
@@ -122,3 +125,49 @@ def test_coactivation_counts_on_crafted_commands():
     assert hist.groupby("muscle")["count"].sum().eq(3).all()
     top = hist[(hist["muscle"] == "brachialis") & (hist["bin_hi"] == 1.0)]
     assert int(top["count"].iloc[0]) == 2  # 1.0 and 0.98 land in the last bin
+
+
+# --- stage options: defaults only in params.yaml ---------------------------------------------
+def test_stage_defaults_come_from_params_yaml(tmp_path, monkeypatch) -> None:
+    import yaml
+
+    from armrepro.stages.common import parser
+    from armrepro.stages.defaults import StageParser
+
+    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump({**params, "evaluate": {"n-reaches": 7, "radius": 0.01}}))
+    ap = parser("python -m armrepro.stages.evaluate", "d", ("pipeline", "workers", "evaluate"),
+                ["--params", str(path)])
+    ap.add_param("--n-reaches", type=int, help="reaches")
+    ap.add_param("--radius", type=float, help="radius")
+    a = ap.parse_args(["--params", str(path), "--jobs", "3"])
+    assert (a.profile, a.jobs, a.allow_partial, a.n_reaches, a.radius) == (params["profile"], 3, False, 7, 0.01)
+    assert "(default: 7)" in ap.format_help() and ap.prog == "python -m armrepro.stages.evaluate"
+    monkeypatch.chdir(tmp_path)  # no params.yaml here: the options are required
+    bare = StageParser("python -m armrepro.stages.coactivation", "d", ("coactivation",), [])
+    bare.add_param("--low", type=float, help="low")
+    with pytest.raises(SystemExit):
+        bare.parse_args([])
+    assert bare.parse_args(["--low", "0.1"]).low == 0.1
+
+
+def test_dvc_flags_are_the_stage_options() -> None:
+    """Every key dvc.yaml passes to a stage (its params.yaml sections) is an option of that stage."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    stages = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
+    for name, st in stages.items():
+        cmd = st["cmd"]
+        if "armrepro.stages." not in cmd:
+            continue
+        module = cmd.split()[2]
+        out = subprocess.run([sys.executable, "-m", module, "--help"], cwd=root, capture_output=True,
+                             text=True, check=True).stdout
+        assert f"python -m {module}" in out
+        for sec in (w[2:-1] for w in cmd.split() if w.startswith("${") and w[2:-1] in params):
+            keys = params[sec] if isinstance(params[sec], dict) else {sec: params[sec]}
+            for key in keys:
+                assert f"--{key}" in out, (name, key)

@@ -192,7 +192,7 @@ def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     assert "trained by the seed=0 job" in res.stderr
     root = runs_root_of(smoke_cfg(tmp_path, *common))
-    assert root.relative_to(tmp_path).as_posix() == "batched/profile.n_seeds=2"
+    assert root.relative_to(tmp_path).as_posix() == "batched"  # smoke has 2 seeds: no variant
     keys = layout.find_runs(root)
     assert [k.seed for k in keys] == [0, 1] and all(layout.is_finished(root, k) for k in keys)
     for k in keys:

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import copy
 import re
+import typing
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dataclass, replace
 from enum import StrEnum
 from typing import Any, Optional
 
@@ -20,17 +21,13 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
 from armrepro.algorithms import ALGORITHMS, batched_names
+# armrepro.arm.params and armrepro.task.settings are light (numpy only): the kernel and the env load lazily.
+from armrepro.arm.params import ArmParams
+from armrepro.task.settings import EnvConf, RewardMode
 
 CONFIG_MODULE = "armrepro.conf"
 CONFIG_NAME = "config"
 VERSION_BASE = "1.3"
-
-
-class RewardMode(StrEnum):
-    """How the +1 target reward combines with the -0.1 step reward (see ``ArmReachEnv``)."""
-
-    additive = "additive"  # -0.1 + 1 = 0.9 inside the target
-    replace = "replace"  # +1 instead of -0.1 inside the target
 
 
 #: The algorithms of the registry (``armrepro.algorithms``): ``algo.name`` must be one of them.
@@ -52,94 +49,86 @@ class GoalSelection(StrEnum):
     episode = "episode"
 
 
-@dataclass
-class EnvConf:
-    """Keyword arguments of ``ArmReachEnv`` (strength comes from ``Config.strength``)."""
-
-    target_radius: float = 0.075  # m
-    timeout: float = 1.0  # s, one reach (50 control steps of 20 ms)
-    dwell: float = 0.1  # s, time inside the target that counts as success
-    n_sub: int = 20  # Euler sub-steps per 20 ms control step
-    step_reward: float = -0.1
-    target_reward: float = 1.0
-    activation_weight: float = 0.245
-    reward_mode: RewardMode = RewardMode.additive
-    terminate_on_success: bool = False
+def _conf_type(hint: Any) -> Any:
+    """The OmegaConf-compatible type of an ArmParams field: tuples become lists."""
+    if typing.get_origin(hint) is tuple:
+        return list[_conf_type(typing.get_args(hint)[0])]
+    return hint
 
 
-@dataclass
-class ArmConf:
-    """Arm-model overrides: any field of ``armrepro.arm.ArmParams`` (SI units, radians); null = default.
+def _conf_default(value: Any) -> Any:
+    """An ArmParams default as a config value: tuples become (nested) lists."""
+    return [_conf_default(v) for v in value] if isinstance(value, tuple) else value
 
-    ``strength`` is not here: it is ``Config.strength``. Lists replace the default tuple whole
-    (e.g. ``f_max`` needs all six muscles, order AD, PD, BRA, TRIsh, BIC, TRIl).
-    """
 
-    body_mass: Optional[float] = None  # kg
-    height: Optional[float] = None  # m
-    endpoint_from_elbow: Optional[float] = None  # m
-    f_max: Optional[list[float]] = None  # N, per muscle at strength 1
-    l_opt: Optional[list[float]] = None  # m, per muscle
-    moment_arms: Optional[list[list[float]]] = None  # m, per muscle (shoulder, elbow)
-    q_opt: Optional[list[float]] = None  # rad, optimal-length posture
-    t_act: Optional[float] = None  # s
-    t_deact: Optional[float] = None  # s
-    fl_width: Optional[float] = None
-    fv_a_hill: Optional[float] = None
-    fv_g_max: Optional[float] = None
-    vmax_per_lopt: Optional[float] = None  # 1/s
-    pee_slack: Optional[float] = None
-    pee_stiffness: Optional[float] = None
-    pee_cap: Optional[float] = None
-    q_min: Optional[list[float]] = None  # rad
-    q_max: Optional[list[float]] = None  # rad
+def _arm_conf_field(f: Any, hint: Any, default: Any) -> tuple[str, Any, Any]:
+    if isinstance(default, tuple):
+        return f.name, _conf_type(hint), field(default_factory=lambda d=default: _conf_default(d))
+    return f.name, _conf_type(hint), field(default=default)
+
+
+_ARM_HINTS = typing.get_type_hints(ArmParams)
+_ARM_DEFAULTS = ArmParams()
+#: Fields of ``armrepro.arm.ArmParams`` except ``strength`` (that is ``Config.strength``).
+ARM_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ArmParams) if f.name != "strength")
+
+ArmConf = make_dataclass(
+    "ArmConf",
+    [_arm_conf_field(f, _ARM_HINTS[f.name], getattr(_ARM_DEFAULTS, f.name))
+     for f in fields(ArmParams) if f.name in ARM_FIELDS],
+)
+ArmConf.__module__ = __name__
+ArmConf.__doc__ = (
+    "The arm model: every field of ``armrepro.arm.ArmParams`` but ``strength`` (SI units, radians), "
+    "defaulting to ArmParams' own values; tuples are lists (muscle order AD, PD, BRA, TRIsh, BIC, TRIl)."
+)
 
 
 @dataclass
 class FidelityConf:
-    """Optional SB2 architecture details (rl-spec §3.3)."""
+    """Optional SB2 architecture details (rl-spec §3.3); values in ``conf/algo/*.yaml``."""
 
-    obs_clip: Optional[float] = None  # SB2 DDPG clips the network inputs to [-5, 5]; None = no clip
-    tf_init: bool = True  # glorot-uniform kernels, zero biases (DDPG: output layers U(+-3e-3))
-    critic_action_after_first_layer: bool = False  # SB2 DDPG critic: action enters after fc0
+    obs_clip: Optional[float] = MISSING  # SB2 DDPG clips the network inputs to [-5, 5]; null = no clip
+    tf_init: bool = MISSING  # glorot-uniform kernels, zero biases (DDPG: output layers U(+-3e-3))
+    critic_action_after_first_layer: bool = MISSING  # SB2 DDPG critic: action enters after fc0
 
 
 @dataclass
 class AlgoConf:
-    """DDPG / TD3 hyperparameters (SB2 2.10.0 defaults live in ``conf/algo/*.yaml``; rl-spec §4)."""
+    """DDPG / TD3 hyperparameters; every value is set in ``conf/algo/*.yaml`` (SB2 2.10.0, rl-spec §4)."""
 
     name: AlgoName = MISSING
-    random_exploration: float = 0.0  # SB2 hack: P(uniform random action) per training step
-    gamma: float = 0.99
-    learning_rate: float = 1e-3  # SB3 ``learning_rate`` (used for any net without its own lr)
-    actor_lr: Optional[float] = None  # SB2 DDPG actor_lr; None = learning_rate
-    critic_lr: Optional[float] = None  # SB2 DDPG critic_lr; None = learning_rate
-    buffer_size: int = 50_000  # real transitions without HER (HER runs: ``her.buffer_size``)
-    batch_size: int = 128
-    tau: float = 0.005
-    train_freq: int = 100  # env steps between training phases (across episode ends)
-    gradient_steps: int = 100  # gradient steps per training phase
-    learning_starts: int = 100  # uniform-random warm-up steps (SB3 trains once num_timesteps > this)
-    policy_delay: int = 2  # critic updates per actor/target update (DDPG: 1)
-    target_policy_noise: float = 0.2  # TD3 target smoothing noise std (DDPG: 0)
-    target_noise_clip: float = 0.5  # TD3 target smoothing noise clip (DDPG: 0)
-    net_arch: list[int] = field(default_factory=lambda: [64, 64])
-    n_critics: int = 2
-    fidelity: FidelityConf = field(default_factory=FidelityConf)
+    random_exploration: float = MISSING  # SB2 hack: P(uniform random action) per training step
+    gamma: float = MISSING
+    learning_rate: float = MISSING  # SB3 ``learning_rate`` (used for any net without its own lr)
+    actor_lr: Optional[float] = MISSING  # SB2 DDPG actor_lr; null = learning_rate
+    critic_lr: Optional[float] = MISSING  # SB2 DDPG critic_lr; null = learning_rate
+    buffer_size: int = MISSING  # real transitions without HER (HER runs: ``her.buffer_size``)
+    batch_size: int = MISSING
+    tau: float = MISSING
+    train_freq: int = MISSING  # env steps between training phases (across episode ends)
+    gradient_steps: int = MISSING  # gradient steps per training phase
+    learning_starts: int = MISSING  # uniform-random warm-up steps (SB3 trains once num_timesteps > this)
+    policy_delay: int = MISSING  # critic updates per actor/target update (DDPG: 1)
+    target_policy_noise: float = MISSING  # TD3 target smoothing noise std (DDPG: 0)
+    target_noise_clip: float = MISSING  # TD3 target smoothing noise clip (DDPG: 0)
+    net_arch: list[int] = MISSING  # hidden layer sizes
+    n_critics: int = MISSING
+    fidelity: FidelityConf = MISSING
 
 
 @dataclass
 class HerConf:
-    """Hindsight experience replay options (rl-spec §3.2, §4)."""
+    """Hindsight experience replay options; every value is set in ``conf/her/*.yaml`` (rl-spec §3.2, §4)."""
 
     enabled: bool = MISSING
-    sb2_compat: bool = True  # virtual dones = 0 and ``future`` never uses s_T (SB2 HER)
-    n_sampled_goal: int = 4  # SB3: 4/(4+1) = 80 % of every batch is relabelled
-    goal_selection_strategy: GoalSelection = GoalSelection.future
-    copy_info_dict: bool = True  # store infos so relabelled rewards keep their activation penalty
-    relabel_penalty: bool = True  # false: relabelled rewards without the penalty (SB2 2.10.0, info=None)
-    handle_timeout_termination: bool = False  # SB2: every episode end is terminal
-    buffer_size: Optional[int] = None  # real-transition capacity; None = ``algo.buffer_size``
+    sb2_compat: bool = MISSING  # virtual dones = 0 and ``future`` never uses s_T (SB2 HER)
+    n_sampled_goal: int = MISSING  # SB3: 4/(4+1) = 80 % of every batch is relabelled
+    goal_selection_strategy: GoalSelection = MISSING
+    copy_info_dict: bool = MISSING  # store infos so relabelled rewards keep their activation penalty
+    relabel_penalty: bool = MISSING  # false: relabelled rewards without the penalty (SB2 2.10.0, info=None)
+    handle_timeout_termination: bool = MISSING  # SB2: every episode end is terminal
+    buffer_size: Optional[int] = MISSING  # real-transition capacity; null = ``algo.buffer_size``
 
 
 @dataclass
@@ -240,8 +229,7 @@ def validate(c: Config) -> Config:
         _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
                  "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
 
-    if any(v is not None for v in asdict(c.arm).values()):
-        env_kwargs(c)  # builds ArmParams: a bad arm override fails here, naming the field
+    arm_params(c)  # builds ArmParams: a bad arm override fails here, naming the field
 
     h = c.her
     _require(h.buffer_size is None or h.buffer_size >= 1, "her.buffer_size", "must be >= 1 or null",
@@ -311,24 +299,21 @@ def compose_config(overrides: list[str] | None = None, config_name: str = CONFIG
         return to_config(compose(config_name, overrides=ovs))
 
 
-def env_kwargs(c: Config) -> dict[str, Any]:
-    """Keyword arguments for ``ArmReachEnv`` (plain Python values, strength included)."""
-    from armrepro.arm import ArmParams  # imported here: this module stays light (no numba)
+def arm_params(c: Config) -> ArmParams:
+    """The run's ``ArmParams``: ``c.arm`` at ``c.strength``; a bad value fails naming the field."""
+    try:
+        return ArmParams(strength=float(c.strength), **asdict(c.arm))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"config group 'arm': {err}") from err
 
-    kw = asdict(c.env)
-    kw["reward_mode"] = str(c.env.reward_mode)
-    kw["strength"] = float(c.strength)
-    overrides = {k: v for k, v in asdict(c.arm).items() if v is not None}
-    if overrides:
-        try:
-            kw["params"] = ArmParams(**overrides)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"config group 'arm': {err}") from err
-    return kw
+
+def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
+    """Keyword arguments for ``ArmReachEnv`` (config, strength, params); ``env`` replaces env fields."""
+    return {"config": replace(c.env, **env), "strength": float(c.strength), "params": arm_params(c)}
 
 
 __all__ = [
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
-    "ProfileConf", "RewardMode", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
+    "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
     "validate",
 ]

@@ -136,9 +136,7 @@ def replay(
 
     cfg = load_run_config(run_dir)
     torch.set_num_threads(int(cfg.torch_threads))
-    kwargs = env_kwargs(cfg)
-    if radius is not None:
-        kwargs["target_radius"] = float(radius)
+    kwargs = env_kwargs(cfg) if radius is None else env_kwargs(cfg, target_radius=float(radius))
     if strength is not None:
         kwargs["strength"] = float(strength)
     env = ArmReachEnv(**kwargs)
@@ -186,8 +184,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reaches", type=int, default=DEFAULT_REACHES,
                     help=f"number of reaches, >= 1 (default {DEFAULT_REACHES})")
     ap.add_argument("--radius", type=float, default=None,
-                    help="target radius in metres (default: the run's, 0.075); the paper also uses "
-                         "0.05, 0.025, 0.0125, 0.00625")
+                    help="target radius in metres (default: the run's env.target_radius); the paper's "
+                         "smaller targets are params.yaml shrink_target.radii")
     ap.add_argument("--strength", type=float, default=None,
                     help="muscle strength factor (default: the run's; paper: 1.0, 0.5)")
     ap.add_argument("--out", type=Path, default=None, help="output directory (default RUN_DIR/replay)")

@@ -12,7 +12,6 @@ HER and strength. Writes ``outputs/coactivation/*.csv`` and ``meta.json``.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ from armrepro.arm import MUSCLE_NAMES
 from armrepro.logs import read_reach_log
 from armrepro.stages.common import (Timer, add_study_args, add_study_dir_arg, at, run_frame, study_of, write_csv,
                                     write_meta)
+from armrepro.stages.defaults import StageParser
 
 GROUP = ["algo", "her", "strength", "condition"]
 N_BINS = 20
@@ -81,13 +81,14 @@ def n_active(cmds: pd.DataFrame, threshold: float) -> pd.DataFrame:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = StageParser("python -m armrepro.stages.coactivation", __doc__.split("\n\n")[0],
+                     ("profile", "coactivation"), argv)
     add_study_args(ap)
     add_study_dir_arg(ap)
-    ap.add_argument("--min-success", type=float, default=0.9, help="include controllers above this final success")
-    ap.add_argument("--active", type=float, default=0.1, help="a muscle is active above this command")
-    ap.add_argument("--low", type=float, default=0.05)
-    ap.add_argument("--high", type=float, default=0.95)
+    ap.add_param("--min-success", type=float, help="include controllers above this final success")
+    ap.add_param("--active", type=float, help="a muscle is active above this command")
+    ap.add_param("--low", type=float, help="share of commands below this")
+    ap.add_param("--high", type=float, help="share of commands above this")
     a = ap.parse_args(argv)
     if not (0 <= a.low < a.high <= 1 and 0 <= a.active <= 1 and 0 <= a.min_success <= 1):
         ap.error("need 0 <= low < high <= 1 and active, min-success in [0, 1]")

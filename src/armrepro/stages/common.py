@@ -11,11 +11,12 @@ import time
 from dataclasses import dataclass
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, Callable, Iterable, TypeVar
+from typing import Any, Callable, Iterable, Sequence, TypeVar
 
 import pandas as pd
 
 from armrepro import tables
+from armrepro.stages.defaults import StageParser
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
 BACKENDS = ("sb3", "batched")
@@ -24,12 +25,14 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-def add_study_args(ap: argparse.ArgumentParser, backend_flag: str = "--backend") -> None:
+def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:
     """The options that name a study: profile, outputs root, backend and variant overrides."""
-    ap.add_argument("--profile", default="quick", help="profile whose sweep grid is reported (paper|quick|smoke)")
-    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root (default: outputs)")
-    ap.add_argument(backend_flag, dest="study_backend", default="sb3", choices=BACKENDS,
-                    help="training backend of the study's runs (their directory level; default sb3)")
+    ap.add_param("--profile", help="profile whose sweep grid is reported (paper|quick|smoke)")
+    ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root")
+    backend = ap.top_level("backend")
+    ap.add_argument(backend_flag, dest="study_backend", choices=BACKENDS,
+                    **({"default": backend} if backend is not None else {"required": True}),
+                    help="training backend of the study's runs (their directory level)")
     ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                     help="a training override of the study's runs (e.g. env.target_radius=0.05): the "
                          "stage reads that variant's runs and writes that variant's tables; repeatable")
@@ -41,16 +44,16 @@ def add_study_dir_arg(ap: argparse.ArgumentParser) -> None:
                     help="the study directory itself (default: outputs/<profile>/<backend>[/<variant>])")
 
 
-def parser(description: str, backend_flag: str = "--backend") -> argparse.ArgumentParser:
-    """Argument parser with the options every stage that reads runs takes."""
-    ap = argparse.ArgumentParser(description=description)
+def parser(prog: str, description: str, sources: Sequence[str], argv: Sequence[str] | None = None,
+           backend_flag: str = "--backend") -> StageParser:
+    """Argument parser with the options every stage over runs takes (defaults: ``sources`` of params.yaml)."""
+    ap = StageParser(prog, description, ("profile", *sources), argv)
     add_study_args(ap, backend_flag)
-    ap.add_argument("--allow-partial", action="store_true",
-                    help="go on when runs are missing (the report then says so at its top)")
-    ap.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)),
-                    help="worker processes (default: up to 2)")
-    ap.add_argument("--keep-stale", action="store_true",
-                    help="accept runs trained by other code (stale); the report then labels them at its top")
+    ap.add_param("--allow-partial", action="store_true",
+                 help="go on when runs are missing (the report then says so at its top)")
+    ap.add_param("--jobs", type=int, help="worker processes")
+    ap.add_param("--keep-stale", action="store_true",
+                 help="accept runs trained by other code (stale); the report then labels them at its top")
     return ap
 
 

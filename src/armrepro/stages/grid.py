@@ -1,6 +1,6 @@
 """The runs a profile's sweep asks for, and which of them are finished with the current config and code.
 
-The grid is expanded the way Hydra's basic sweeper expands the sweep file (this uses Hydra's
+The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/grid.yaml`` (this uses Hydra's
 internal sweeper API; hydra-core is pinned < 1.4), so a stage reports on exactly the runs the
 profile trains, in the directories the run driver puts them in (backend and variant included).
 A finished run whose config hash or code fingerprint differs from what the current code gives is

@@ -6,18 +6,17 @@ the study root) and their ``meta.json``. Exits non-zero
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
 was not given (with it, the report carries a warning at its top listing the missing runs).
 
-    python -m armrepro.stages.report --profile quick [--backend sb3] [--allow-partial] [--dpi 110]
+    python -m armrepro.stages.report [--profile quick] [--backend sb3] [--allow-partial] [--dpi N]   # defaults: params.yaml
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from armrepro.report import figures
 from armrepro.report.document import write_report
 from armrepro.report.inputs import MissingInputError, load, missing_runs, partial_reasons
 from armrepro.stages.common import add_study_args, add_study_dir_arg, study_of
+from armrepro.stages.defaults import StageParser
 
 EXIT_MISSING_TABLE = 2
 EXIT_PARTIAL = 3
@@ -25,14 +24,15 @@ EXIT_PARTIAL = 3
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status (0 = report written)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = StageParser("python -m armrepro.stages.report", __doc__.split("\n\n")[0], ("profile", "pipeline", "report"),
+                     argv)
     add_study_args(ap)
     add_study_dir_arg(ap)
-    ap.add_argument("--allow-partial", action="store_true",
-                    help="write the report even if runs are missing (it then says so at its top)")
-    ap.add_argument("--keep-stale", action="store_true",
-                    help="(accepted for the pipeline's flags) stale runs the stages accepted are labelled at the top")
-    ap.add_argument("--dpi", type=int, default=figures.DPI, help=f"figure resolution (default {figures.DPI})")
+    ap.add_param("--allow-partial", action="store_true",
+                 help="write the report even if runs are missing (it then says so at its top)")
+    ap.add_param("--keep-stale", action="store_true",
+                 help="(the pipeline's flag) stale runs the stages accepted are labelled at the report's top")
+    ap.add_param("--dpi", type=int, help="figure resolution (PNG dots per inch)")
     a = ap.parse_args(argv)
     if a.dpi < 20:
         ap.error("--dpi must be at least 20")
