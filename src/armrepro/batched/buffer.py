@@ -156,12 +156,6 @@ class BatchedReplayBuffer:
                 self.ep_length[k, idx] = end - start
                 self.cur_ep_start[k] = self.pos
 
-    def can_sample(self) -> bool:
-        """True when every seed has something to sample (HER: a finished episode)."""
-        if self.her is not None:
-            return bool(np.all(np.any(self.ep_length > 0, axis=1)))
-        return self.size > 0
-
     def sample_indices(self, rngs: Sequence[np.random.Generator], n: int, batch: int) -> tuple[np.ndarray, np.ndarray]:
         """Row indices (n, K, B) for ``n`` batches, and the goal indices (n, K, n_virtual) for HER."""
         K = self.n_seeds

@@ -36,7 +36,7 @@ from armrepro.config import AlgoName, Config
 from armrepro.rl.policies import TF_OUTPUT_INIT
 
 OBS_KEYS = ("achieved_goal", "desired_goal", "observation")  # SB3 CombinedExtractor order (sorted keys)
-GOAL_DIM, OBS_DIM, ACT_DIM = 2, 8, 6
+OBS_DIM, ACT_DIM = 8, 6
 AG, DG = slice(0, 2), slice(2, 4)  # achieved / desired goal columns of a flat observation
 ACT_LOW = np.zeros(ACT_DIM, dtype=np.float32)
 ACT_HIGH = np.ones(ACT_DIM, dtype=np.float32)
@@ -272,14 +272,6 @@ class StackedPolicy(nn.Module):
         x = th.as_tensor(np.ascontiguousarray(obs), dtype=th.float32)
         return (self.actor.forward_per_seed(x) if exact else self.actor(x)).numpy()
 
-    def seed_slice(self, keep: Sequence[int]) -> StackedPolicy:
-        """A new policy holding copies of the given seeds' weights (in that order)."""
-        idx = th.as_tensor(list(keep), dtype=th.long)
-        out = StackedPolicy(len(idx), self.spec)
-        src = self.state_dict()
-        out.load_state_dict({n: v.index_select(0, idx).clone() for n, v in src.items()})
-        return out
-
 
 # --- SB3 weight transfer ---------------------------------------------------------------------
 def _sb3_linears(module: nn.Module) -> list[nn.Linear]:
@@ -328,7 +320,6 @@ __all__ = [
     "ACT_LOW",
     "AG",
     "DG",
-    "GOAL_DIM",
     "OBS_DIM",
     "OBS_KEYS",
     "NetSpec",

@@ -85,17 +85,14 @@ class BatchedLearner:
     element-wise, this equals one Adam per layer, per seed.
     """
 
-    def __init__(self, policy: StackedPolicy, conf: UpdateConf, fused: bool = False) -> None:
+    def __init__(self, policy: StackedPolicy, conf: UpdateConf) -> None:
         self.policy, self.conf = policy, conf
         self.actor_params = list(policy.actor.parameters())
         self.critic_params = list(policy.critic.parameters())
         self.actor_flat = th.nn.Parameter(policy.flat["actor"])
         self.critic_flat = th.nn.Parameter(policy.flat["critic"])
-        kw: dict[str, Any] = dict(ADAM_KWARGS)
-        if fused:
-            kw["fused"] = True
-        self.actor_opt = th.optim.Adam([self.actor_flat], lr=conf.actor_lr, **kw)
-        self.critic_opt = th.optim.Adam([self.critic_flat], lr=conf.critic_lr, **kw)
+        self.actor_opt = th.optim.Adam([self.actor_flat], lr=conf.actor_lr, **ADAM_KWARGS)
+        self.critic_opt = th.optim.Adam([self.critic_flat], lr=conf.critic_lr, **ADAM_KWARGS)
         self.n_updates = 0
 
     def adam_moments(self, net: str) -> list[tuple[th.Tensor, th.Tensor]]:
@@ -183,17 +180,6 @@ class BatchedLearner:
             for i, (m, v) in enumerate(self.adam_moments(net)):
                 m.copy_(th.stack([s[net]["moments"][i][0] for s in states]))
                 v.copy_(th.stack([s[net]["moments"][i][1] for s in states]))
-
-    def state_dict(self) -> dict[str, Any]:
-        """Optimiser states and the update counter (for checkpoints)."""
-        return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "n_updates": self.n_updates}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`."""
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.n_updates = int(state["n_updates"])
 
 
 __all__ = ["BatchedLearner", "UpdateConf", "draw_target_noise", "polyak", "update_conf_from_config"]

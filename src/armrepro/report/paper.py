@@ -59,8 +59,6 @@ class PaperValue:
 SEEDS_PER_CONDITION = PaperValue(32, "§II.D, §III.A")  # controllers trained per condition
 TOTAL_TIMESTEPS = PaperValue(100_000, "§II.D")  # 20 ms steps per training run
 DT = PaperValue(0.02, "§II.A, §II.D", unit="s")
-TRAINING_MINUTES = PaperValue(100_000 * 0.02 / 60, "§II.D", approximate=True, unit="min",
-                              quote="2,000 seconds or approximately 33 minutes")
 EVAL_EVERY_MINUTES = PaperValue(5, "§II.D", unit="min")  # and at the end of training
 EVAL_REACHES = PaperValue(100, "§II.D")
 TARGET_RADIUS_M = PaperValue(0.075, "§II.B", unit="m")
@@ -156,5 +154,3 @@ TRAIN_MEMORY_MB = PaperValue(500, "§IV.D", approximate=True, unit="MB", quote="
 #: 20 % of a 4-core machine, expressed as cores busy
 TRAIN_CPU_CORES = PaperValue(0.2 * 4, "§IV.D", approximate=True, unit="cores",
                              quote="20% of the computational power of a machine with a quad-core ... CPU")
-RETRAIN_MINUTES = PaperValue("20-25", "§IV.A", unit="min", quote="training a new controller takes only "
-                             "20-25 minutes")
