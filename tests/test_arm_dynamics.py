@@ -4,14 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from helpers import jacobian, kinetic_energy
 
 from armrepro.arm import (
     ArmParams,
     derivatives,
     endpoint,
-    jacobian,
     joint_torques,
-    kinetic_energy,
     rest_state,
     step,
     step_reference,

@@ -8,10 +8,9 @@ import re
 
 import numpy as np
 import pandas as pd
-from test_report import make_outputs, section
+from helpers import build, make_outputs, section
 
 from armrepro.report import backends, stats
-from armrepro.report.document import build
 from armrepro.report.inputs import under
 from armrepro.stages import tables
 from armrepro.stages.train_reference import sweep_command
@@ -29,7 +28,23 @@ def test_hodges_lehmann_and_holm_hand_computed() -> None:
     assert math.isnan(stats.holm([0.01, np.nan])[1])
     lo, hi = stats.shift_interval([0.9, 1.0, 1.0, 0.95], [0.9, 1.0, 1.0, 0.95])
     assert lo <= 0.0 <= hi
-    assert stats.shift_interval([1, 2], [0, 1]) == stats.shift_interval([1, 2], [0, 1])  # deterministic
+    # [1, 2] vs [0, 1]: the shift of a resample ranges over [0, 2]; both extremes (x = [1, 1] with
+    # y = [1, 1], and x = [2, 2] with y = [0, 0]) have probability 1/16 > 2.5 %, so the interval is (0, 2)
+    assert stats.shift_interval([1, 2], [0, 1]) == (0.0, 2.0)
+
+
+def test_shift_interval_equals_a_bootstrap_loop() -> None:
+    """The vectorised bootstrap against a loop that draws the same resamples one at a time."""
+    a, b = [0.1, 0.5, 0.9, 0.7, np.nan], [0.2, 0.3, 0.35]
+    x, y = np.array([0.1, 0.5, 0.9, 0.7]), np.array(b)
+    rng = np.random.default_rng(3)
+    ix = rng.integers(0, x.size, size=(500, x.size))  # drawn in the same order as shift_interval does
+    iy = rng.integers(0, y.size, size=(500, y.size))
+    shifts = [np.median([xi - yj for xi in x[ix[i]] for yj in y[iy[i]]]) for i in range(500)]
+    expected = np.percentile(shifts, [5.0, 95.0])
+    got = stats.shift_interval(a, b, confidence=0.9, n_boot=500, seed=3)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-15)
+    assert got[0] < stats.hodges_lehmann(a, b) < got[1]
 
 
 def _reference(root, shift: float = 0.0, seeds: int = 5, strength: float = 1.0) -> None:

@@ -12,24 +12,16 @@ import pandas as pd
 import pytest
 import torch as th
 from stable_baselines3.common.logger import configure
+from helpers import curve_without_timing, flatten_obs, from_sb3, replay_final_eval, smoke, unflatten_obs
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 
 from armrepro.batched.buffer import BatchedReplayBuffer, HerSpec, RewardFn
 from armrepro.batched.envs import BatchedArmEnv
 from armrepro.batched.evaluation import run_reaches_batched
-from armrepro.batched.nets import (
-    StackedPolicy,
-    flatten_obs,
-    from_sb3,
-    scale_action,
-    spec_from_config,
-    to_sb3,
-    unflatten_obs,
-    unscale_action,
-)
+from armrepro.batched.nets import StackedPolicy, scale_action, spec_from_config, to_sb3, unscale_action
 from armrepro.batched.train import BatchedTrainer, train_condition
 from armrepro.batched.update import BatchedLearner, update_conf_from_config
-from armrepro.config import Config, compose_config, env_kwargs
+from armrepro.config import Config, env_kwargs
 from armrepro.rl.build import build_model
 from armrepro.runs import layout, load_controller
 from armrepro.runs.evaluation import run_reaches
@@ -39,10 +31,6 @@ from armrepro.task import ArmReachEnv
 from armrepro.task.env import PENALTY_KEY
 
 ATOL = 1e-6  # float32 rounding after a few Adam steps
-
-
-def smoke(*overrides: str) -> Config:
-    return compose_config(["profile=smoke", *overrides])
 
 
 def sb3_models(cfg: Config, seeds: list[int]) -> list[Any]:
@@ -379,10 +367,9 @@ def test_train_condition_artifacts_and_skip(tmp_path: Path) -> None:
         rlog = read_reach_log(rd / layout.EVAL_LOG_FILE)
         assert len(rlog.reaches) == c.profile.n_eval_reaches and len(rlog.steps) == c.profile.n_eval_reaches * 51
         assert rlog.reaches["success"].mean() == curve["fraction_success"].iloc[-1]
-        controller = load_controller(rd)  # the saved SB3 model reproduces the final evaluation
-        rerun = run_reaches(lambda o, m=controller: m.predict(o, deterministic=True)[0], ArmReachEnv(**env_kwargs(c)),
-                            c.profile.n_eval_reaches, eval_seed(c.seed))
+        rerun, logged = replay_final_eval(rd, c)  # the saved SB3 model reproduces the final evaluation
         assert rerun["return"].mean() == pytest.approx(curve["mean_return"].iloc[-1], abs=1e-9)
+        np.testing.assert_array_equal(rerun["success"].to_numpy(), logged["success"].to_numpy())
     before = {p: p.stat().st_mtime_ns for rd in dirs for p in rd.iterdir()}
     assert train_condition(cfgs, dirs)[0]["config_hash"] == results[0]["config_hash"]  # skipped
     assert before == {p: p.stat().st_mtime_ns for rd in dirs for p in rd.iterdir()}
@@ -408,9 +395,7 @@ def test_resume_equals_uninterrupted(tmp_path: Path, monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(bt, "_save_checkpoints", original)
     train_condition(cfgs_b, dirs_b)
     for da, db in zip(dirs, dirs_b):
-        a = pd.read_csv(da / layout.CURVE_FILE).drop(columns=["wall_s", "cpu_s"])
-        b = pd.read_csv(db / layout.CURVE_FILE).drop(columns=["wall_s", "cpu_s"])
-        pd.testing.assert_frame_equal(a, b)
+        pd.testing.assert_frame_equal(curve_without_timing(da), curve_without_timing(db))
         ma, mb = load_controller(da), load_controller(db)
         for (n, va), vb in zip(ma.policy.state_dict().items(), mb.policy.state_dict().values()):
             assert th.equal(va, vb), n

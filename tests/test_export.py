@@ -17,13 +17,12 @@ ort = pytest.importorskip("onnxruntime")
 import torch  # noqa: E402
 
 from armrepro.arm.params import MUSCLE_NAMES  # noqa: E402
-from armrepro.config import compose_config, env_kwargs  # noqa: E402
+from armrepro.config import env_kwargs  # noqa: E402
 from armrepro.export import (  # noqa: E402
     DEFAULT_ONNX_FILE, INPUT_NAME, OUTPUT_NAME, OnnxActor, export_actor, flatten_observation, load_sidecar,
     main, random_observations, sidecar_path, torch_actor,
 )
 from armrepro.runs import layout, load_controller, load_run_config  # noqa: E402
-from armrepro.runs.train import run_key, train_run  # noqa: E402
 from armrepro.task import ArmReachEnv  # noqa: E402
 
 ALGOS = ("ddpg", "td3")
@@ -32,14 +31,8 @@ TOL = 1e-5
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("runs")
-    out = {}
-    for algo in ALGOS:
-        cfg = compose_config(["profile=smoke", f"out_root={root}", f"algo={algo}", "her=true"])
-        out[algo] = layout.run_dir(root, run_key(cfg))
-        train_run(cfg, out[algo])
-    return out
+def runs(smoke_her_runs: dict[str, Path]) -> dict[str, Path]:
+    return {algo: smoke_her_runs[algo] for algo in ALGOS}
 
 
 @pytest.fixture(scope="module")

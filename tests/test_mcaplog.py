@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import subprocess
 import sys
 import warnings
@@ -254,7 +255,14 @@ def test_truncated_file_reads_a_prefix_with_a_warning(tmp_path, chunked_log, fra
         log = read_reach_log(cut)
     message = str(rec[0].message)
     assert "no /reach/summary" in message and "messages" in message and "steps lost" in message
-    assert log.recovered and log.bytes_lost > 0 and log.messages_lost_estimate >= 0
+    assert log.recovered and log.bytes_lost > 0
+    # the estimate: the unreadable bytes at the message density of the kept chunks (ReachLog docstring)
+    kept = int(re.search(r"complete chunks = (\d+) messages", message).group(1))
+    with open(path, "rb") as f:
+        first_chunk = min(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+    good_end = cut.stat().st_size - log.bytes_lost
+    assert log.messages_lost_estimate == round(log.bytes_lost * kept / (good_end - first_chunk))
+    assert f"~{log.messages_lost_estimate} messages" in message
     n = len(log.steps)
     assert 0 < n < len(full.steps)
     pd.testing.assert_frame_equal(log.steps, full.steps.iloc[:n], check_exact=True)

@@ -12,9 +12,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from helpers import PNG_MAGIC, figure_links
 
 REPO = Path(__file__).resolve().parents[1]
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _env() -> dict[str, str]:
@@ -74,7 +74,7 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
                     "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost",
                     "Training backends compared"):
         assert any(section.lower() in h.lower() for h in headings), section
-    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    links = figure_links(report)
     assert links
     for link in links:
         png = (repo / "outputs" / link).resolve()

@@ -14,23 +14,17 @@ import pytest
 from PIL import Image
 
 from armrepro.animation import REACH_END_PAUSE_MS, frame_rows
-from armrepro.config import compose_config
 from armrepro.replay import GIF_FILE, MCAP_FILE, REPLAY_METADATA, main, replay
 from armrepro.runs import layout
 from armrepro.runs.mcaplog import TOPICS, read_reach_log
-from armrepro.runs.train import run_key, train_run
 
 N_REACHES = 3
 STEPS_PER_REACH = 51  # t = 0 sample + 50 control steps of a 1 s reach
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("runs")
-    cfg = compose_config(["profile=smoke", f"out_root={root}", "algo=ddpg", "her=true"])
-    run_dir = layout.run_dir(root, run_key(cfg))
-    train_run(cfg, run_dir)
-    return run_dir
+def run(smoke_her_runs: dict[str, Path]) -> Path:
+    return smoke_her_runs["ddpg"]
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import re
 import shutil
@@ -13,147 +12,22 @@ import matplotlib.image as mpimg
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import ARM, PNG_MAGIC, build, figure_links, make_outputs, section
 
-from armrepro.arm import MUSCLE_NAMES, ArmParams, endpoint
+from armrepro.arm import endpoint
 from armrepro.report import claims, examples, paper, results, stats
-from armrepro.report.document import FIGURE_FILES, build
+from armrepro.report.document import FIGURE_FILES
 from armrepro.report.inputs import load, under
-from armrepro.runs.mcaplog import ReachLogWriter
 from armrepro.stages import report as stage
 from armrepro.stages import tables
 
-ARM = ArmParams()
-DT = 0.02
-CONDS = {"DDPG": ("ddpg", False), "DDPG-HER": ("ddpg", True), "TD3": ("td3", False), "TD3-HER": ("td3", True)}
-N_SEEDS = 5
-RADII = (0.075, 0.05, 0.025, 0.0125, 0.00625)
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
-
-# --- synthetic outputs -------------------------------------------------------------------------
-def write_log(path: Path, success_rate: float, seed: int, n_reaches: int = 3, n_steps: int = 50) -> None:
-    """A tiny evaluation log: straight-line joint moves towards each target."""
-    rng = np.random.default_rng(seed)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with ReachLogWriter(path, transforms=False) as w:
-        q = np.radians([45.0, 60.0])
-        for r in range(n_reaches):
-            tq = np.radians(rng.uniform(20, 90, 2))
-            txy = endpoint(ARM, tq)
-            ok = r < round(success_rate * n_reaches)
-            goal = tq if ok else q + 0.05
-            q0 = q.copy()
-            for s in range(n_steps + 1):
-                qs = q0 + (goal - q0) * min(1.0, s / (0.6 * n_steps))
-                hand = endpoint(ARM, qs)
-                w.add_step(reach=r, step=s, t=s * DT, q=qs, dq=np.zeros(2), excitation=rng.uniform(size=6),
-                           activation=rng.uniform(size=6), hand=hand, target_q=tq, target_xy=txy,
-                           radius=0.075, in_target=bool(np.linalg.norm(hand - txy) < 0.075))
-            w.end_reach(reach=r, success=ok, time_to_target=0.3 if ok else None, start_q=q0, target_q=tq,
-                        target_xy=txy, radius=0.075, n_steps=n_steps)
-            q = goal
-
-
-def make_outputs(root: Path, *, partial: bool = False, coact: bool = True, logs: int = 4,
-                 drop_condition: str | None = None) -> Path:
-    """Write every table the report reads (plus meta.json and a few MCAP logs) under ``root``."""
-    rng = np.random.default_rng(0)
-    runs, curves, shrink = [], [], []
-    steps = list(range(0, 100_000, 15_000)) + [100_000]
-    n_logged = 0
-    for cond, (algo, her) in CONDS.items():
-        if cond == drop_condition:
-            continue
-        for strength in (1.0, 0.5):
-            for seed in range(N_SEEDS):
-                key = {"algo": algo, "her": her, "strength": strength, "seed": seed, "condition": cond}
-                final = float(np.clip((0.97 if her else 0.1) + rng.normal(0, 0.05), 0, 1))
-                if seed == 0:
-                    final = 0.0 if not her else 1.0
-                if cond == "TD3" and seed == 1:
-                    final = 0.52
-                final = round(final * 20) / 20
-                mcap = f"eval/logs/algo={algo}/her={her}/strength={strength}/seed={seed}.mcap"
-                if n_logged < logs and seed in (0, 1) and strength == 1.0:
-                    write_log(root / mcap, final, seed)
-                    n_logged += 1
-                ttt = 0.3 + rng.normal(0, 0.03) if final > 0 else math.nan
-                runs.append({**key, "n_reaches": 20, "fraction_success": final, "ttt_median": ttt,
-                             "ttt_q25": ttt - 0.05, "ttt_q75": ttt + 0.05, "mean_return": -3.0,
-                             "trained": final > 0, "train_steps": 100_000,
-                             "train_wall_s": 300 + 10 * seed, "train_cpu_s": 280 + 10 * seed,
-                             "train_peak_rss_mb": 450 + seed, "mcap": mcap})
-                for st in steps:
-                    m = st * DT / 60
-                    f = final * (1 - math.exp(-m / (6 if her else 30)))
-                    f = round(f * 20) / 20
-                    t = 0.1 + 0.2 * m / 33 if f > 0 else math.nan
-                    curves.append({**key, "step": st, "sim_minutes": m, "n_reaches": 20,
-                                   "fraction_success": f, "ttt_median": t, "ttt_q25": t, "ttt_q75": t,
-                                   "mean_return": -3.0,
-                                   "wall_s": st / 300, "cpu_s": st / 320})
-                for rad in RADII:
-                    f = final * min(1.0, (rad / 0.05) ** 1.5)
-                    shrink.append({**key, "radius": rad, "n_reaches": 20, "fraction_success": f,
-                                   "ttt_median": 0.35 if f > 0 else math.nan, "ttt_q25": 0.3, "ttt_q75": 0.4})
-    hist, ext, nact = [], [], []
-    if coact:
-        for cond in ("DDPG-HER", "TD3-HER"):
-            algo, her = CONDS[cond]
-            for strength in (1.0, 0.5):
-                g = {"algo": algo, "her": her, "strength": strength, "condition": cond}
-                for m in MUSCLE_NAMES:
-                    counts = np.r_[50, np.full(18, 2), 40]
-                    for b, c in enumerate(counts):
-                        hist.append({**g, "muscle": m, "bin_lo": b * 0.05, "bin_hi": (b + 1) * 0.05,
-                                     "count": int(c), "fraction": c / counts.sum()})
-                for m in [*MUSCLE_NAMES, "all"]:
-                    ext.append({**g, "muscle": m, "n_commands": 1000, "frac_below": 0.5, "frac_above": 0.32,
-                                "frac_extreme": 0.82})
-                for n, c in enumerate([2, 3, 7, 50, 25, 10, 3]):
-                    nact.append({**g, "n_active": n, "count": c, "fraction": c / 100})
-    missing = ["algo=td3/her=True/strength=0.5/seed=9: no done.json"] if partial else []
-    write = {
-        tables.EVAL_RUNS: pd.DataFrame(runs, columns=tables.EVAL_RUN_COLUMNS),
-        tables.EVAL_CURVES: pd.DataFrame(curves, columns=tables.EVAL_CURVE_COLUMNS),
-        tables.SHRINK_RUNS: pd.DataFrame(shrink, columns=tables.SHRINK_RUN_COLUMNS),
-        tables.COACT_HIST: pd.DataFrame(hist, columns=tables.COACT_HIST_COLUMNS),
-        tables.COACT_EXTREMES: pd.DataFrame(ext, columns=tables.COACT_EXTREME_COLUMNS),
-        tables.COACT_NACTIVE: pd.DataFrame(nact, columns=tables.COACT_NACTIVE_COLUMNS),
-    }
-    for path, df in write.items():
-        p = under(path, root)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        df.to_csv(p, index=False, float_format="%.10g")
-    meta = {
-        tables.EVAL_META: {"profile": "paper", "n_seeds": N_SEEDS, "n_reaches": 20,
-                           "expected_runs": len(runs) + len(missing), "finished_runs": len(runs),
-                           "missing_runs": missing, "partial": partial, "git_commit": "abc1234",
-                           "versions": {"numpy": np.__version__, "python": "3.11"}, "stage_wall_s": 12.5},
-        tables.SHRINK_META: {"profile": "paper", "missing_runs": missing, "partial": partial,
-                             "stage_wall_s": 3.0},
-        tables.COACT_META: {"min_success": 0.9, "active_threshold": 0.1, "n_runs": 12, "stage_wall_s": 1.0},
-    }
-    for path, m in meta.items():
-        under(path, root).write_text(json.dumps(m))
-    return root
-
-
+# --- the report of the synthetic outputs (helpers.make_outputs) ------------------------------------
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     root = make_outputs(tmp_path_factory.mktemp("outputs"))
     path = build(root)
     return root, path.read_text()
-
-
-def section(text: str, heading: str) -> str:
-    start = text.index(heading)
-    nxt = text.find("\n## ", start + 1)
-    return text[start:nxt if nxt > 0 else None]
-
-
-def figure_links(text: str) -> list[str]:
-    return re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
 
 
 def digest(root: Path) -> dict[str, str]:
@@ -223,7 +97,10 @@ def test_no_coactivation_data_and_missing_condition(tmp_path: Path) -> None:
         text, "## Supplementary Fig 1")
     assert "no coactivation counts to show (n/a)" in section(text, "## Supplementary Fig 3")
     assert re.search(r"\| 100 % +\| TD3 +\| n/a", section(text, "## Table I"))
-    assert "no run for this role (n/a)" in section(text, "## Fig 5") or "n/a" in section(text, "## Fig 5")
+    fig5 = section(text, "## Fig 5")
+    for role in ("good", "borderline", "poor"):  # logs=0: no run has an MCAP log, so none is a candidate
+        row = next(line for line in fig5.splitlines() if line.startswith(f"| {role} "))
+        assert [c.strip() for c in row.strip().strip("|").split("|")[1:5]] == ["n/a"] * 4, row
     for link in figure_links(text):
         assert (under(tables.REPORT, root).parent / link).read_bytes()[:8] == PNG_MAGIC
     assert "n/a (not enough data)" in section(text, "## The paper's claims")
@@ -292,7 +169,8 @@ def test_pick_examples_rule() -> None:
     assert (p["poor"]["condition"], p["poor"]["seed"]) == ("DDPG", 1)  # tie at 0 -> DDPG before TD3
     assert (p["borderline"]["condition"], p["borderline"]["seed"]) == ("TD3", 5)  # |0.56-0.5| < |0.40-0.5|
     one = examples.pick_examples(runs.iloc[:1])
-    assert one["good"] is not None and one["poor"] is None and one["borderline"] is None
+    assert (one["good"]["condition"], one["good"]["seed"]) == ("TD3-HER", 0)  # the only run
+    assert one["poor"] is None and one["borderline"] is None
     assert all(v is None for v in examples.pick_examples(runs.iloc[:0]).values())
 
 

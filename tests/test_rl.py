@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch as th
+from helpers import glorot_bound
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -31,7 +32,6 @@ from armrepro.rl import (
     load_model,
     make_vec_env,
 )
-from armrepro.rl.policies import glorot_bound
 from armrepro.task import ArmReachEnv
 from armrepro.task.env import PENALTY_KEY
 

@@ -14,19 +14,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import curve_without_timing, replay_final_eval, smoke
 
-from armrepro.config import compose_config, env_kwargs
-from armrepro.runs import layout, load_controller
-from armrepro.runs.evaluation import run_reaches
+from armrepro.runs import layout
 from armrepro.runs.mcaplog import read_reach_log
-from armrepro.runs.train import config_hash, eval_points, eval_seed, run_key, train_run
-from armrepro.task import ArmReachEnv
+from armrepro.runs.train import config_hash, eval_points, run_key, train_run
 
 SMOKE = ["profile=smoke"]
 
 
 def smoke_cfg(tmp_path: Path, *overrides: str):
-    return compose_config([*SMOKE, f"out_root={tmp_path}", *overrides])
+    return smoke(f"out_root={tmp_path}", *overrides)
 
 
 def tree_state(root: Path) -> dict[str, tuple[int, bytes]]:
@@ -37,10 +35,6 @@ def tree_state(root: Path) -> dict[str, tuple[int, bytes]]:
 def policy_weights(run: Path) -> dict[str, bytes]:
     with zipfile.ZipFile(run / layout.MODEL_FILE) as z:
         return {n: z.read(n) for n in z.namelist() if n.endswith(".pth")}
-
-
-def curve_without_timing(run: Path) -> pd.DataFrame:
-    return pd.read_csv(run / layout.CURVE_FILE).drop(columns=["wall_s", "cpu_s"])
 
 
 def test_eval_points():
@@ -76,11 +70,9 @@ def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
     assert len(rlog.steps) == cfg.profile.n_eval_reaches * 51  # t = 0 sample + 50 steps
     assert rlog.metadata["run"]["config_hash"] == done["config_hash"]
     # the saved controller reproduces the final evaluation exactly
-    controller = load_controller(run)
-    rerun = run_reaches(lambda o: controller.predict(o, deterministic=True)[0],
-                        ArmReachEnv(**env_kwargs(cfg)), cfg.profile.n_eval_reaches, eval_seed(cfg.seed))
-    np.testing.assert_array_equal(rerun["success"].to_numpy(), rlog.reaches["success"].to_numpy())
-    np.testing.assert_allclose(rerun["target_q1"], rlog.reaches["target_q1"])
+    rerun, logged = replay_final_eval(run, cfg)
+    np.testing.assert_array_equal(rerun["success"].to_numpy(), logged["success"].to_numpy())
+    np.testing.assert_allclose(rerun["target_q1"], logged["target_q1"])
     # a finished run is skipped and writes nothing
     before = tree_state(tmp_path)
     again = train_run(cfg, run)
@@ -126,7 +118,7 @@ def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     # killed as soon as its second checkpoint exists, then rerun with the same command
     root = tmp_path / "killed"
     proc = subprocess.Popen(_cli(root, *overrides), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    cfg = compose_config([*SMOKE, f"out_root={root}", *overrides])
+    cfg = smoke_cfg(root, *overrides)
     run = layout.run_dir(root, run_key(cfg))
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
@@ -187,4 +179,10 @@ def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
         assert done["backend"] == "batched"
         cfg = smoke_cfg(tmp_path, *common, f"seed={k.seed}")
         assert done["config_hash"] == config_hash(cfg) != config_hash(smoke_cfg(tmp_path, f"seed={k.seed}"))
-        assert load_controller(layout.run_dir(tmp_path, k)) is not None
+        # the saved SB3 model of each seed reproduces the final evaluation its batched training logged
+        rerun, logged = replay_final_eval(layout.run_dir(tmp_path, k), cfg)
+        np.testing.assert_array_equal(rerun["success"].to_numpy(), logged["success"].to_numpy())
+        np.testing.assert_allclose(rerun["target_q1"], logged["target_q1"])
+        assert rerun["return"].mean() == pytest.approx(
+            pd.read_csv(layout.artifact(tmp_path, k, layout.CURVE_FILE))["mean_return"].iloc[-1], abs=1e-9)
+    assert policy_weights(layout.run_dir(tmp_path, keys[0])) != policy_weights(layout.run_dir(tmp_path, keys[1]))

@@ -7,11 +7,10 @@
 from armrepro.arm.dynamics import (
     coriolis,
     derivatives,
-    kinetic_energy,
     mass_matrix,
     step_reference,
 )
-from armrepro.arm.kinematics import elbow_position, endpoint, jacobian
+from armrepro.arm.kinematics import elbow_position, endpoint
 from armrepro.arm.muscle import (
     activation_rate,
     force_length,
@@ -36,9 +35,7 @@ __all__ = [
     "endpoint",
     "force_length",
     "force_velocity",
-    "jacobian",
     "joint_torques",
-    "kinetic_energy",
     "mass_matrix",
     "muscle_forces",
     "passive_force",

@@ -32,13 +32,6 @@ def coriolis(p: ArmParams, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     return np.stack([-h * (2.0 * dq1 * dq2 + dq2**2), h * dq1**2], axis=-1)
 
 
-def kinetic_energy(p: ArmParams, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """Kinetic energy 0.5 dq^T M dq, shape (...) [J]."""
-    m = mass_matrix(p, np.asarray(q)[..., 1])
-    dq = np.asarray(dq, dtype=np.float64)
-    return 0.5 * np.einsum("...i,...ij,...j->...", dq, m, dq)
-
-
 def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """State derivative dx/dt for x (..., 10) and excitations u (..., 6) in [0, 1]."""
     x = np.asarray(x, dtype=np.float64)

@@ -1,4 +1,4 @@
-"""Forward kinematics of the planar arm: hand endpoint and Jacobian (metres, radians)."""
+"""Forward kinematics of the planar arm: hand endpoint and elbow (metres, radians)."""
 
 from __future__ import annotations
 
@@ -20,13 +20,3 @@ def elbow_position(p: ArmParams, q: np.ndarray) -> np.ndarray:
     q1 = np.asarray(q, dtype=np.float64)[..., 0]
     return p.upper_arm_length * np.stack([np.cos(q1), np.sin(q1)], axis=-1)
 
-
-def jacobian(p: ArmParams, q: np.ndarray) -> np.ndarray:
-    """Endpoint Jacobian dp/dq, q (..., 2) [rad] -> (..., 2, 2) [m/rad]; hand velocity = J dq."""
-    q = np.asarray(q, dtype=np.float64)
-    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
-    l1, l2 = p.upper_arm_length, p.endpoint_from_elbow
-    s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
-    row_x = np.stack([-l1 * s1 - l2 * s12, -l2 * s12], axis=-1)
-    row_y = np.stack([l1 * c1 + l2 * c12, l2 * c12], axis=-1)
-    return np.stack([row_x, row_y], axis=-2)

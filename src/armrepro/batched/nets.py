@@ -5,7 +5,7 @@ slice is exactly the ``nn.Linear.weight`` of an SB3 network -- and applied throu
 view, so ``baddbmm(bias, x, W^T)`` on (K, B, in) inputs gives what ``F.linear`` gives per seed.
 
 Network inputs are the flattened goal observation in SB3 ``CombinedExtractor`` order (the Dict keys
-sorted): ``[achieved_goal(2), desired_goal(2), observation(4)]`` (:func:`flatten_obs`), optionally
+sorted): ``[achieved_goal(2), desired_goal(2), observation(4)]`` (:data:`OBS_KEYS`), optionally
 clipped to [-obs_clip, obs_clip] at the input of every network (SB2 DDPG ``observation_range``).
 
 * :class:`StackedActor`: obs -> ReLU MLP -> tanh, actions in [-1, 1] (env actions via
@@ -15,7 +15,7 @@ clipped to [-obs_clip, obs_clip] at the input of every network (SB2 DDPG ``obser
 * :class:`StackedPolicy`: actor, critic and their targets; :meth:`StackedPolicy.init_weights`
   draws every seed's weights from that seed's own ``torch.Generator`` (TF init: glorot-uniform
   kernels, zero biases, DDPG output kernels U(+-3e-3); or torch's default ``nn.Linear`` init).
-* :func:`to_sb3` / :func:`from_sb3`: copy one seed's weights into / out of an SB3 model built by
+* :func:`to_sb3`: copy one seed's weights into an SB3 model built by
   :func:`armrepro.rl.build.build_model` (so a seed saves as a normal ``model.zip``).
 """
 
@@ -40,16 +40,6 @@ OBS_DIM, ACT_DIM = 8, 6
 AG, DG = slice(0, 2), slice(2, 4)  # achieved / desired goal columns of a flat observation
 ACT_LOW = np.zeros(ACT_DIM, dtype=np.float32)
 ACT_HIGH = np.ones(ACT_DIM, dtype=np.float32)
-
-
-def flatten_obs(obs: dict[str, np.ndarray]) -> np.ndarray:
-    """Dict goal observation(s) (..., n) -> flat float32 (..., 8) in CombinedExtractor order."""
-    return np.concatenate([np.asarray(obs[k], dtype=np.float32) for k in OBS_KEYS], axis=-1)
-
-
-def unflatten_obs(flat: np.ndarray) -> dict[str, np.ndarray]:
-    """Flat observation(s) (..., 8) -> the goal-env Dict."""
-    return {"achieved_goal": flat[..., 0:2], "desired_goal": flat[..., 2:4], "observation": flat[..., 4:8]}
 
 
 def scale_action(action: np.ndarray) -> np.ndarray:
@@ -305,15 +295,6 @@ def to_sb3(policy: StackedPolicy, k: int, sb3_model: Any) -> Any:
     return sb3_model
 
 
-def from_sb3(policy: StackedPolicy, k: int, sb3_model: Any) -> StackedPolicy:
-    """Copy ``sb3_model``'s actor, critic and targets into seed ``k`` of ``policy`` (in place)."""
-    with th.no_grad():
-        for ours, theirs in _pairs(policy, sb3_model):
-            ours.weight[k].copy_(theirs.weight)
-            ours.bias[k, 0].copy_(theirs.bias)
-    return policy
-
-
 __all__ = [
     "ACT_DIM",
     "ACT_HIGH",
@@ -328,12 +309,9 @@ __all__ = [
     "StackedLinear",
     "StackedPolicy",
     "StackedQ",
-    "flatten_obs",
     "flatten_parameters",
-    "from_sb3",
     "scale_action",
     "spec_from_config",
     "to_sb3",
-    "unflatten_obs",
     "unscale_action",
 ]

@@ -15,7 +15,7 @@ from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
-from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, under
+from armrepro.report.inputs import ReportInputs, missing_runs, partial_reasons, resolve_log, under
 from armrepro.runs.mcaplog import FORMAT_METADATA, read_reach_log
 from armrepro.stages import tables
 
@@ -435,7 +435,3 @@ def write_report(inp: ReportInputs, report_path: Path | None = None, figures_dir
     os.replace(tmp, report_path)
     return report_path
 
-
-def build(outputs: str | Path) -> Path:
-    """Load the tables under ``outputs`` and write the report there; returns the report path."""
-    return write_report(load(outputs))

@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import torch as th
@@ -146,11 +145,6 @@ def tf_init(model: Any, output_uniform: float | None = None) -> None:
     model.critic_target.load_state_dict(model.critic.state_dict())
 
 
-def glorot_bound(layer: nn.Linear) -> float:
-    """Half-width of the glorot-uniform range of ``layer``: sqrt(6 / (fan_in + fan_out))."""
-    return math.sqrt(6.0 / (layer.in_features + layer.out_features))
-
-
 __all__ = [
-    "ClippedCombinedExtractor", "SB2DDPGCritic", "SB2DDPGPolicy", "TF_OUTPUT_INIT", "glorot_bound", "tf_init",
+    "ClippedCombinedExtractor", "SB2DDPGCritic", "SB2DDPGPolicy", "TF_OUTPUT_INIT", "tf_init",
 ]

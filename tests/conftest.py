@@ -1,0 +1,19 @@
+"""Fixtures shared by several test modules (plain helpers are in helpers.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from helpers import train_smoke_run
+
+
+@pytest.fixture(scope="session")
+def smoke_her_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One finished smoke-profile run per algorithm ("ddpg", "td3"), HER on: {algo: run directory}.
+
+    Shared by the export and replay tests; tests may add files (an exported actor) but must not
+    change or remove what training wrote.
+    """
+    root = tmp_path_factory.mktemp("smoke_her_runs")
+    return {algo: train_smoke_run(root, f"algo={algo}", "her=true") for algo in ("ddpg", "td3")}
