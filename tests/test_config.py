@@ -252,6 +252,8 @@ def test_conf_is_a_package_resource() -> None:
         assert conf.joinpath(rel).is_file(), rel
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(10)  # measured 1.4 s (3x, at least 10 s)
 def test_config_module_is_light(tmp_path: Path) -> None:
     code = ("import sys, armrepro.config, armrepro.conf; "
             "heavy = [m for m in ('torch', 'stable_baselines3', 'numba') if m in sys.modules]; "

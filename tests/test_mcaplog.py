@@ -317,6 +317,8 @@ def test_not_an_mcap_file(tmp_path):
         read_reach_log(bad)
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(15)  # measured 4.1 s
 def test_killed_writer_leaves_a_readable_part(tmp_path):
     path = tmp_path / "eval.mcap"
     script = f"""

@@ -64,6 +64,7 @@ def repo(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # measured 402 s, the repo fixture's dvc repro included
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
     assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "train-reference",
@@ -100,12 +101,14 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(15)  # measured 3.4 s
 def test_second_repro_does_nothing(repo):
     res = dvc(repo, "repro")
     assert ran_stages(res.stdout) == set()
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(100)  # measured 31 s
 def test_report_parameter_reruns_only_report(repo):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["report"]["dpi"] = 90
@@ -115,6 +118,7 @@ def test_report_parameter_reruns_only_report(repo):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(30)  # measured 9.4 s
 def test_missing_run_makes_evaluate_fail_naming_it(repo):
     victim = repo / "outputs" / "runs" / "smoke" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
     (victim / "done.json").unlink()

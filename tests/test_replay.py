@@ -138,6 +138,8 @@ def test_missing_run_and_model(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     assert exc.value.code == 2 and "model.zip not found" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(10)  # measured 2.5 s (3x, at least 10 s)
 def test_cli_bad_argument_subprocess(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "armrepro.replay", str(tmp_path), "--reaches", "0"],
                           capture_output=True, text=True, timeout=60)

@@ -110,6 +110,8 @@ def _cli(out_root: Path, *overrides: str, multirun: bool = False) -> list[str]:
             *overrides]
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(240)  # measured 74 s
 def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     overrides = ("algo=td3", "her=true", "profile.total_timesteps=1200", "profile.eval_every=200")
     # reference: uninterrupted
@@ -139,6 +141,8 @@ def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     assert policy_weights(run) == policy_weights(ref_run)
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(130)  # measured 41 s
 def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
     cmd = _cli(tmp_path, "hydra/launcher=submitit_local", "algo=ddpg", "her=false", "strength=1.0", "seed=0,1",
                "profile.total_timesteps=200", "profile.eval_every=100",
@@ -154,6 +158,8 @@ def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
     assert tree_state(tmp_path / "algo=ddpg") == before
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(65)  # measured 20 s
 def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     # seed=-1 fails validation inside its own job; the seed=0 job must still finish
     cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0", "seed=0,-1", "profile.total_timesteps=200",
@@ -165,6 +171,8 @@ def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     assert [(k.seed, layout.is_finished(tmp_path, k)) for k in keys] == [(0, True)]
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(90)  # measured 29 s
 def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
     """backend=batched: the seed=0 job trains the condition's seeds, other seed jobs do nothing."""
     common = ("backend=batched", "algo=td3", "her=true", "strength=1.0", "profile.n_seeds=2")
