@@ -17,14 +17,12 @@ ort = pytest.importorskip("onnxruntime")
 import torch  # noqa: E402
 
 from armrepro.arm.params import MUSCLE_NAMES  # noqa: E402
-from armrepro.config import compose_config, env_kwargs  # noqa: E402
+from armrepro.config import env_kwargs  # noqa: E402
 from armrepro.export import (  # noqa: E402
     DEFAULT_ONNX_FILE, INPUT_NAME, OUTPUT_NAME, OnnxActor, export_actor, flatten_observation, load_sidecar,
     main, random_observations, sidecar_path, torch_actor,
 )
 from armrepro.runs import layout, load_controller, load_run_config  # noqa: E402
-from armrepro.runs.driver import train_run  # noqa: E402
-from armrepro.runs.identity import run_key  # noqa: E402
 from armrepro.task import ArmReachEnv  # noqa: E402
 
 ALGOS = ("ddpg", "td3")
@@ -33,14 +31,8 @@ TOL = 1e-5
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("runs")
-    out = {}
-    for algo in ALGOS:
-        cfg = compose_config(["profile=smoke", f"out_root={root}", f"algo={algo}", "her=true"])
-        out[algo] = layout.run_dir(root, run_key(cfg))
-        train_run(cfg, out[algo])
-    return out
+def runs(smoke_her_runs: dict[str, Path]) -> dict[str, Path]:
+    return {algo: smoke_her_runs[algo] for algo in ALGOS}
 
 
 @pytest.fixture(scope="module")
@@ -139,6 +131,8 @@ def test_metadata_copy_of_the_sidecar(exported: dict, tmp_path: Path) -> None:
     assert embedded["input"] == res.sidecar["input"] and embedded["run"] == res.sidecar["run"]
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(180)  # measured 27 s + 30 s for smoke_her_runs if first
 def test_cli_out_and_errors(runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "deploy" / "td3_actor.onnx"
     proc = subprocess.run([sys.executable, "-m", "armrepro.export", str(runs["td3"]), "--out", str(out)],

@@ -12,9 +12,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from helpers import PNG_MAGIC, figure_links
 
 REPO = Path(__file__).resolve().parents[1]
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _env() -> dict[str, str]:
@@ -64,6 +64,7 @@ def repo(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # measured 402 s, the repo fixture's dvc repro included
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
     assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "train-reference",
@@ -75,7 +76,7 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
                     "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost",
                     "Training backends compared"):
         assert any(section.lower() in h.lower() for h in headings), section
-    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    links = figure_links(report)
     assert links
     for link in links:
         png = (study / link).resolve()
@@ -101,12 +102,14 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(15)  # measured 3.4 s
 def test_second_repro_does_nothing(repo):
     res = dvc(repo, "repro")
     assert ran_stages(res.stdout) == set()
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(100)  # measured 31 s
 def test_report_parameter_reruns_only_report(repo):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["report"]["dpi"] = 90
@@ -116,6 +119,7 @@ def test_report_parameter_reruns_only_report(repo):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(30)  # measured 9.4 s
 def test_missing_run_makes_evaluate_fail_naming_it(repo):
     victim = repo / "outputs" / "runs" / "smoke" / "sb3" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
     (victim / "done.json").unlink()

@@ -14,24 +14,17 @@ import pytest
 from PIL import Image
 
 from armrepro.animation import REACH_END_PAUSE_MS, frame_rows
-from armrepro.config import compose_config
 from armrepro.logs import TOPICS, read_reach_log
 from armrepro.replay import GIF_FILE, MCAP_FILE, REPLAY_METADATA, main, replay
 from armrepro.runs import layout
-from armrepro.runs.driver import train_run
-from armrepro.runs.identity import run_key
 
 N_REACHES = 3
 STEPS_PER_REACH = 51  # t = 0 sample + 50 control steps of a 1 s reach
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("runs")
-    cfg = compose_config(["profile=smoke", f"out_root={root}", "algo=ddpg", "her=true"])
-    run_dir = layout.run_dir(root, run_key(cfg))
-    train_run(cfg, run_dir)
-    return run_dir
+def run(smoke_her_runs: dict[str, Path]) -> Path:
+    return smoke_her_runs["ddpg"]
 
 
 @pytest.fixture(scope="module")
@@ -145,6 +138,8 @@ def test_missing_run_and_model(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     assert exc.value.code == 2 and "model.zip not found" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(10)  # measured 2.5 s (3x, at least 10 s)
 def test_cli_bad_argument_subprocess(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "armrepro.replay", str(tmp_path), "--reaches", "0"],
                           capture_output=True, text=True, timeout=60)

@@ -14,21 +14,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import curve_without_timing, replay_final_eval, smoke
 
-from armrepro.config import compose_config, env_kwargs
+from armrepro.config import compose_config
 from armrepro.logs import read_reach_log
-from armrepro.runs import layout, load_controller
-from armrepro.runs.evaluation import run_reaches
+from armrepro.runs import layout
 from armrepro.runs.driver import train_run
 from armrepro.runs.identity import config_hash, run_dir_of, runs_root_of
-from armrepro.runs.schedule import eval_points, eval_seed
-from armrepro.task import ArmReachEnv
+from armrepro.runs.schedule import eval_points
 
 SMOKE = ["profile=smoke"]
 
 
 def smoke_cfg(tmp_path: Path, *overrides: str):
-    return compose_config([*SMOKE, f"out_root={tmp_path}", *overrides])
+    return smoke(f"out_root={tmp_path}", *overrides)
 
 
 def tree_state(root: Path) -> dict[str, tuple[int, bytes]]:
@@ -39,10 +38,6 @@ def tree_state(root: Path) -> dict[str, tuple[int, bytes]]:
 def policy_weights(run: Path) -> dict[str, bytes]:
     with zipfile.ZipFile(run / layout.MODEL_FILE) as z:
         return {n: z.read(n) for n in z.namelist() if n.endswith(".pth")}
-
-
-def curve_without_timing(run: Path) -> pd.DataFrame:
-    return pd.read_csv(run / layout.CURVE_FILE).drop(columns=["wall_s", "cpu_s"])
 
 
 def test_eval_points():
@@ -78,11 +73,9 @@ def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
     assert len(rlog.steps) == cfg.profile.n_eval_reaches * 51  # t = 0 sample + 50 steps
     assert rlog.metadata["run"]["config_hash"] == done["config_hash"]
     # the saved controller reproduces the final evaluation exactly
-    controller = load_controller(run)
-    rerun = run_reaches(lambda o: controller.predict(o, deterministic=True)[0],
-                        ArmReachEnv(**env_kwargs(cfg)), cfg.profile.n_eval_reaches, eval_seed(cfg.seed))
-    np.testing.assert_array_equal(rerun["success"].to_numpy(), rlog.reaches["success"].to_numpy())
-    np.testing.assert_allclose(rerun["target_q1"], rlog.reaches["target_q1"])
+    rerun, logged = replay_final_eval(run, cfg)
+    np.testing.assert_array_equal(rerun["success"].to_numpy(), logged["success"].to_numpy())
+    np.testing.assert_allclose(rerun["target_q1"], logged["target_q1"])
     # a finished run is skipped and writes nothing
     before = tree_state(tmp_path)
     again = train_run(cfg)
@@ -127,6 +120,8 @@ def _cli(out_root: Path, *overrides: str, multirun: bool = False) -> list[str]:
             *overrides]
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(240)  # measured 74 s
 def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     overrides = ("algo=td3", "her=true", "profile.total_timesteps=1200", "profile.eval_every=200")
     # reference: uninterrupted
@@ -156,6 +151,8 @@ def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     assert policy_weights(run) == policy_weights(ref_run)
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(130)  # measured 41 s
 def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
     cmd = _cli(tmp_path, "hydra/launcher=submitit_local", "algo=ddpg", "her=false", "strength=1.0", "seed=0,1",
                "profile.total_timesteps=200", "profile.eval_every=100",
@@ -172,6 +169,8 @@ def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
     assert tree_state(root / "algo=ddpg") == before
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(65)  # measured 20 s
 def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     # seed=-1 fails validation inside its own job; the seed=0 job must still finish
     cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0", "seed=0,-1", "profile.total_timesteps=200",
@@ -184,6 +183,8 @@ def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     assert [(k.seed, layout.is_finished(root, k)) for k in keys] == [(0, True)]
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(90)  # measured 29 s
 def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
     """backend=batched: the seed=0 job trains the condition's seeds, other seed jobs do nothing."""
     common = ("backend=batched", "algo=td3", "her=true", "strength=1.0", "profile.n_seeds=2")
@@ -200,4 +201,10 @@ def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
         assert done["backend"] == "batched"
         cfg = smoke_cfg(tmp_path, *common, f"seed={k.seed}")
         assert done["config_hash"] == config_hash(cfg) != config_hash(smoke_cfg(tmp_path, f"seed={k.seed}"))
-        assert load_controller(root / k.relpath) is not None
+        # the saved SB3 model of each seed reproduces the final evaluation its batched training logged
+        rerun, logged = replay_final_eval(root / k.relpath, cfg)
+        np.testing.assert_array_equal(rerun["success"].to_numpy(), logged["success"].to_numpy())
+        np.testing.assert_allclose(rerun["target_q1"], logged["target_q1"])
+        assert rerun["return"].mean() == pytest.approx(
+            pd.read_csv(layout.artifact(root, k, layout.CURVE_FILE))["mean_return"].iloc[-1], abs=1e-9)
+    assert policy_weights(root / keys[0].relpath) != policy_weights(root / keys[1].relpath)

@@ -12,11 +12,10 @@ from typing import Any
 from armrepro.arm.dynamics import (
     coriolis,
     derivatives,
-    kinetic_energy,
     mass_matrix,
     step_reference,
 )
-from armrepro.arm.kinematics import arm_points, elbow_position, endpoint, hand_point, jacobian
+from armrepro.arm.kinematics import arm_points, elbow_position, endpoint, hand_point
 from armrepro.arm.muscle import (
     activation_rate,
     force_length,
@@ -53,9 +52,7 @@ __all__ = [
     "force_length",
     "force_velocity",
     "hand_point",
-    "jacobian",
     "joint_torques",
-    "kinetic_energy",
     "mass_matrix",
     "muscle_forces",
     "passive_force",

@@ -17,7 +17,7 @@ from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
-from armrepro.report.inputs import ReportInputs, load, missing_runs, partial_reasons, resolve_log, stale_runs, under
+from armrepro.report.inputs import ReportInputs, missing_runs, partial_reasons, resolve_log, stale_runs, under
 
 FIGURE_FILES: dict[str, str] = {
     "fig3": "fig3_learning_curves_100.png",
@@ -448,7 +448,3 @@ def write_report(inp: ReportInputs, report_path: Path | None = None, figures_dir
     os.replace(tmp, report_path)
     return report_path
 
-
-def build(outputs: str | Path) -> Path:
-    """Load the tables under ``outputs`` and write the report there; returns the report path."""
-    return write_report(load(outputs))
