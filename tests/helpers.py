@@ -9,12 +9,15 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
+import subprocess
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 import torch as th
+import yaml
 
 from armrepro.arm import ArmParams, endpoint, mass_matrix
 from armrepro.arm.params import MUSCLE_NAMES
@@ -239,3 +242,31 @@ def section(text: str, heading: str) -> str:
 
 def figure_links(text: str) -> list[str]:
     return re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+
+
+# --- copies of the project ---------------------------------------------------------------------
+REPO = Path(__file__).resolve().parents[1]
+
+
+def copy_project(dst: Path, params: dict[str, Any]) -> Path:
+    """A copy of the tracked (and new, not ignored) files in ``dst``, ``params`` merged into its
+    ``params.yaml`` (one level deep), committed as its own git repository; returns ``dst``."""
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        if (REPO / f).is_file() and not f.startswith("outputs/"):
+            (dst / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / f, dst / f)
+    (dst / "dvc.lock").unlink(missing_ok=True)
+    merged = yaml.safe_load((dst / "params.yaml").read_text())
+    for k, v in params.items():
+        if isinstance(v, dict):
+            merged[k].update(v)
+        else:
+            merged[k] = v
+    (dst / "params.yaml").write_text(yaml.safe_dump(merged, sort_keys=False))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "copy"]):
+        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
+    return dst
+

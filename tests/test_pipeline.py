@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,9 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from helpers import PNG_MAGIC, figure_links
+from helpers import PNG_MAGIC, copy_project, figure_links
 
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _env() -> dict[str, str]:
@@ -40,24 +38,9 @@ def ran_stages(out: str) -> set[str]:
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory) -> Path:
     """A copy of the tracked (and new, not ignored) files, smoke profile, its own git repo."""
-    dst = tmp_path_factory.mktemp("pipeline") / "repo"
-    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
-                           capture_output=True, text=True, check=True).stdout.split()
-    for f in files:
-        if (REPO / f).is_file() and not f.startswith("outputs/runs"):
-            (dst / f).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(REPO / f, dst / f)
-    (dst / "dvc.lock").unlink(missing_ok=True)
-    params = yaml.safe_load((dst / "params.yaml").read_text())
-    params["profile"] = "smoke"
-    params["evaluate"]["n-reaches"] = 6
-    params["shrink_target"]["n-reaches"] = 4
-    params["backend"] = "sb3"
-    params["reference"].update({"backend": "batched", "n-seeds": 2})  # the comparison, end to end
-    (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
-                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "copy"]):
-        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
+    dst = copy_project(tmp_path_factory.mktemp("pipeline") / "repo", {
+        "profile": "smoke", "backend": "sb3", "evaluate": {"n-reaches": 6}, "shrink_target": {"n-reaches": 4},
+        "reference": {"backend": "batched", "n-seeds": 2}})  # the comparison, end to end
     first = dvc(dst, "repro")
     (dst / "first_repro.log").write_text(first.stdout)
     return dst

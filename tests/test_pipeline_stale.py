@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,8 +17,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from helpers import copy_project
 
-REPO = Path(__file__).resolve().parents[1]
 PARAMS_PY = Path("src/armrepro/arm/params.py")
 T_ACT_LINE = re.compile(r"t_act: float = (?P<v>[0-9.]+)")
 
@@ -54,24 +53,10 @@ def _dones(repo: Path) -> dict[str, dict]:
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory) -> Path:
     """A copy of the project (tracked and new files) on the smoke profile, trained once."""
-    dst = tmp_path_factory.mktemp("stale") / "repo"
-    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
-                           capture_output=True, text=True, check=True).stdout.split()
-    for f in files:
-        if (REPO / f).is_file() and not f.startswith("outputs/"):
-            (dst / f).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(REPO / f, dst / f)
+    dst = copy_project(tmp_path_factory.mktemp("stale") / "repo", {
+        "profile": "smoke", "backend": "sb3", "evaluate": {"n-reaches": 4}, "shrink_target": {"n-reaches": 2},
+        "reference": {"n-seeds": 0}})
     (dst / "src" / "armrepro" / "conf").symlink_to(Path("..", "..", "conf"))  # armrepro.conf from the copy
-    (dst / "dvc.lock").unlink(missing_ok=True)
-    params = yaml.safe_load((dst / "params.yaml").read_text())
-    params.update(profile="smoke", backend="sb3")
-    params["evaluate"]["n-reaches"] = 4
-    params["shrink_target"]["n-reaches"] = 2
-    params["reference"]["n-seeds"] = 0
-    (dst / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
-                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "copy"]):
-        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
     _dvc(dst, "repro")
     return dst
 

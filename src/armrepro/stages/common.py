@@ -112,28 +112,28 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
     root = grid[0].run_dir.parents[3] if grid else runs_root(outputs, profile)
     missing = [f"{r.key.relpath}: {why}" for r, why in st.missing]
     stale = [f"{r.key.relpath}: {why}" for r, why in st.stale]
-    n = len(grid)
-    if st.stale:
-        msg = (f"{stage}: {len(stale)} of {n} runs of profile '{profile}' under {root} are stale "
-               f"(the code changed since they were trained):\n  " + "\n  ".join(stale[:50])
-               + ("\n  ..." if len(stale) > 50 else ""))
-        if not keep_stale:
-            sys.exit(msg + "\nRetrain them (python -m armrepro -m profile=" + profile
-                     + ", or dvc repro) or pass --keep-stale (pipeline.keep-stale) to use them, labelled stale.")
-        print(msg + "\n(--keep-stale: using them, labelled stale)", file=sys.stderr)
-    if st.missing:
-        msg = (f"{stage}: {len(missing)} of {n} runs of profile '{profile}' "
-               f"are missing or unfinished under {root}:\n  " + "\n  ".join(missing[:50])
-               + ("\n  ..." if len(missing) > 50 else ""))
-        if not allow_partial:
-            sys.exit(msg + "\nTrain them (python -m armrepro -m profile=" + profile
-                     + ") or pass --allow-partial for a report that says it is partial.")
-        print(msg + "\n(--allow-partial: continuing without them)", file=sys.stderr)
+    head = f"{stage}: <n> of {len(grid)} runs of profile '{profile}' under {root}"
+    _refuse_or_go_on(head + " are stale (the code changed since they were trained)", stale, keep_stale,
+                     f"Retrain them (python -m armrepro -m profile={profile}, or dvc repro) or pass --keep-stale "
+                     "(pipeline.keep-stale) to use them, labelled stale.", "--keep-stale: using them, labelled stale")
+    _refuse_or_go_on(head + " are missing or unfinished", missing, allow_partial,
+                     f"Train them (python -m armrepro -m profile={profile}) or pass --allow-partial for a report "
+                     "that says it is partial.", "--allow-partial: continuing without them")
     used = st.finished + ([r for r, _ in st.stale] if keep_stale else [])
     used.sort(key=lambda r: (r.key.algo, r.key.her, r.key.strength, r.key.seed))
     if not used:
         sys.exit(f"{stage}: no finished run of profile '{profile}' under {root}")
     return Selection(used, missing, stale if keep_stale else [], study_variant(grid))
+
+
+def _refuse_or_go_on(head: str, lines: list[str], allowed: bool, hint: str, going_on: str) -> None:
+    """Exit listing ``lines`` (with ``hint``) unless ``allowed``; then only warn. Nothing when empty."""
+    if not lines:
+        return
+    msg = head.replace("<n>", str(len(lines)), 1) + ":\n  " + "\n  ".join(lines[:50]) + ("\n  ..." if len(lines) > 50 else "")
+    if not allowed:
+        sys.exit(msg + "\n" + hint)
+    print(f"{msg}\n({going_on})", file=sys.stderr)
 
 
 @dataclass
