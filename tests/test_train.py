@@ -83,6 +83,19 @@ def test_smoke_run_artifacts_and_skip(tmp_path, algo, her):
     assert tree_state(tmp_path) == before
 
 
+def test_leftover_checkpoints_of_a_finished_run_are_removed_by_the_next_sweep(tmp_path):
+    cfg = smoke_cfg(tmp_path, "algo=ddpg", "her=false")
+    train_run(cfg)
+    run = run_dir_of(cfg)
+    done = (run / layout.DONE_FILE).read_bytes()
+    leftover = run / layout.CHECKPOINT_DIR / "step_000000200"  # as if killed after done.json was written
+    leftover.mkdir(parents=True)
+    (leftover / "replay_buffer.pkl").write_bytes(b"x" * 100)
+    train_run(cfg)
+    assert not (run / layout.CHECKPOINT_DIR).exists()
+    assert (run / layout.DONE_FILE).read_bytes() == done  # still finished, not retrained
+
+
 def test_other_setting_lands_in_its_own_directory_and_leaves_the_first_run_untouched(tmp_path):
     cfg = smoke_cfg(tmp_path, "algo=ddpg", "her=false")
     first = train_run(cfg)

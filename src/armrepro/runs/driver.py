@@ -119,6 +119,8 @@ def train_runs(cfgs: Sequence[Config], run_dirs: Sequence[str | Path] | None = N
         status, done = run_status(c, rd)
         if status == "finished":
             _say(f"{rd}: finished earlier with the same config and code, skipped")
+            if (rd / layout.CHECKPOINT_DIR).exists():  # killed between done.json and the clean-up
+                shutil.rmtree(rd / layout.CHECKPOINT_DIR, ignore_errors=True)
             results[i] = done
         elif status == "stale" and c.keep_stale:
             _say(f"{rd}: STALE (trained by other code or config), kept because keep_stale=true")
