@@ -4,6 +4,10 @@
 #   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
 # Runs live in outputs/runs/<profile>/<backend>/, every stage's tables in outputs/<profile>/<backend>/.
 # Dependencies are whole packages: a stage depends on every package it imports (tests/test_dvc_deps.py).
+# Boolean options (pipeline.allow-partial, pipeline.keep-stale) are not on the command lines: DVC
+# renders a false one as nothing, and the double space that leaves does not survive dvc.lock (every
+# `dvc status` would then report a changed command). The stages read them from params.yaml, which
+# they list as a params dependency.
 # A code change reruns `train`, whose sweep retrains the runs the change made stale (their code
 # fingerprint differs) and skips the others; pipeline.keep-stale: true keeps them, labelled stale.
 stages:
@@ -54,7 +58,7 @@ stages:
           persist: true
           cache: false
   backend-compare:
-    cmd: python -m armrepro.stages.backend_compare --profile ${profile} --main-backend ${backend} ${pipeline} ${workers} ${reference} ${evaluate}
+    cmd: python -m armrepro.stages.backend_compare --profile ${profile} --main-backend ${backend} ${workers} ${reference} ${evaluate}
     deps:
       - outputs/runs/${profile}-reference
       - conf
@@ -80,7 +84,7 @@ stages:
       - outputs/${profile}/${backend}/backend_compare:
           cache: false
   evaluate:
-    cmd: python -m armrepro.stages.evaluate --profile ${profile} --backend ${backend} ${pipeline} ${workers} ${evaluate}
+    cmd: python -m armrepro.stages.evaluate --profile ${profile} --backend ${backend} ${workers} ${evaluate}
     deps:
       - outputs/runs/${profile}/${backend}
       - conf
@@ -105,7 +109,7 @@ stages:
       - outputs/${profile}/${backend}/eval:
           cache: false
   shrink-target:
-    cmd: python -m armrepro.stages.shrink_target --profile ${profile} --backend ${backend} ${pipeline} ${workers} ${shrink_target}
+    cmd: python -m armrepro.stages.shrink_target --profile ${profile} --backend ${backend} ${workers} ${shrink_target}
     deps:
       - outputs/runs/${profile}/${backend}
       - conf
@@ -153,7 +157,7 @@ stages:
       - outputs/${profile}/${backend}/coactivation:
           cache: false
   report:
-    cmd: python -m armrepro.stages.report --profile ${profile} --backend ${backend} ${pipeline} ${report}
+    cmd: python -m armrepro.stages.report --profile ${profile} --backend ${backend} ${report}
     deps:
       - outputs/${profile}/${backend}/eval
       - outputs/${profile}/${backend}/shrink_target

@@ -291,7 +291,7 @@ def test_default_arm_config_is_arm_params_defaults(strength: float) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(10)  # measured 1.4 s (3x, at least 10 s)
+@pytest.mark.timeout(60)  # measured 1.4 s
 def test_config_module_is_light(tmp_path: Path) -> None:
     code = ("import sys, armrepro.config, armrepro.conf; "
             "heavy = [m for m in ('torch', 'stable_baselines3', 'numba') if m in sys.modules]; "

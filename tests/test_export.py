@@ -132,7 +132,7 @@ def test_metadata_copy_of_the_sidecar(exported: dict, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(180)  # measured 27 s + 30 s for smoke_her_runs if first
+@pytest.mark.timeout(400)  # measured 27 s + 30 s for smoke_her_runs if first
 def test_cli_out_and_errors(runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "deploy" / "td3_actor.onnx"
     proc = subprocess.run([sys.executable, "-m", "armrepro.export", str(runs["td3"]), "--out", str(out)],

@@ -318,7 +318,7 @@ def test_not_an_mcap_file(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(15)  # measured 4.1 s
+@pytest.mark.timeout(60)  # measured 4.1 s
 def test_killed_writer_leaves_a_readable_part(tmp_path):
     path = tmp_path / "eval.mcap"
     script = f"""

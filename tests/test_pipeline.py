@@ -85,14 +85,14 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(15)  # measured 3.4 s
+@pytest.mark.timeout(180)  # measured 3.4 s alone, 15 s beside other work: a guard against hangs
 def test_second_repro_does_nothing(repo):
     res = dvc(repo, "repro")
     assert ran_stages(res.stdout) == set()
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(100)  # measured 31 s
+@pytest.mark.timeout(400)  # measured 31-83 s
 def test_report_parameter_reruns_only_report(repo):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["report"]["dpi"] = 90
@@ -102,7 +102,7 @@ def test_report_parameter_reruns_only_report(repo):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(30)  # measured 9.4 s
+@pytest.mark.timeout(180)  # measured 9.4 s
 def test_missing_run_makes_evaluate_fail_naming_it(repo):
     victim = repo / "outputs" / "runs" / "smoke" / "sb3" / "algo=td3" / "her=False" / "strength=0.5" / "seed=1"
     (victim / "done.json").unlink()

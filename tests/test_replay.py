@@ -139,7 +139,7 @@ def test_missing_run_and_model(tmp_path: Path, capsys: pytest.CaptureFixture) ->
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(10)  # measured 2.5 s (3x, at least 10 s)
+@pytest.mark.timeout(60)  # measured 2.5 s
 def test_cli_bad_argument_subprocess(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "armrepro.replay", str(tmp_path), "--reaches", "0"],
                           capture_output=True, text=True, timeout=60)

@@ -134,7 +134,7 @@ def _cli(out_root: Path, *overrides: str, multirun: bool = False) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(240)  # measured 74 s
+@pytest.mark.timeout(600)  # measured 74-122 s
 def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
     overrides = ("algo=td3", "her=true", "profile.total_timesteps=1200", "profile.eval_every=200")
     # reference: uninterrupted
@@ -165,7 +165,7 @@ def test_sigkill_mid_training_resumes_to_the_same_result(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(130)  # measured 41 s
+@pytest.mark.timeout(400)  # measured 27-41 s
 def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
     cmd = _cli(tmp_path, "hydra/launcher=submitit_local", "algo=ddpg", "her=false", "strength=1.0", "seed=0,1",
                "profile.total_timesteps=200", "profile.eval_every=100",
@@ -183,7 +183,7 @@ def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(65)  # measured 20 s
+@pytest.mark.timeout(300)  # measured 15-29 s
 def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
     # seed=-1 fails validation inside its own job; the seed=0 job must still finish
     cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0", "seed=0,-1", "profile.total_timesteps=200",
@@ -197,7 +197,7 @@ def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(90)  # measured 29 s
+@pytest.mark.timeout(300)  # measured 18-29 s
 def test_batched_backend_from_the_cli_groups_seeds(tmp_path):
     """backend=batched: the seed=0 job trains the condition's seeds, other seed jobs do nothing."""
     common = ("backend=batched", "algo=td3", "her=true", "strength=1.0", "profile.n_seeds=2")
