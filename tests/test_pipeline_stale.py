@@ -74,7 +74,7 @@ def test_an_arm_edit_retrains_the_runs_and_changes_the_report_and_keep_stale_lab
     # 1. a number of the arm model changes: every run is retrained, the tables and report change
     _set_t_act(repo, 0.02)
     out = _dvc(repo, "repro")
-    assert "16 run(s) are stale" in out or out.count("are stale") >= 1
+    assert "run(s) are stale: the code changed since they were trained" in out
     after = _dones(repo)
     assert sorted(after) == sorted(before)
     for rel, done in after.items():
