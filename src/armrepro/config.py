@@ -160,6 +160,9 @@ class Config:
     out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
 
 
+#: Config keys that do not change a run's results (left out of its hash and of its variant).
+NON_RESULT_KEYS: tuple[str, ...] = ("progress_bar", "out_root", "keep_stale")
+
 cs = ConfigStore.instance()
 cs.store(name="base_config", node=Config)
 
@@ -313,6 +316,7 @@ def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
 
 
 __all__ = [
+    "NON_RESULT_KEYS",
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
     "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
     "validate",

@@ -42,7 +42,7 @@ from armrepro.batched.envs import BatchedArmEnv
 from armrepro.batched.evaluation import run_reaches_batched
 from armrepro.batched.nets import StackedPolicy, scale_action, spec_from_config, to_sb3, unscale_action
 from armrepro.batched.update import BatchedLearner, draw_target_noise, update_conf_from_config
-from armrepro.config import Config, env_kwargs
+from armrepro.config import NON_RESULT_KEYS, Config, env_kwargs
 
 BACKEND = "batched"
 CHECKPOINT_FILE = "seed_state.pt"  # one per run directory and checkpoint
@@ -62,7 +62,7 @@ def seed_torch_gen(seed: int, tag: int) -> th.Generator:
 
 def _condition_key(cfg: Config) -> str:
     d = json.loads(json.dumps(asdict(cfg), default=str))
-    for k in ("seed", "progress_bar", "out_root", "keep_stale"):
+    for k in ("seed", *NON_RESULT_KEYS):
         d.pop(k, None)
     return json.dumps(d, sort_keys=True)
 

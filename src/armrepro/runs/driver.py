@@ -62,6 +62,7 @@ from armrepro.runs.identity import (
     library_versions,
     run_dir_of,
     run_key,
+    stale_reason,
 )
 from armrepro.runs.schedule import eval_points, eval_seed
 
@@ -79,18 +80,12 @@ def _log_line(run_dirs: Sequence[Path], msg: str) -> None:
             f.write(f"{stamp} INFO {msg}\n")
 
 
-def identity(cfg: Config) -> str:
-    """The identity a checkpoint is marked with: config hash and code fingerprint."""
-    return f"{config_hash(cfg)}.{code_fingerprint()['id']}"
-
-
 def run_status(cfg: Config, run_dir: Path) -> tuple[str, dict[str, Any] | None]:
     """("finished" | "stale" | "todo", done.json or None) of the run ``cfg`` in ``run_dir``."""
     done = read_done(run_dir)
     if done is None:
         return "todo", None
-    same = done.get("config_hash") == config_hash(cfg) and done.get("code_fingerprint") == code_fingerprint()["id"]
-    return ("finished" if same else "stale"), done
+    return ("finished" if stale_reason(done, config_hash(cfg)) is None else "stale"), done
 
 
 def train_runs(cfgs: Sequence[Config], run_dirs: Sequence[str | Path] | None = None,
@@ -152,9 +147,10 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
     for rd in dirs:
         rd.mkdir(parents=True, exist_ok=True)
         (rd / layout.DONE_FILE).unlink(missing_ok=True)
-    idents = [identity(c) for c in cfgs]
-    keys = [run_key(c) for c in cfgs]
     fp = code_fingerprint()
+    hashes = [config_hash(c) for c in cfgs]
+    idents = [f"{h}.{fp['id']}" for h in hashes]  # what a checkpoint is marked with: config and code
+    keys = [run_key(c) for c in cfgs]
     backend = make_backend(cfgs)
     K = len(cfgs)
     bname = str(cfgs[0].backend)
@@ -203,13 +199,13 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
         final = target == points[-1]
         if final:
             writers: list[Any] = []
-            for k, (c, rd, key, h) in enumerate(zip(cfgs, dirs, keys, idents)):
+            for k, (c, rd, key, h) in enumerate(zip(cfgs, dirs, keys, hashes)):
                 tmp_model = rd / (layout.MODEL_FILE + ".tmp.zip")
                 backend.sb3_model(k).save(tmp_model)
                 os.replace(tmp_model, rd / layout.MODEL_FILE)
                 meta = {"config": {n: json.dumps(v) for n, v in config_dict(c).items()},
                         "versions": versions,
-                        "run": {"relpath": key.relpath, "config_hash": config_hash(c), "code_fingerprint": fp["id"]}}
+                        "run": {"relpath": key.relpath, "config_hash": h, "code_fingerprint": fp["id"]}}
                 writers.append(ReachLogWriter(rd / layout.EVAL_LOG_FILE, metadata=meta,
                                               upper_arm_length=params.upper_arm_length,
                                               forearm_length=params.endpoint_from_elbow))
@@ -248,10 +244,10 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
 
     rss = peak_rss_mb()
     results = []
-    for c, rd, key, st in zip(cfgs, dirs, keys, states):
+    for h, rd, key, st in zip(hashes, dirs, keys, states):
         last = st["curve"][-1]
         result = {
-            "config_hash": config_hash(c),
+            "config_hash": h,
             "code_fingerprint": fp["id"],
             "code": fp,
             "run": key.relpath,
@@ -297,4 +293,4 @@ def condition_configs(cfg: Config, seeds: Sequence[int] | None = None) -> list[C
     return [replace(cfg, seed=int(s)) for s in seeds]
 
 
-__all__ = ["STATE_FILE", "condition_configs", "identity", "run_status", "train_run", "train_runs"]
+__all__ = ["STATE_FILE", "condition_configs", "run_status", "train_run", "train_runs"]

@@ -25,11 +25,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armrepro.config import Config
+from armrepro.config import NON_RESULT_KEYS, Config
 from armrepro.runs import layout
 
-#: Config keys that do not change results (left out of the config hash and of the variant).
-NON_RESULT_KEYS = ("progress_bar", "out_root", "keep_stale")
 #: Keys that have their own level in the run's path (so they are not part of its variant).
 PATH_KEYS = ("algo.name", "her.enabled", "strength", "seed", "backend", "profile.name")
 #: Packages (directories of ``armrepro``) and modules whose source decides a run's results.
@@ -100,6 +98,16 @@ def code_fingerprint() -> dict[str, Any]:
     sources, libs = sources_digest(), numeric_versions()
     ident = hashlib.sha256(json.dumps({"sources": sources, "libraries": libs}, sort_keys=True).encode())
     return {"id": ident.hexdigest()[:16], "sources": sources[:16], "libraries": libs}
+
+
+def stale_reason(done: dict[str, Any], chash: str) -> str | None:
+    """Why a finished run (its done.json) is stale for config hash ``chash`` and this code; None if it is not."""
+    if done.get("config_hash") != chash:
+        return f"trained with another config (hash {done.get('config_hash')}, now {chash})"
+    fp = code_fingerprint()["id"]
+    if done.get("code_fingerprint") != fp:
+        return f"trained by other code (fingerprint {done.get('code_fingerprint')}, now {fp})"
+    return None
 
 
 def library_versions() -> dict[str, str]:
@@ -217,5 +225,5 @@ def claim_variant(cfg: Config) -> Variant:
 
 __all__ = ["FINGERPRINT_LIBRARIES", "FINGERPRINT_SOURCES", "NON_RESULT_KEYS", "PATH_KEYS", "Variant",
            "claim_variant", "code_fingerprint", "config_dict", "config_hash", "flatten", "library_versions",
-           "result_dict", "run_dir_of", "run_key", "runs_root_of", "source_files", "sources_digest", "variant_name",
+           "result_dict", "run_dir_of", "run_key", "runs_root_of", "stale_reason", "source_files", "sources_digest", "variant_name",
            "variant_of"]

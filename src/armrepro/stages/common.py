@@ -16,10 +16,11 @@ from typing import Any, Callable, Iterable, Sequence, TypeVar
 import pandas as pd
 
 from armrepro import tables
+from armrepro.config import Backend
 from armrepro.stages.defaults import StageParser
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
-BACKENDS = ("sb3", "batched")
+BACKENDS = tuple(b.value for b in Backend)
 
 T = TypeVar("T")
 R = TypeVar("R")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from armrepro.config import CONFIG_MODULE, VERSION_BASE, Config, normalize_overrides, to_config
 from armrepro.runs import layout
-from armrepro.runs.identity import config_hash, run_dir_of, run_key
+from armrepro.runs.identity import config_hash, run_dir_of, run_key, stale_reason
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,6 @@ class GridStatus:
 
 def split_finished(runs: list[GridRun]) -> GridStatus:
     """Sort ``runs`` by the state of their directories (``done.json`` against config and code)."""
-    from armrepro.runs.identity import code_fingerprint
-
     st = GridStatus([], [], [])
     for r in runs:
         path = r.run_dir / layout.DONE_FILE
@@ -96,11 +94,9 @@ def split_finished(runs: list[GridRun]) -> GridStatus:
         except (OSError, json.JSONDecodeError) as err:
             st.missing.append((r, f"unreadable done.json ({err})"))
             continue
-        if done.get("config_hash") != r.config_hash:
-            st.stale.append((r, f"trained with another config (hash {done.get('config_hash')}, now {r.config_hash})"))
-        elif done.get("code_fingerprint") != code_fingerprint()["id"]:
-            st.stale.append((r, f"trained by other code (fingerprint {done.get('code_fingerprint')}, "
-                                f"now {code_fingerprint()['id']})"))
-        else:
+        why = stale_reason(done, r.config_hash)
+        if why is None:
             st.finished.append(r)
+        else:
+            st.stale.append((r, why))
     return st
