@@ -312,18 +312,25 @@ def test_plain_buffer_uniform() -> None:
 # --- seeds and the loop --------------------------------------------------------------------------
 @pytest.mark.parametrize("algo, her", [("td3", "true"), ("ddpg", "false")])
 def test_seed_independent_of_batch(algo: str, her: str) -> None:
+    """Seed 3 trained alone (K = 1), beside one seed, or beside seven: bit-identical."""
     cfg = smoke(f"algo={algo}", f"her={her}")
-    runs = {}
-    for seeds in ([0, 1, 2, 3], [3, 5, 6, 7, 8, 9, 10, 11]):
+    runs = []
+    for seeds in ([3], [0, 3], [3, 5, 6, 7, 8, 9, 10, 11]):
         tr = BatchedTrainer([replace(cfg, seed=s) for s in seeds])
-        tr.learn(300)
-        runs[len(seeds)] = (tr, seeds.index(3))
-    (a, ka), (b, kb) = runs[4], runs[8]
-    assert a.learner.n_updates == b.learner.n_updates > 0
-    for n, v in a.policy.state_dict().items():
-        assert th.equal(v[ka], b.policy.state_dict()[n][kb]), n
-    np.testing.assert_array_equal(a.buffer.obs[ka], b.buffer.obs[kb])
-    np.testing.assert_array_equal(a.obs[ka], b.obs[kb])
+        tr.learn(400)
+        runs.append((tr, seeds.index(3)))
+    (a, ka) = runs[0]
+    for b, kb in runs[1:]:
+        assert a.learner.n_updates == b.learner.n_updates > 0
+        for n, v in a.policy.state_dict().items():
+            assert th.equal(v[ka], b.policy.state_dict()[n][kb]), (b.n_seeds, n)
+        for net in ("actor", "critic"):
+            sa, sb = a.learner.seed_adam_state(ka)[net], b.learner.seed_adam_state(kb)[net]
+            assert all(th.equal(x, y) for mx, my in zip(sa["moments"], sb["moments"]) for x, y in zip(mx, my))
+        np.testing.assert_array_equal(a.buffer.obs[ka], b.buffer.obs[kb])
+        np.testing.assert_array_equal(a.obs[ka], b.obs[kb])
+        ea, eb = a.evaluate(3, [eval_seed(3)]), b.evaluate(3, [eval_seed(s) for s in b.seeds])
+        pd.testing.assert_frame_equal(ea[0], eb[kb])
 
 
 def test_exploration_and_warmup() -> None:

@@ -93,7 +93,15 @@ class StackedLinear(nn.Module):
         self.bias = nn.Parameter(th.zeros(n_seeds, 1, out_features))
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        """(K, B, in) -> (K, B, out)."""
+        """(K, B, in) -> (K, B, out); seed k's rows depend on seed k alone, whatever K is."""
+        if x.shape[0] == 1:
+            # torch gives a batch of one matrix to another kernel (addmm/gemv), which rounds
+            # differently from the batched one (e.g. the 64 -> 1 critic output layer): a seed trained
+            # alone would then differ from the same seed trained beside others. So K = 1 is computed
+            # as a batch of two copies and the first kept; the copy's gradient is exactly zero.
+            y = th.baddbmm(self.bias.repeat(2, 1, 1), x.repeat(2, 1, 1),
+                           self.weight.repeat(2, 1, 1).transpose(1, 2))
+            return y[:1]
         return th.baddbmm(self.bias, x, self.weight.transpose(1, 2))
 
     def init_seed(self, k: int, gen: th.Generator, tf: bool, uniform: float | None = None) -> None:
