@@ -78,7 +78,7 @@ def differences(a: Path, b: Path) -> list[str]:
     if not (la.reaches.equals(lb.reaches) and la.steps.equals(lb.steps)):
         out.append("final evaluation log")
     da, db = (json.loads((d / layout.DONE_FILE).read_text()) for d in (a, b))
-    if any(da[k] != db[k] for k in RESULT_FIELDS):
+    if any(json.dumps(da[k]) != json.dumps(db[k]) for k in RESULT_FIELDS):  # NaN-aware
         out.append("done.json results")
     return out
 

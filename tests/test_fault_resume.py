@@ -79,7 +79,7 @@ def results(cfgs: list[Config]) -> list[dict[str, Any]]:
             "weights": {n: v.clone() for n, v in load_controller(rd).policy.state_dict().items()},
             "reaches": log.reaches,
             "steps": log.steps,
-            "done": {k: done[k] for k in RESULT_FIELDS},
+            "done": json.dumps({k: done[k] for k in RESULT_FIELDS}),  # a string: NaN == NaN
         })
     return out
 
