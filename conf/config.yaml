@@ -26,10 +26,12 @@ hydra:
   output_subdir: null           # no .hydra/ per job: the run writes its own config.yaml (runs/driver.py)
   job:
     name: train
-  # Hydra's own job directory is the runs root: the run driver chooses each run's directory
-  # (armrepro.runs.identity.run_dir_of: variant included), so Hydra must not create one per job.
+  # The run driver chooses each run's directory (armrepro.runs.identity.run_dir_of: variant
+  # included), so Hydra must not create one per job. A single run's Hydra job directory is the
+  # working directory, which exists: a run rejected by config validation leaves no directory behind.
+  # A sweep's is the runs root (Hydra's sweeper writes multirun.yaml there before any job starts).
   run:
-    dir: ${out_root}
+    dir: .
   sweep:
     dir: ${out_root}
     subdir: .

@@ -123,9 +123,10 @@ def test_env_kwargs_build_the_env() -> None:
 # --- output dirs, sweeps, launchers -------------------------------------------------------------
 def test_run_and_sweep_dirs_coincide() -> None:
     cfg = _compose_raw(["algo=ddpg", "her=\"false\"", "strength=0.5", "seed=7"], hydra_node=True)
-    # Hydra's job directory is the runs root for a single run and a sweep alike: the run driver, not
-    # Hydra, chooses each run's directory (backend and variant included), so Hydra creates no empty ones
-    assert cfg.hydra.run.dir == cfg.hydra.sweep.dir == "outputs/runs/paper" and cfg.hydra.sweep.subdir == "."
+    # the run driver, not Hydra, chooses each run's directory (backend and variant included), so Hydra
+    # creates no empty ones: a single run's job directory is the working directory (a run rejected by
+    # validation leaves no directory), a sweep's is the runs root (Hydra writes multirun.yaml there)
+    assert cfg.hydra.run.dir == "." and cfg.hydra.sweep.dir == "outputs/runs/paper" and cfg.hydra.sweep.subdir == "."
     assert cfg.hydra.job.name == "train"
     assert isinstance(to_config(cfg), Config)  # the hydra node is dropped
 
@@ -306,7 +307,7 @@ def test_arm_overrides_reach_the_model_and_bad_ones_fail_at_composition():
     c = compose_config(["arm.t_act=0.02", "arm.height=1.6"])
     env = ArmReachEnv(**env_kwargs(c))
     assert env.params.t_act == 0.02 and env.params.upper_arm_length == pytest.approx(0.186 * 1.6)
-    with pytest.raises(ValueError, match="arm.*t_act must be a positive"):
+    with pytest.raises(ValueError, match=r"config key 'arm.t_act' must be a finite number > 0 \[s\]"):
         compose_config(["arm.t_act=-1"])
-    with pytest.raises(ValueError, match="arm.*f_max needs one entry per muscle"):
+    with pytest.raises(ValueError, match="config key 'arm.f_max' must be a list of 6 finite numbers"):
         compose_config(["arm.f_max=[1,2]"])

@@ -6,6 +6,7 @@ Every test uses the real ArmReachEnv and learns for at most a few hundred steps.
 from __future__ import annotations
 
 import pickle
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -243,7 +244,10 @@ def test_future_goals_and_final_state(cls: type, uses_final: bool) -> None:
 
 
 def test_her_reach_must_end_before_first_training() -> None:
-    cfg = compose_config(["algo=ddpg", "env.timeout=3.0"])  # 150-step reaches, DDPG trains from step 100
+    with pytest.raises(ValueError, match="config key 'env.timeout'"):  # validation rejects it first
+        compose_config(["algo=ddpg", "env.timeout=3.0"])  # 150-step reaches, DDPG trains from step 100
+    cfg = compose_config(["algo=ddpg"])
+    cfg = replace(cfg, env=replace(cfg.env, timeout=3.0))  # past validation: build_model checks it too
     with pytest.raises(ValueError, match="config key 'env.timeout'"):
         build_model(cfg, ArmReachEnv(**env_kwargs(cfg)), seed=0)
     cfg = compose_config(["algo=ddpg", "env.timeout=3.0", "her=false"])

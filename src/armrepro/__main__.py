@@ -12,18 +12,23 @@ one resumes from its last checkpoint, a stale one (other code) is retrained unle
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from armrepro.config import CONFIG_NAME, Backend, to_config
+from armrepro.config import CONFIG_NAME, Backend, normalize_overrides, to_config
 
 
 @hydra.main(version_base="1.3", config_path="pkg://armrepro.conf", config_name=CONFIG_NAME)
 def main(cfg: DictConfig) -> float:
-    """Hydra entry point: one training job; returns the mean final fraction of successful reaches."""
+    """Hydra entry point: one training job; returns the mean final fraction of successful reaches.
+
+    The config is validated (``to_config``) before anything is written; a rejected value raises
+    ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1).
+    """
     from armrepro.runs.driver import condition_configs, train_runs
 
     c = to_config(cfg)
@@ -41,10 +46,13 @@ def main(cfg: DictConfig) -> float:
     return float(sum(r["fraction_success"] for r in results) / len(results))
 
 
-if __name__ == "__main__":
-    from armrepro.config import normalize_overrides
-
+def cli(argv: Sequence[str] | None = None) -> None:
+    """``python -m armrepro [overrides]``: run the Hydra app on ``argv`` (default ``sys.argv[1:]``)."""
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
-    sys.argv = [sys.argv[0], *normalize_overrides(sys.argv[1:])]
+    sys.argv = [sys.argv[0], *normalize_overrides(sys.argv[1:] if argv is None else argv)]
     main()
+
+
+if __name__ == "__main__":
+    cli()

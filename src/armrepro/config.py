@@ -10,6 +10,7 @@ Keep this module light: DVC and the tests import it. No torch / stable-baselines
 from __future__ import annotations
 
 import copy
+import math
 import re
 import typing
 from collections.abc import Sequence
@@ -18,11 +19,12 @@ from enum import StrEnum
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
+from hydra.errors import CompactHydraException
 from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
 from armrepro.algorithms import ALGORITHMS, batched_names
 # armrepro.arm.params and armrepro.task.settings are light (numpy only): the kernel and the env load lazily.
-from armrepro.arm.params import ArmParams
+from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams
 from armrepro.task.settings import EnvConf, RewardMode
 
 CONFIG_MODULE = "armrepro.conf"
@@ -168,51 +170,189 @@ cs.store(name="base_config", node=Config)
 
 
 # --- validation -------------------------------------------------------------------------------
+class ConfigError(CompactHydraException, ValueError):
+    """A config value outside its allowed range; the message names the key (Hydra prints no traceback)."""
+
+
+#: Largest float32: rewards are stored as float32 in the replay buffers, so a larger one becomes inf.
+FLOAT32_MAX = 3.4028234663852886e38
+#: numpy's legacy seeding (``np.random.seed``, called by SB3's ``set_random_seed``) takes 0 .. 2**32 - 1.
+SEED_MAX = 2**32 - 1
+#: Joint stops and the optimal posture lie within half a turn either way [rad]: a joint of the planar
+#: arm never turns a full circle, and the kinematics repeat every 2 pi.
+JOINT_ANGLE_LIMIT = math.pi
+#: |n dt - duration| tolerance of a duration that must be a whole number of control steps (as the env's).
+_STEP_TOL = 1e-6
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
 def _require(ok: bool, key: str, msg: str, value: Any) -> None:
+    """Raise :class:`ConfigError` ``config key '<key>' <msg>, got <value>`` unless ``ok``."""
     if not ok:
-        raise ValueError(f"config key '{key}' {msg}, got {value!r}")
+        raise ConfigError(f"config key '{key}' {msg}, got {value!r}")
 
 
-def validate(c: Config) -> Config:
-    """Check the cross-field rules that types cannot express; raise ValueError naming the key."""
-    _require(c.strength > 0, "strength", "must be > 0", c.strength)
-    _require(c.seed >= 0, "seed", "must be >= 0", c.seed)
-    _require(c.torch_threads >= 1, "torch_threads", "must be >= 1", c.torch_threads)
+def _g(x: float) -> str:
+    """A bound in messages: an integer as such, else 4 significant digits."""
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:.4g}"
 
-    e = c.env
-    _require(e.target_radius > 0, "env.target_radius", "must be > 0 [m]", e.target_radius)
-    _require(e.timeout > 0, "env.timeout", "must be > 0 [s]", e.timeout)
-    _require(0 <= e.dwell <= e.timeout, "env.dwell", f"must be in [0, env.timeout={e.timeout}] [s]", e.dwell)
-    _require(e.n_sub >= 1, "env.n_sub", "must be >= 1", e.n_sub)
-    _require(e.activation_weight >= 0, "env.activation_weight", "must be >= 0", e.activation_weight)
 
+def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
+    """``> 0``, ``<= 1``, ``in (0, 1]``, ... for the bounds given (None = unbounded)."""
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{_g(lo)}, {_g(hi)}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {_g(lo)}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {_g(hi)}"
+    return ""
+
+
+def _in_range(v: float, lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> bool:
+    return ((lo is None or (v > lo if lo_open else v >= lo))
+            and (hi is None or (v < hi if hi_open else v <= hi)))
+
+
+def _is_real(v: Any) -> bool:
+    """A finite int or float (not a bool)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _number(key: str, value: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+            hi_open: bool = False, unit: str = "", integer: bool = False, null: bool = False,
+            why: str = "") -> None:
+    """Require a finite number (an integer if ``integer``; None too if ``null``) within the bounds."""
+    if null and value is None:
+        return
+    kind = "an integer" if integer else "a finite number"
+    text = " ".join(t for t in (kind, _range_text(lo, hi, lo_open, hi_open), f"[{unit}]" if unit else "") if t)
+    text += " or null" if null else ""
+    text += f" ({why})" if why else ""
+    ok = (isinstance(value, int) and not isinstance(value, bool)) if integer else _is_real(value)
+    _require(ok and _in_range(value, lo, hi, lo_open, hi_open), key, f"must be {text}", value)
+
+
+def _numbers(key: str, value: Any, n: int, what: str, lo: float | None = None, hi: float | None = None, *,
+             lo_open: bool = False, unit: str = "") -> list[float]:
+    """Require a list of ``n`` finite numbers (one per ``what``) within the bounds; the list as floats."""
+    bounds = _range_text(lo, hi, lo_open, False)
+    text = f"must be a list of {n} finite numbers{' ' + bounds if bounds else ''}{f' [{unit}]' if unit else ''}, " \
+           f"one per {what}"
+    ok = isinstance(value, (list, tuple)) and len(value) == n and all(
+        _is_real(v) and _in_range(v, lo, hi, lo_open, False) for v in value)
+    _require(ok, key, text, value)
+    return [float(v) for v in value]
+
+
+def _whole_steps(duration: float, dt: float) -> bool:
+    """Is ``duration`` a whole number of control steps ``dt`` (the env's rule)?"""
+    n = duration / dt
+    return abs(n - round(n)) <= _STEP_TOL
+
+
+def _validate_top(c: Config) -> None:
+    _number("strength", c.strength, 0, lo_open=True, why="the factor of every maximum muscle force")
+    _number("seed", c.seed, 0, SEED_MAX, integer=True, why="numpy's seeding range")
+    _number("torch_threads", c.torch_threads, 1, integer=True)
+    _require(isinstance(c.out_root, str) and c.out_root.strip() != "", "out_root",
+             "must be a non-empty directory path", c.out_root)
+
+
+def _validate_arm(c: Config) -> ArmParams:
+    """The arm's fields (SI units, radians), then the ArmParams they build."""
+    arm = c.arm
+    for name, unit in (("body_mass", "kg"), ("height", "m"), ("endpoint_from_elbow", "m"), ("t_act", "s"),
+                       ("t_deact", "s"), ("dt", "s"), ("fl_width", ""), ("fv_a_hill", ""),
+                       ("vmax_per_lopt", "1/s"), ("pee_slack", ""), ("pee_stiffness", "")):
+        _number(f"arm.{name}", getattr(arm, name), 0, lo_open=True, unit=unit)
+    _number("arm.fv_g_max", arm.fv_g_max, 1, lo_open=True, why="eccentric force above the isometric one")
+    _number("arm.pee_cap", arm.pee_cap, 0, unit="F_max")
+    muscles = f"muscle ({', '.join(MUSCLE_CODES)})"
+    _numbers("arm.f_max", arm.f_max, N_MUSCLES, muscles, 0, lo_open=True, unit="N")
+    _numbers("arm.l_opt", arm.l_opt, N_MUSCLES, muscles, 0, lo_open=True, unit="m")
+    lim = JOINT_ANGLE_LIMIT
+    joints = "joint (shoulder, elbow)"
+    q_min = _numbers("arm.q_min", arm.q_min, 2, joints, -lim, lim, unit="rad")
+    q_max = _numbers("arm.q_max", arm.q_max, 2, joints, -lim, lim, unit="rad")
+    for j, name in enumerate(("shoulder", "elbow")):
+        _require(q_min[j] < q_max[j], "arm.q_min",
+                 f"must be below arm.q_max={q_max} for every joint ({name}: {q_min[j]:g} >= {q_max[j]:g} rad)",
+                 q_min)
+    _numbers("arm.q_opt", arm.q_opt, 2, joints, -lim, lim, unit="rad")
+    rows = arm.moment_arms
+    _require(isinstance(rows, (list, tuple)) and len(rows) == N_MUSCLES and all(
+        isinstance(r, (list, tuple)) and len(r) == 2 and all(_is_real(v) for v in r) for r in rows),
+        "arm.moment_arms", f"must be {N_MUSCLES} rows [shoulder, elbow] of finite numbers [m], one per {muscles}",
+        rows)
+    p = arm_params(c)
+    # a moment arm is the distance of a muscle's line of action from the joint: never beyond the arm
+    reach = p.upper_arm_length + p.endpoint_from_elbow
+    _require(all(abs(v) <= reach for r in rows for v in r), "arm.moment_arms",
+             f"must be in [-{_g(reach)}, {_g(reach)}] [m] (no longer than the arm's reach, upper arm + "
+             f"arm.endpoint_from_elbow)", rows)
+    return p
+
+
+def _validate_env(c: Config, p: ArmParams) -> None:
+    """The task settings, against the arm (joint limits, reach, control period) and the budget."""
+    e, dt = c.env, p.dt
+    reach = p.upper_arm_length + p.endpoint_from_elbow
+    _number("env.target_radius", e.target_radius, 0, reach, lo_open=True, hi_open=True, unit="m",
+            why=f"below the arm's reach {_g(reach)} m = upper arm {_g(p.upper_arm_length)} m + "
+                f"arm.endpoint_from_elbow {_g(p.endpoint_from_elbow)} m: a larger target holds every posture")
+    budget = c.profile.total_timesteps * dt if _is_real(c.profile.total_timesteps) else math.inf
+    _number("env.timeout", e.timeout, dt, budget, unit="s",
+            why=f"from one control step arm.dt={_g(dt)} s to the whole run, profile.total_timesteps x arm.dt")
+    _require(_whole_steps(e.timeout, dt), "env.timeout", f"must be a whole multiple of arm.dt={_g(dt)} [s]",
+             e.timeout)
+    _number("env.dwell", e.dwell, 0, e.timeout, unit="s", why="at most env.timeout")
+    _require(_whole_steps(e.dwell, dt), "env.dwell", f"must be a whole multiple of arm.dt={_g(dt)} [s]", e.dwell)
+    _number("env.n_sub", e.n_sub, 1, integer=True, why="Euler sub-steps per control step")
+    for key in ("step_reward", "target_reward"):
+        _number(f"env.{key}", getattr(e, key), -FLOAT32_MAX, FLOAT32_MAX, why="float32 replay buffers")
+    _number("env.activation_weight", e.activation_weight, 0, FLOAT32_MAX, why="float32 replay buffers")
+    # targets and start postures are drawn in [goal_low, goal_high] for both joints
+    lo, hi = max(p.q_min), min(p.q_max)
+    limits = f"[max(arm.q_min), min(arm.q_max)] = [{_g(lo)}, {_g(hi)}] rad, arm.q_min={list(p.q_min)}, " \
+             f"arm.q_max={list(p.q_max)}"
+    _number("env.goal_low", e.goal_low, lo, unit="rad", why=f"the goal range lies within the joint limits {limits}")
+    _number("env.goal_high", e.goal_high, None, hi, unit="rad",
+            why=f"the goal range lies within the joint limits {limits}")
+    _require(e.goal_low < e.goal_high, "env.goal_high", f"must be > env.goal_low={_g(e.goal_low)} [rad]",
+             e.goal_high)
+
+
+def _validate_profile(c: Config) -> None:
     p = c.profile
-    _require(p.total_timesteps > 0, "profile.total_timesteps", "must be > 0", p.total_timesteps)
-    _require(p.eval_every > 0, "profile.eval_every", "must be > 0", p.eval_every)
-    _require(p.n_eval_reaches >= 1, "profile.n_eval_reaches", "must be >= 1", p.n_eval_reaches)
-    _require(p.n_seeds >= 1, "profile.n_seeds", "must be >= 1", p.n_seeds)
+    _require(isinstance(p.name, str) and bool(_NAME.match(p.name)) and p.name not in (".", ".."), "profile.name",
+             "must be a name of letters, digits, '_', '-' and '.' (it names the runs directory)", p.name)
+    _number("profile.total_timesteps", p.total_timesteps, 1, integer=True, unit="env steps")
+    _number("profile.eval_every", p.eval_every, 1, integer=True, unit="env steps")
+    _number("profile.n_eval_reaches", p.n_eval_reaches, 1, integer=True)
+    _number("profile.n_seeds", p.n_seeds, 1, SEED_MAX + 1, integer=True)
 
-    a = c.algo
-    _require(0.0 <= a.random_exploration <= 1.0, "algo.random_exploration", "must be in [0, 1]",
-             a.random_exploration)
-    _require(0.0 < a.gamma <= 1.0, "algo.gamma", "must be in (0, 1]", a.gamma)
-    _require(a.learning_rate > 0, "algo.learning_rate", "must be > 0", a.learning_rate)
+
+def _validate_algo(c: Config) -> None:
+    a, p = c.algo, c.profile
+    _number("algo.random_exploration", a.random_exploration, 0, 1, why="a probability per step")
+    _number("algo.gamma", a.gamma, 0, 1, lo_open=True)
+    _number("algo.learning_rate", a.learning_rate, 0, lo_open=True)
     for key in ("actor_lr", "critic_lr"):
-        v = getattr(a, key)
-        _require(v is None or v > 0, f"algo.{key}", "must be > 0 or null", v)
-    _require(a.buffer_size >= 1, "algo.buffer_size", "must be >= 1", a.buffer_size)
-    _require(a.batch_size >= 1, "algo.batch_size", "must be >= 1", a.batch_size)
-    _require(0.0 < a.tau <= 1.0, "algo.tau", "must be in (0, 1]", a.tau)
-    _require(a.train_freq >= 1, "algo.train_freq", "must be >= 1", a.train_freq)
-    _require(a.gradient_steps >= 1 or a.gradient_steps == -1, "algo.gradient_steps",
-             "must be >= 1 (or -1 = as many as env steps)", a.gradient_steps)
-    _require(a.learning_starts >= 0, "algo.learning_starts", "must be >= 0", a.learning_starts)
-    _require(a.policy_delay >= 1, "algo.policy_delay", "must be >= 1", a.policy_delay)
-    _require(a.target_policy_noise >= 0, "algo.target_policy_noise", "must be >= 0", a.target_policy_noise)
-    _require(a.target_noise_clip >= 0, "algo.target_noise_clip", "must be >= 0", a.target_noise_clip)
-    _require(len(a.net_arch) >= 1 and all(n >= 1 for n in a.net_arch), "algo.net_arch",
-             "must be a non-empty list of positive layer sizes", a.net_arch)
-    _require(a.n_critics >= 1, "algo.n_critics", "must be >= 1", a.n_critics)
+        _number(f"algo.{key}", getattr(a, key), 0, lo_open=True, null=True, why="null = algo.learning_rate")
+    _number("algo.buffer_size", a.buffer_size, 1, integer=True, unit="transitions")
+    _number("algo.batch_size", a.batch_size, 1, integer=True)
+    _number("algo.tau", a.tau, 0, 1, lo_open=True)
+    _number("algo.train_freq", a.train_freq, 1, integer=True, unit="env steps")
+    _require(isinstance(a.gradient_steps, int) and (a.gradient_steps >= 1 or a.gradient_steps == -1),
+             "algo.gradient_steps", "must be an integer >= 1 (or -1 = as many as env steps)", a.gradient_steps)
+    _number("algo.learning_starts", a.learning_starts, 0, integer=True, unit="env steps")
+    _number("algo.policy_delay", a.policy_delay, 1, integer=True)
+    _number("algo.target_policy_noise", a.target_policy_noise, 0, why="std of the normalised action noise")
+    _number("algo.target_noise_clip", a.target_noise_clip, 0)
+    _require(isinstance(a.net_arch, (list, tuple)) and len(a.net_arch) >= 1
+             and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in a.net_arch),
+             "algo.net_arch", "must be a non-empty list of positive layer sizes", a.net_arch)
+    _number("algo.n_critics", a.n_critics, 1, integer=True)
     # SB3 collects whole train_freq chunks: learn(250) with train_freq 100 runs 300 steps.
     _require(p.total_timesteps % a.train_freq == 0, "profile.total_timesteps",
              f"must be a multiple of algo.train_freq={a.train_freq} (SB3 never stops inside a rollout)",
@@ -220,8 +360,7 @@ def validate(c: Config) -> Config:
     _require(p.eval_every % a.train_freq == 0, "profile.eval_every",
              f"must be a multiple of algo.train_freq={a.train_freq} (runs learn in eval_every chunks)",
              p.eval_every)
-    fo = a.fidelity.obs_clip
-    _require(fo is None or fo > 0, "algo.fidelity.obs_clip", "must be > 0 or null", fo)
+    _number("algo.fidelity.obs_clip", a.fidelity.obs_clip, 0, lo_open=True, null=True, why="null = no clip")
     if c.backend == Backend.batched:
         _require(ALGORITHMS[str(a.name)].batched, "algo.name",
                  f"is not implemented by backend=batched (it implements {batched_names()}; use backend=sb3)",
@@ -231,17 +370,41 @@ def validate(c: Config) -> Config:
         _require(a.policy_delay == 1, "algo.policy_delay", "must be 1 for ddpg", a.policy_delay)
         _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
                  "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
+        _require(a.n_critics == 1, "algo.n_critics", "must be 1 for ddpg (two critics are TD3's clipped double Q)",
+                 a.n_critics)
 
-    arm_params(c)  # builds ArmParams: a bad arm override fails here, naming the field
 
-    h = c.her
-    _require(h.buffer_size is None or h.buffer_size >= 1, "her.buffer_size", "must be >= 1 or null",
-             h.buffer_size)
+def _validate_her(c: Config, p: ArmParams) -> None:
+    h, a = c.her, c.algo
+    _number("her.buffer_size", h.buffer_size, 1, integer=True, null=True, unit="transitions",
+            why="null = algo.buffer_size")
     if h.enabled:
-        _require(h.n_sampled_goal >= 1, "her.n_sampled_goal", "must be >= 1", h.n_sampled_goal)
+        _number("her.n_sampled_goal", h.n_sampled_goal, 1, integer=True)
         _require(not h.relabel_penalty or h.copy_info_dict, "her.copy_info_dict",
                  "must be true when her.relabel_penalty is true (the activation penalty travels in info)",
                  h.copy_info_dict)
+        # HER samples only finished reaches; SB3 (and the batched backend) train after a rollout
+        # once num_timesteps > learning_starts
+        n_steps = round(c.env.timeout / p.dt)
+        first_train = a.train_freq * (a.learning_starts // a.train_freq + 1)
+        _require(n_steps <= first_train, "env.timeout",
+                 f"must be <= {_g(first_train * p.dt)} s with HER: a reach must end before the first training "
+                 f"phase at step {first_train} (algo.train_freq={a.train_freq}, algo.learning_starts="
+                 f"{a.learning_starts}; here {n_steps} steps of arm.dt={_g(p.dt)} s)", c.env.timeout)
+
+
+def validate(c: Config) -> Config:
+    """Check every value (finite, in its physical range) and the cross-field rules; ConfigError names the key.
+
+    Nothing is written before this passes: the entry point calls it (through :func:`to_config`)
+    before the run driver creates any file.
+    """
+    _validate_top(c)
+    _validate_profile(c)
+    _validate_algo(c)
+    p = _validate_arm(c)
+    _validate_env(c, p)
+    _validate_her(c, p)
     return c
 
 
@@ -250,7 +413,7 @@ def _check_no_extra_keys(obj: Any, prefix: str = "") -> None:
     names = {f.name for f in fields(obj)}
     extra = sorted(set(vars(obj)) - names)
     if extra:
-        raise ValueError(f"unknown config key(s) {[prefix + k for k in extra]}; allowed: {sorted(names)}")
+        raise ConfigError(f"unknown config key(s) {[prefix + k for k in extra]}; allowed: {sorted(names)}")
     for name in names:
         value = getattr(obj, name)
         if is_dataclass(value):
@@ -307,7 +470,7 @@ def arm_params(c: Config) -> ArmParams:
     try:
         return ArmParams(strength=float(c.strength), **asdict(c.arm))
     except (TypeError, ValueError) as err:
-        raise ValueError(f"config group 'arm': {err}") from err
+        raise ConfigError(f"config group 'arm': {err}") from err
 
 
 def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
@@ -317,7 +480,7 @@ def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
 
 __all__ = [
     "NON_RESULT_KEYS",
-    "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "EnvConf", "FidelityConf", "GoalSelection", "HerConf",
-    "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
+    "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf", "GoalSelection",
+    "HerConf", "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
     "validate",
 ]
