@@ -225,7 +225,8 @@ def _number(key: str, value: Any, lo: float | None = None, hi: float | None = No
     if null and value is None:
         return
     kind = "an integer" if integer else "a finite number"
-    text = " ".join(t for t in (kind, _range_text(lo, hi, lo_open, hi_open), f"[{unit}]" if unit else "") if t)
+    parts = (kind, _range_text(lo, hi, lo_open, hi_open), f"[{unit}]" if unit else "")
+    text = " ".join(t for t in parts if t)
     text += " or null" if null else ""
     text += f" ({why})" if why else ""
     ok = (isinstance(value, int) and not isinstance(value, bool)) if integer else _is_real(value)
@@ -235,9 +236,9 @@ def _number(key: str, value: Any, lo: float | None = None, hi: float | None = No
 def _numbers(key: str, value: Any, n: int, what: str, lo: float | None = None, hi: float | None = None, *,
              lo_open: bool = False, unit: str = "") -> list[float]:
     """Require a list of ``n`` finite numbers (one per ``what``) within the bounds; the list as floats."""
-    bounds = _range_text(lo, hi, lo_open, False)
-    text = f"must be a list of {n} finite numbers{' ' + bounds if bounds else ''}{f' [{unit}]' if unit else ''}, " \
-           f"one per {what}"
+    parts = (f"must be a list of {n} finite numbers", _range_text(lo, hi, lo_open, False),
+             f"[{unit}]" if unit else "")
+    text = " ".join(t for t in parts if t) + f", one per {what}"
     ok = isinstance(value, (list, tuple)) and len(value) == n and all(
         _is_real(v) and _in_range(v, lo, hi, lo_open, False) for v in value)
     _require(ok, key, text, value)
@@ -275,15 +276,14 @@ def _validate_arm(c: Config) -> ArmParams:
     q_min = _numbers("arm.q_min", arm.q_min, 2, joints, -lim, lim, unit="rad")
     q_max = _numbers("arm.q_max", arm.q_max, 2, joints, -lim, lim, unit="rad")
     for j, name in enumerate(("shoulder", "elbow")):
-        _require(q_min[j] < q_max[j], "arm.q_min",
-                 f"must be below arm.q_max={q_max} for every joint ({name}: {q_min[j]:g} >= {q_max[j]:g} rad)",
-                 q_min)
+        _require(q_min[j] < q_max[j], "arm.q_min", f"must be below arm.q_max={q_max} for every joint "
+                 f"({name}: {q_min[j]:g} >= {q_max[j]:g} rad)", q_min)
     _numbers("arm.q_opt", arm.q_opt, 2, joints, -lim, lim, unit="rad")
     rows = arm.moment_arms
     _require(isinstance(rows, (list, tuple)) and len(rows) == N_MUSCLES and all(
         isinstance(r, (list, tuple)) and len(r) == 2 and all(_is_real(v) for v in r) for r in rows),
-        "arm.moment_arms", f"must be {N_MUSCLES} rows [shoulder, elbow] of finite numbers [m], one per {muscles}",
-        rows)
+        "arm.moment_arms",
+        f"must be {N_MUSCLES} rows [shoulder, elbow] of finite numbers [m], one per {muscles}", rows)
     p = arm_params(c)
     # a moment arm is the distance of a muscle's line of action from the joint: never beyond the arm
     reach = p.upper_arm_length + p.endpoint_from_elbow
@@ -306,7 +306,8 @@ def _validate_env(c: Config, p: ArmParams) -> None:
     _require(_whole_steps(e.timeout, dt), "env.timeout", f"must be a whole multiple of arm.dt={_g(dt)} [s]",
              e.timeout)
     _number("env.dwell", e.dwell, 0, e.timeout, unit="s", why="at most env.timeout")
-    _require(_whole_steps(e.dwell, dt), "env.dwell", f"must be a whole multiple of arm.dt={_g(dt)} [s]", e.dwell)
+    _require(_whole_steps(e.dwell, dt), "env.dwell", f"must be a whole multiple of arm.dt={_g(dt)} [s]",
+             e.dwell)
     _number("env.n_sub", e.n_sub, 1, integer=True, why="Euler sub-steps per control step")
     for key in ("step_reward", "target_reward"):
         _number(f"env.{key}", getattr(e, key), -FLOAT32_MAX, FLOAT32_MAX, why="float32 replay buffers")
@@ -315,7 +316,8 @@ def _validate_env(c: Config, p: ArmParams) -> None:
     lo, hi = max(p.q_min), min(p.q_max)
     limits = f"[max(arm.q_min), min(arm.q_max)] = [{_g(lo)}, {_g(hi)}] rad, arm.q_min={list(p.q_min)}, " \
              f"arm.q_max={list(p.q_max)}"
-    _number("env.goal_low", e.goal_low, lo, unit="rad", why=f"the goal range lies within the joint limits {limits}")
+    _number("env.goal_low", e.goal_low, lo, unit="rad",
+            why=f"the goal range lies within the joint limits {limits}")
     _number("env.goal_high", e.goal_high, None, hi, unit="rad",
             why=f"the goal range lies within the joint limits {limits}")
     _require(e.goal_low < e.goal_high, "env.goal_high", f"must be > env.goal_low={_g(e.goal_low)} [rad]",
@@ -324,8 +326,9 @@ def _validate_env(c: Config, p: ArmParams) -> None:
 
 def _validate_profile(c: Config) -> None:
     p = c.profile
-    _require(isinstance(p.name, str) and bool(_NAME.match(p.name)) and p.name not in (".", ".."), "profile.name",
-             "must be a name of letters, digits, '_', '-' and '.' (it names the runs directory)", p.name)
+    _require(isinstance(p.name, str) and bool(_NAME.match(p.name)) and p.name not in (".", ".."),
+             "profile.name", "must be a name of letters, digits, '_', '-' and '.' (it names the runs "
+             "directory)", p.name)
     _number("profile.total_timesteps", p.total_timesteps, 1, integer=True, unit="env steps")
     _number("profile.eval_every", p.eval_every, 1, integer=True, unit="env steps")
     _number("profile.n_eval_reaches", p.n_eval_reaches, 1, integer=True)
@@ -344,7 +347,8 @@ def _validate_algo(c: Config) -> None:
     _number("algo.tau", a.tau, 0, 1, lo_open=True)
     _number("algo.train_freq", a.train_freq, 1, integer=True, unit="env steps")
     _require(isinstance(a.gradient_steps, int) and (a.gradient_steps >= 1 or a.gradient_steps == -1),
-             "algo.gradient_steps", "must be an integer >= 1 (or -1 = as many as env steps)", a.gradient_steps)
+             "algo.gradient_steps", "must be an integer >= 1 (or -1 = as many as env steps)",
+             a.gradient_steps)
     _number("algo.learning_starts", a.learning_starts, 0, integer=True, unit="env steps")
     _number("algo.policy_delay", a.policy_delay, 1, integer=True)
     _number("algo.target_policy_noise", a.target_policy_noise, 0, why="std of the normalised action noise")
@@ -370,8 +374,8 @@ def _validate_algo(c: Config) -> None:
         _require(a.policy_delay == 1, "algo.policy_delay", "must be 1 for ddpg", a.policy_delay)
         _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
                  "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
-        _require(a.n_critics == 1, "algo.n_critics", "must be 1 for ddpg (two critics are TD3's clipped double Q)",
-                 a.n_critics)
+        _require(a.n_critics == 1, "algo.n_critics",
+                 "must be 1 for ddpg (two critics are TD3's clipped double Q)", a.n_critics)
 
 
 def _validate_her(c: Config, p: ArmParams) -> None:
@@ -388,9 +392,10 @@ def _validate_her(c: Config, p: ArmParams) -> None:
         n_steps = round(c.env.timeout / p.dt)
         first_train = a.train_freq * (a.learning_starts // a.train_freq + 1)
         _require(n_steps <= first_train, "env.timeout",
-                 f"must be <= {_g(first_train * p.dt)} s with HER: a reach must end before the first training "
-                 f"phase at step {first_train} (algo.train_freq={a.train_freq}, algo.learning_starts="
-                 f"{a.learning_starts}; here {n_steps} steps of arm.dt={_g(p.dt)} s)", c.env.timeout)
+                 f"must be <= {_g(first_train * p.dt)} s with HER: a reach must end before the first "
+                 f"training phase at step {first_train} (algo.train_freq={a.train_freq}, "
+                 f"algo.learning_starts={a.learning_starts}; here {n_steps} steps of arm.dt={_g(p.dt)} s)",
+                 c.env.timeout)
 
 
 def validate(c: Config) -> Config:
@@ -480,7 +485,7 @@ def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
 
 __all__ = [
     "NON_RESULT_KEYS",
-    "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf", "GoalSelection",
-    "HerConf", "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs", "normalize_overrides", "to_config",
-    "validate",
+    "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf",
+    "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs",
+    "normalize_overrides", "to_config", "validate",
 ]
