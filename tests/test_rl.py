@@ -321,7 +321,8 @@ def test_save_load_keeps_settings(tmp_path: Path) -> None:
     model.save(tmp_path / "model.zip")
     loaded = load_model(tmp_path / "model.zip", make_vec_env(cfg), cfg)
     assert type(loaded) is SB2DDPG
-    assert type(load_model(tmp_path / "model.zip", make_vec_env(cfg), "ddpg")) is SB2DDPG
+    with pytest.raises(TypeError, match="needs the run's Config"):  # a bare name: SB3's own (pickling) load
+        load_model(tmp_path / "model.zip", make_vec_env(cfg), "ddpg")  # type: ignore[arg-type]
     assert (loaded.random_exploration, loaded.actor_lr, loaded.critic_lr) == (0.3, 1e-4, 1e-3)
     assert _lrs(loaded) == (1e-4, 1e-3)
     assert isinstance(loaded.critic, SB2DDPGCritic)

@@ -195,12 +195,16 @@ class BatchedTrainer:
     checkpoint_files = (CHECKPOINT_FILE,)
 
     def save_state(self, k: int, directory: Path) -> None:
-        """Write seed ``k``'s slice of the state into the existing ``directory``."""
-        th.save(self.seed_state(k), Path(directory) / CHECKPOINT_FILE)
+        """Write seed ``k``'s slice of the state into the existing ``directory`` (plain data, no pickled objects)."""
+        from armrepro.plainstate import save_torch
+
+        save_torch(Path(directory) / CHECKPOINT_FILE, self.seed_state(k))
 
     def load_states(self, directories: Sequence[Path]) -> None:
-        """Restore every seed (in ``self.seeds`` order) from :meth:`save_state` directories."""
-        self.load_seed_states([th.load(Path(d) / CHECKPOINT_FILE, weights_only=False) for d in directories])
+        """Restore every seed (in ``self.seeds`` order) from :meth:`save_state` directories (``weights_only=True``)."""
+        from armrepro.plainstate import load_torch
+
+        self.load_seed_states([load_torch(Path(d) / CHECKPOINT_FILE) for d in directories])
 
     def seed_state(self, k: int) -> dict[str, Any]:
         """Everything of seed ``k`` (slices of the stacked state)."""

@@ -1,4 +1,4 @@
-"""Config -> SB3 model (rl-spec §4), and loading a saved model.
+"""Config -> SB3 model (rl-spec §4), and loading a saved model's weights (never its pickles).
 
 Mapping of :class:`armrepro.config.Config`:
 
@@ -18,14 +18,25 @@ Mapping of :class:`armrepro.config.Config`:
 
 Threads: :func:`build_model` calls ``torch.set_num_threads(cfg.torch_threads)`` (process-wide) before
 building, so every run trains with the same thread count (results depend on it, rl-spec §5.3).
+
+Loading: :func:`load_model` rebuilds the model from the config and reads only the weights of a
+``model.zip`` (``torch.load(weights_only=True)``); SB3's own ``load`` is never called, since it
+cloudpickles the zip's ``data`` entry, which runs whatever code the file holds.
 """
 
 from __future__ import annotations
 
+import io
+import json
+import random
+import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch as th
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
@@ -36,6 +47,7 @@ from armrepro.config import AlgoName, Config, env_kwargs
 from armrepro.rl.algos import SB2DDPG, SB2TD3, sb3_class
 from armrepro.rl.her import PenaltyHerReplayBuffer, SB2HerReplayBuffer
 from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, SB2DDPGPolicy, tf_init
+from armrepro.runs.controller import ControllerLoadError
 
 ADAM_KWARGS: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}  # SB2 MpiAdam / tf.train.AdamOptimizer
 
@@ -135,16 +147,87 @@ def make_vec_env(cfg: Config) -> DummyVecEnv:
     return DummyVecEnv([lambda: Monitor(ArmReachEnv(**kwargs))])
 
 
-def load_model(
-    path: str | Path, env: gym.Env | VecEnv, algo: Config | AlgoName | str, device: str = "cpu"
-) -> SB2DDPG | SB2TD3:
-    """Load a model saved by ``model.save(path)``; ``algo`` (or ``cfg.algo.name``) picks the class.
+#: the only entry of an SB3 ``model.zip`` that is loaded: the policy's state dict
+POLICY_ENTRY = "policy.pth"
+#: plain-int counters taken from the zip's ``data`` JSON (parsed as JSON only; pickled entries are ignored)
+COUNTERS = ("num_timesteps", "_n_updates", "_episode_num")
 
-    ``env`` is required: HER computes relabelled rewards with it. The replay buffer is not part of
-    ``model.zip``: restore it with ``model.load_replay_buffer(...)``.
+
+def read_model_zip(path: str | Path) -> tuple[dict[str, th.Tensor], dict[str, int]]:
+    """(policy state dict, plain counters) of an SB3 ``model.zip``, read without unpickling anything.
+
+    ``policy.pth`` is read with ``torch.load(weights_only=True)`` (tensors only); of the ``data``
+    entry, which SB3's own ``load`` partly cloudpickles, only the plain integers of :data:`COUNTERS`
+    are used. Raises :class:`ControllerLoadError` naming the file for anything else.
     """
-    name = str(algo.algo.name) if isinstance(algo, Config) else str(algo)
-    return sb3_class(name).load(path, env=env, device=device)
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if POLICY_ENTRY not in names:
+                raise ControllerLoadError(f"{path}: no {POLICY_ENTRY} entry: not a model.zip saved by SB3")
+            raw = z.read(POLICY_ENTRY)
+            data = z.read("data") if "data" in names else b"{}"
+    except ControllerLoadError:
+        raise
+    except (OSError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, ValueError) as err:
+        raise ControllerLoadError(f"{path}: unreadable model.zip ({type(err).__name__}: {err})") from None
+    try:
+        state = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001  UnpicklingError (not plain weights), RuntimeError, EOFError, ...
+        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise ControllerLoadError(f"{path}: {POLICY_ENTRY} is not a plain weights file, refused "
+                                  f"({type(err).__name__}: {first})") from None
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, th.Tensor)
+                                              for k, v in state.items()):
+        raise ControllerLoadError(f"{path}: {POLICY_ENTRY} is not a state dict of tensors")
+    try:
+        meta = json.loads(data.decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ControllerLoadError(f"{path}: its 'data' entry is not JSON ({err})") from None
+    counters = {n: meta[n] for n in COUNTERS
+                if isinstance(meta, dict) and type(meta.get(n)) is int}
+    return state, counters
 
 
-__all__ = ["ADAM_KWARGS", "build_model", "load_model", "make_vec_env", "model_kwargs"]
+def load_model(path: str | Path, env: gym.Env | VecEnv, cfg: Config, device: str = "cpu") -> SB2DDPG | SB2TD3:
+    """The model of ``cfg`` (:func:`build_model` on ``env``) with the weights of ``model.zip`` at ``path``.
+
+    Never unpickles: only the policy weights (strictly: every tensor, the config's shapes) and
+    the plain counters of :func:`read_model_zip` are taken from the file; everything else comes
+    from ``cfg``. ``env`` is required: HER computes relabelled rewards with it. The process's
+    global RNG states and torch thread count are left as they were. The replay buffer and the
+    optimizer states are not part of ``model.zip`` (training checkpoints: :mod:`armrepro.rl.checkpoint`).
+    """
+    if not isinstance(cfg, Config):
+        raise TypeError(f"load_model needs the run's Config (the model is rebuilt from it and only the "
+                        f"weights are read), got {type(cfg).__name__}")
+    state, counters = read_model_zip(path)
+    with _kept_global_state():
+        model = build_model(cfg, env, seed=int(cfg.seed), device=device)
+    try:
+        model.policy.load_state_dict(state, strict=True)
+    except RuntimeError as err:
+        raise ControllerLoadError(f"{path}: its weights do not fit the config ({cfg.algo.name}, net_arch "
+                                  f"{list(cfg.algo.net_arch)}): {str(err).splitlines()[0]}") from None
+    for n, v in counters.items():
+        setattr(model, n, v)
+    return model
+
+
+@contextmanager
+def _kept_global_state() -> Iterator[None]:
+    """Restore numpy's, python's and torch's global RNGs and torch's thread count on exit."""
+    rng = (np.random.get_state(), random.getstate(), th.get_rng_state())
+    threads = th.get_num_threads()
+    try:
+        yield
+    finally:
+        np.random.set_state(rng[0])
+        random.setstate(rng[1])
+        th.set_rng_state(rng[2])
+        th.set_num_threads(threads)
+
+
+__all__ = ["ADAM_KWARGS", "COUNTERS", "POLICY_ENTRY", "ControllerLoadError", "build_model", "load_model",
+           "make_vec_env", "model_kwargs", "read_model_zip"]

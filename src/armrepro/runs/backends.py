@@ -46,7 +46,8 @@ class TrainingBackend(Protocol):
 class Sb3Backend:
     """One stable-baselines3 model (``SB2DDPG`` / ``SB2TD3``) and its evaluation env."""
 
-    checkpoint_files = ("model.zip", "replay_buffer.pkl", "env.pkl", "rng.pkl")
+    #: weights + optimizers (torch, weights_only), replay buffer and env / RNG / counters (npz, no pickle)
+    checkpoint_files = ("policy.pt", "replay_buffer.npz", "training_state.npz")  # = rl.checkpoint.FILES
 
     def __init__(self, cfgs: Sequence[Config]) -> None:
         import torch
@@ -90,16 +91,16 @@ class Sb3Backend:
         return [run_reaches(policy, self.eval_env, n_reaches, int(eval_seeds[0]), log=log)]
 
     def save_state(self, k: int, directory: Path) -> None:
-        """Model, replay buffer, env and RNG states into the existing ``directory``."""
+        """Weights, optimizers, replay buffer, env and RNG states into the existing ``directory`` (no pickles)."""
         from armrepro.rl.checkpoint import save_training_state
 
         save_training_state(self.model, directory)
 
     def load_states(self, directories: Sequence[Path]) -> None:
-        """Restore the model (and every RNG) from a :meth:`save_state` directory."""
+        """Rebuild the model from the config and restore it (and every RNG) from a :meth:`save_state` directory."""
         from armrepro.rl.checkpoint import load_training_state
 
-        self.model = load_training_state(directories[0], str(self.cfg.algo.name))
+        self.model = load_training_state(directories[0], self.cfg)
 
     def sb3_model(self, k: int) -> Any:
         """The model itself."""

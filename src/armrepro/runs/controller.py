@@ -11,6 +11,10 @@ from armrepro.config import Config, validate
 from armrepro.runs import layout
 
 
+class ControllerLoadError(ValueError):
+    """A ``model.zip`` whose weights cannot be read safely, or do not fit the run's config."""
+
+
 def load_run_config(run_dir: str | Path) -> Config:
     """The validated :class:`Config` a run was trained with (from its ``config.yaml``)."""
     path = Path(run_dir) / layout.CONFIG_FILE
@@ -21,7 +25,13 @@ def load_run_config(run_dir: str | Path) -> Config:
 
 
 def load_controller(run_dir: str | Path) -> Any:
-    """The trained SB3 model of a finished run; use ``predict(obs, deterministic=True)``."""
+    """The trained SB3 model of a finished run; use ``predict(obs, deterministic=True)``.
+
+    Safe on a shared run directory: the model is built from the run's ``config.yaml`` (as training
+    builds it) and only the weights are read from ``model.zip`` (``torch.load(weights_only=True)``);
+    nothing is unpickled. A ``model.zip`` that holds anything but plain weights, or weights that do
+    not fit the config, raises :class:`ControllerLoadError` naming the file.
+    """
     from armrepro.rl.build import load_model, make_vec_env
 
     run_dir = Path(run_dir)
@@ -29,4 +39,8 @@ def load_controller(run_dir: str | Path) -> Any:
     if not model_path.exists():
         raise FileNotFoundError(f"{model_path} not found: the run has not finished (no final model)")
     cfg = load_run_config(run_dir)
-    return load_model(model_path, make_vec_env(cfg), cfg.algo.name)
+    return load_model(model_path, make_vec_env(cfg), cfg)
+
+
+__all__ = ["ControllerLoadError", "load_controller", "load_run_config"]
+
