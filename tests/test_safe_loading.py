@@ -10,8 +10,10 @@ under ``load_controller``, ``python -m armrepro.export``, ``python -m armrepro.r
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
+import math
 import pickle
 import random
 import re
@@ -28,7 +30,6 @@ import pytest
 import torch as th
 from helpers import REPO, curve_without_timing, smoke
 
-import armrepro.runs.driver as driver
 from armrepro.batched.trainer import CHECKPOINT_FILE, BatchedTrainer
 from armrepro.export import export_actor, random_observations
 from armrepro.export import main as export_main
@@ -37,7 +38,7 @@ from armrepro.replay import main as replay_main
 from armrepro.rl import checkpoint
 from armrepro.rl.algos import SB2TD3
 from armrepro.rl.build import make_vec_env
-from armrepro.runs import layout, load_controller, load_run_config
+from armrepro.runs import driver, layout, load_controller, load_run_config
 from armrepro.runs.artifacts import CHECKPOINT_COMPLETE, checkpoint_dir
 from armrepro.runs.backends import Sb3Backend
 from armrepro.runs.controller import ControllerLoadError
@@ -107,10 +108,8 @@ def planted(smoke_her_runs: dict[str, Path], tmp_path_factory: pytest.TempPathFa
 def test_planted_payloads_run_under_the_unsafe_loaders(planted: dict[str, Any]) -> None:
     run, marker = planted["data"]
     cfg = load_run_config(run)
-    try:
+    with contextlib.suppress(Exception):  # the payload replaced policy_class; what matters is that it ran
         SB2TD3.load(run / layout.MODEL_FILE, env=make_vec_env(cfg))  # SB3's own load: cloudpickle
-    except Exception:  # noqa: BLE001  the payload replaced policy_class; what matters is that it ran
-        pass
     assert marker.read_text() == "payload ran"
     marker.unlink()
     run, marker = planted["weights"]
@@ -240,8 +239,8 @@ def _same(a: Any, b: Any, where: str = "state") -> None:
             assert a.maxlen == b.maxlen, where
         for i, (x, y) in enumerate(zip(a, b)):
             _same(x, y, f"{where}[{i}]")
-    elif isinstance(a, float) and a != a:
-        assert b != b, where
+    elif isinstance(a, float) and math.isnan(a):
+        assert isinstance(b, float) and math.isnan(b), where
     else:
         assert a == b, where
         if isinstance(a, float):

@@ -19,7 +19,6 @@ A file that cannot be read raises :class:`StateFileError` naming the file.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import sys

@@ -2,7 +2,7 @@
 
 ``build_model(cfg, env, seed)`` maps a :class:`armrepro.config.Config` onto SB3 with the settings of
 stable-baselines 2.10 (rl-spec); ``make_vec_env(cfg)`` builds the training env;
-``load_model(path, env, cfg)`` restores a saved model.
+``load_model(path, env, cfg)`` rebuilds a saved model from its config and reads only its weights.
 """
 
 from armrepro.rl.algos import ALGOS, SB2DDPG, SB2TD3, RandomExplorationMixin, SplitLRMixin

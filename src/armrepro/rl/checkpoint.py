@@ -8,7 +8,7 @@ A checkpoint directory holds three files, none of them read by unpickling (:mod:
 * :data:`BUFFER_FILE` (``.npz``, read with ``allow_pickle=False``): the replay buffer's arrays
   (observation dicts, actions, rewards, dones, timeouts; HER: the stored infos, ``ep_start``,
   ``ep_length``, ``_current_ep_start``) and ``pos`` / ``full``;
-* :data:`STATE_FILE` (``.npz``): the model's counters and last observation (:data:`MODEL_FIELDS`),
+* :data:`TRAINING_STATE_FILE` (``.npz``): the model's counters and last observation (:data:`MODEL_FIELDS`),
   the training env mid-sequence (``DummyVecEnv`` buffers, ``Monitor`` counters, the arm state,
   target, reach clock and ``np_random`` of ``ArmReachEnv``) and every RNG: numpy's and python's
   global ones, torch's, and the action space's generator (random exploration).
@@ -32,8 +32,8 @@ from armrepro.plainstate import StateFileError, load_npz, load_torch, save_npz, 
 
 POLICY_FILE = "policy.pt"
 BUFFER_FILE = "replay_buffer.npz"
-STATE_FILE = "training_state.npz"
-FILES = (POLICY_FILE, BUFFER_FILE, STATE_FILE)
+TRAINING_STATE_FILE = "training_state.npz"
+FILES = (POLICY_FILE, BUFFER_FILE, TRAINING_STATE_FILE)
 
 #: attributes of the SB3 model that change while it trains (the rest follow from the config)
 MODEL_FIELDS = ("num_timesteps", "_total_timesteps", "_num_timesteps_at_start", "_episode_num", "_n_updates",
@@ -55,9 +55,12 @@ ARM_ENV_FIELDS = ("_x", "_x_next", "_u", "_has_state", "_goal", "_goal_xy", "_fl
 def save_training_state(model: Any, directory: str | Path) -> None:
     """Write weights, optimizer states, replay buffer, env and RNG states into an existing ``directory``."""
     d = Path(directory)
+    if model.action_noise is not None:
+        raise TypeError("save_training_state: action noise has a state of its own, not checkpointed "
+                        "(rl.build.model_kwargs sets action_noise=None)")
     save_torch(d / POLICY_FILE, _torch_state(model))
     save_npz(d / BUFFER_FILE, _buffer_state(model.replay_buffer))
-    save_npz(d / STATE_FILE, {
+    save_npz(d / TRAINING_STATE_FILE, {
         "model": {n: getattr(model, n) for n in MODEL_FIELDS},
         "env": _env_state(model.get_env()),
         "rng": {"numpy": np.random.get_state(), "python": random.getstate(), "torch": th.get_rng_state(),
@@ -73,7 +76,8 @@ def load_training_state(directory: str | Path, cfg: Config, device: str = "cpu")
     missing = [n for n in FILES if not (d / n).exists()]
     if missing:
         raise FileNotFoundError(f"checkpoint {d} is incomplete: missing {missing}")
-    weights, buffer, state = load_torch(d / POLICY_FILE), load_npz(d / BUFFER_FILE), load_npz(d / STATE_FILE)
+    weights, buffer = load_torch(d / POLICY_FILE), load_npz(d / BUFFER_FILE)
+    state = load_npz(d / TRAINING_STATE_FILE)
     model = build_model(cfg, make_vec_env(cfg), seed=int(cfg.seed), device=device)
     try:
         _load_torch_state(model, weights, get_device(device))
@@ -146,10 +150,10 @@ def _check_like(name: str, ref: Any, v: Any) -> None:
             raise ValueError(f"{name}: keys {list(v) if isinstance(v, dict) else type(v)} != {list(ref)}")
         for k in ref:
             _check_like(f"{name}[{k!r}]", ref[k], v[k])
-    elif isinstance(ref, np.ndarray):
-        if not isinstance(v, np.ndarray) or v.shape != ref.shape or v.dtype != ref.dtype:
-            got = (v.shape, v.dtype) if isinstance(v, np.ndarray) else type(v)
-            raise ValueError(f"{name}: {got} != {(ref.shape, ref.dtype)}")
+    elif isinstance(ref, np.ndarray) and not (isinstance(v, np.ndarray) and v.shape == ref.shape
+                                              and v.dtype == ref.dtype):
+        got = (v.shape, v.dtype) if isinstance(v, np.ndarray) else type(v)
+        raise ValueError(f"{name}: {got} != {(ref.shape, ref.dtype)}")
 
 
 # --- training env --------------------------------------------------------------------------
@@ -207,4 +211,4 @@ _BIT_GENERATORS = {c.__name__: c for c in (np.random.PCG64, np.random.PCG64DXSM,
 
 
 __all__ = ["ARM_ENV_FIELDS", "BUFFER_FILE", "FILES", "MODEL_FIELDS", "MONITOR_FIELDS", "POLICY_FILE",
-           "STATE_FILE", "VEC_ENV_FIELDS", "load_training_state", "save_training_state"]
+           "TRAINING_STATE_FILE", "VEC_ENV_FIELDS", "load_training_state", "save_training_state"]
