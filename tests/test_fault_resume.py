@@ -138,25 +138,40 @@ def check_boundary(reference: dict[str, Any], tmp_path: Path, backend: str, n: i
     assert leftovers(tmp_path) == [], what
 
 
-#: renames of the batched smoke condition (2 seeds) worth a kill in the fast suite: the first
-#: checkpoint of seed 0 only, the step-200 checkpoint of seed 0 only, seed 0's model and log,
-#: seed 0's done.json (seed 1 then resumes alone, K = 1) and the last done.json (leftover checkpoints)
-FAST_BATCHED = ((7, "after"), (11, "after"), (13, "before"), (15, "after"), (19, "after"), (20, "after"))
+#: renames of the batched smoke condition (2 seeds) worth a kill in the fast suite, by the end of
+#: the renamed path: (id, path suffix, before/after)
+FAST_BATCHED = (
+    ("inside-seed1-step0-checkpoint", "seed=1/checkpoints/step_000000000.tmp/seed_state.pt", "after"),
+    ("seed0-step200-checkpoint-only", "seed=0/checkpoints/step_000000200", "after"),
+    ("before-seed0-model", "seed=0/model.zip", "before"),
+    ("after-seed0-final-log", "seed=0/final_eval.mcap", "after"),
+    ("seed0-done-seed1-resumes-alone", "seed=0/done.json", "after"),  # K = 1 resume
+    ("last-done-leftover-checkpoints", "seed=1/done.json", "after"),
+)
 
 
-def test_reference_renames_are_the_expected_artifacts(reference: dict[str, Any]) -> None:
-    names = [Path(t).name for t in reference["batched"]["renames"]]
-    assert len(names) == 20, names
-    assert (names[6], names[10]) == ("step_000000000", "step_000000200")
-    assert [names[i] for i in (12, 14, 18, 19)] == [layout.MODEL_FILE, layout.EVAL_LOG_FILE,
-                                                   layout.DONE_FILE, layout.DONE_FILE]
-    assert "seed=0" in reference["batched"]["renames"][18] and "seed=1" in reference["batched"]["renames"][19]
+def rename_index(reference: dict[str, Any], backend: str, suffix: str) -> int:
+    """1-based index of the first rename of the reference training whose target ends with ``suffix``."""
+    targets = reference[backend]["renames"]
+    hits = [i for i, t in enumerate(targets) if t.endswith(suffix)]
+    assert hits, f"no rename ends with {suffix}: {targets}"
+    return hits[0] + 1
 
 
-@pytest.mark.parametrize("n, when", FAST_BATCHED)
-def test_batched_kill_resumes_bit_identical(reference: dict[str, Any], tmp_path: Path, n: int, when: str,
+def test_every_artifact_lands_by_a_rename(reference: dict[str, Any]) -> None:
+    """The kill points cover every artifact: each final file was landed by an os.replace, done.json last."""
+    for backend in ("batched", "sb3"):
+        targets = reference[backend]["renames"]
+        root = Path(targets[0]).parent
+        files = {str(p) for p in root.iterdir() if p.name != layout.TRAIN_LOG_FILE}  # a log, appended
+        assert files <= set(targets), (backend, files - set(targets))
+        assert Path(targets[-1]).name == layout.DONE_FILE
+
+
+@pytest.mark.parametrize("suffix, when", [f[1:] for f in FAST_BATCHED], ids=[f[0] for f in FAST_BATCHED])
+def test_batched_kill_resumes_bit_identical(reference: dict[str, Any], tmp_path: Path, suffix: str, when: str,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    check_boundary(reference, tmp_path, "batched", n, when, monkeypatch)
+    check_boundary(reference, tmp_path, "batched", rename_index(reference, "batched", suffix), when, monkeypatch)
 
 
 @pytest.mark.slow
@@ -169,3 +184,24 @@ def test_kill_at_every_boundary_resumes_bit_identical(reference: dict[str, Any],
         for when in ("before", "after"):
             root = tmp_path / f"{n}-{when}"
             check_boundary(reference, root, backend, n, when, monkeypatch)
+
+
+def test_unreadable_checkpoint_falls_back_to_an_older_one(reference: dict[str, Any], tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """Killed after the step-200 checkpoints (step 0 not yet pruned), then one of them garbled:
+    the rerun drops it, resumes from step 0 and still ends bit-identical."""
+    cfgs = configs(tmp_path, "batched")
+    n = rename_index(reference, "batched", "seed=1/checkpoints/step_000000200")
+    monkeypatch.setattr(os, "replace", KillAt(n, "after"))
+    with pytest.raises(SimulatedKill):
+        train(cfgs)
+    monkeypatch.undo()
+    ckpt = run_dir_of(cfgs[1]) / layout.CHECKPOINT_DIR
+    assert sorted(p.name for p in ckpt.iterdir()) == ["step_000000000", "step_000000200"]
+    bad = next((ckpt / "step_000000200").glob("*.pt"))
+    bad.write_bytes(bad.read_bytes()[: bad.stat().st_size // 2])
+    train(cfgs)
+    log = (run_dir_of(cfgs[1]) / layout.TRAIN_LOG_FILE).read_text()
+    assert "checkpoint at step 200 is unreadable" in log and "resumed from step 0" in log
+    assert_same(reference["batched"]["results"], results(cfgs), "garbled checkpoint")
+    assert leftovers(tmp_path) == []

@@ -167,13 +167,25 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
 
     common = set.intersection(*[ckpt_steps(rd, h) for rd, h in zip(dirs, idents)])
     states: list[dict[str, Any]] = [{"curve": [], "wall_s": 0.0, "cpu_s": 0.0} for _ in range(K)]
-    if common:
-        step = max(common)
+    resumed = False
+    for step in sorted(common, reverse=True):  # newest first; an unreadable one is dropped
         ckpts = [checkpoint_dir(rd, step) for rd in dirs]
-        backend.load_states(ckpts)
-        states = [json.loads((d / STATE_FILE).read_text()) for d in ckpts]
+        try:
+            backend.load_states(ckpts)
+            states = [json.loads((d / STATE_FILE).read_text()) for d in ckpts]
+        except Exception as e:  # noqa: BLE001 - any unreadable checkpoint: fall back to an older one
+            msg = f"checkpoint at step {step} is unreadable ({type(e).__name__}: {e}); dropped"
+            _say(f"{dirs[0].parent}: {msg}")
+            _log_line(dirs, msg)
+            for d in ckpts:
+                shutil.rmtree(d, ignore_errors=True)
+            backend = make_backend(cfgs)  # a half-restored backend is not reused
+            states = [{"curve": [], "wall_s": 0.0, "cpu_s": 0.0} for _ in range(K)]
+            continue
         _log_line(dirs, f"{bname} K={K}: resumed from step {step}")
-    else:
+        resumed = True
+        break
+    if not resumed:
         for rd in dirs:
             shutil.rmtree(rd / layout.CHECKPOINT_DIR, ignore_errors=True)  # other identities' leftovers
         _log_line(dirs, f"{bname} K={K} seeds {backend.seeds}: new run, code {fp['id']}")
