@@ -4,10 +4,10 @@
 #   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
 # Runs live in outputs/runs/<profile>/<backend>/, every stage's tables in outputs/<profile>/<backend>/.
 # Dependencies are whole packages: a stage depends on every package it imports (tests/test_dvc_deps.py).
-# Boolean options (pipeline.allow-partial, pipeline.keep-stale) are not on the command lines: DVC
-# renders a false one as nothing, and the double space that leaves does not survive dvc.lock (every
-# `dvc status` would then report a changed command). The stages read them from params.yaml, which
-# they list as a params dependency.
+# Boolean options (pipeline.allow-partial, pipeline.keep-stale, pipeline.allow-bad-inputs) are not on
+# the command lines: DVC renders a false one as nothing, and the double space that leaves does not
+# survive dvc.lock (every `dvc status` would then report a changed command). The stages read them
+# from params.yaml, which they list as a params dependency.
 # A code change reruns `train`, whose sweep retrains the runs the change made stale (their code
 # fingerprint differs) and skips the others; pipeline.keep-stale: true keeps them, labelled stale.
 stages:
@@ -152,6 +152,7 @@ stages:
     params:
       - profile
       - backend
+      - pipeline
       - coactivation
     outs:
       - outputs/${profile}/${backend}/coactivation:

@@ -10,6 +10,8 @@ backend: sb3             # training backend of the main study: sb3 | batched (th
 pipeline:
   allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top
   keep-stale: false      # true: keep runs trained by older code instead of retraining them (the report labels them)
+  allow-bad-inputs: false  # true: stages skip a run whose input (curve, model.zip, MCAP log) is unreadable
+                           # instead of stopping; meta.json counts it and the report lists it at its top
 workers:
   jobs: 2                # worker processes of the evaluation stages (one per core)
 evaluate:

@@ -34,12 +34,17 @@ EVAL_RUN_COLUMNS = RUN_COLUMNS + [
     # seeds_per_process seeds (batched, whose train_* columns are this seed's share of it)
     "seeds_per_process", "process_wall_s", "process_cpu_s", "process_peak_rss_mb",
 ]
-#: one row per run x checkpoint: the learning curve written during training
-EVAL_CURVES = EVAL_DIR / "curves.csv"
-EVAL_CURVE_COLUMNS = RUN_COLUMNS + [
+#: the columns of a run's own ``learning_curve.csv``, in order: one row per evaluation point
+#: (``armrepro.runs.schedule.eval_points`` of the run's profile), every value finite except ...
+CURVE_COLUMNS = [
     "step", "sim_minutes", "n_reaches", "fraction_success", "ttt_median", "ttt_q25", "ttt_q75",
     "mean_return", "wall_s", "cpu_s",
 ]
+#: ... the time-to-target statistics, which are NaN exactly when no reach succeeded
+CURVE_NAN_COLUMNS = ["ttt_median", "ttt_q25", "ttt_q75"]
+#: one row per run x checkpoint: the learning curve written during training
+EVAL_CURVES = EVAL_DIR / "curves.csv"
+EVAL_CURVE_COLUMNS = RUN_COLUMNS + CURVE_COLUMNS
 #: evaluation MCAP logs, one per run, under this directory (same relative path as the run)
 EVAL_LOGS = EVAL_DIR / "logs"
 EVAL_META = EVAL_DIR / "meta.json"  # profile, expected/missing runs, partial flag, stage wall time

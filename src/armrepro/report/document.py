@@ -6,18 +6,22 @@ import math
 import os
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from armrepro import tables
 from armrepro.arm import ArmParams
-from armrepro.logs import FORMAT_METADATA, read_reach_log
+from armrepro.logs import FORMAT_METADATA
+from armrepro.logs.complete import IncompleteLogError, read_complete_log
 from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, paper, results, stats
 from armrepro.report import tables as T
-from armrepro.report.inputs import ReportInputs, missing_runs, partial_reasons, resolve_log, stale_runs, under
+from armrepro.report.inputs import (ReportInputs, bad_inputs, missing_runs, partial_reasons, resolve_log,
+                                    stale_runs, under)
+from armrepro.runs.layout import RunKey
 
 FIGURE_FILES: dict[str, str] = {
     "fig3": "fig3_learning_curves_100.png",
@@ -55,13 +59,30 @@ def _stale_warning(inp: ReportInputs) -> list[str]:
     return lines + [""]
 
 
+def _bad_inputs_warning(inp: ReportInputs) -> list[str]:
+    bad = bad_inputs(inp)
+    if not bad:
+        return []
+    runs = sorted({(b["stage"], b["run"]) for b in bad})
+    lines = [f"> **⚠ WARNING: {len(bad)} UNREADABLE INPUT(S) SKIPPED.** These inputs were truncated, "
+             "damaged or broke their schema; the stages left them out on request (`--allow-bad-inputs` / "
+             f"`pipeline.allow-bad-inputs`), so {len(runs)} run(s) are missing from the stage(s) named "
+             "below. Retrain or re-evaluate them for a complete report.", ">"]
+    lines += [f"> - {b['stage']}: `{b['run']}`: `{b['file']}`: {b['reason']}"
+              for b in bad[:MAX_LISTED_MISSING]]
+    if len(bad) > MAX_LISTED_MISSING:
+        lines.append(f"> - ... and {len(bad) - MAX_LISTED_MISSING} more")
+    return lines + [""]
+
+
 def _warning(inp: ReportInputs) -> list[str]:
     reasons = partial_reasons(inp)
     if not reasons:
-        return _stale_warning(inp)
+        return _bad_inputs_warning(inp) + _stale_warning(inp)
     miss = missing_runs(inp)
-    lines = _stale_warning(inp) + ["> **⚠ WARNING: PARTIAL RUN SET.** This report does not cover every run the profile asks for; "
-             "fractions, medians and tests below are computed on the runs present only.", ">"]
+    lines = _bad_inputs_warning(inp) + _stale_warning(inp)
+    lines += ["> **⚠ WARNING: PARTIAL RUN SET.** This report does not cover every run the profile asks for; "
+              "fractions, medians and tests below are computed on the runs present only.", ">"]
     lines += [f"> - {r}" for r in reasons]
     if miss:
         lines += [">", f"> Missing runs ({len(miss)}):", ">"]
@@ -172,13 +193,39 @@ def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figure
     return out
 
 
+def _picked_examples(inp: ReportInputs) -> dict[str, pd.Series | None]:
+    """The Fig 5 example run of each role (None: no logged run for it), by the rule of :mod:`examples`."""
+    runs = inp.eval_runs
+    logs = [resolve_log(m, inp.outputs) for m in runs["mcap"]]
+    return examples.pick_examples(runs[[p is not None for p in logs]])
+
+
+def _read_example_log(inp: ReportInputs, r: pd.Series) -> Any:
+    """The complete log of example run ``r``, or None after recording it in ``inp.bad_inputs_found``."""
+    path = resolve_log(r["mcap"], inp.outputs)
+    try:
+        return read_complete_log(path)  # type: ignore[arg-type]
+    except IncompleteLogError as exc:  # counted: the report stage stops unless bad inputs are allowed
+        run = RunKey(str(r["algo"]), bool(r["her"]), float(r["strength"]), int(r["seed"])).relpath
+        entry = {"stage": "report", "run": run, "file": Path(path).as_posix(),  # type: ignore[arg-type]
+                 "reason": str(exc).removeprefix(f"{path}: ")}
+        if entry not in inp.bad_inputs_found:
+            inp.bad_inputs_found.append(entry)
+        return None
+
+
+def check_example_logs(inp: ReportInputs) -> list[dict[str, str]]:
+    """Read the logs Fig 5 will show; the unreadable ones (also kept in ``inp.bad_inputs_found``)."""
+    for r in _picked_examples(inp).values():
+        if r is not None:
+            _read_example_log(inp, r)
+    return list(inp.bad_inputs_found)
+
+
 def _fig5_panels(inp: ReportInputs,
                  arm: ArmParams) -> tuple[list[figures.ReachPanel], list[list[str]], list[str]]:
     """Fig 5 panels, their table rows and any log warnings, by the rule of :mod:`examples`."""
-    runs = inp.eval_runs
-    logs = [resolve_log(m, inp.outputs) for m in runs["mcap"]]
-    candidates = runs[[p is not None for p in logs]]
-    picked = examples.pick_examples(candidates)
+    picked = _picked_examples(inp)
     panels, rows, notes = [], [], []
     for role in examples.ROLES:
         r = picked[role]
@@ -188,15 +235,12 @@ def _fig5_panels(inp: ReportInputs,
             rows.append([role, T.NA, T.NA, T.NA, T.NA, f"{pv.text()} ({pv.source})"])
             continue
         who = f"{r['condition']}, {T.pct(r['strength'])}, seed {int(r['seed'])}"
-        path = resolve_log(r["mcap"], inp.outputs)
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                log = read_reach_log(path)  # type: ignore[arg-type]
-            notes += [f"{role}: {w.message}" for w in caught]
-        except Exception as exc:  # an unreadable log must not stop the report
-            panels.append(figures.ReachPanel(role, f"{role}: {who}",
-                                             message=f"log unreadable: {type(exc).__name__}"))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            log = _read_example_log(inp, r)
+        notes += [f"{role}: {w.message}" for w in caught]
+        if log is None:
+            panels.append(figures.ReachPanel(role, f"{role}: {who}", message="log unreadable (see the top)"))
             rows.append([role, who, T.num(r["fraction_success"]), T.NA, T.NA, f"{pv.text()} ({pv.source})"])
             continue
         reach = examples.choose_reach(log.reaches, arm, examples.PREFER_SUCCESS[role])
@@ -436,12 +480,19 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
 
 
 def write_report(inp: ReportInputs, report_path: Path | None = None, figures_dir: Path | None = None,
-                 dpi: int = figures.DPI) -> Path:
-    """Write the figures and ``report.md`` (default: under ``inp.outputs``); returns the report path."""
+                 dpi: int = figures.DPI, figures_link: Path | None = None) -> Path:
+    """Write the figures and ``report.md`` (default: under ``inp.outputs``); returns the report path.
+
+    ``figures_link``: the directory the report's image links point to, when the figures are written
+    elsewhere first (a temporary directory renamed to ``figures_link`` afterwards).
+    """
     report_path = report_path or under(tables.REPORT, inp.outputs)
     figures_dir = figures_dir or under(tables.FIGURES, inp.outputs)
     figures_dir.mkdir(parents=True, exist_ok=True)
     text = render(inp, report_path, figures_dir, dpi)
+    if figures_link is not None:
+        written, final = (_rel(d, report_path.parent) for d in (figures_dir, figures_link))
+        text = text.replace(f"]({written}/", f"]({final}/")
     report_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = report_path.with_name(report_path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")

@@ -76,6 +76,9 @@ def read_table(path: Path, columns: list[str], stage: str) -> pd.DataFrame:
         df = pd.read_csv(path)
     except pd.errors.EmptyDataError:
         df = pd.DataFrame(columns=columns)
+    except (UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise MissingInputError(f"table {path} is unreadable ({type(exc).__name__}: "
+                                f"{str(exc).strip()[:200]}); rerun the {stage} stage") from None
     absent = [c for c in columns if c not in df.columns]
     if absent:
         raise MissingInputError(f"table {path} lacks columns {absent} (written by the {stage} stage; "
@@ -109,6 +112,8 @@ class ReportInputs:
     compare_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_RUN_COLUMNS))
     compare_curves: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS))
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
+    #: unreadable inputs the report itself met (example-reach logs): {"stage", "run", "file", "reason"}
+    bad_inputs_found: list[dict[str, str]] = field(default_factory=list)
 
     @property
     def eval_meta(self) -> dict[str, Any]:
@@ -156,9 +161,11 @@ def partial_reasons(inp: ReportInputs) -> list[str]:
             reasons.append(f"the {stage} stage ran on a partial set of runs (meta.json: partial = true)")
     expected = inp.eval_meta.get("expected_runs")
     n = len(inp.eval_runs)
-    if isinstance(expected, int) and n < expected:
+    skipped = {b.get("run") for b in inp.eval_meta.get("bad_inputs") or [] if isinstance(b, dict)}
+    if isinstance(expected, int) and n + len(skipped) < expected:  # skipped runs: see bad_inputs()
         where = tables.EVAL_RUNS.relative_to(tables.OUTPUTS)
-        reasons.append(f"{n} of {expected} expected runs are in {where}")
+        reasons.append(f"{n} of {expected} expected runs are in {where}"
+                       + (f" ({len(skipped)} skipped for unreadable inputs)" if skipped else ""))
     if missing_runs(inp) and not reasons:
         reasons.append("the stages' metadata lists missing runs")
     return reasons
@@ -172,6 +179,21 @@ def stale_runs(inp: ReportInputs) -> list[str]:
             if r not in out:
                 out.append(r)
     return out
+
+
+def bad_inputs(inp: ReportInputs) -> list[dict[str, str]]:
+    """Unreadable inputs the stages skipped (``--allow-bad-inputs``, their meta.json ``bad_inputs``) and
+    those the report met itself: dicts with ``stage``, ``run``, ``file`` and ``reason``."""
+    metas = [(stage, inp.meta.get(stage, {})) for stage in META_FILES]
+    metas.append(("backend_compare", inp.compare_meta or {}))
+    out: list[dict[str, str]] = []
+    for stage, m in metas:
+        for b in m.get("bad_inputs") or []:
+            entry = ({"stage": stage, **{k: str(b.get(k, "?")) for k in ("run", "file", "reason")}}
+                     if isinstance(b, dict) else {"stage": stage, "run": "?", "file": "?", "reason": str(b)})
+            if entry not in out:
+                out.append(entry)
+    return out + [b for b in inp.bad_inputs_found if b not in out]
 
 
 def resolve_log(mcap: Any, outputs: Path) -> Path | None:

@@ -10,14 +10,16 @@ stage with the other backend) get exactly the evaluate stage's treatment: the sa
 log per run under ``outputs/backend_compare/logs/`` and ``meta.json``; the report sets them against
 the main study's runs of the same conditions. Finished reference runs are used, however many there
 are (the report states n); none at all gives empty tables and a report section that says so.
+Inputs are checked and outputs replaced as in the evaluate stage (``--allow-bad-inputs``).
 """
 
 from __future__ import annotations
 
 from armrepro import tables
-from armrepro.stages.common import Timer, at, map_runs, parser, run_frame, study_of, write_csv, write_meta
-from armrepro.stages.evaluate import evaluate_run
+from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
+from armrepro.stages.evaluate import evaluate_runs
 from armrepro.stages.grid import expand_grid, split_finished
+from armrepro.stages.staging import staged
 from armrepro.stages.train_reference import add_reference_args, read_request, reference_root
 
 
@@ -42,24 +44,25 @@ def main(argv: list[str] | None = None) -> None:
     finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
     missing = st.missing + ([] if a.keep_stale else st.stale)
     study = study_of(a)
-    logs_rel = tables.COMPARE_LOGS.relative_to(tables.OUTPUTS).as_posix()
-    results = map_runs(evaluate_run, [(r, str(study), a.n_reaches, a.radius, logs_rel)
-                                      for r in finished], a.jobs, "backend-compare")
-    write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS), at(tables.COMPARE_RUNS, study))
-    write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),
-              at(tables.COMPARE_CURVES, study))
-    backends = sorted({r["run"]["backend"] for r in results})
-    write_meta(at(tables.COMPARE_META, study), {
-        "profile": a.profile, "reference_root": root.as_posix(), "request": read_request(root),
-        "backend": a.backend, "backends_found": backends, "algos": sorted(a.algos),
-        "strength": a.strength, "n_seeds": a.n_seeds, "n_reaches": a.n_reaches, "radius": a.radius,
-        "expected_runs": len(grid), "finished_runs": len(finished),
-        "missing_runs": [f"{r.key.relpath}: {why}" for r, why in missing],
-        "stale_runs": [f"{r.key.relpath}: {why}" for r, why in st.stale] if a.keep_stale else [],
-        "stage_wall_s": round(timer.seconds, 1)})
+    with staged(at(tables.COMPARE_DIR, study)) as (out,):
+        results, bad = evaluate_runs("backend-compare", finished, out, tables.COMPARE_DIR,
+                                     tables.COMPARE_LOGS, a.n_reaches, a.radius, a.jobs, a.allow_bad_inputs)
+        write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS),
+                  inside(out, tables.COMPARE_RUNS, tables.COMPARE_DIR))
+        write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),
+                  inside(out, tables.COMPARE_CURVES, tables.COMPARE_DIR))
+        backends = sorted({r["run"]["backend"] for r in results})
+        write_meta(inside(out, tables.COMPARE_META, tables.COMPARE_DIR), {
+            "profile": a.profile, "reference_root": root.as_posix(), "request": read_request(root),
+            "backend": a.backend, "backends_found": backends, "algos": sorted(a.algos),
+            "strength": a.strength, "n_seeds": a.n_seeds, "n_reaches": a.n_reaches, "radius": a.radius,
+            "expected_runs": len(grid), "finished_runs": len(finished), "evaluated_runs": len(results),
+            "missing_runs": [f"{r.key.relpath}: {why}" for r, why in missing],
+            "stale_runs": [f"{r.key.relpath}: {why}" for r, why in st.stale] if a.keep_stale else [],
+            "bad_inputs": bad, "n_bad_inputs": len(bad), "stage_wall_s": round(timer.seconds, 1)})
     if backends and backends != [a.backend]:
         print(f"backend-compare: warning: reference runs were trained with {backends}, not {a.backend}")
-    print(f"backend-compare: {len(finished)} of {len(grid)} reference runs evaluated in {timer.seconds:.0f} s")
+    print(f"backend-compare: {len(results)} of {len(grid)} reference runs evaluated in {timer.seconds:.0f} s")
 
 
 if __name__ == "__main__":

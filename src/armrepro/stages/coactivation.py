@@ -7,7 +7,10 @@ distribution of commanded activations (the action, i.e. the excitations the cont
 the paper calls them "relative activations") per muscle, the fraction of commands below ``low`` or
 above ``high``, and the distribution of the number of muscles active (command > ``active``) per
 time step. The t = 0 sample of each reach (no command yet) is left out. Grouped by algorithm,
-HER and strength. Writes ``outputs/coactivation/*.csv`` and ``meta.json``.
+HER and strength. Writes ``outputs/coactivation/*.csv`` and ``meta.json``, replaced together only when
+the stage succeeds. Every log read must be complete (all its reaches, CRCs intact): a truncated or
+damaged one stops the stage, naming the run and the log, unless ``--allow-bad-inputs`` (then the
+run is left out and listed in ``meta.json``).
 """
 
 from __future__ import annotations
@@ -19,28 +22,44 @@ import pandas as pd
 
 from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES
-from armrepro.logs import read_reach_log
-from armrepro.stages.common import (Timer, add_study_args, add_study_dir_arg, at, run_frame, study_of, write_csv,
-                                    write_meta)
+from armrepro.runs.layout import RunKey
+from armrepro.stages.common import (Timer, add_allow_bad_inputs, add_study_args, add_study_dir_arg, at,
+                                    inside, run_frame, study_of, write_csv, write_meta)
 from armrepro.stages.defaults import StageParser
+from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,
+                                    stop_on_bad_input)
+from armrepro.stages.staging import staged
 
 GROUP = ["algo", "her", "strength", "condition"]
 N_BINS = 20
 
 
-def commands(eval_runs: pd.DataFrame, outputs: str | Path, min_success: float) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(selected runs, commanded excitations per time step with the run's group columns)."""
+def commands(eval_runs: pd.DataFrame, outputs: str | Path, min_success: float,
+             allow_bad: bool = False) -> tuple[pd.DataFrame, pd.DataFrame, list[dict[str, str]]]:
+    """(selected runs, commanded excitations per time step with the run's group columns, bad inputs).
+
+    Each selected run's evaluation log must be complete, with the ``n_reaches`` reaches of its
+    row; otherwise :class:`BadInputError` names the run and the log, or, with ``allow_bad``, the run
+    is left out and listed in the third element.
+    """
     sel = eval_runs[eval_runs["fraction_success"] > min_success].copy()
-    frames = []
-    for row in sel.itertuples(index=False):
-        steps = read_reach_log(Path(outputs) / row.mcap).steps
-        steps = steps[steps["step"] >= 1]
+    frames, bad, used = [], [], []
+    for i, row in zip(sel.index, sel.itertuples(index=False)):
+        run = RunKey(str(row.algo), bool(row.her), float(row.strength), int(row.seed)).relpath
+        try:
+            log = read_checked_log(run, Path(outputs) / str(row.mcap), int(row.n_reaches))
+        except BadInputError as err:
+            bad.append(skipped(err, allow_bad)["bad_input"])
+            continue
+        used.append(i)
+        steps = log.steps[log.steps["step"] >= 1]
         exc = steps[[f"exc_{m}" for m in MUSCLE_NAMES]].set_axis(list(MUSCLE_NAMES), axis=1)
         for c in GROUP + ["seed"]:
             exc[c] = getattr(row, c)
         frames.append(exc)
     cols = GROUP + ["seed", *MUSCLE_NAMES]
-    return sel, (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols))
+    cmds = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+    return sel.loc[used], cmds, bad
 
 
 def histograms(cmds: pd.DataFrame) -> pd.DataFrame:
@@ -82,9 +101,10 @@ def n_active(cmds: pd.DataFrame, threshold: float) -> pd.DataFrame:
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = StageParser("python -m armrepro.stages.coactivation", __doc__.split("\n\n")[0],
-                     ("profile", "coactivation"), argv)
+                     ("profile", "pipeline", "coactivation"), argv)
     add_study_args(ap)
     add_study_dir_arg(ap)
+    add_allow_bad_inputs(ap)
     ap.add_param("--min-success", type=float, help="include controllers above this final success")
     ap.add_param("--active", type=float, help="a muscle is active above this command")
     ap.add_param("--low", type=float, help="share of commands below this")
@@ -94,18 +114,21 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("need 0 <= low < high <= 1 and active, min-success in [0, 1]")
     timer = Timer()
     study = study_of(a)
-    runs_path = at(tables.EVAL_RUNS, study)
-    if not runs_path.exists():
-        raise SystemExit(f"coactivation: {runs_path} not found: run the evaluate stage first")
-    sel, cmds = commands(pd.read_csv(runs_path), study, a.min_success)
-    write_csv(histograms(cmds), at(tables.COACT_HIST, study))
-    write_csv(extremes(cmds, a.low, a.high), at(tables.COACT_EXTREMES, study))
-    write_csv(n_active(cmds, a.active), at(tables.COACT_NACTIVE, study))
-    write_csv(sel[["algo", "her", "strength", "seed", "condition", "fraction_success"]], at(tables.COACT_RUNS, study))
-    write_meta(at(tables.COACT_META, study), {
-        "min_success": a.min_success, "active_threshold": a.active, "low": a.low, "high": a.high,
-        "n_runs": int(len(sel)), "n_time_steps": int(len(cmds)), "signal": "commanded excitation (action)",
-        "stage_wall_s": round(timer.seconds, 1)})
+    eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "coactivation",
+                                 "evaluate")
+    with stop_on_bad_input("coactivation"):
+        sel, cmds, bad = commands(eval_runs, study, a.min_success, a.allow_bad_inputs)
+    note_skipped("coactivation", bad)
+    with staged(at(tables.COACT_DIR, study)) as (out,):
+        write_csv(histograms(cmds), inside(out, tables.COACT_HIST, tables.COACT_DIR))
+        write_csv(extremes(cmds, a.low, a.high), inside(out, tables.COACT_EXTREMES, tables.COACT_DIR))
+        write_csv(n_active(cmds, a.active), inside(out, tables.COACT_NACTIVE, tables.COACT_DIR))
+        write_csv(sel[["algo", "her", "strength", "seed", "condition", "fraction_success"]],
+                  inside(out, tables.COACT_RUNS, tables.COACT_DIR))
+        write_meta(inside(out, tables.COACT_META, tables.COACT_DIR), {
+            "min_success": a.min_success, "active_threshold": a.active, "low": a.low, "high": a.high,
+            "n_runs": int(len(sel)), "n_time_steps": int(len(cmds)), "signal": "commanded excitation (action)",
+            "bad_inputs": bad, "n_bad_inputs": len(bad), "stage_wall_s": round(timer.seconds, 1)})
     print(f"coactivation: {len(sel)} controllers, {len(cmds)} time steps in {timer.seconds:.0f} s")
 
 

@@ -55,7 +55,15 @@ def parser(prog: str, description: str, sources: Sequence[str], argv: Sequence[s
     ap.add_param("--jobs", type=int, help="worker processes")
     ap.add_param("--keep-stale", action="store_true",
                  help="accept runs trained by other code (stale); the report then labels them at its top")
+    add_allow_bad_inputs(ap)
     return ap
+
+
+def add_allow_bad_inputs(ap: StageParser) -> None:
+    """``--allow-bad-inputs`` (``pipeline.allow-bad-inputs``): skip runs whose inputs are unreadable."""
+    ap.add_param("--allow-bad-inputs", action="store_true",
+                 help="skip a run whose input (learning curve, model.zip, MCAP log) is unreadable or "
+                      "breaks its schema instead of stopping; meta.json counts it and the report lists it")
 
 
 def study_of(a: argparse.Namespace) -> Path:
@@ -89,6 +97,11 @@ def study_variant(runs: list[GridRun]) -> str | None:
 def at(path: Path, outputs: str | Path) -> Path:
     """A ``tables`` path relocated under another outputs root."""
     return Path(outputs) / Path(path).relative_to(tables.OUTPUTS)
+
+
+def inside(out: Path, path: Path, stage_dir: Path) -> Path:
+    """A ``tables`` path under the stage directory ``stage_dir``, relocated into ``out`` (being written)."""
+    return Path(out) / Path(path).relative_to(stage_dir)
 
 
 def runs_root(outputs: str | Path, profile: str) -> Path:
@@ -195,10 +208,15 @@ def map_runs(fn: Callable[[T], R], items: Iterable[T], jobs: int, desc: str) -> 
                 out.append(fn(x))
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            pool = ProcessPoolExecutor(max_workers=jobs)
+            try:
                 for r in pool.map(fn, items):
                     out.append(r)
                     bar.update(1)
+            except BaseException:  # a failed run stops the stage now, not after every other run
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
     finally:
         bar.close()
     return out

@@ -4,7 +4,10 @@ The study root is ``outputs/<profile>/<backend>[/<variant>]``. Reads the tables 
 shrink_target and coactivation stages there (paths in :mod:`armrepro.tables`, relative to
 the study root) and their ``meta.json``. Exits non-zero
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
-was not given (with it, the report carries a warning at its top listing the missing runs).
+was not given (with it, the report carries a warning at its top listing the missing runs), and
+when an example-reach log is unreadable and ``--allow-bad-inputs`` was not given. Runs the stages
+skipped for unreadable inputs (their meta.json ``bad_inputs``) are listed at the report's top.
+``report.md`` and ``figures/`` are replaced only when the report is complete.
 
     python -m armrepro.stages.report [--profile quick] [--backend sb3] [--allow-partial] [--dpi N]   # defaults: params.yaml
 """
@@ -13,13 +16,16 @@ from __future__ import annotations
 
 import sys
 
-from armrepro.report.document import write_report
-from armrepro.report.inputs import MissingInputError, load, missing_runs, partial_reasons
-from armrepro.stages.common import add_study_args, add_study_dir_arg, study_of
+from armrepro import tables
+from armrepro.report.document import check_example_logs, write_report
+from armrepro.report.inputs import MissingInputError, bad_inputs, load, missing_runs, partial_reasons, under
+from armrepro.stages.common import add_allow_bad_inputs, add_study_args, add_study_dir_arg, study_of
 from armrepro.stages.defaults import StageParser
+from armrepro.stages.staging import staged
 
 EXIT_MISSING_TABLE = 2
 EXIT_PARTIAL = 3
+EXIT_BAD_INPUT = 4
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
                  help="write the report even if runs are missing (it then says so at its top)")
     ap.add_param("--keep-stale", action="store_true",
                  help="(the pipeline's flag) stale runs the stages accepted are labelled at the report's top")
+    add_allow_bad_inputs(ap)
     ap.add_param("--dpi", type=int, help="figure resolution (PNG dots per inch)")
     a = ap.parse_args(argv)
     if a.dpi < 20:
@@ -50,8 +57,20 @@ def main(argv: list[str] | None = None) -> int:
               + "\nTrain and evaluate the missing runs, or pass --allow-partial for a report that says it is "
                 "partial.", file=sys.stderr)
         return EXIT_PARTIAL
-    path = write_report(inp, dpi=a.dpi)
-    print(f"report: wrote {path}" + (" (PARTIAL run set: see the warning at its top)" if reasons else ""))
+    found = check_example_logs(inp)
+    if found and not a.allow_bad_inputs:
+        b, more = found[0], len(found) - 1
+        print(f"report: unreadable input of run {b['run']}:\n  {b['file']}: {b['reason']}"
+              + (f"\n  (and {more} more)" if more else "")
+              + "\nRe-evaluate the run (python -m armrepro.stages.evaluate), or pass --allow-bad-inputs "
+                "(pipeline.allow-bad-inputs) for a report that lists it at its top.", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    report, figs = under(tables.REPORT, inp.outputs), under(tables.FIGURES, inp.outputs)
+    with staged(report, figs) as (tmp_report, tmp_figs):
+        write_report(inp, tmp_report, tmp_figs, dpi=a.dpi, figures_link=figs)
+    bad = bad_inputs(inp)
+    print(f"report: wrote {report}" + (" (PARTIAL run set: see the warning at its top)" if reasons else "")
+          + (f" ({len(bad)} unreadable inputs skipped: listed at its top)" if bad else ""))
     return 0
 
 
