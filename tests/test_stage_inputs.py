@@ -350,3 +350,25 @@ def test_staged_outputs_replace_the_old_only_on_success(tmp_path: Path) -> None:
         with staged(out):
             raise SystemExit(1)
     assert [p.name for p in tmp_path.iterdir()] == ["eval"] and (out / "new.csv").read_text() == "new"
+
+
+def _mark_or_fail(args: tuple[Path, int]) -> int:
+    """A per-run function for the pool: item 1 has a bad input, every other one takes 0.2 s."""
+    import time
+
+    from armrepro.stages.inputs import BadInput
+
+    root, i = args
+    (root / f"ran-{i}").touch()
+    if i == 1:
+        raise BadInputError(BadInput(f"run-{i}", "curve.csv", "cut"))
+    time.sleep(0.2)
+    return i
+
+
+def test_a_bad_input_in_a_worker_stops_the_pool_at_once(tmp_path: Path) -> None:
+    from armrepro.stages.inputs import map_checked
+
+    with pytest.raises(SystemExit, match="unreadable input of run run-1:\n  curve.csv: cut"):
+        map_checked("evaluate", _mark_or_fail, [(tmp_path, i) for i in range(40)], jobs=2)
+    assert len(list(tmp_path.glob("ran-*"))) < 20  # the queued runs were cancelled, not all run

@@ -208,15 +208,10 @@ def map_runs(fn: Callable[[T], R], items: Iterable[T], jobs: int, desc: str) -> 
                 out.append(fn(x))
                 bar.update(1)
         else:
-            pool = ProcessPoolExecutor(max_workers=jobs)
-            try:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
                 for r in pool.map(fn, items):
                     out.append(r)
                     bar.update(1)
-            except BaseException:  # a failed run stops the stage now, not after every other run
-                pool.shutdown(wait=True, cancel_futures=True)
-                raise
-            pool.shutdown(wait=True)
     finally:
         bar.close()
     return out
