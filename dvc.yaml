@@ -20,6 +20,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -43,6 +45,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -66,6 +70,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -92,6 +98,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -117,6 +125,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -142,6 +152,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -169,6 +181,8 @@ stages:
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task

@@ -12,7 +12,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
     ("armrepro.task",),
     ("armrepro.config", "armrepro.algorithms"),
-    ("armrepro.tables", "armrepro.logs"),
+    ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip"),  # data formats
     ("armrepro.rl",),
     ("armrepro.batched",),
     ("armrepro.runs",),

@@ -26,10 +26,7 @@ cloudpickles the zip's ``data`` entry, which runs whatever code the file holds.
 
 from __future__ import annotations
 
-import io
-import json
 import random
-import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -44,10 +41,10 @@ from torch import nn
 
 from armrepro.algorithms import get as get_algorithm
 from armrepro.config import AlgoName, Config, env_kwargs
+from armrepro.model_zip import COUNTERS, POLICY_ENTRY, ControllerLoadError, read_model_zip
 from armrepro.rl.algos import SB2DDPG, SB2TD3, sb3_class
 from armrepro.rl.her import PenaltyHerReplayBuffer, SB2HerReplayBuffer
 from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, SB2DDPGPolicy, tf_init
-from armrepro.runs.controller import ControllerLoadError
 
 ADAM_KWARGS: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}  # SB2 MpiAdam / tf.train.AdamOptimizer
 
@@ -145,49 +142,6 @@ def make_vec_env(cfg: Config) -> DummyVecEnv:
 
     kwargs = env_kwargs(cfg)
     return DummyVecEnv([lambda: Monitor(ArmReachEnv(**kwargs))])
-
-
-#: the only entry of an SB3 ``model.zip`` that is loaded: the policy's state dict
-POLICY_ENTRY = "policy.pth"
-#: plain-int counters taken from the zip's ``data`` JSON (parsed as JSON only; pickled entries are ignored)
-COUNTERS = ("num_timesteps", "_n_updates", "_episode_num")
-
-
-def read_model_zip(path: str | Path) -> tuple[dict[str, th.Tensor], dict[str, int]]:
-    """(policy state dict, plain counters) of an SB3 ``model.zip``, read without unpickling anything.
-
-    ``policy.pth`` is read with ``torch.load(weights_only=True)`` (tensors only); of the ``data``
-    entry, which SB3's own ``load`` partly cloudpickles, only the plain integers of :data:`COUNTERS`
-    are used. Raises :class:`ControllerLoadError` naming the file for anything else.
-    """
-    path = Path(path)
-    try:
-        with zipfile.ZipFile(path) as z:
-            names = set(z.namelist())
-            if POLICY_ENTRY not in names:
-                raise ControllerLoadError(f"{path}: no {POLICY_ENTRY} entry: not a model.zip saved by SB3")
-            raw = z.read(POLICY_ENTRY)
-            data = z.read("data") if "data" in names else b"{}"
-    except ControllerLoadError:
-        raise
-    except (OSError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, ValueError) as err:
-        raise ControllerLoadError(f"{path}: unreadable model.zip ({type(err).__name__}: {err})") from None
-    try:
-        state = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001  UnpicklingError (not plain weights), RuntimeError, EOFError, ...
-        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        raise ControllerLoadError(f"{path}: {POLICY_ENTRY} is not a plain weights file, refused "
-                                  f"({type(err).__name__}: {first})") from None
-    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, th.Tensor)
-                                              for k, v in state.items()):
-        raise ControllerLoadError(f"{path}: {POLICY_ENTRY} is not a state dict of tensors")
-    try:
-        meta = json.loads(data.decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ControllerLoadError(f"{path}: its 'data' entry is not JSON ({err})") from None
-    counters = {n: meta[n] for n in COUNTERS
-                if isinstance(meta, dict) and type(meta.get(n)) is int}
-    return state, counters
 
 
 def load_model(path: str | Path, env: gym.Env | VecEnv, cfg: Config, device: str = "cpu") -> SB2DDPG | SB2TD3:

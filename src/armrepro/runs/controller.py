@@ -8,11 +8,8 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from armrepro.config import Config, validate
+from armrepro.model_zip import ControllerLoadError  # re-exported for callers
 from armrepro.runs import layout
-
-
-class ControllerLoadError(ValueError):
-    """A ``model.zip`` whose weights cannot be read safely, or do not fit the run's config."""
 
 
 def load_run_config(run_dir: str | Path) -> Config:
