@@ -32,9 +32,20 @@ Crash safety: the writer writes ``<path>.part`` and renames it to ``<path>`` onl
 (or a ``.part`` left by a killed process) is read back from its complete chunks by
 :func:`read_reach_log`, with a :class:`TruncatedLogWarning`; :func:`recover` rewrites such a file
 into a valid one. Keep chunks small (64 KiB default): a crash loses at most about one chunk.
+
+Integrity: every chunk carries a CRC of its records, the ``DataEnd`` record a CRC of the whole data
+section, the footer a CRC of the summary. Every reader checks them all (:mod:`armrepro.logs.scan`).
+:func:`iter_topic` is strict: a damaged file raises :class:`CorruptLogError` (a ``ValueError``
+whose message starts with the file's path and says what is wrong where). :func:`read_reach_log`
+salvages: a bad chunk is skipped and the intact chunks after it are kept, with a
+:class:`CorruptLogWarning` naming the lost chunks and why. Whenever it returns less than the whole,
+verified file it emits an :class:`IncompleteLogWarning` (the class of both warnings); it raises
+only when nothing usable is left.
 """
 
 from armrepro.logs.reader import (
+    CorruptLogError,
+    CorruptLogWarning,
     IncompleteLogWarning,
     ReachLog,
     TruncatedLogWarning,
@@ -55,6 +66,8 @@ from armrepro.logs.schema import (
 from armrepro.logs.writer import ReachLogWriter
 
 __all__ = [
+    "CorruptLogError",
+    "CorruptLogWarning",
     "FORMAT_METADATA",
     "FORMAT_VERSION",
     "IncompleteLogWarning",

@@ -1,4 +1,4 @@
-"""Reading reach logs back into pandas, and salvaging truncated ones (recovery)."""
+"""Reading reach logs back into pandas with every CRC checked, and salvaging damaged ones (recovery)."""
 
 from __future__ import annotations
 
@@ -12,14 +12,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from mcap.decoder import DecoderFactory
-from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
-from mcap.well_known import MessageEncoding
+from mcap.records import Message, Metadata
 from mcap.writer import CompressionType, Writer
 
 from armrepro.arm.params import MUSCLE_NAMES
+from armrepro.logs.scan import CorruptLogError, LogScan, scan_log
 from armrepro.logs.schema import (
     ABORT_METADATA,
     BOOL_COLUMNS,
@@ -39,23 +36,21 @@ from armrepro.logs.schema import (
 from armrepro.version import __version__
 
 __all__ = [
-    "IncompleteLogWarning", "ReachLog", "TruncatedLogWarning", "iter_topic", "read_reach_log", "recover",
+    "CorruptLogError", "CorruptLogWarning", "IncompleteLogWarning", "ReachLog", "TruncatedLogWarning",
+    "iter_topic", "read_reach_log", "recover",
 ]
-
-_MAGIC = b"\x89MCAP0\r\n"
 
 
 class IncompleteLogWarning(UserWarning):
-    """A reach log is readable but incomplete (reaches without summary, or an aborted writer)."""
+    """A reach log is readable but incomplete: what was read is less than the whole file (or unverified)."""
 
 
 class TruncatedLogWarning(IncompleteLogWarning):
     """A reach log had no valid footer/summary and was read from its complete chunks only."""
 
 
-class _JsonDecoderFactory(DecoderFactory):
-    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Any:
-        return json.loads if message_encoding == MessageEncoding.JSON else None
+class CorruptLogWarning(IncompleteLogWarning):
+    """A reach log is corrupt (CRC mismatch, garbled record); it was read from its intact chunks only."""
 
 
 @dataclass
@@ -63,10 +58,13 @@ class ReachLog:
     """An evaluation log read back: one row per step and per reach, metadata and loss report.
 
     ``steps`` also holds steps of reaches that have no summary (listed in ``incomplete_reaches``).
-    ``bytes_lost`` counts the unreadable bytes after the last complete record of a truncated file;
-    ``messages_lost_estimate`` estimates the messages in those bytes (None when it cannot be
-    estimated). Both are lower bounds: what was cut off, or still buffered in a killed writer's
-    memory, cannot be counted; ``incomplete_reaches`` names the reaches whose summary is missing.
+    ``bytes_lost`` counts the unreadable bytes of a damaged file (skipped bad chunks, a cut-off
+    tail); ``messages_lost_estimate`` is the messages lost in them: exact when the file's summary
+    survived, else estimated from the message density of the kept chunks (None when it cannot be
+    estimated); for a truncated file both are lower bounds: what was cut off, or still buffered in
+    a killed writer's memory, cannot be counted. ``incomplete_reaches`` names the reaches whose
+    summary is missing; ``losses`` says what was lost where and why, one sentence each. A step
+    kept from a reach whose ``/reach/target`` message was lost has NaN target columns.
     """
 
     steps: pd.DataFrame
@@ -77,87 +75,7 @@ class ReachLog:
     messages_lost_estimate: int | None = 0
     incomplete_reaches: list[int] = field(default_factory=list)
     path: Path | None = None
-
-
-@dataclass
-class _Salvage:
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    records: list[Message | Metadata] = field(default_factory=list)
-    n_messages: int = 0
-    n_chunks: int = 0
-    first_chunk_start: int = -1
-    good_end: int = 0  # file offset after the last complete record
-    file_size: int = 0
-    data_complete: bool = False  # a DataEnd record was reached: no message was lost
-    footer: bool = False
-    error: str = ""
-
-    @property
-    def bytes_lost(self) -> int:
-        return 0 if self.footer else self.file_size - self.good_end
-
-    @property
-    def messages_lost_estimate(self) -> int | None:
-        if self.data_complete or self.bytes_lost == 0:
-            return 0
-        if self.n_messages == 0 or self.first_chunk_start < 0 or self.good_end <= self.first_chunk_start:
-            return None
-        return round(self.bytes_lost * self.n_messages / (self.good_end - self.first_chunk_start))
-
-
-def _salvage(path: Path) -> _Salvage:
-    """Read every complete record of a possibly truncated MCAP file, in file order."""
-    out = _Salvage(file_size=path.stat().st_size)
-    with open(path, "rb") as f:
-        head = f.read(len(_MAGIC))
-        if head != _MAGIC[: len(head)]:
-            raise ValueError(f"{path}: not an MCAP file (it starts with {head!r})")
-        f.seek(0)
-        reader = StreamReader(f, skip_magic=False, emit_chunks=True, record_size_limit=out.file_size)
-        records = reader.records
-        while True:
-            try:
-                record = next(records)
-                if isinstance(record, Chunk):
-                    inner = breakup_chunk(record, validate_crc=True)
-                else:
-                    inner = [record]
-            except StopIteration:
-                break
-            except Exception as exc:  # EndOfFile, short or corrupt record, CRC mismatch, bad zstd frame
-                out.error = f"{type(exc).__name__}: {exc}".strip().rstrip(":")
-                break
-            end = f.tell()
-            if isinstance(record, Chunk):
-                n = 0
-                for r in inner:
-                    if isinstance(r, Schema):
-                        out.schemas.setdefault(r.id, r)
-                    elif isinstance(r, Channel):
-                        out.channels.setdefault(r.id, r)
-                    elif isinstance(r, Message):
-                        out.records.append(r)
-                        n += 1
-                if out.first_chunk_start < 0:
-                    out.first_chunk_start = out.good_end
-                out.n_chunks += 1
-                out.n_messages += n
-            elif isinstance(record, Schema):
-                out.schemas.setdefault(record.id, record)
-            elif isinstance(record, Channel):
-                out.channels.setdefault(record.id, record)
-            elif isinstance(record, Message):  # unchunked files
-                out.records.append(record)
-                out.n_messages += 1
-            elif isinstance(record, Metadata):
-                out.records.append(record)
-            elif isinstance(record, DataEnd):
-                out.data_complete = True
-            elif isinstance(record, Footer):
-                out.footer = True
-            out.good_end = end
-    return out
+    losses: list[str] = field(default_factory=list)
 
 
 def _typed_frame(rows: list[dict[str, Any]], columns: tuple[str, ...]) -> pd.DataFrame:
@@ -193,41 +111,33 @@ def _frames(by_topic: dict[str, list[dict[str, Any]]]) -> tuple[pd.DataFrame, pd
     return steps, reaches
 
 
-def _read_indexed(path: Path) -> tuple[dict[str, list[dict[str, Any]]], dict[str, dict[str, str]]]:
-    by_topic: dict[str, list[dict[str, Any]]] = {t: [] for t in NUMERIC_TOPICS}
-    with open(path, "rb") as f:
-        f.seek(-len(_MAGIC), os.SEEK_END)
-        if f.read(len(_MAGIC)) != _MAGIC:
-            raise ValueError("the file does not end with the MCAP magic (no footer)")
-        f.seek(0)
-        reader = make_reader(f, validate_crcs=True, decoder_factories=[_JsonDecoderFactory()])
-        summary = reader.get_summary()
-        if summary is None or summary.statistics is None:
-            raise ValueError("the file has no summary section")
-        for _schema, channel, _message, decoded in reader.iter_decoded_messages(
-                topics=list(NUMERIC_TOPICS), log_time_order=False):
-            by_topic[channel.topic].append(decoded)
-        counts = summary.statistics.channel_message_counts
-        for cid, channel in summary.channels.items():
-            if channel.topic in by_topic and counts.get(cid, 0) != len(by_topic[channel.topic]):
-                raise ValueError(f"{channel.topic}: read {len(by_topic[channel.topic])} messages, "
-                                 f"the summary lists {counts.get(cid, 0)}")
-        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    return by_topic, metadata
-
-
-def _from_salvage(s: _Salvage) -> tuple[dict[str, list[dict[str, Any]]], dict[str, dict[str, str]]]:
+def _decode(scan: LogScan) -> tuple[dict[str, list[dict[str, Any]]], dict[str, dict[str, str]]]:
+    """The numeric topics' JSON messages and the metadata records of a scan, in file order."""
     by_topic: dict[str, list[dict[str, Any]]] = {t: [] for t in NUMERIC_TOPICS}
     metadata: dict[str, dict[str, str]] = {}
-    topic_of = {cid: ch.topic for cid, ch in s.channels.items()}
-    for r in s.records:
+    topic_of = {cid: ch.topic for cid, ch in scan.channels.items()}
+    for r in scan.records:
         if isinstance(r, Metadata):
             metadata[r.name] = dict(r.metadata)
-        else:
-            rows = by_topic.get(topic_of.get(r.channel_id, ""))
-            if rows is not None:
-                rows.append(json.loads(r.data))
+            continue
+        rows = by_topic.get(topic_of.get(r.channel_id, ""))
+        if rows is not None:
+            rows.append(_json(scan.path, r))
     return by_topic, metadata
+
+
+def _json(path: Path, message: Message) -> Any:
+    """A message's JSON payload; CorruptLogError (naming the file) if it is not JSON."""
+    try:
+        return json.loads(message.data)
+    except ValueError as exc:  # only possible in a chunk without CRC
+        raise CorruptLogError(f"{path}: message at log time {message.log_time} ns of channel "
+                              f"{message.channel_id} is not JSON ({exc})") from None
+
+
+def _usable(scan: LogScan) -> int:
+    """Messages of the scan whose channel is known."""
+    return sum(1 for r in scan.records if isinstance(r, Message) and r.channel_id in scan.channels)
 
 
 def _ordered_missing(steps: pd.DataFrame, reaches: pd.DataFrame) -> list[int]:
@@ -241,45 +151,54 @@ def _short_list(values: list[int], limit: int = 10) -> str:
 
 
 def read_reach_log(path: str | Path) -> ReachLog:
-    """Read a reach log into pandas; a truncated file is read from its complete chunks, with a warning."""
+    """Read a reach log into pandas, every CRC checked; a damaged file is read from its intact chunks.
+
+    Whenever less than the whole, verified file is returned, an :class:`IncompleteLogWarning` is
+    emitted: :class:`CorruptLogWarning` (CRC mismatch, garbled record: the bad chunks are skipped,
+    the intact ones after them kept), :class:`TruncatedLogWarning` (no footer: read up to the cut),
+    or the plain class (reaches without summary, an aborted writer). Raises
+    :class:`CorruptLogError` only when nothing usable is left (no intact message, or not MCAP).
+    """
     path = Path(path)
     if not path.exists():
         part = path.with_name(path.name + ".part")
         hint = f"; an unfinished {part.name} exists (read it, or salvage it with recover())" \
             if part.exists() else ""
         raise FileNotFoundError(f"{path}: no such reach log{hint}")
-    salvage: _Salvage | None = None
-    index_error = ""
-    try:
-        by_topic, metadata = _read_indexed(path)
-    except Exception as exc:  # no footer/summary (truncated, killed writer), or a corrupt index
-        index_error = f"{type(exc).__name__}: {exc}"
-        salvage = _salvage(path)
-        by_topic, metadata = _from_salvage(salvage)
+    scan = scan_log(path)
+    empty_but_whole = scan.data_end and not any(loss.start < scan.good_end for loss in scan.losses)
+    if not scan.complete and _usable(scan) == 0 and not empty_but_whole:
+        raise scan.error("nothing usable could be read: ")
+    by_topic, metadata = _decode(scan)
     steps, reaches = _frames(by_topic)
     missing = _ordered_missing(steps, reaches)
-    log = ReachLog(steps=steps, reaches=reaches, metadata=metadata, incomplete_reaches=missing, path=path)
+    log = ReachLog(steps=steps, reaches=reaches, metadata=metadata, incomplete_reaches=missing, path=path,
+                   losses=[loss.describe() for loss in scan.losses])
 
-    if salvage is not None:
+    if not scan.complete:
         log.recovered = True
-        log.bytes_lost = salvage.bytes_lost
-        log.messages_lost_estimate = salvage.messages_lost_estimate
-        per_step = (salvage.n_messages / len(steps)) if len(steps) else None
+        log.bytes_lost = scan.bytes_lost
+        log.messages_lost_estimate = scan.messages_lost_estimate
+        per_step = (scan.n_messages / len(steps)) if len(steps) else None
         est = log.messages_lost_estimate
         lost = (f"~{est} messages" if est is not None else "an unknown number of messages") + (
             f", ~{round(est / per_step)} steps" if est is not None and per_step else "")
         last = (f"; last complete step: reach {steps['reach'].iat[-1]} step {steps['step'].iat[-1]}"
                 if len(steps) else "")
-        why = ("no valid MCAP footer/summary (file truncated, or its writer was killed before close())"
-               if not salvage.footer else f"its index could not be used ({index_error})")
+        where = "after the last complete record"
+        if scan.corrupt:
+            why, category, where = f"corrupt: {scan.describe()}", CorruptLogWarning, "in the damaged parts"
+        else:
+            why = (f"no valid MCAP footer/summary (file truncated, or its writer was killed before close()): "
+                   f"{scan.describe()}")
+            category = TruncatedLogWarning
         warnings.warn(
-            f"{path}: {why}; kept {salvage.n_chunks} complete chunks = {salvage.n_messages} messages, "
-            f"{len(steps)} steps, {len(reaches)} reach summaries; {log.bytes_lost} of {salvage.file_size} "
-            f"bytes after the last complete record are unreadable ({lost} lost in them; data cut off "
-            f"or never written by a killed writer cannot be counted){last}; reaches with steps "
-            f"but no /reach/summary: {_short_list(missing)}. Salvage with "
-            f"armrepro.logs.recover(src, dst).",
-            TruncatedLogWarning, stacklevel=2)
+            f"{path}: {why}; kept {scan.n_chunks} complete chunks = {scan.n_messages} messages, "
+            f"{len(steps)} steps, {len(reaches)} reach summaries; {log.bytes_lost} of {scan.file_size} "
+            f"bytes {where} are unreadable ({lost} lost in them; data cut off or never written by a killed "
+            f"writer cannot be counted){last}; reaches with steps but no /reach/summary: "
+            f"{_short_list(missing)}. Salvage with armrepro.logs.recover(src, dst).",
+            category, stacklevel=2)
     elif missing or ABORT_METADATA in metadata:
         notes = []
         if ABORT_METADATA in metadata:
@@ -295,14 +214,14 @@ def read_reach_log(path: str | Path) -> ReachLog:
 
 
 def recover(src: str | Path, dst: str | Path) -> int:
-    """Copy every complete chunk (and metadata) of a possibly truncated MCAP file into a valid file."""
+    """Copy every intact chunk's messages (and the metadata) of a damaged MCAP file into a valid file."""
     src, dst = Path(src), Path(dst)
-    s = _salvage(src)
+    s = scan_log(src)
     tmp = dst.with_name(dst.name + ".recover.part")
     schema_map: dict[int, int] = {}
     channel_map: dict[int, int] = {}
     with open(tmp, "wb") as f:
-        w = Writer(f, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
+        w = Writer(f, chunk_size=64 * 1024, compression=CompressionType.ZSTD, enable_data_crcs=True)
         w.start(profile="", library=f"armrepro {__version__} recover")
         for sid in sorted(s.schemas):
             sch = s.schemas[sid]
@@ -323,6 +242,7 @@ def recover(src: str | Path, dst: str | Path) -> int:
             "bytes_lost": str(s.bytes_lost),
             "messages_lost_estimate": "unknown" if s.messages_lost_estimate is None
             else str(s.messages_lost_estimate),
+            "losses": s.describe(),
         })
         w.finish()
         f.flush()
@@ -332,8 +252,16 @@ def recover(src: str | Path, dst: str | Path) -> int:
 
 
 def iter_topic(path: str | Path, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
-    """Yield (log_time, decoded JSON message) of one topic of a complete log, in file order."""
-    with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[_JsonDecoderFactory()])
-        for _s, _c, message, decoded in reader.iter_decoded_messages(topics=[topic], log_time_order=False):
-            yield message.log_time, decoded
+    """Yield (log_time in ns, decoded JSON message) of one topic of a complete log, in file order.
+
+    Strict: the whole file is checked first (every CRC, the framing, the summary's counts); a
+    truncated or corrupt file raises :class:`CorruptLogError` naming it, before anything is yielded.
+    """
+    path = Path(path)
+    scan = scan_log(path)
+    if not scan.complete:
+        raise scan.error()
+    wanted = {cid for cid, ch in scan.channels.items() if ch.topic == topic}
+    messages = [r for r in scan.records if isinstance(r, Message) and r.channel_id in wanted]
+    for message in messages:
+        yield message.log_time, _json(path, message)

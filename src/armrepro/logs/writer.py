@@ -102,7 +102,8 @@ class ReachLogWriter:
 
         self._file = open(self.part_path, "wb")
         self._closed = False
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                              enable_data_crcs=True)  # DataEnd CRC: every data byte is checked
         self._writer.start(profile="", library=f"armrepro {__version__} (mcap python writer)")
         self._channel: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
