@@ -63,7 +63,9 @@ class ReachLog:
     survived, else estimated from the message density of the kept chunks (None when it cannot be
     estimated); for a truncated file both are lower bounds: what was cut off, or still buffered in
     a killed writer's memory, cannot be counted. ``incomplete_reaches`` names the reaches whose
-    summary is missing; ``losses`` says what was lost where and why, one sentence each. A step
+    summary is missing; ``losses`` says what was lost where and why, one sentence each, and
+    ``chunks_lost`` numbers the lost chunks (from 0, in file order; complete only when the file's
+    summary survived). A step
     kept from a reach whose ``/reach/target`` message was lost has NaN target columns.
     """
 
@@ -76,6 +78,7 @@ class ReachLog:
     incomplete_reaches: list[int] = field(default_factory=list)
     path: Path | None = None
     losses: list[str] = field(default_factory=list)
+    chunks_lost: list[int] = field(default_factory=list)
 
 
 def _typed_frame(rows: list[dict[str, Any]], columns: tuple[str, ...]) -> pd.DataFrame:
@@ -101,12 +104,14 @@ def _frames(by_topic: dict[str, list[dict[str, Any]]]) -> tuple[pd.DataFrame, pd
     target = _typed_frame(by_topic[TOPIC_TARGET], ("reach", "step") + TARGET_FIELDS)
     target.columns = ["reach", "step", "target_q1", "target_q2", "target_x", "target_y", "radius"]
     keys = ["reach", "step"]
-    # Inner joins drop a step whose messages were split by a truncation; file order is kept.
+    # Inner joins drop a step whose messages were split by a truncation or a lost chunk.
     steps = state.merge(exc, on=keys, how="inner").merge(act, on=keys, how="inner")
-    steps = steps.merge(target, on=keys, how="left")
-    target_cols = ["target_q1", "target_q2", "target_x", "target_y", "radius"]
-    steps[target_cols] = steps.groupby("reach", sort=False)[target_cols].ffill()
-    steps = steps[list(STEP_COLUMNS)].reset_index(drop=True)
+    # Each step takes its reach's latest target at or before it, also when the step that target
+    # came with was dropped; file order is kept.
+    steps["_row"] = np.arange(len(steps))
+    steps = pd.merge_asof(steps.sort_values("step", kind="stable"), target.sort_values("step", kind="stable"),
+                          on="step", by="reach", direction="backward")
+    steps = steps.sort_values("_row")[list(STEP_COLUMNS)].reset_index(drop=True)
     reaches = _typed_frame(by_topic[TOPIC_SUMMARY], REACH_COLUMNS)
     return steps, reaches
 
@@ -173,7 +178,7 @@ def read_reach_log(path: str | Path) -> ReachLog:
     steps, reaches = _frames(by_topic)
     missing = _ordered_missing(steps, reaches)
     log = ReachLog(steps=steps, reaches=reaches, metadata=metadata, incomplete_reaches=missing, path=path,
-                   losses=[loss.describe() for loss in scan.losses])
+                   losses=[loss.describe() for loss in scan.losses], chunks_lost=scan.chunks_lost)
 
     if not scan.complete:
         log.recovered = True

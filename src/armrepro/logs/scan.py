@@ -24,15 +24,21 @@ from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import (
+    AttachmentIndex,
     Channel,
     Chunk,
+    ChunkIndex,
     DataEnd,
     Footer,
+    Header,
     McapRecord,
     Message,
     MessageIndex,
     Metadata,
+    MetadataIndex,
     Schema,
+    Statistics,
+    SummaryOffset,
 )
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.summary import Summary
@@ -43,6 +49,11 @@ MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, summary_crc
 _DATA_END_SIZE = 1 + 8 + 4  # opcode, length, data_section_crc
 _MIN_CHUNK_BODY = 8 + 8 + 8 + 4 + 4 + 8  # start/end time, size, crc, compression length, data length
+
+_OPCODES = frozenset(int(op) for op in Opcode)
+
+#: Records that belong to the summary section or the footer, never to the data section.
+_SUMMARY_RECORDS = (AttachmentIndex, ChunkIndex, Footer, MetadataIndex, Statistics, SummaryOffset)
 
 #: Loss kinds that mean corruption (the others mean a truncated file).
 CORRUPT_KINDS = frozenset({"crc", "chunk", "garbled", "framing", "data-crc", "summary", "count"})
@@ -108,6 +119,11 @@ class LogScan:
     def corrupt(self) -> bool:
         """True if any loss is corruption rather than truncation."""
         return any(loss.corrupt for loss in self.losses)
+
+    @property
+    def chunks_lost(self) -> list[int]:
+        """Numbers (from 0, file order) of the chunks known to be lost; without a summary, some may be missing."""
+        return sorted({k for loss in self.losses for k in (loss.chunks or [])})
 
     @property
     def bytes_lost(self) -> int:
@@ -182,25 +198,37 @@ def _chunk_at(buf: bytes, i: int, limit: int) -> bool:
 
 
 def _tail(scan: LogScan, buf: bytes) -> int | None:
-    """Check the footer's summary CRC and read the summary; returns the DataEnd offset it implies."""
+    """Check the footer's summary CRC and read the summary; returns the DataEnd offset it implies.
+
+    Without the trailing magic, a footer counts only if its CRC checks out (the magic alone was hit);
+    otherwise the file is taken as truncated and the data pass says where it ends.
+    """
     size = len(buf)
     footer_at = size - len(MAGIC) - _FOOTER_SIZE
-    if footer_at < len(MAGIC) or buf[-len(MAGIC):] != MAGIC or buf[footer_at] != Opcode.FOOTER:
-        return None  # no footer: a truncated file (the data pass says where it ends)
+    magic = buf[-len(MAGIC):] == MAGIC
+
+    def bad(start: int, detail: str) -> None:
+        if magic:  # with its magic in place the end of the file is there: the footer is corrupt
+            scan.losses.append(Loss("summary", start, size, detail))
+
+    if footer_at < len(MAGIC) or buf[footer_at] != Opcode.FOOTER or struct.unpack_from(
+            "<Q", buf, footer_at + 1)[0] != _FOOTER_SIZE - 9:
+        bad(max(footer_at, 0), f"garbled footer record at byte offset {footer_at}")
+        return None
     summary_start, _summary_offset_start, summary_crc = struct.unpack_from("<QQI", buf, footer_at + 9)
     end = summary_start if summary_start else footer_at
-    if struct.unpack_from("<Q", buf, footer_at + 1)[0] != _FOOTER_SIZE - 9 or not (
-            len(MAGIC) + _DATA_END_SIZE <= end <= footer_at):
-        scan.losses.append(Loss("summary", footer_at, size, f"garbled footer at byte offset {footer_at} "
-                                f"(summary start {summary_start} is not inside the file)"))
+    if not len(MAGIC) + _DATA_END_SIZE <= end <= footer_at:
+        bad(footer_at, f"garbled footer at byte offset {footer_at} (summary start {summary_start} is not "
+                       f"inside the file)")
         return None
-    covered = buf[summary_start:footer_at + _FOOTER_SIZE - 4] if summary_start else buf[
-        footer_at:footer_at + _FOOTER_SIZE - 4]
+    covered = buf[end:footer_at + _FOOTER_SIZE - 4]
     if summary_crc and zlib.crc32(covered) != summary_crc:
-        scan.losses.append(Loss("summary", end, size, f"CRC mismatch in the summary section and footer "
-                                f"(bytes {end}-{size}: expected {summary_crc:#010x}, calculated "
-                                f"{zlib.crc32(covered):#010x})"))
+        bad(end, f"CRC mismatch in the summary section and footer (bytes {end}-{size}: expected "
+                 f"{summary_crc:#010x}, calculated {zlib.crc32(covered):#010x})")
         return None
+    if not magic:
+        scan.losses.append(Loss("summary", size - len(MAGIC), size,
+                                f"garbled trailing magic at byte offset {size - len(MAGIC)}"))
     if summary_start:
         try:
             scan.summary = SeekingReader(io.BytesIO(buf), record_size_limit=size).get_summary()
@@ -292,23 +320,26 @@ class _Pass:
             frame = _framing(buf, start)
             try:
                 record = next(records)
-            except StopIteration:  # a footer inside the data section: garbled bytes that look like one
-                return self.skip(start, "a footer before the DataEnd record")
+            except StopIteration:  # the reader stops only after a footer, which is skipped above
+                return self.skip(start, "the reader stopped before the DataEnd record")
             except Exception as exc:  # a cut or garbled record: EndOfFile, struct.error, bad UTF-8, ...
                 return self.skip(start, f"{type(exc).__name__}: {exc}".rstrip(": "))
             end = bio.tell()
             assert frame is not None  # the reader read a record header at start
             opcode, framed_end = frame
-            if end != framed_end:  # a record of unknown opcode was skipped: a flipped opcode byte
+            if opcode not in _OPCODES:  # the reader skipped it silently: a flipped opcode byte
                 return self.skip(start, f"unknown record opcode {opcode:#04x}")
+            if isinstance(record, _SUMMARY_RECORDS) or (isinstance(record, Header) and start != len(MAGIC)):
+                return self.skip(start, f"a {type(record).__name__} record inside the data section")
             true_end = start + _record_size(record)
-            if true_end != end:  # padding: a length field that lies; resume where the content ends
-                scan.losses.append(Loss("framing", start, start, f"garbled length field of the "
-                                        f"{type(record).__name__} record at byte offset {start} ({end - start} "
-                                        f"bytes claimed, {true_end - start} used)"))
-                if isinstance(record, Chunk):
-                    self.take_chunk(record, start, true_end)
-                return true_end
+            if true_end != framed_end and isinstance(record, Chunk):  # a chunk's length field lies
+                scan.losses.append(Loss("framing", start, start, f"garbled length field of {self.label(start)} "
+                                        f"({framed_end - start} bytes claimed, {true_end - start} used)"))
+                self.take_chunk(record, start, true_end)
+                return true_end  # resume where its content ends
+            if true_end != framed_end:
+                return self.skip(start, f"its length field claims {framed_end - start} bytes, its content has "
+                                        f"{true_end - start}")
             if isinstance(record, Chunk):
                 self.take_chunk(record, start, end)
             elif isinstance(record, Schema):
@@ -332,8 +363,6 @@ class _Pass:
                         f"{calculated:#010x}) although every chunk passed its CRC: a record outside the "
                         f"chunks (header, metadata, message index or chunk header) is corrupt"))
                 return None
-            elif isinstance(record, Footer):
-                return self.skip(start, "a footer before the DataEnd record")
             scan.good_end = end
 
     def take_chunk(self, chunk: Chunk, start: int, end: int) -> None:
