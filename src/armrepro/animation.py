@@ -208,11 +208,12 @@ def _palette(first: Image.Image) -> Image.Image:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    from armrepro.logs import FORMAT_METADATA, read_reach_log
+    from armrepro.logs import FORMAT_METADATA, CorruptLogError, read_reach_log
 
     ap = argparse.ArgumentParser(prog="python -m armrepro.animation", description=__doc__.split("\n\n")[0])
     ap.add_argument("log", type=Path, help="a reach log (.mcap) written by armrepro")
-    ap.add_argument("--out", type=Path, default=None, help="GIF to write (default: LOG with .gif)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="GIF to write (default: LOG with .gif); missing directories are created")
     ap.add_argument("--every", type=int, default=2, help="draw every N-th control step (default 2)")
     ap.add_argument("--dpi", type=int, default=100, help="resolution (default 100: 640x360 px)")
     args = ap.parse_args(argv)
@@ -222,9 +223,20 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--dpi must be >= 10")
     if not args.log.is_file():
         ap.error(f"{args.log}: no such file")
-    log = read_reach_log(args.log)
-    meta = log.metadata.get(FORMAT_METADATA, {})
     out = args.out or args.log.with_suffix(".gif")
+    if out.is_dir():
+        ap.error(f"--out {out}: is a directory; give the GIF's file name")
+    try:
+        log = read_reach_log(args.log)
+    except CorruptLogError as exc:  # nothing usable in the log: one line, no traceback
+        raise SystemExit(f"error: {exc}") from None
+    meta = log.metadata.get(FORMAT_METADATA, {})
+    if len(log.steps) == 0:
+        raise SystemExit(f"error: {args.log}: the log holds no steps to animate")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)  # --out missing_dir/x.gif creates missing_dir
+    except OSError as exc:  # a parent is a file, or not writable
+        ap.error(f"--out {out}: cannot create its directory ({exc.strerror})")
     n = render_gif(log.steps, out, log.reaches, float(meta.get("upper_arm_length", _ARM.upper_arm_length)),
                    float(meta.get("forearm_length", _ARM.endpoint_from_elbow)), args.every, args.dpi,
                    title=args.log.name)
