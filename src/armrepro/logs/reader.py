@@ -65,8 +65,8 @@ class ReachLog:
     a killed writer's memory, cannot be counted. ``incomplete_reaches`` names the reaches whose
     summary is missing; ``losses`` says what was lost where and why, one sentence each, and
     ``chunks_lost`` numbers the lost chunks (from 0, in file order; complete only when the file's
-    summary survived). A step
-    kept from a reach whose ``/reach/target`` message was lost has NaN target columns.
+    summary survived). A kept step whose reach lost every ``/reach/target`` message at or before
+    it has NaN target columns.
     """
 
     steps: pd.DataFrame

@@ -122,7 +122,7 @@ class LogScan:
 
     @property
     def chunks_lost(self) -> list[int]:
-        """Numbers (from 0, file order) of the chunks known to be lost; without a summary, some may be missing."""
+        """Numbers (from 0, file order) of the chunks known lost; without a summary some may be missing."""
         return sorted({k for loss in self.losses for k in (loss.chunks or [])})
 
     @property
@@ -132,7 +132,7 @@ class LogScan:
 
     @property
     def messages_lost_estimate(self) -> int | None:
-        """Messages lost: exact from a verified summary, else estimated from the density of the kept chunks."""
+        """Messages lost: exact from a verified summary, else estimated from the kept chunks' density."""
         if self.summary is not None and self.summary.statistics is not None:
             return max(0, self.summary.statistics.message_count - self.n_messages)
         data_lost = [loss for loss in self.losses if loss.kind in ("crc", "chunk", "garbled", "truncated")
@@ -174,6 +174,12 @@ def _framing(buf: bytes, start: int) -> tuple[int, int] | None:
     return opcode, start + 9 + length
 
 
+def _plausible(buf: bytes, at: int) -> bool:
+    """True if a record of a known opcode, ending inside the file, could start at byte ``at``."""
+    frame = _framing(buf, at)
+    return frame is not None and frame[0] in _OPCODES and frame[1] <= len(buf)
+
+
 def _chunk_at(buf: bytes, i: int, limit: int) -> bool:
     """True if a chunk record that passes its CRC starts at byte ``i`` (and ends before ``limit``)."""
     if i + 9 + _MIN_CHUNK_BODY > limit:
@@ -188,13 +194,20 @@ def _chunk_at(buf: bytes, i: int, limit: int) -> bool:
     if _MIN_CHUNK_BODY + clen + dlen != length:
         return False
     try:
-        chunk = next(StreamReader(io.BytesIO(buf[i:i + 9 + length]), skip_magic=True, emit_chunks=True).records)
-        if not isinstance(chunk, Chunk):
-            return False
-        breakup_chunk(chunk, validate_crc=True)
-        return True
-    except Exception:  # not a chunk after all: any parse, decompression or CRC failure
+        record = io.BytesIO(buf[i:i + 9 + length])
+        chunk = next(StreamReader(record, skip_magic=True, emit_chunks=True).records)
+    except Exception:  # not a chunk record after all
         return False
+    return isinstance(chunk, Chunk) and _intact(chunk)
+
+
+def _intact(chunk: Chunk) -> bool:
+    """True if a chunk decompresses and passes its CRC."""
+    try:
+        breakup_chunk(chunk, validate_crc=True)
+    except Exception:  # any decompression, parse or CRC failure
+        return False
+    return True
 
 
 def _tail(scan: LogScan, buf: bytes) -> int | None:
@@ -252,7 +265,7 @@ def _anchors(scan: LogScan, data_end_at: int | None) -> list[int]:
 
 
 def _resync(buf: bytes, after: int, anchors: list[int], limit: int) -> int | None:
-    """The first offset after ``after`` where reading can resume: an indexed record, or a chunk passing its CRC."""
+    """The first offset after ``after`` to resume at: an indexed record, or a chunk passing its CRC."""
     if anchors:
         k = bisect.bisect_right(anchors, after)
         return anchors[k] if k < len(anchors) else None
@@ -332,14 +345,16 @@ class _Pass:
             if isinstance(record, _SUMMARY_RECORDS) or (isinstance(record, Header) and start != len(MAGIC)):
                 return self.skip(start, f"a {type(record).__name__} record inside the data section")
             true_end = start + _record_size(record)
-            if true_end != framed_end and isinstance(record, Chunk):  # a chunk's length field lies
-                scan.losses.append(Loss("framing", start, start, f"garbled length field of {self.label(start)} "
-                                        f"({framed_end - start} bytes claimed, {true_end - start} used)"))
-                self.take_chunk(record, start, true_end)
-                return true_end  # resume where its content ends
-            if true_end != framed_end:
-                return self.skip(start, f"its length field claims {framed_end - start} bytes, its content has "
-                                        f"{true_end - start}")
+            if true_end != framed_end:  # a length field lies: the record's, or one inside it
+                claims = f"the record claims {framed_end - start} bytes, its content {true_end - start}"
+                # An intact chunk is kept; reading resumes where a record plausibly starts.
+                resume = next((at for at in (framed_end, true_end) if _plausible(buf, at)), None)
+                if resume is None or not (isinstance(record, Chunk) and _intact(record)):
+                    return self.skip(start, f"length fields disagree: {claims}")
+                scan.losses.append(Loss("framing", start, start,
+                                        f"garbled length field of {self.label(start)} ({claims})"))
+                self.take_chunk(record, start, resume)
+                return resume
             if isinstance(record, Chunk):
                 self.take_chunk(record, start, end)
             elif isinstance(record, Schema):
@@ -426,7 +441,7 @@ class _Pass:
 
 
 def scan_log(path: str | Path) -> LogScan:
-    """Scan an MCAP file, checking every CRC; raises :class:`CorruptLogError` only if it is not MCAP at all."""
+    """Scan an MCAP file, checking every CRC; raises :class:`CorruptLogError` only if it is not MCAP."""
     path = Path(path)
     buf = path.read_bytes()
     if buf[: len(MAGIC)] != MAGIC:
