@@ -6,8 +6,9 @@
 1. An uninterrupted sweep of the smoke grid (``python -m armrepro -m profile=smoke``) is the reference,
    and its wall time T.
 2. The same sweep is started in another root and SIGKILLed (its whole process group) after a
-   random delay in [1 s, T], ``--kills`` times; each kill is followed by the same command again,
-   which resumes. Finally it runs to the end.
+   random delay in [1 s, the time the unfinished runs still need (T times their share) + 10 s],
+   until it was killed ``--kills`` times or it finished; each kill is followed by the same
+   command again, which resumes. Finally it runs to the end.
 3. Every run is compared with the reference: learning curve (without timings), policy weights,
    the final evaluation's reaches and steps, done.json's results. Leftover checkpoints and temp
    files are counted.
@@ -38,10 +39,13 @@ RESULT_FIELDS = ("config_hash", "code_fingerprint", "run", "condition", "steps",
                  "ttt_median", "trained")
 
 
+EXTRA: list[str] = []  # overrides from --steps
+
+
 def sweep_cmd(root: Path, backend: str) -> list[str]:
     """The smoke-grid sweep into ``root``."""
     return [sys.executable, "-m", "armrepro", "-m", "profile=smoke", f"backend={backend}",
-            f"out_root={root}", "progress_bar=false"]
+            f"out_root={root}", "progress_bar=false", *EXTRA]
 
 
 def run_sweep(root: Path, backend: str, kill_after: float | None) -> tuple[float, bool]:
@@ -89,7 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kills", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0, help="seed of the random kill times")
     ap.add_argument("--out", type=Path, default=Path("/tmp/armrepro-fault-campaign"))
+    ap.add_argument("--steps", type=int, default=400,
+                    help="training steps per run (checkpoints every 200; smoke: 400)")
     args = ap.parse_args(argv)
+    if args.steps != 400:
+        EXTRA.extend([f"profile.total_timesteps={args.steps}", "profile.eval_every=200"])
     rng = np.random.default_rng(args.seed)
     ref_root, root = args.out / f"{args.backend}-ref", args.out / f"{args.backend}-killed"
     for r in (ref_root, root):
@@ -97,13 +105,17 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"{r} exists: choose another --out")
     t_ref, _ = run_sweep(ref_root, args.backend, None)
     print(f"reference sweep: {t_ref:.0f} s, {len(run_dirs(ref_root))} runs", flush=True)
+    n_ref = len(run_dirs(ref_root))
     kills = 0
-    for i in range(args.kills):
-        delay = float(rng.uniform(1.0, t_ref))
+    while kills < args.kills:
+        left = 1.0 - len(run_dirs(root)) / n_ref
+        delay = float(rng.uniform(1.0, t_ref * left + 10.0))
         wall, killed = run_sweep(root, args.backend, delay)
         kills += killed
-        print(f"kill {i + 1}/{args.kills}: after {delay:.1f} s -> {'killed' if killed else 'finished first'}, "
+        print(f"kill {kills}/{args.kills}: after {delay:.1f} s -> {'killed' if killed else 'finished first'}, "
               f"{len(run_dirs(root))} runs finished so far", flush=True)
+        if not killed:
+            break
     wall, _ = run_sweep(root, args.backend, None)
     print(f"final rerun: {wall:.0f} s", flush=True)
     ref, got = run_dirs(ref_root), run_dirs(root)
