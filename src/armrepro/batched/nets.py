@@ -216,15 +216,22 @@ class StackedCritic(nn.Module):
             q.init_seed(k, gen)
 
 
+#: a flat buffer's length is rounded up to a multiple of this: vectorised element-wise kernels
+#: (the fused Adam step) then have no scalar remainder loop, which rounds differently from the
+#: vector lanes, so an element's result does not depend on where it lies, hence not on K.
+FLAT_ALIGN = 64
+
+
 def flatten_parameters(module: nn.Module) -> th.Tensor:
     """Re-point every parameter of ``module`` into one contiguous buffer (returned; same order).
 
     The parameters stay separate leaf tensors (views of the buffer), so the model is unchanged;
     an optimiser or a polyak step on the buffer then costs a few large element-wise operations
-    instead of a few per parameter.
+    instead of a few per parameter. The buffer ends in zeros up to a multiple of :data:`FLAT_ALIGN`.
     """
     params = list(module.parameters())
-    flat = th.zeros(sum(p.numel() for p in params))
+    n_total = sum(p.numel() for p in params)
+    flat = th.zeros(-(-n_total // FLAT_ALIGN) * FLAT_ALIGN)
     offset = 0
     with th.no_grad():
         for p in params:
@@ -311,6 +318,7 @@ __all__ = [
     "ACT_HIGH",
     "ACT_LOW",
     "AG",
+    "FLAT_ALIGN",
     "DG",
     "OBS_DIM",
     "OBS_KEYS",

@@ -89,6 +89,17 @@ def draw_target_noise(gens: Sequence[th.Generator], n: int, batch: int, std: flo
     return out.transpose(0, 1)
 
 
+def _flat_grad(grads: Sequence[th.Tensor], flat: th.Tensor) -> th.Tensor:
+    """The parameters' gradients in ``flat``'s layout (:func:`~armrepro.batched.nets.flatten_parameters`; zero padding)."""
+    out = th.zeros_like(flat)
+    offset = 0
+    for g in grads:
+        n = g.numel()
+        out[offset:offset + n].view_as(g).copy_(g)
+        offset += n
+    return out
+
+
 class BatchedLearner:
     """Stacked Adam optimisers and the update rule for a :class:`StackedPolicy`.
 
@@ -103,8 +114,9 @@ class BatchedLearner:
         self.critic_params = list(policy.critic.parameters())
         self.actor_flat = th.nn.Parameter(policy.flat["actor"])
         self.critic_flat = th.nn.Parameter(policy.flat["critic"])
-        self.actor_opt = th.optim.Adam([self.actor_flat], lr=conf.actor_lr, **ADAM_KWARGS)
-        self.critic_opt = th.optim.Adam([self.critic_flat], lr=conf.critic_lr, **ADAM_KWARGS)
+        # fused: one kernel per step instead of ~10 element-wise passes over the buffer (same formula)
+        self.actor_opt = th.optim.Adam([self.actor_flat], lr=conf.actor_lr, fused=True, **ADAM_KWARGS)
+        self.critic_opt = th.optim.Adam([self.critic_flat], lr=conf.critic_lr, fused=True, **ADAM_KWARGS)
         self.n_updates = 0
 
     def adam_moments(self, net: str) -> list[tuple[th.Tensor, th.Tensor]]:
@@ -148,7 +160,7 @@ class BatchedLearner:
         per_seed = sum(((q - target) ** 2).mean(dim=(1, 2)) for q in current)
         assert isinstance(per_seed, th.Tensor)
         grads = th.autograd.grad(per_seed.sum(), self.critic_params)
-        self.critic_flat.grad = th.cat([g.reshape(-1) for g in grads])
+        self.critic_flat.grad = _flat_grad(grads, self.critic_flat)
         self.critic_opt.step()
         critic_loss = per_seed.detach()
 
@@ -168,7 +180,7 @@ class BatchedLearner:
         pol = self.policy
         per_seed_a = -pol.critic.q1(obs, pol.actor(obs)).mean(dim=(1, 2))
         grads = th.autograd.grad(per_seed_a.sum(), self.actor_params)
-        return th.cat([g.reshape(-1) for g in grads]), per_seed_a
+        return _flat_grad(grads, self.actor_flat), per_seed_a
 
     def seed_adam_state(self, k: int) -> dict[str, Any]:
         """Seed ``k``'s Adam state: step counts and per-parameter moment slices (for checkpoints)."""
