@@ -148,6 +148,42 @@ def test_sweep_grid_follows_profile(profile: str, n_jobs: int) -> None:
         compose_config(job + [f"profile={profile}"])
 
 
+def _sweep_jobs(overrides: list[str]) -> list[list[str]]:
+    """The override lists of a ``-m`` sweep, in the order the sweeper hands them to the launcher."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    cfg = _compose_raw(overrides, hydra_node=True)
+    params = [f"{k}={v}" for k, v in cfg.hydra.sweeper.params.items()]
+    return BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(params), None)[0]
+
+
+@pytest.mark.parametrize("backend", ["sb3", "batched"])
+def test_sweep_queue_is_longest_first(backend: str) -> None:
+    """The grid's jobs reach the launcher in non-increasing estimated cost, one at a time."""
+    from armrepro.runs.schedule import job_cost, training_cost
+
+    jobs = _sweep_jobs(["profile=quick"])
+    costs = [job_cost(compose_config([*job, "profile=quick", f"backend={backend}"])) for job in jobs]
+    work = [c for c in costs if c > 0]
+    assert len(work) == (32 if backend == "sb3" else 8)
+    assert work == sorted(work, reverse=True)
+    td3, ddpg = (training_cost(compose_config(["profile=quick", f"algo={a}"])) for a in ("td3", "ddpg"))
+    assert 2.0 < td3 / ddpg < 2.6  # hand count: 57 984 vs 2 x 25 152 FLOP per sample per env step
+    launcher = _compose_raw(["hydra/launcher=local"], hydra_node=True).hydra.launcher
+    assert launcher.batch_size == "1" and launcher.n_jobs == 2  # a string in joblib's schema; the plugin casts it
+
+
+def test_update_matmul_flop_hand_count() -> None:
+    """TD3 (64, 64), batch 128: per sample 2.5 actor + 9 critic passes of 2 x 4992 / 2 x 5056 FLOP."""
+    from armrepro.runs.schedule import update_matmul_flop
+
+    td3 = compose_config(["algo=td3"])
+    assert update_matmul_flop(td3) == 128 * (2.5 * 2 * 4992 + 9 * 2 * 5056)
+    ddpg = compose_config(["algo=ddpg"])  # SB2 layout: 8 -> 64, (64 + 6) -> 64 -> 1; policy_delay 1
+    assert update_matmul_flop(ddpg) == 128 * (4 * 2 * 4992 + 6 * 2 * (8 * 64 + 70 * 64 + 64))
+
+
 # our submitit_local.yaml shares its name with the plugin's schema node, which Hydra matches automatically
 @pytest.mark.filterwarnings(r"ignore:\s*'hydra/launcher/submitit_local' is validated against ConfigStore")
 @pytest.mark.parametrize(

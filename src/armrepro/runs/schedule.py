@@ -1,8 +1,20 @@
-"""When a run is evaluated and on which targets: the evaluation schedule and the evaluation seed."""
+"""When a run is evaluated and on which targets (the evaluation schedule and seed), and what a run costs.
+
+The cost estimate orders a sweep's queue (longest first, ``conf/sweep/grid.yaml``); the measured
+costs are in ``benchmarks/bench_pipeline.py``.
+"""
 
 from __future__ import annotations
 
+import itertools
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from armrepro.config import Config
+
+OBS_DIM, ACT_DIM = 8, 6  # flat goal observation, muscle excitations
 
 
 def eval_points(total: int, every: int) -> list[int]:
@@ -16,4 +28,43 @@ def eval_seed(seed: int) -> int:
     return int(np.random.SeedSequence([seed, 0xE7A1]).generate_state(1)[0])
 
 
-__all__ = ["eval_points", "eval_seed"]
+def _mlp_macs(sizes: list[int]) -> int:
+    """Multiply-accumulates of one sample through dense layers ``sizes[0] -> sizes[1] -> ...``."""
+    return sum(i * o for i, o in itertools.pairwise(sizes))
+
+
+def update_matmul_flop(cfg: Config) -> float:
+    """Matrix-product FLOP of one gradient step of one run (DDPG / TD3; forward + backward ~ 3x forward).
+
+    Per step: target actor and target critics forward, critics forward and backward; every
+    ``policy_delay``-th step the actor forward and backward through the first critic.
+    """
+    a = cfg.algo
+    arch = [int(n) for n in a.net_arch]
+    actor = 2.0 * _mlp_macs([OBS_DIM, *arch, ACT_DIM])
+    if a.fidelity.critic_action_after_first_layer:
+        critic = 2.0 * (OBS_DIM * arch[0] + _mlp_macs([arch[0] + ACT_DIM, *arch[1:], 1]))
+    else:
+        critic = 2.0 * _mlp_macs([OBS_DIM + ACT_DIM, *arch, 1])
+    n_c, delay = int(a.n_critics), max(1, int(a.policy_delay))
+    per_sample = actor + n_c * critic + 3 * n_c * critic + (3 * actor + 2 * critic) / delay
+    return float(a.batch_size) * per_sample
+
+
+def training_cost(cfg: Config) -> float:
+    """Estimated matmul FLOP of training one run (gradient steps x :func:`update_matmul_flop`)."""
+    a = cfg.algo
+    updates = int(cfg.profile.total_timesteps) / int(a.train_freq) * int(a.gradient_steps)
+    return updates * update_matmul_flop(cfg)
+
+
+def job_cost(cfg: Config) -> float:
+    """Estimated cost of one sweep job: one run (sb3), a condition's seeds (batched seed 0), or nothing (batched seed > 0)."""
+    from armrepro.config import Backend
+
+    if cfg.backend == Backend.batched:
+        return training_cost(cfg) * int(cfg.profile.n_seeds) if int(cfg.seed) == 0 else 0.0
+    return training_cost(cfg)
+
+
+__all__ = ["eval_points", "eval_seed", "job_cost", "training_cost", "update_matmul_flop"]
