@@ -5,8 +5,9 @@
 # only source of the stages' defaults: `python -m armrepro.stages.<name>` run by hand reads the
 # params.yaml of the working directory (or --params PATH); `--help` shows the values.
 profile: quick
-backend: sb3             # training backend of the main study: sb3 | batched (the same algorithm; batched
-                         # trains a condition's seeds together in one process, ~7x faster on 2 cores)
+backend: batched         # training backend of the main study: batched | sb3 (the same algorithm; batched
+                         # trains a condition's seeds together in one process, ~8x faster on 2 cores;
+                         # sb3 = stable-baselines3, the reference: `dvc exp run -S backend=sb3`)
 pipeline:
   allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top
   keep-stale: false      # true: keep runs trained by older code instead of retraining them (the report labels them)
@@ -27,8 +28,8 @@ coactivation:
   high: 0.95             # ... or above 95 %
 report:
   dpi: 110               # figure resolution (PNG dots per inch)
-reference:               # backend comparison (report: "Training backends compared"); issue 6
-  backend: batched       # the backend the main study does NOT use (paper study with backend=batched: sb3)
+reference:               # backend comparison (report: "Training backends compared")
+  backend: sb3           # the backend the main study does NOT use (main study with backend=sb3: batched)
   algos: [ddpg, td3]     # compared with HER
   strength: 1.0
   n-seeds: 0             # reference seeds per condition; 0 = no comparison (quick default); >= 16 for a test

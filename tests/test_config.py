@@ -100,7 +100,7 @@ def test_algo_and_her_yaml_set_every_field(group: str, schema: str) -> None:
 
 @pytest.mark.parametrize(
     "name, steps, every, reaches, seeds",
-    [("paper", 100_000, 15_000, 100, 32), ("quick", 20_000, 5_000, 50, 4), ("smoke", 400, 200, 3, 2)],
+    [("paper", 100_000, 15_000, 100, 32), ("quick", 10_000, 2_500, 50, 4), ("smoke", 400, 200, 3, 2)],
 )
 def test_profiles(name: str, steps: int, every: int, reaches: int, seeds: int) -> None:
     p = compose_config([f"profile={name}"]).profile

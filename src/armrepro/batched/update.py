@@ -90,14 +90,9 @@ def draw_target_noise(gens: Sequence[th.Generator], n: int, batch: int, std: flo
 
 
 def _flat_grad(grads: Sequence[th.Tensor], flat: th.Tensor) -> th.Tensor:
-    """The parameters' gradients in ``flat``'s layout (:func:`~armrepro.batched.nets.flatten_parameters`; zero padding)."""
-    out = th.zeros_like(flat)
-    offset = 0
-    for g in grads:
-        n = g.numel()
-        out[offset:offset + n].view_as(g).copy_(g)
-        offset += n
-    return out
+    """The parameters' gradients in ``flat``'s layout (:func:`~armrepro.batched.nets.flatten_parameters`: zero padding last)."""
+    n_pad = flat.numel() - sum(g.numel() for g in grads)
+    return th.cat([*(g.reshape(-1) for g in grads), flat.new_zeros(n_pad)])
 
 
 class BatchedLearner:
