@@ -6,7 +6,8 @@
 # params.yaml of the working directory (or --params PATH); `--help` shows the values.
 profile: quick
 backend: batched         # training backend of the main study: batched | sb3 (the same algorithm; batched
-                         # trains a condition's seeds together in one process, ~8x faster on 2 cores;
+                         # trains a condition's seeds together in one process: 9x faster on the paper
+                         # profile in benchmarks/bench_pipeline.py's projection;
                          # sb3 = stable-baselines3, the reference: `dvc exp run -S backend=sb3`)
 pipeline:
   allow-partial: false   # true: stages go on when runs are missing; the report then says so at its top

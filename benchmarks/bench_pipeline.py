@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import itertools
 import os
 import re
 import shlex
@@ -52,8 +51,10 @@ sys.path.insert(0, str(BENCH))
 import bench_backends as bb
 import bench_stages as bs
 
+from armrepro.batched.nets import ACT_DIM, OBS_DIM  # the actor's input (observation + goal, flattened) and output
+from armrepro.runs.schedule import mlp_flops
+
 STAGES = ("train", "evaluate", "shrink-target", "coactivation", "report")
-OBS_DIM, ACT_DIM = 8, 6  # the actor's input (observation + goal, flattened) and output
 K_BATCHED = 32
 GRID_PER_SEED = 8  # 2 algos x 2 HER x 2 strengths
 # the issue's targets: (figure, comparison, threshold)
@@ -77,11 +78,6 @@ def lpt_loads(jobs: list[float], cores: int) -> list[float]:
 def idle_at_end(loads: list[float]) -> float:
     """Core-seconds the cores sit idle waiting for the last one (makespan - load, summed)."""
     return sum(max(loads) - x for x in loads)
-
-
-def mlp_flops(sizes: list[int]) -> float:
-    """Multiply-add FLOP of one forward pass of a dense net with layer widths ``sizes`` (2 per weight)."""
-    return 2.0 * sum(a * b for a, b in itertools.pairwise(sizes))
 
 
 def updates_per_seed(total_timesteps: int, train_freq: int, gradient_steps: int, learning_starts: int) -> int:

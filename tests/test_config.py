@@ -131,23 +131,6 @@ def test_run_and_sweep_dirs_coincide() -> None:
     assert isinstance(to_config(cfg), Config)  # the hydra node is dropped
 
 
-@pytest.mark.parametrize("profile, n_jobs", [("paper", 256), ("quick", 32), ("smoke", 16)])
-def test_sweep_grid_follows_profile(profile: str, n_jobs: int) -> None:
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    cfg = _compose_raw([f"profile={profile}"], hydra_node=True)
-    params = dict(cfg.hydra.sweeper.params)
-    n_seeds = compose_config([f"profile={profile}"]).profile.n_seeds
-    assert params["seed"] == f"range(0,{n_seeds})"
-    ovs = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
-    jobs = BasicSweeper.split_arguments(ovs, None)[0]
-    assert len(jobs) == n_jobs
-    assert {"her=\"true\"", "her=\"false\""} <= {o for job in jobs for o in job}
-    for job in (jobs[0], jobs[-1]):  # every job's override list composes
-        compose_config(job + [f"profile={profile}"])
-
-
 def _sweep_jobs(overrides: list[str]) -> list[list[str]]:
     """The override lists of a ``-m`` sweep, in the order the sweeper hands them to the launcher."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -156,6 +139,19 @@ def _sweep_jobs(overrides: list[str]) -> list[list[str]]:
     cfg = _compose_raw(overrides, hydra_node=True)
     params = [f"{k}={v}" for k, v in cfg.hydra.sweeper.params.items()]
     return BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(params), None)[0]
+
+
+@pytest.mark.parametrize("profile, n_jobs", [("paper", 256), ("quick", 32), ("smoke", 16)])
+def test_sweep_grid_follows_profile(profile: str, n_jobs: int) -> None:
+    cfg = _compose_raw([f"profile={profile}"], hydra_node=True)
+    params = dict(cfg.hydra.sweeper.params)
+    n_seeds = compose_config([f"profile={profile}"]).profile.n_seeds
+    assert params["seed"] == f"range(0,{n_seeds})"
+    jobs = _sweep_jobs([f"profile={profile}"])
+    assert len(jobs) == n_jobs
+    assert {"her=\"true\"", "her=\"false\""} <= {o for job in jobs for o in job}
+    for job in (jobs[0], jobs[-1]):  # every job's override list composes
+        compose_config(job + [f"profile={profile}"])
 
 
 @pytest.mark.parametrize("backend", ["sb3", "batched"])

@@ -1,9 +1,10 @@
 # README's first run (`make run`): the paper grid with fewer seeds and steps, trained with the
 # batched backend (params.yaml), so the whole pipeline finishes in minutes on 2 cores.
 # 10 000 steps = 3.3 simulated minutes per run: the report shows every table and figure and the
-# start of learning, not the paper's plateau (HER plateaus after 10-20 simulated minutes; that
-# is the paper profile's job). Evaluating every 2 500 steps gives a 5-point learning curve; 50
-# reaches keep each evaluation short; 4 seeds are the fewest that still give a spread across seeds.
+# start of learning, not the plateau (HER plateaus after 10-20 simulated minutes in this
+# project's paper-profile study; that is the paper profile's job). Evaluating every 2 500 steps
+# gives a 5-point learning curve; 50 reaches keep each evaluation short; 4 seeds are the fewest
+# that still give a spread across seeds.
 # Measured times: README ("How long it takes") and benchmarks/bench_pipeline.py.
 name: quick
 total_timesteps: 10000

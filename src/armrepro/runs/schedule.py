@@ -14,8 +14,6 @@ import numpy as np
 if TYPE_CHECKING:
     from armrepro.config import Config
 
-OBS_DIM, ACT_DIM = 8, 6  # flat goal observation, muscle excitations
-
 
 def eval_points(total: int, every: int) -> list[int]:
     """Env steps at which the controller is evaluated: 0, every ``every`` steps, and ``total``."""
@@ -28,9 +26,9 @@ def eval_seed(seed: int) -> int:
     return int(np.random.SeedSequence([seed, 0xE7A1]).generate_state(1)[0])
 
 
-def _mlp_macs(sizes: list[int]) -> int:
-    """Multiply-accumulates of one sample through dense layers ``sizes[0] -> sizes[1] -> ...``."""
-    return sum(i * o for i, o in itertools.pairwise(sizes))
+def mlp_flops(sizes: list[int]) -> float:
+    """Matrix-product FLOP of one sample's forward pass through dense layers ``sizes[0] -> sizes[1] -> ...`` (2 per weight)."""
+    return 2.0 * sum(i * o for i, o in itertools.pairwise(sizes))
 
 
 def update_matmul_flop(cfg: Config) -> float:
@@ -39,13 +37,15 @@ def update_matmul_flop(cfg: Config) -> float:
     Per step: target actor and target critics forward, critics forward and backward; every
     ``policy_delay``-th step the actor forward and backward through the first critic.
     """
+    from armrepro.batched.nets import ACT_DIM, OBS_DIM  # the networks' input and output widths
+
     a = cfg.algo
     arch = [int(n) for n in a.net_arch]
-    actor = 2.0 * _mlp_macs([OBS_DIM, *arch, ACT_DIM])
+    actor = mlp_flops([OBS_DIM, *arch, ACT_DIM])
     if a.fidelity.critic_action_after_first_layer:
-        critic = 2.0 * (OBS_DIM * arch[0] + _mlp_macs([arch[0] + ACT_DIM, *arch[1:], 1]))
+        critic = mlp_flops([OBS_DIM, arch[0]]) + mlp_flops([arch[0] + ACT_DIM, *arch[1:], 1])
     else:
-        critic = 2.0 * _mlp_macs([OBS_DIM + ACT_DIM, *arch, 1])
+        critic = mlp_flops([OBS_DIM + ACT_DIM, *arch, 1])
     n_c, delay = int(a.n_critics), max(1, int(a.policy_delay))
     per_sample = actor + n_c * critic + 3 * n_c * critic + (3 * actor + 2 * critic) / delay
     return float(a.batch_size) * per_sample
@@ -67,4 +67,4 @@ def job_cost(cfg: Config) -> float:
     return training_cost(cfg)
 
 
-__all__ = ["eval_points", "eval_seed", "job_cost", "training_cost", "update_matmul_flop"]
+__all__ = ["eval_points", "eval_seed", "job_cost", "mlp_flops", "training_cost", "update_matmul_flop"]
