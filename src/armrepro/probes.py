@@ -1,0 +1,155 @@
+"""Physical probes of an arm, without learning: how fast it can move the hand, where constant
+excitations park it, and how often a hand parked there acquires a target by chance.
+
+These are the measurements that tell one arm reading from another before any training: a reading
+that changes the peak hand speed changes the time to target a controller can reach, and a reading
+that changes where an idle or untrained controller parks the hand changes the success rate of the
+controllers that never learned (a still hand inside the target is a success).
+
+    python -m armrepro.probes                       # the paper's arm at 100 % and 50 % strength
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from armrepro.arm.kinematics import endpoint
+from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams
+
+#: Single agonist sets at full excitation from rest, with their start postures [deg]: the patterns
+#: whose peak hand speeds the model's documentation tabulates (docs/model.md, checks).
+PEAK_PATTERNS: dict[str, tuple[tuple[str, ...], tuple[float, float]]] = {
+    "BRA": (("BRA",), (55.0, 20.0)),
+    "AD+BRA+BIC": (("AD", "BRA", "BIC"), (20.0, 20.0)),
+    "AD": (("AD",), (20.0, 55.0)),
+    "TRIsh": (("TRIsh",), (55.0, 90.0)),
+}
+
+
+def excitation(muscles: Sequence[str], level: float = 1.0) -> np.ndarray:
+    """Excitation vector (6,) with the muscles named by their codes (AD, PD, BRA, TRIsh, BIC, TRIl) at ``level``."""
+    u = np.zeros(N_MUSCLES)
+    for m in muscles:
+        if m not in MUSCLE_CODES:
+            raise ValueError(f"unknown muscle {m!r}; the muscles are {', '.join(MUSCLE_CODES)}")
+        u[MUSCLE_CODES.index(m)] = level
+    return u
+
+
+def hand_velocity(p: ArmParams, x: np.ndarray) -> np.ndarray:
+    """Hand velocity (..., 2) [m/s] of arm states x (..., 10): the Jacobian times the joint velocities."""
+    q1, q12 = x[..., 0], x[..., 0] + x[..., 1]
+    d1, d12 = x[..., 2], x[..., 2] + x[..., 3]
+    l1, l2 = p.upper_arm_length, p.endpoint_from_elbow
+    return np.stack([-l1 * np.sin(q1) * d1 - l2 * np.sin(q12) * d12,
+                     l1 * np.cos(q1) * d1 + l2 * np.cos(q12) * d12], axis=-1)
+
+
+def peak_hand_speed(p: ArmParams, u: np.ndarray, q0: Sequence[float], duration: float = 0.3,
+                    n_sub: int = 20) -> tuple[float, float]:
+    """Peak hand speed [m/s] and the time [s] it is reached, sampled every control step, within
+    ``duration`` [s] of constant excitations u (6,) from rest at joint angles q0 [rad]."""
+    from armrepro.arm.simulate import rest_state, step
+
+    x = rest_state(np.asarray(q0, dtype=np.float64))
+    best, at = 0.0, 0.0
+    for k in range(1, int(round(duration / p.dt)) + 1):
+        x = step(p, x, u, n_sub=n_sub)
+        v = float(np.hypot(*hand_velocity(p, x)))
+        if v > best:
+            best, at = v, k * p.dt
+    return best, at
+
+
+@dataclass(frozen=True)
+class Parking:
+    """Where constant excitations leave the hand after ``duration`` seconds, over many start postures."""
+
+    level: float  # the constant excitation of every muscle
+    q_final: np.ndarray  # (n, 2) [rad] final joint angles
+    on_stop: np.ndarray  # (n,) bool: a joint is at its limit
+    speed: np.ndarray  # (n,) [m/s] final hand speed
+    chance: np.ndarray  # (n,) fraction of random targets whose region holds the parked hand
+
+    @property
+    def chance_success(self) -> float:
+        """Expected success rate of a controller that holds the hand still where it parked."""
+        return float(self.chance.mean())
+
+    @property
+    def stop_share(self) -> float:
+        """Share of start postures that end with a joint on its limit."""
+        return float(self.on_stop.mean())
+
+
+def park(p: ArmParams, level: float, *, goal_low: float = math.radians(20.0),
+         goal_high: float = math.radians(90.0), target_radius: float = 0.075, duration: float = 5.0,
+         n_starts: int = 64, n_targets: int = 4000, n_sub: int = 20, seed: int = 0) -> Parking:
+    """Hold every muscle at ``level`` for ``duration`` [s] from rest at postures drawn like the
+    evaluation's start ([goal_low, goal_high]^2 [rad]); measure where the hand ends and the share of
+    targets (drawn from the same distribution) within ``target_radius`` [m] of it."""
+    from armrepro.arm.simulate import rest_state, step
+
+    if not 0.0 <= level <= 1.0:
+        raise ValueError(f"excitation level must be in [0, 1], got {level!r}")
+    rng = np.random.default_rng(seed)
+    q0 = rng.uniform(goal_low, goal_high, size=(n_starts, 2))
+    targets = endpoint(p, rng.uniform(goal_low, goal_high, size=(n_targets, 2)))
+    x = rest_state(q0)
+    u = np.full((n_starts, N_MUSCLES), float(level))
+    for _ in range(int(round(duration / p.dt))):
+        x = step(p, x, u, n_sub=n_sub)
+    q = x[:, :2].copy()
+    lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
+    on_stop = np.any((q <= lo + 1e-9) | (q >= hi - 1e-9), axis=1)
+    hand = endpoint(p, q)
+    dist = np.linalg.norm(hand[:, None, :] - targets[None, :, :], axis=-1)
+    return Parking(level=float(level), q_final=q, on_stop=on_stop,
+                   speed=np.hypot(*hand_velocity(p, x).T), chance=(dist < target_radius).mean(axis=1))
+
+
+def report(p: ArmParams, strengths: Sequence[float] = (1.0, 0.5), n_sub: int = 20) -> str:
+    """The probes of arm ``p`` at each strength, as a markdown text."""
+    lines = ["## Peak hand speed, single agonist set at full excitation from rest (0.3 s)", "",
+             "| pattern | start (deg) | " + " | ".join(f"s = {s:g}: peak [m/s] at [s]" for s in strengths) + " |",
+             "|---|---|" + "---|" * len(strengths)]
+    for name, (muscles, q0) in PEAK_PATTERNS.items():
+        cells = []
+        for s in strengths:
+            v, t = peak_hand_speed(replace(p, strength=s), excitation(muscles), np.radians(q0), n_sub=n_sub)
+            cells.append(f"{v:.2f} at {t:.2f}")
+        lines.append(f"| {name} | ({q0[0]:g}, {q0[1]:g}) | " + " | ".join(cells) + " |")
+    lines += ["", "## Where constant excitation parks the hand (5 s, 64 evaluation start postures)", "",
+              "| strength | excitation | mean final angles (deg) | on a joint stop | chance success of a still hand |",
+              "|---|---|---|---|---|"]
+    for s in strengths:
+        for level in (0.0, 0.5):
+            r = park(replace(p, strength=s), level, n_sub=n_sub)
+            q = np.degrees(r.q_final.mean(axis=0))
+            lines.append(f"| {s:g} | {level:g} | ({q[0]:.1f}, {q[1]:.1f}) | {r.stop_share:.0%} | "
+                         f"{r.chance_success:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m armrepro.probes``: print the probes of the paper's arm."""
+    ap = argparse.ArgumentParser(prog="python -m armrepro.probes", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--strength", type=float, nargs="+", default=[1.0, 0.5], help="muscle strengths (1 = 100 %%)")
+    ap.add_argument("--n-sub", type=int, default=20, help="Euler sub-steps per 20 ms control step")
+    a = ap.parse_args(argv)
+    try:
+        sys.stdout.write(report(ArmParams(), a.strength, a.n_sub))
+    except ValueError as e:
+        ap.error(str(e))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

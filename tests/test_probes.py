@@ -1,0 +1,80 @@
+"""Physical probes (armrepro.probes): peak hand speeds of the model's checks, parking, chance success."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from armrepro.arm import ArmParams, endpoint
+from armrepro.probes import PEAK_PATTERNS, excitation, hand_velocity, main, park, peak_hand_speed
+
+# The model's check table (docs/model.md): peak hand speed [m/s] within 0.3 s, s = 1 and s = 0.5.
+TABULATED = {"BRA": (5.1, 4.1), "AD+BRA+BIC": (6.6, 5.1), "AD": (9.5, 7.7), "TRIsh": (16.5, 12.8)}
+
+
+def test_hand_velocity_equals_the_finite_difference_of_the_endpoint() -> None:
+    p = ArmParams()
+    q, dq, h = np.array([0.7, 1.1]), np.array([2.0, -3.0]), 1e-7
+    x = np.concatenate([q, dq, np.zeros(6)])
+    fd = (endpoint(p, q + h * dq) - endpoint(p, q - h * dq)) / (2 * h)
+    np.testing.assert_allclose(hand_velocity(p, x), fd, rtol=1e-6)
+
+
+@pytest.mark.parametrize("name", list(PEAK_PATTERNS))
+def test_peak_hand_speed_reproduces_the_model_checks(name: str) -> None:
+    muscles, q0 = PEAK_PATTERNS[name]
+    full, half = (peak_hand_speed(ArmParams(strength=s), excitation(muscles), np.radians(q0))[0] for s in (1.0, 0.5))
+    # the documented criterion: 2-25 m/s, and half strength gives 0.6-0.9 of full
+    assert 2.0 < full < 25.0 and 0.6 < half / full < 0.9
+    # and the tabulated values, within 15 % (the table is rounded and "order of magnitude")
+    assert full == pytest.approx(TABULATED[name][0], rel=0.15)
+    assert half == pytest.approx(TABULATED[name][1], rel=0.15)
+
+
+def test_bra_peak_time_matches_the_table() -> None:
+    _, t = peak_hand_speed(ArmParams(), excitation(["BRA"]), np.radians((55.0, 20.0)))
+    assert t == pytest.approx(0.20)
+
+
+def test_excitation_rejects_an_unknown_muscle() -> None:
+    with pytest.raises(ValueError, match="unknown muscle 'DELT'"):
+        excitation(["DELT"])
+
+
+def test_relaxed_arm_stays_where_it_starts_and_chance_is_the_overlap_of_targets() -> None:
+    p = ArmParams()
+    r = park(p, 0.0, n_starts=8, n_targets=2000, duration=1.0)
+    rng = np.random.default_rng(0)  # park's own draw of the start postures
+    q0 = rng.uniform(math.radians(20.0), math.radians(90.0), size=(8, 2))
+    np.testing.assert_array_equal(r.q_final, q0)  # no passive force in the goal box, no gravity
+    assert not r.on_stop.any() and np.all(r.speed == 0.0)
+    targets = endpoint(p, rng.uniform(math.radians(20.0), math.radians(90.0), size=(2000, 2)))
+    expect = (np.linalg.norm(endpoint(p, q0)[:, None] - targets[None], axis=-1) < 0.075).mean(axis=1)
+    np.testing.assert_allclose(r.chance, expect)
+    assert 0.0 < r.chance_success < 0.3
+
+
+def test_half_excitation_parks_the_hand_on_the_shoulder_and_elbow_stops() -> None:
+    r = park(ArmParams(), 0.5, n_starts=8, n_targets=500)
+    assert r.on_stop.all() and r.chance_success == 0.0
+    np.testing.assert_allclose(r.q_final, np.tile([math.radians(140.0), 0.0], (8, 1)), atol=1e-9)
+
+
+def test_park_rejects_an_excitation_outside_0_1() -> None:
+    with pytest.raises(ValueError, match=r"in \[0, 1\]"):
+        park(ArmParams(), 1.5)
+
+
+def test_cli_prints_both_tables(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--strength", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "| TRIsh | (55, 90) |" in out and "chance success" in out
+
+
+def test_strength_is_taken_from_the_params() -> None:
+    p = replace(ArmParams(), strength=0.5)
+    assert peak_hand_speed(p, excitation(["AD"]), np.radians((20.0, 55.0)))[0] < \
+        peak_hand_speed(ArmParams(), excitation(["AD"]), np.radians((20.0, 55.0)))[0]
