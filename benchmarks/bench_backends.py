@@ -205,7 +205,7 @@ def main() -> None:
     print(f"  SB3 backend, one run per core:          {sb3_cpu / CORES / 3600:6.2f} h")
     print(f"  batched backend, K={kmax}, one condition per core: {bat_cpu / CORES / 3600:6.2f} h   "
           f"speed-up {sb3_cpu / bat_cpu:.2f}x  (target: <= 2 h, >= 6x)")
-    print("  (one process per core; scaling of two processes on two cores taken as 2x, perf-notes: ~1.9-1.95x)")
+    print("  (one process per core; scaling of two processes on two cores taken as 2x; measured ~1.9-1.95x on a 2-core machine)")
 
     print("\nroof: one K=32 update at batch 128, its batched matmuls alone")
     for algo in ("td3", "ddpg"):

@@ -1,4 +1,4 @@
-"""Hydra configs, shipped as package ``armrepro.conf`` (``pkg://armrepro.conf``; pipeline-conventions §1.1).
+"""Hydra configs, shipped as package ``armrepro.conf`` (``pkg://armrepro.conf``, so an installed wheel and DVC find them).
 
 Importing this package registers the typed schemas (``armrepro.config``) in Hydra's ConfigStore.
 """

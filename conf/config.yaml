@@ -7,7 +7,7 @@ defaults:
   - algo: td3
   - her: "true"                 # quoted: a bare true is a YAML bool, not the option name
   - profile: paper
-  - arm: default                # the paper's arm (arm-model.md); add conf/arm/<name>.yaml for your own
+  - arm: default                # the paper's arm (docs/model.md); add conf/arm/<name>.yaml for your own
   - sweep: grid                 # one grid; its seed axis follows profile.n_seeds
   - override hydra/launcher: local
   - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing
@@ -15,7 +15,7 @@ defaults:
 
 strength: 1.0                   # paper: 1.0 and 0.5
 seed: 0
-torch_threads: 1                # rl-spec §5.3: 1 thread per run (speed + bit-identical reruns)
+torch_threads: 1                # 1 thread per run (docs/algorithms.md) (speed + bit-identical reruns)
 progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
 keep_stale: false               # true: keep finished runs trained by other code (labelled stale) instead of retraining
 out_root: outputs/runs/${profile.name}   # one root per profile; the driver adds <backend>[/<variant>] below it

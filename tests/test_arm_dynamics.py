@@ -1,4 +1,4 @@
-"""Kinematics, integration and behaviour of the arm (arm-model.md 4.2, 4.6-4.12)."""
+"""Kinematics, integration and behaviour of the arm (docs/model.md)."""
 
 import math
 
@@ -151,7 +151,7 @@ def test_activation_response():
     np.testing.assert_allclose(x[4:], 0.5, atol=1e-5)
 
 
-# --- regression trajectories (independent implementation of arm-model.md, section 4.9) --
+# --- regression trajectories (independent implementation of docs/model.md) --
 def test_regression_r1():
     x = run(P, (55, 55), excite(AD), 5)
     np.testing.assert_allclose(x[:2], [1.360984, 0.182743], atol=1e-6)
@@ -258,7 +258,7 @@ def test_relaxed_release_from_corner_is_bounded_by_passive_cap():
 
 @pytest.mark.parametrize("strength, expected, tol", [(1.0, -536.0, 30.0), (0.5, -268.0, 15.0)])
 def test_fastest_eigenvalue(strength, expected, tol):
-    """Numerical linearisation at a = u = 1 over the joint-limit box (arm-model.md 3.3)."""
+    """Numerical linearisation at a = u = 1 over the joint-limit box (docs/model.md#integration-and-sub-steps)."""
     p = ArmParams(strength=strength)
 
     def fastest(q):

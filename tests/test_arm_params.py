@@ -1,4 +1,4 @@
-"""Constants, mass matrix, isometric torques and muscle-curve identities (arm-model.md 4.1, 4.4, 4.5)."""
+"""Constants, mass matrix, isometric torques and muscle-curve identities (docs/model.md)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""SB3 glue (rl-spec §3, §4): exploration, learning rates, update counts, HER, fidelity, save/load, seeds.
+"""SB3 glue (docs/algorithms.md): exploration, learning rates, update counts, HER, fidelity, save/load, seeds.
 
 Every test uses the real ArmReachEnv and learns for at most a few hundred steps.
 """

@@ -1,4 +1,4 @@
-"""The success/dwell rule on crafted flag sequences, and the target statistics (arm-model.md 4.3)."""
+"""The success/dwell rule on crafted flag sequences, and the target statistics (docs/task.md)."""
 
 import math
 

@@ -1,4 +1,4 @@
-# SB2 2.10.0 DDPG defaults (rl-spec §1.1, §4) -> armrepro.rl.algos.SB2DDPG
+# SB2 2.10.0 DDPG defaults (docs/algorithms.md#ddpg-and-td3-settings) -> armrepro.rl.algos.SB2DDPG
 name: ddpg
 random_exploration: 0.3          # paper (SB2 zoo her.yml / OpenAI HER random_eps)
 gamma: 0.99                      # SB2 DDPG default

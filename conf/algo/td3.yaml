@@ -1,4 +1,4 @@
-# SB2 2.10.0 TD3 defaults (rl-spec §1.2, §4) -> armrepro.rl.algos.SB2TD3
+# SB2 2.10.0 TD3 defaults (docs/algorithms.md#ddpg-and-td3-settings) -> armrepro.rl.algos.SB2TD3
 name: td3
 random_exploration: 0.3          # paper
 gamma: 0.99                      # SB2 TD3 default

@@ -1,4 +1,4 @@
-# The arm of shared/design/arm-model.md: every value is armrepro.arm.ArmParams' own default, so
+# The paper's arm as rebuilt in docs/model.md: every value is armrepro.arm.ArmParams' own default, so
 # this file changes nothing. `python -m armrepro --cfg job` prints the resolved values (key `arm`).
 # To plug in another arm, create conf/arm/<name>.yaml with only the keys that differ (SI units,
 # radians; lists replace the default whole) and select it with `arm=<name>`, e.g.

@@ -1,6 +1,6 @@
 """Rigid-body dynamics and the plain-numpy reference integrator of the arm.
 
-Equations of ``arm-model.md`` sections 1.3, 1.4 and 3.3: M(q) ddq + c(q, dq) = R^T F, forward Euler
+Equations of ``docs/model.md`` (skeleton dynamics, joint limits, integration): M(q) ddq + c(q, dq) = R^T F, forward Euler
 with ``n_sub`` sub-steps per 20 ms control step, activations clipped to [0, 1] and inelastic joint
 stops after every sub-step. :func:`step_reference` is the vectorised numpy form used as the
 correctness and speed baseline; :func:`armrepro.arm.step` runs the compiled kernel.

@@ -113,7 +113,7 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
             ai = out[4 + i]
             ai = ai + h * ((ui - ai) * (ui * inv_t_act + (1.0 - ui) * inv_t_deact))
             out[4 + i] = 0.0 if ai < 0.0 else (1.0 if ai > 1.0 else ai)
-        # inelastic joint stops (inclusive comparisons, arm-model.md 1.4)
+        # inelastic joint stops (inclusive comparisons, docs/model.md#joint-limits)
         if q1 <= q_min1:
             q1 = q_min1
             if dq1 < 0.0:

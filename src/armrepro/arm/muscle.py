@@ -1,6 +1,6 @@
 """Hill-type muscle model (rigid tendon, constant moment arms), vectorised numpy reference.
 
-Formulas of ``arm-model.md`` section 2 (van den Bogert's model, OpenSim ``VandenBogert2011Muscle``).
+Formulas of ``docs/model.md``, section Muscles (van den Bogert's model, OpenSim ``VandenBogert2011Muscle``).
 These are the readable reference; :mod:`armrepro.arm.kernel` holds the compiled scalar twin that
 the simulator runs, and the tests keep the two equal.
 """

@@ -1,6 +1,6 @@
 """Parameters of the planar 2-joint, 6-muscle arm (SI units, radians).
 
-Every number is tagged as in ``shared/design/arm-model.md``:
+Every number is tagged as in ``docs/model.md`` (which gives each one's source and confidence):
 
 * [paper]   stated by Crowder, Abreu & Kirsch (IEEE TNSRE 2021);
 * [derived] computed from a source the paper names (Winter's anthropometric ratios);
@@ -114,7 +114,7 @@ class ArmParams:
     fv_a_hill: float = 0.25  # Hill curvature A [chosen: same source]
     fv_g_max: float = 1.4  # eccentric force plateau [chosen: same source]
     vmax_per_lopt: float = 10.0  # V_max = 10 L_opt per second [chosen: same source]
-    pee_slack: float = 1.5  # normalised PEE slack length [chosen, see arm-model.md 2.4]
+    pee_slack: float = 1.5  # normalised PEE slack length [chosen, see docs/model.md]
     pee_stiffness: float = 16.0  # k_PE, reaches the cap at 1.75 L_opt [chosen]
     pee_cap: float = 1.0  # passive force cap in units of F_max [chosen]
     q_min: tuple[float, float] = (0.0, 0.0)  # rad, joint stops [chosen: MotorNet TwoDofArm]

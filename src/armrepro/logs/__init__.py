@@ -1,7 +1,7 @@
 """MCAP logs of evaluation reaches: numeric JSON channels for pandas, plus a Foxglove 3D scene.
 
 One file holds the reaches of one evaluation. Every channel uses JSON messages with a JSON Schema
-(``jsonschema``); see ``shared/design/pipeline-conventions.md`` section 3.
+(``jsonschema``), defined in :mod:`armrepro.logs.schema`.
 
 Channels (``reach`` and ``step`` are integers, lengths in m, angles in rad, times in s):
 

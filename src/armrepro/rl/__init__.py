@@ -1,7 +1,7 @@
 """stable-baselines3 glue: the only package of armrepro that imports stable-baselines3.
 
 ``build_model(cfg, env, seed)`` maps a :class:`armrepro.config.Config` onto SB3 with the settings of
-stable-baselines 2.10 (rl-spec); ``make_vec_env(cfg)`` builds the training env;
+stable-baselines 2.10 (docs/algorithms.md); ``make_vec_env(cfg)`` builds the training env;
 ``load_model(path, env, cfg)`` rebuilds a saved model from its config and reads only its weights.
 """
 

@@ -1,4 +1,4 @@
-"""DDPG / TD3 with the two stable-baselines 2.10 features SB3 lacks (rl-spec §3.1).
+"""DDPG / TD3 with the two stable-baselines 2.10 features SB3 lacks (docs/algorithms.md).
 
 * :class:`RandomExplorationMixin`: SB2's ``random_exploration`` -- at every training step after
   ``learning_starts``, with probability ``random_exploration`` the action is replaced by a uniform

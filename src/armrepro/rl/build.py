@@ -1,9 +1,9 @@
-"""Config -> SB3 model (rl-spec §4), and loading a saved model's weights (never its pickles).
+"""Config -> SB3 model (docs/algorithms.md), and loading a saved model's weights (never its pickles).
 
 Mapping of :class:`armrepro.config.Config`:
 
 * ``algo.name`` -> :class:`SB2DDPG` / :class:`SB2TD3`; every SB2 value is passed explicitly (SB3's
-  defaults differ, rl-spec §2.4). ``train_freq`` is in env steps. Adam with beta (0.9, 0.999),
+  defaults differ, docs/algorithms.md). ``train_freq`` is in env steps. Adam with beta (0.9, 0.999),
   eps 1e-8 (SB2 MpiAdam / tf Adam) is set explicitly.
 * ``algo.net_arch`` (ReLU) for actor and critics, ``algo.n_critics``, no shared features extractor.
 * ``algo.fidelity``: ``obs_clip`` -> :class:`ClippedCombinedExtractor`; ``tf_init`` -> :func:`tf_init`
@@ -17,7 +17,7 @@ Mapping of :class:`armrepro.config.Config`:
   (false = SB2: every reach end is terminal).
 
 Threads: :func:`build_model` calls ``torch.set_num_threads(cfg.torch_threads)`` (process-wide) before
-building, so every run trains with the same thread count (results depend on it, rl-spec §5.3).
+building, so every run trains with the same thread count (results depend on it, docs/algorithms.md).
 
 Loading: :func:`load_model` rebuilds the model from the config and reads only the weights of a
 ``model.zip`` (``torch.load(weights_only=True)``); SB3's own ``load`` is never called, since it

@@ -1,4 +1,4 @@
-"""HER replay buffers (rl-spec §2.1, §3.2, §4 ``her.*``).
+"""HER replay buffers (docs/algorithms.md#her, ``her.*``).
 
 SB3 relabels at **sample** time: ``int(her_ratio * batch)`` rows of each batch (80 % for
 ``n_sampled_goal=4``) are virtual; they come **last** in the batch and get their reward from

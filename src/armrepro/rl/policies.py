@@ -1,4 +1,4 @@
-"""SB2 architecture-fidelity options for SB3 TD3/DDPG policies (rl-spec §3.3, ``algo.fidelity``).
+"""SB2 architecture-fidelity options for SB3 TD3/DDPG policies (docs/algorithms.md, ``algo.fidelity``).
 
 * :class:`ClippedCombinedExtractor` -- SB2 DDPG's ``observation_range=(-5, 5)``: the flattened Dict
   observation is clipped before the MLPs. Actor, critic and both targets each own one
