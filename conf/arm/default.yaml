@@ -1,5 +1,6 @@
 # The paper's arm as rebuilt in docs/model.md: every value is armrepro.arm.ArmParams' own default, so
-# this file changes nothing. `python -m armrepro --cfg job` prints the resolved values (key `arm`).
+# this file changes nothing. `python -m armrepro.arm [overrides]` prints the resolved values as tables
+# (derived ones and the strength included); `python -m armrepro --cfg job` shows the key `arm`.
 # To plug in another arm, create conf/arm/<name>.yaml with only the keys that differ (SI units,
 # radians; lists replace the default whole) and select it with `arm=<name>`, e.g.
 #   t_act: 0.02                                      # s
