@@ -11,7 +11,7 @@ import pytest
 from armrepro.arm import ArmParams, endpoint
 from armrepro.probes import PEAK_PATTERNS, excitation, hand_velocity, main, park, peak_hand_speed
 
-# The model's check table (docs/model.md): peak hand speed [m/s] within 0.3 s, s = 1 and s = 0.5.
+# The expected peak speeds of docs/model.md ("Physical probes"): peak hand speed [m/s] within 0.3 s, s = 1 and s = 0.5.
 TABULATED = {"BRA": (5.1, 4.1), "AD+BRA+BIC": (6.6, 5.1), "AD": (9.5, 7.7), "TRIsh": (16.5, 12.8)}
 
 

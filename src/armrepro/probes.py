@@ -23,7 +23,7 @@ from armrepro.arm.kinematics import endpoint
 from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams
 
 #: Single agonist sets at full excitation from rest, with their start postures [deg]: the patterns
-#: whose peak hand speeds the model's documentation tabulates (docs/model.md, checks).
+#: whose peak hand speeds docs/model.md ("Physical probes") tabulates.
 PEAK_PATTERNS: dict[str, tuple[tuple[str, ...], tuple[float, float]]] = {
     "BRA": (("BRA",), (55.0, 20.0)),
     "AD+BRA+BIC": (("AD", "BRA", "BIC"), (20.0, 20.0)),
