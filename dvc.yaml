@@ -1,4 +1,4 @@
-# train -> evaluate -> shrink-target -> coactivation -> report   (parameters: params.yaml)
+# train -> evaluate -> shrink-target -> coactivation -> behaviour -> report   (parameters: params.yaml)
 # train-reference -> backend-compare -> report: the optional backend comparison (reference.n-seeds > 0)
 #   dvc repro                       the profile and backend in params.yaml (quick, sb3 by default)
 #   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
@@ -169,12 +169,40 @@ stages:
     outs:
       - outputs/${profile}/${backend}/coactivation:
           cache: false
+  behaviour:
+    cmd: python -m armrepro.stages.behaviour --profile ${profile} --backend ${backend} ${behaviour}
+    deps:
+      - outputs/${profile}/${backend}/eval
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
+      - src/armrepro/logs
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
+      - src/armrepro/behaviour.py
+    params:
+      - profile
+      - backend
+      - pipeline
+      - behaviour
+    outs:
+      - outputs/${profile}/${backend}/behaviour:
+          cache: false
   report:
     cmd: python -m armrepro.stages.report --profile ${profile} --backend ${backend} ${report}
     deps:
       - outputs/${profile}/${backend}/eval
       - outputs/${profile}/${backend}/shrink_target
       - outputs/${profile}/${backend}/coactivation
+      - outputs/${profile}/${backend}/behaviour
       - outputs/${profile}/${backend}/backend_compare
       - conf
       - src/armrepro/config.py
@@ -190,6 +218,7 @@ stages:
       - src/armrepro/batched
       - src/armrepro/runs
       - src/armrepro/stages
+      - src/armrepro/behaviour.py
       - src/armrepro/report
     params:
       - profile

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import re
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from armrepro.arm import ArmParams, endpoint
 from armrepro.arm.params import MUSCLE_NAMES
@@ -93,3 +97,96 @@ def test_bad_rules_and_empty_evaluations_are_refused() -> None:
         BehaviourRule(reaching_min=1.5)
     with pytest.raises(ValueError, match="no steps"):
         summarise(pd.DataFrame(), pd.DataFrame(), Q_MIN, Q_MAX)
+
+
+# --- the behaviour stage and its report section, on crafted evaluation logs ----------------------------------
+REPO = Path(__file__).resolve().parents[1]
+CRAFTED = {  # run -> (joint path of every reach [deg], successes of 4 reaches, excitation)
+    ("td3", True, 1.0, 0): (((30, 30), (70, 80)), [True] * 4, 0.3),
+    ("td3", False, 1.0, 0): (((140, 0), (140, 0)), [False] * 4, 0.02),
+    ("ddpg", False, 1.0, 0): (((50, 60), (50, 60)), [True, False, False, False], 0.0),
+    ("ddpg", True, 1.0, 0): (((30, 30), (100, 120)), [False, True, False, False], 0.5),
+}
+
+
+def write_log(path: Path, q_deg: tuple[tuple[float, float], tuple[float, float]], success: list[bool],
+              exc: float) -> None:
+    """An evaluation log whose reaches all follow the joint path q_deg[0] -> q_deg[1] in 50 steps."""
+    from armrepro.logs.writer import ReachLogWriter
+
+    q = line(*q_deg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with ReachLogWriter(path, transforms=False) as w:
+        for r, ok in enumerate(success):
+            tq = np.radians([60.0, 60.0])
+            for k in range(len(q)):
+                w.add_step(reach=r, step=k, t=k * 0.02, q=q[k], dq=np.zeros(2), excitation=np.full(6, exc),
+                           activation=np.full(6, exc), hand=endpoint(P, q[k]), target_q=tq,
+                           target_xy=endpoint(P, tq), radius=0.075, in_target=ok)
+            w.end_reach(reach=r, success=ok, time_to_target=0.0 if ok else None, start_q=q[0], target_q=tq,
+                        target_xy=endpoint(P, tq), radius=0.075, n_steps=len(q) - 1)
+
+
+@pytest.fixture
+def crafted_study(tmp_path: Path) -> tuple[Path, Path]:
+    from armrepro import tables
+    from armrepro.algorithms import condition_label
+
+    study = tmp_path / "study"
+    rows = []
+    for (algo, her, s, seed), (qd, ok, exc) in CRAFTED.items():
+        mcap = f"eval/logs/algo={algo}/her={her}/strength={s}/seed={seed}.mcap"
+        write_log(study / mcap, qd, ok, exc)
+        rows.append({"algo": algo, "her": her, "strength": s, "seed": seed, "condition": condition_label(algo, her),
+                     "n_reaches": len(ok), "fraction_success": float(np.mean(ok)), "mcap": mcap})
+    (study / "eval").mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).reindex(columns=tables.EVAL_RUN_COLUMNS).to_csv(study / "eval" / "runs.csv", index=False)
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params.update(profile="smoke", backend="sb3")
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    return study, tmp_path / "params.yaml"
+
+
+def test_behaviour_stage_labels_every_run_and_counts_them(crafted_study: tuple[Path, Path]) -> None:
+    from armrepro.stages import behaviour as stage
+
+    study, params = crafted_study
+    stage.main(["--params", str(params), "--study", str(study)])
+    runs = pd.read_csv(study / "behaviour" / "runs.csv")
+    got = {(r.algo, bool(r.her)): r.label for r in runs.itertuples()}
+    assert got == {("td3", True): REACHING, ("td3", False): PARKED, ("ddpg", False): MOTIONLESS,
+                   ("ddpg", True): MISSING}
+    counts = pd.read_csv(study / "behaviour" / "counts.csv")
+    assert len(counts) == 4 * 4 and counts.groupby("condition")["n_runs"].sum().eq(1).all()
+    meta = json.loads((study / "behaviour" / "meta.json").read_text())
+    assert meta["n_runs"] == 4 and meta["reaching_min"] == 0.9 and meta["q_max"][0] == pytest.approx(P.q_max[0])
+
+
+def test_behaviour_stage_refuses_a_bad_threshold(crafted_study: tuple[Path, Path]) -> None:
+    from armrepro.stages import behaviour as stage
+
+    study, params = crafted_study
+    with pytest.raises(SystemExit) as e:
+        stage.main(["--params", str(params), "--study", str(study), "--stop-share", "2"])
+    assert e.value.code == 2 and not (study / "behaviour").exists()
+
+
+def test_report_section_shows_the_counts_beside_the_paper(crafted_study: tuple[Path, Path]) -> None:
+    from armrepro.report.document import _behaviour
+    from armrepro.report.inputs import OPTIONAL_TABLES, ReportInputs, read_meta, read_table
+    from armrepro.stages import behaviour as stage
+
+    study, params = crafted_study
+    stage.main(["--params", str(params), "--study", str(study)])
+    frames = {k: read_table(study / p.relative_to("outputs"), c, s) for k, (p, c, s) in OPTIONAL_TABLES.items()
+              if k.startswith("behav")}
+    empty = pd.DataFrame()
+    inp = ReportInputs(outputs=study, eval_runs=empty, eval_curves=empty, shrink_runs=empty, coact_hist=empty,
+                       coact_extremes=empty, coact_nactive=empty, **frames,
+                       behav_meta=read_meta(study / "behaviour" / "meta.json"))
+    text = re.sub(r" +", " ", "\n".join(_behaviour(inp)))  # markdown tables are padded
+    assert "| TD3 | 100 % | 1 | 0 | 1 | 0 | 0 |" in text
+    # the one run with no success is the parked TD3: 1.00 still, 1.00 on a stop, excitation 0.02
+    assert "| controllers that acquired no target | 1 | 1.00 still (1.00 on a joint stop); median mean excitation 0.02" in text
+    assert "nearly motionless near the limits of motion" in text
+    assert "(140°, 0°): 1" in text

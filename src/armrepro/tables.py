@@ -79,6 +79,19 @@ COACT_NACTIVE_COLUMNS = ["algo", "her", "strength", "condition", "n_active", "co
 COACT_RUNS = COACT_DIR / "runs.csv"
 COACT_META = COACT_DIR / "meta.json"
 
+# --- behaviour (failure modes, paper section IV.A) -------------------------------------------
+BEHAV_DIR = OUTPUTS / "behaviour"
+#: one row per run: what its final evaluation does (armrepro.behaviour: label and measures)
+BEHAV_RUNS = BEHAV_DIR / "runs.csv"
+BEHAV_RUN_COLUMNS = RUN_COLUMNS + [
+    "fraction_success", "label", "path_per_reach", "stop_share", "mean_excitation", "final_q1_deg",
+    "final_q2_deg",
+]
+#: one row per condition x strength x label: how many runs behave so
+BEHAV_COUNTS = BEHAV_DIR / "counts.csv"
+BEHAV_COUNT_COLUMNS = ["algo", "her", "strength", "condition", "label", "n_runs", "fraction"]
+BEHAV_META = BEHAV_DIR / "meta.json"
+
 # --- backend comparison (issue 6) ----------------------------------------------------------
 #: the reference runs (the same conditions trained with the other backend) live in
 #: ``outputs/runs/<profile>-reference``; ``reference.json`` there records what was asked for

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro import tables
+from armrepro import behaviour, tables
 from armrepro.arm import ArmParams
 from armrepro.logs import FORMAT_METADATA
 from armrepro.logs.complete import IncompleteLogError, read_complete_log
@@ -353,6 +353,44 @@ def _supplementary(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = f
     return out + [sel, ""]
 
 
+def _behaviour(inp: ReportInputs) -> list[str]:
+    out = ["## What the final controllers do (§IV.A, Fig 5)", ""]
+    meta, runs = inp.behav_meta, inp.behav_runs
+    if meta is None or runs.empty:
+        return out + ["_The behaviour stage was not run (python -m armrepro.stages.behaviour, or dvc repro)._", ""]
+    labels = list(behaviour.LABELS)
+    rows = []
+    for (cond, s), part in runs.groupby(["condition", "strength"], sort=False):
+        rows.append([cond, T.pct(float(s)), len(part), *[int((part["label"] == lab).sum()) for lab in labels]])
+    order = {c: i for i, c in enumerate(paper.CONDITIONS)}
+    rows.sort(key=lambda r: (order.get(str(r[0]), 99), r[1]))
+    out += ["Each controller's final evaluation, labelled by `armrepro.behaviour`: **reaching** = at least "
+            f"{meta['reaching_min']:.0%} of targets acquired; otherwise a hand whose median path per reach is "
+            f"below {meta['still_path_m'] * 100:g} cm is still, **parked on a joint stop** when a joint is on its "
+            f"limit for at least {meta['stop_share']:.0%} of the steps and **motionless in the workspace** when "
+            "not; the rest is **moving but missing**.", "",
+            T.markdown(["condition", "force", "runs", *labels], rows), ""]
+    failed = runs[runs["fraction_success"] <= 0.0]
+    some = runs[(runs["fraction_success"] > 0.0) & (runs["label"] != behaviour.REACHING)]
+    still = failed["label"].isin([behaviour.PARKED, behaviour.MOTIONLESS])
+    parked = failed["label"] == behaviour.PARKED
+    cmp = [["controllers that acquired no target", f"{len(failed)}",
+            f"{T.num(still.mean()) if len(failed) else T.NA} still "
+            f"({T.num(parked.mean()) if len(failed) else T.NA} on a joint stop); median mean excitation "
+            f"{T.num(failed['mean_excitation'].median()) if len(failed) else T.NA}",
+            f"paper ({paper.FAILED_BEHAVIOUR.source}): {paper.FAILED_BEHAVIOUR.text()}"],
+           ["controllers that acquired some targets (not reaching)", f"{len(some)}",
+            f"{T.num((some['label'] == behaviour.MISSING).mean()) if len(some) else T.NA} moving but missing; "
+            f"median hand path per reach {T.num(some['path_per_reach'].median(), 3) if len(some) else T.NA} m",
+            f"paper ({paper.BORDERLINE_BEHAVIOUR.source}): {paper.BORDERLINE_BEHAVIOUR.text()}"]]
+    out += [T.markdown(["controllers", "n", "ours", "paper"], cmp), ""]
+    if len(failed):
+        q = failed[["final_q1_deg", "final_q2_deg"]].round(0).value_counts().head(3)
+        where = "; ".join(f"({a:.0f}°, {b:.0f}°): {n}" for (a, b), n in q.items())
+        out += [f"Most common final postures of the controllers that acquired no target (shoulder, elbow): {where}.", ""]
+    return out
+
+
 def _claims(inp: ReportInputs) -> list[str]:
     cl = claims_mod.evaluate_claims(inp)
     counts = claims_mod.summary_counts(cl)
@@ -460,6 +498,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
     body += _fig5(inp, figures_dir, report_dir, dpi)
     body += _shrink(inp, figures_dir, report_dir, dpi)
     body += _supplementary(inp, figures_dir, report_dir, dpi)
+    body += _behaviour(inp)
     body += _claims(inp)
     body += _cost(inp)
     body += _backends(inp, figures_dir, report_dir, dpi)
@@ -474,7 +513,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
              "with its table, figure or section; **≈** marks values the paper states only approximately "
              "in its text. Force = maximum muscle force as % of able-bodied.", "",
              "Contents: Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
-             "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · the paper's "
+             "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · what the final controllers do (§IV.A) · the paper's "
              "claims · training cost · training backends compared.", ""]
     return "\n".join(head + body).rstrip() + "\n"
 

@@ -27,6 +27,8 @@ OPTIONAL_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "eval_reaches": (tables.EVAL_REACHES, tables.EVAL_REACH_COLUMNS, "evaluate"),
     "compare_runs": (tables.COMPARE_RUNS, tables.EVAL_RUN_COLUMNS, "backend_compare"),
     "compare_curves": (tables.COMPARE_CURVES, tables.EVAL_CURVE_COLUMNS, "backend_compare"),
+    "behav_runs": (tables.BEHAV_RUNS, tables.BEHAV_RUN_COLUMNS, "behaviour"),
+    "behav_counts": (tables.BEHAV_COUNTS, tables.BEHAV_COUNT_COLUMNS, "behaviour"),
 }
 META_FILES: dict[str, Path] = {
     "evaluate": tables.EVAL_META,
@@ -111,6 +113,9 @@ class ReportInputs:
     eval_reaches: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_REACH_COLUMNS))
     compare_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_RUN_COLUMNS))
     compare_curves: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS))
+    behav_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_RUN_COLUMNS))
+    behav_counts: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_COUNT_COLUMNS))
+    behav_meta: dict[str, Any] | None = None  # meta.json of the behaviour stage, None if not run
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
     #: unreadable inputs the report itself met (example-reach logs): {"stage", "run", "file", "reason"}
     bad_inputs_found: list[dict[str, str]] = field(default_factory=list)
@@ -137,7 +142,8 @@ def load(outputs: str | Path) -> ReportInputs:
     optional = {name: read_table(under(path, outputs), cols, stage)
                 for name, (path, cols, stage) in OPTIONAL_TABLES.items() if under(path, outputs).is_file()}
     return ReportInputs(outputs=outputs, meta=meta, missing_meta=missing, **frames, **optional,
-                        compare_meta=read_meta(under(tables.COMPARE_META, outputs)))
+                        compare_meta=read_meta(under(tables.COMPARE_META, outputs)),
+                        behav_meta=read_meta(under(tables.BEHAV_META, outputs)))
 
 
 def missing_runs(inp: ReportInputs) -> list[str]:

@@ -148,6 +148,15 @@ COACTIVATION_MORE_THAN_3 = PaperValue(0.38, "§III.D, Suppl. Fig 3",
                                       quote="during another 38% ... more than 3 muscles")
 
 # --- Training cost (§IV.D), TD3-HER on a quad-core Intel Core i7-4810MQ at 2.8 GHz ------------
+FAILED_BEHAVIOUR = PaperValue(
+    "nearly motionless near the limits of motion, outputs close to 0", "§IV.A, Fig 5C",
+    quote="controllers that failed to acquire any targets at the end of training tended to remain nearly "
+          "motionless near the limits of motion (Figure 5c). These controllers typically output relative "
+          "muscle stimulation values that were close to 0.")
+BORDERLINE_BEHAVIOUR = PaperValue(
+    "moved indirectly towards the target, acquired some targets", "§IV.A, Fig 5B",
+    quote="Controllers that were able to acquire some targets frequently moved indirectly towards the target "
+          "and acquired the target near the edge of the target region")
 TRAIN_WALL_MINUTES = PaperValue(6, "§IV.D", approximate=True, unit="min",
                                 quote="The entire training process ... took only 6 minutes")
 TRAIN_MEMORY_MB = PaperValue(500, "§IV.D", approximate=True, unit="MB", quote="about 500 MB of RAM")
