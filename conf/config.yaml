@@ -26,6 +26,9 @@ hydra:
   output_subdir: null           # no .hydra/ per job: the run writes its own config.yaml (runs/driver.py)
   job:
     name: train
+  callbacks:                    # a sweep's live line on stderr: runs done of total, speed, ETA
+    progress:
+      _target_: armrepro.runs.progress.SweepProgress
   # The run driver chooses each run's directory (armrepro.runs.identity.run_dir_of: variant
   # included), so Hydra must not create one per job. A single run's Hydra job directory is the
   # working directory, which exists: a run rejected by config validation leaves no directory behind.
