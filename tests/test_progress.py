@@ -1,0 +1,193 @@
+"""Sweep progress: the ETA and line formatting, the sweep's job list, the run-tree poll, the callback's pickling."""
+
+from __future__ import annotations
+
+import io
+import json
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+from hydra.types import RunMode
+
+from armrepro.config import compose_config
+from armrepro.runs import layout
+from armrepro.runs.identity import code_fingerprint, config_hash
+from armrepro.runs.progress import (
+    JobPlan,
+    SweepProgress,
+    _ClearLineStream,
+    curve_step,
+    eta_seconds,
+    format_duration,
+    plan_jobs,
+    status_line,
+    sweep_job_overrides,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# --- pure numbers -------------------------------------------------------------------------------
+def test_eta_is_work_left_over_the_measured_rate() -> None:
+    # two equal jobs, one done in 100 s (the other not started): 100 s left at that rate
+    assert eta_seconds([1.0, 1.0], [1.0, 0.0], [0.0, 0.0], 100.0, n_parallel=1) == pytest.approx(100.0)
+    # the cost weights matter: the job left costs 3x the one done
+    assert eta_seconds([1.0, 3.0], [1.0, 0.0], [0.0, 0.0], 100.0) == pytest.approx(300.0)
+    # progress made before the sweep (a resumed run) is not speed measured in it
+    assert eta_seconds([1.0, 1.0], [1.0, 0.5], [0.0, 0.5], 100.0) == pytest.approx(50.0)
+
+
+def test_eta_is_never_below_the_largest_job_alone_on_one_worker() -> None:
+    # 2 workers finished 2 small jobs (cost 1 each) in 100 s: rate 0.02/s, one worker 0.01/s;
+    # a job of cost 4 left takes 400 s on one worker although the total rate says 200 s
+    assert eta_seconds([1.0, 1.0, 4.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0], 100.0, n_parallel=2) == pytest.approx(400.0)
+
+
+def test_eta_edges() -> None:
+    assert eta_seconds([1.0], [0.0], [0.0], 10.0) is None  # no progress measured yet
+    assert eta_seconds([1.0], [1.0], [0.0], 0.0) == 0.0  # nothing left
+    assert eta_seconds([0.0, 0.0], [1.0, 0.0], [0.0, 0.0], 60.0) == pytest.approx(60.0)  # no estimate: equal weights
+    with pytest.raises(ValueError, match="one fraction"):
+        eta_seconds([1.0], [0.0, 1.0], [0.0], 1.0)
+
+
+@pytest.mark.parametrize("s, text", [(None, "?"), (4.4, "4s"), (185, "3m05s"), (3600 * 2 + 14 * 60 + 59, "2h14m")])
+def test_format_duration(s: float | None, text: str) -> None:
+    assert format_duration(s) == text
+
+
+def test_status_line_names_counts_running_speed_and_eta() -> None:
+    line = status_line(6, 16, 2, 1, ["TD3-HER s=0.5 K=2"], 1234.0, 185.0, 250.0)
+    assert line == ("sweep: 6/16 runs done (2 skipped), 1 job(s) failed | running TD3-HER s=0.5 K=2 | "
+                    "1.2k steps/s | 3m05s elapsed, ETA 4m10s")
+    assert status_line(0, 4, 0, 0, [], None, 3.0, None) == "sweep: 0/4 runs done | 3s elapsed, ETA ?"
+
+
+# --- the sweep's jobs ---------------------------------------------------------------------------
+def _multirun_cfg(overrides: list[str]):
+    with initialize_config_module("armrepro.conf", version_base="1.3"):
+        return GlobalHydra.instance().hydra.compose_config("config", overrides, run_mode=RunMode.MULTIRUN)
+
+
+def test_sweep_job_overrides_expand_the_grid_and_the_command_line() -> None:
+    jobs = sweep_job_overrides(_multirun_cfg(["profile=smoke"]))
+    assert jobs is not None and len(jobs) == 2 * 2 * 2 * 2  # smoke: n_seeds 2
+    assert jobs[0][:4] == ["algo=td3", 'her="false"', "strength=0.5", "seed=0"]  # the queue's order (longest first)
+    jobs = sweep_job_overrides(_multirun_cfg(["profile=smoke", "seed=0,1,2", "algo=ddpg"]))
+    assert jobs is not None and len(jobs) == 1 * 2 * 2 * 3
+    assert all("algo=ddpg" in j for j in jobs)
+
+
+def test_plan_counts_runs_honestly_for_the_batched_backend(tmp_path: Path) -> None:
+    base = ["profile=smoke", "backend=batched", f"out_root={tmp_path}", "algo=td3", "her=true"]
+    jobs = [[*base, f"strength={s}", f"seed={k}"] for s in (0.5, 1.0) for k in (0, 1)]
+    plans = plan_jobs(jobs)
+    # seed 0 trains both seeds of its condition; the seed 1 jobs train nothing
+    assert [len(p.run_dirs) for p in plans] == [2, 0, 2, 0]
+    assert plans[1].cost == 0.0 and plans[0].cost > 0
+    assert plans[0].label == "TD3-HER s=0.5 K=2"
+    assert plans[0].run_dirs[1] == tmp_path / "batched/algo=td3/her=True/strength=0.5/seed=1"
+    assert not any(plans[0].skipped)
+    # a run finished earlier by this code is counted as skipped
+    cfg = compose_config([*base, "strength=1.0", "seed=1"])
+    rd = plans[2].run_dirs[1]
+    rd.mkdir(parents=True)
+    (rd / layout.DONE_FILE).write_text(json.dumps({"config_hash": config_hash(cfg),
+                                                   "code_fingerprint": code_fingerprint()["id"]}))
+    assert plan_jobs(jobs)[2].skipped == [False, True]
+
+
+def test_plan_uses_the_sb3_backend_one_run_per_job(tmp_path: Path) -> None:
+    plans = plan_jobs([["profile=smoke", "backend=sb3", f"out_root={tmp_path}", "algo=ddpg", 'her="false"', "seed=3"]])
+    assert plans[0].label == "DDPG s=1 seed=3" and len(plans[0].run_dirs) == 1
+    assert plans[0].run_dirs[0].name == "seed=3"
+
+
+# --- the run-tree poll --------------------------------------------------------------------------
+def _write_curve(rd: Path, steps: list[int]) -> None:
+    rd.mkdir(parents=True, exist_ok=True)
+    rows = "\n".join(f"{s},0.0,0.5" for s in steps)
+    (rd / layout.CURVE_FILE).write_text(f"step,sim_minutes,fraction_success\n{rows}\n")
+
+
+def test_curve_step_reads_the_last_evaluation(tmp_path: Path) -> None:
+    assert curve_step(tmp_path) == 0  # no curve yet
+    _write_curve(tmp_path, [0, 200])
+    assert curve_step(tmp_path) == 200
+
+
+def test_snapshot_counts_done_running_failed_and_skipped(tmp_path: Path) -> None:
+    dirs = [tmp_path / f"r{i}" for i in range(4)]
+    plans = [JobPlan(0, "A", [dirs[0]], ["h0"], 400, 2.0, [False], [0]),   # finished in the sweep
+             JobPlan(1, "B", [dirs[1]], ["h1"], 400, 1.0, [False], [0]),   # running, half done
+             JobPlan(2, "C", [dirs[2]], ["h2"], 400, 1.0, [False], [0]),   # failed
+             JobPlan(3, "D", [dirs[3]], ["h3"], 400, 1.0, [True], [0]),    # finished before the sweep
+             JobPlan(4, "E (in seed 0's batch)", [], [], 400, 0.0, [], [])]  # batched seed > 0: no runs
+    dirs[0].mkdir()
+    (dirs[0] / layout.DONE_FILE).write_text(json.dumps({"config_hash": "h0",
+                                                        "code_fingerprint": code_fingerprint()["id"]}))
+    _write_curve(dirs[1], [0, 200])
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    for n in (0, 1, 2, 4):
+        (markers / f"job_{n}.start").write_text("1")
+    for n, status in ((0, "COMPLETED"), (2, "FAILED"), (4, "COMPLETED")):
+        (markers / f"job_{n}.end").write_text(status)
+    cb = SweepProgress()
+    cb.markers = str(markers)
+    cb._parent_state = {"plans": plans, "t0": 0.0, "done_reported": set(), "n_parallel": 1}
+    snap = cb.snapshot()
+    assert snap is not None
+    assert (snap.runs_done, snap.runs_total, snap.skipped, snap.failed_jobs, snap.failed_runs) == (2, 4, 1, 1, 1)
+    assert snap.running == ["B"] and snap.steps_gained == 400 + 200
+    assert sorted(snap.finished_labels) == ["A", "C FAILED"]
+    assert snap.eta_s is not None and snap.eta_s > 0
+    assert cb.snapshot().finished_labels == []  # each ended job is reported once
+
+
+def test_callback_pickles_without_its_thread_for_the_job_processes(tmp_path: Path) -> None:
+    cb = SweepProgress(interval_s=0.5)
+    cb.markers, cb.live = str(tmp_path), True
+    cb._parent_state = {"stop": __import__("threading").Event()}
+    clone = pickle.loads(pickle.dumps(cb))
+    assert clone.markers == str(tmp_path) and clone.live and clone._parent_state is None
+
+
+def test_job_markers_written_by_the_job_process(tmp_path: Path) -> None:
+    from omegaconf import OmegaConf
+
+    cb = SweepProgress()
+    cfg = OmegaConf.create({"hydra": {"job": {"num": 7}}})
+    cb.on_job_start(cfg)  # no marker directory (a single run): nothing happens
+    assert not any(tmp_path.iterdir())
+    cb.markers = str(tmp_path)
+    cb.on_job_start(cfg)
+    cb.on_job_end(cfg, job_return=type("R", (), {"status": type("S", (), {"name": "FAILED"})()})())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["job_7.end", "job_7.start"]
+    assert (tmp_path / "job_7.end").read_text() == "FAILED"
+
+
+def test_job_lines_clear_the_live_line_first() -> None:
+    buf = io.StringIO()
+    s = _ClearLineStream(buf)
+    s.write("[armrepro] one")
+    s.write(" line\n[armrepro] two\n")
+    assert buf.getvalue() == "\r\x1b[K[armrepro] one line\n\r\x1b[K[armrepro] two\n"
+
+
+@pytest.mark.slow
+def test_a_sweep_prints_progress_and_a_summary_and_leaves_no_markers(tmp_path: Path) -> None:
+    """One batched smoke condition (2 jobs, ~30 s): plain progress lines off a TTY, the summary, no leftovers."""
+    cmd = [sys.executable, "-m", "armrepro", "-m", "profile=smoke", "backend=batched", f"out_root={tmp_path}",
+           "algo=ddpg", "her=false", "strength=1.0"]
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "[armrepro] sweep: 2 jobs, 2 runs (0 finished earlier)" in p.stderr
+    assert "sweep finished: 2/2 runs done (2 trained, 0 finished earlier), 0 run(s) failed" in p.stderr
+    assert "\r" not in p.stderr  # not a terminal: no in-place redraws
+    assert not list(tmp_path.glob(".progress-*"))
