@@ -12,6 +12,7 @@ one resumes from its last checkpoint, a stale one (other code) is retrained unle
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Sequence
 
 import hydra
@@ -51,7 +52,28 @@ def cli(argv: Sequence[str] | None = None) -> None:
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
     sys.argv = [sys.argv[0], *normalize_overrides(sys.argv[1:] if argv is None else argv)]
+    _show_schema_warning_once()
     main()
+
+
+def _show_schema_warning_once() -> None:
+    """Show Hydra's schema-matching deprecation warning once, not once per composition (three per sweep).
+
+    conf/hydra/launcher/submitit_local.yaml shadows the submitit plugin's schema node of the same
+    name, so each of Hydra's compositions warns from another module; ``warnings``' "once" action
+    counts per module, hence a filter on the displayed text.
+    """
+    show, seen = warnings.showwarning, set()
+
+    def hook(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
+        text = str(message)
+        if "is validated against ConfigStore schema" in text:
+            if text in seen:
+                return
+            seen.add(text)
+        show(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = hook
 
 
 if __name__ == "__main__":

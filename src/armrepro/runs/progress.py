@@ -93,6 +93,12 @@ def status_line(runs_done: int, runs_total: int, skipped: int, failed: int, runn
     return " | ".join(parts)
 
 
+def submitit_log_hint(folder: str) -> str:
+    """Where a submitit launcher's jobs write their stdout / stderr (``folder`` = ``hydra.launcher.submitit_folder``)."""
+    where = str(Path(folder.replace("%j", "JOBID")).resolve()).replace("JOBID", "<job id>")
+    return f"submitit: each job's output is in {where}/<job id>_<task>_log.out and _log.err"
+
+
 # --- the sweep's jobs ---------------------------------------------------------------------------
 def sweep_job_overrides(cfg: DictConfig) -> list[list[str]] | None:
     """The override list of every job Hydra's basic sweeper launches for ``cfg``, in order (None for another sweeper)."""
@@ -225,11 +231,13 @@ class SweepProgress(Callback):
         self.plain_interval_s = float(plain_interval_s)
         self.markers: str | None = None  # set in the parent; the jobs get it with the pickled callback
         self.live = False  # the parent redraws its line in place (stderr is a terminal)
+        self.clear_job_lines = False  # the jobs' stderr is the parent's terminal: clear the line first
         self._parent_state: dict[str, Any] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
         return {"interval_s": self.interval_s, "plain_interval_s": self.plain_interval_s,
-                "markers": self.markers, "live": self.live, "_parent_state": None}
+                "markers": self.markers, "live": self.live, "clear_job_lines": self.clear_job_lines,
+                "_parent_state": None}
 
     # parent process ------------------------------------------------------------------------------
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
@@ -246,6 +254,12 @@ class SweepProgress(Callback):
         markers.mkdir(parents=True, exist_ok=True)
         self.markers = str(markers)
         self.live = bool(getattr(stream, "isatty", lambda: False)())
+        launcher = str(OmegaConf.select(config, "hydra.launcher._target_", default=""))
+        # only jobs that write to this terminal clear the live line (joblib's processes; not submitit's logs)
+        self.clear_job_lines = self.live and "joblib" in launcher.lower()
+        folder = OmegaConf.select(config, "hydra.launcher.submitit_folder", default=None)
+        if folder is not None:
+            print(f"[armrepro] {submitit_log_hint(str(folder))}", file=stream, flush=True)
         stop = threading.Event()
         state: dict[str, Any] = {"plans": plans, "t0": t0, "stop": stop, "stream": stream,
                                  "last": None, "done_reported": set(), "n_parallel": 1, "closed": False}
@@ -387,7 +401,7 @@ class SweepProgress(Callback):
         if num is None:
             return
         _touch(Path(self.markers) / f"job_{int(num)}.start", str(os.getpid()))
-        if self.live and not isinstance(sys.stderr, _ClearLineStream):
+        if self.clear_job_lines and not isinstance(sys.stderr, _ClearLineStream):
             sys.stderr = _ClearLineStream(sys.stderr)  # type: ignore[assignment]
 
     def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
@@ -412,4 +426,4 @@ def _touch(path: Path, text: str) -> None:
 
 
 __all__ = ["JobPlan", "Snapshot", "SweepProgress", "curve_step", "eta_seconds", "format_duration", "format_rate",
-           "plan_jobs", "run_finished", "status_line", "sweep_job_overrides"]
+           "plan_jobs", "submitit_log_hint", "run_finished", "status_line", "sweep_job_overrides"]
