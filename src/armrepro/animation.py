@@ -5,9 +5,10 @@
 Works on any reach log of :mod:`armrepro.logs` (``final_eval.mcap``, ``replay.mcap``).
 Frame: the right arm in the horizontal plane, shoulder at the origin, +x lateral, +y straight ahead
 (``arm-model.md`` §1.1); the body (ellipse, head circle) lies medial to the shoulder. Drawn: the
-target circle of the reach's radius (green while the hand is inside), upper arm and forearm, the
-hand path of the current reach so far, and bars of the six excitations (light) and activations
-(dark). One frame every ``every`` control steps of each reach (its first and last step always
+target circle of the reach's radius (the colour of the report's Fig 5, darker while the hand is
+inside), upper arm and forearm, the hand path of the current reach so far, and bars of the six
+muscles (full names): the excitation the controller commands at that instant (light; it acts over
+the next control step) and the activation (dark). One frame every ``every`` control steps of each reach (its first and last step always
 included), shown in real time; the last frame of each reach stays 0.4 s.
 """
 
@@ -23,7 +24,8 @@ import pandas as pd
 from PIL import Image, ImageColor
 
 from armrepro.arm.kinematics import arm_points
-from armrepro.arm.params import MUSCLE_CODES, MUSCLE_NAMES, ArmParams
+from armrepro.arm.params import MUSCLE_NAMES, ArmParams
+from armrepro.report.colors import TARGET_COLOR, TARGET_EDGE_COLOR
 
 _ARM = ArmParams()
 
@@ -37,11 +39,38 @@ XLIM = (-0.62, 0.72)
 YLIM = (-0.22, 0.72)
 CONTROL_PERIOD = 0.02  # s, default spacing of logged steps
 REACH_END_PAUSE_MS = 400  # the last frame of each reach stays this long [ms]
-_IN, _IN_EDGE, _OUT, _OUT_EDGE = "#6aa84f", "#38761d", "#e06666", "#aa3333"
-_COLORS = ("#000000", "#333333", "#8a8176", "#d9d4cc", "#e8e2d8", _IN, _IN_EDGE, _OUT, _OUT_EDGE,
-           "#3d85c6", "#f1c232", "#9fc5e8", "#0b5394")
+TARGET_ALPHA, TARGET_ALPHA_INSIDE = 0.35, 0.7  # Fig 5's alpha; darker while the hand is in the target
+MISSED_COLOR = "#aa3333"  # the "missed" label
+EXC_COLOR, ACT_COLOR = "#9fc5e8", "#0b5394"
+_COLORS = ("#000000", "#333333", "#8a8176", "#d9d4cc", "#e8e2d8", TARGET_COLOR, TARGET_EDGE_COLOR, MISSED_COLOR,
+           "#3d85c6", "#f1c232", EXC_COLOR, ACT_COLOR)
+#: Bar labels: the muscles' full names, two lines where long.
+MUSCLE_LABELS = tuple(n.replace("_", " ").replace(" ", "\n", 1) if len(n) > 10 else n for n in MUSCLE_NAMES)
 
-__all__ = ["frame_rows", "main", "render_gif"]
+__all__ = ["MUSCLE_LABELS", "bar_values", "frame_rows", "main", "render_gif", "replay_title"]
+
+
+def bar_values(steps: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(excitation, activation) drawn at each row of ``steps``: the command issued there, the state there.
+
+    A logged row holds the excitation that *led* to it (0 at a reach's t = 0, when no command of
+    the reach has acted yet); the bars show the command issued at the row's instant instead, i.e.
+    the next row's excitation within the same reach (the last row keeps its own).
+    """
+    exc = steps[[f"exc_{m}" for m in MUSCLE_NAMES]].to_numpy(float)
+    act = steps[[f"act_{m}" for m in MUSCLE_NAMES]].to_numpy(float)
+    reach = steps["reach"].to_numpy()
+    shown = exc.copy()
+    same = np.r_[reach[1:] == reach[:-1], False]  # the next row belongs to the same reach
+    shown[same] = exc[np.flatnonzero(same) + 1]
+    return shown, act
+
+
+def replay_title(condition: str, trained_strength: float, training_seed: int, strength: float,
+                 radius_m: float, target_seed: int) -> str:
+    """GIF title of a replay: which controller (condition, strength, training seed) and which reaches (seed of the targets)."""
+    return (f"{condition}, training seed {training_seed}, trained at strength {trained_strength:g}  |  "
+            f"replayed at strength {strength:g}, radius {100 * radius_m:g} cm, target sequence seed {target_seed}")
 
 
 def frame_rows(steps: pd.DataFrame, every: int = 2) -> np.ndarray:
@@ -95,8 +124,7 @@ def render_gif(
 
     q1, q2 = steps["q1"].to_numpy(float), steps["q2"].to_numpy(float)
     hx, hy = steps["hand_x"].to_numpy(float), steps["hand_y"].to_numpy(float)
-    exc = steps[[f"exc_{m}" for m in MUSCLE_NAMES]].to_numpy(float)
-    act = steps[[f"act_{m}" for m in MUSCLE_NAMES]].to_numpy(float)
+    exc, act = bar_values(steps)
     tx, ty = steps["target_x"].to_numpy(float), steps["target_y"].to_numpy(float)
     rad = steps["radius"].to_numpy(float)
     inside = steps["in_target"].to_numpy(bool)
@@ -107,7 +135,7 @@ def render_gif(
     fig = Figure(figsize=(6.4, 3.6), dpi=dpi)
     FigureCanvasAgg(fig)  # off-screen, no pyplot state
     ax = fig.add_axes((0.01, 0.02, 0.70, 0.91))
-    bx = fig.add_axes((0.80, 0.10, 0.18, 0.72))
+    bx = fig.add_axes((0.82, 0.10, 0.16, 0.72))
     ax.set_xlim(*XLIM)
     ax.set_ylim(*YLIM)
     ax.set_aspect("equal")
@@ -118,7 +146,8 @@ def render_gif(
     ax.plot([HEAD_CENTER[0]], [HEAD_CENTER[1] + HEAD_RADIUS], marker="^", color="#8a8176", ms=5, zorder=2)
     ax.plot([XLIM[0] + 0.04, XLIM[0] + 0.14], [YLIM[0] + 0.04] * 2, color="k", lw=2)
     ax.text(XLIM[0] + 0.09, YLIM[0] + 0.055, "10 cm", ha="center", va="bottom", fontsize=7)
-    target = Circle((0.0, 0.0), 0.01, facecolor=_OUT, edgecolor=_OUT_EDGE, alpha=0.45, lw=1.0, zorder=3)
+    target = Circle((0.0, 0.0), 0.01, facecolor=TARGET_COLOR, edgecolor=TARGET_EDGE_COLOR, alpha=TARGET_ALPHA,
+                    lw=1.0, zorder=3)
     ax.add_patch(target)
     (path_line,) = ax.plot([], [], color="#3d85c6", lw=1.2, alpha=0.9, zorder=4)
     (arm_line,) = ax.plot([], [], color="#333333", lw=5, solid_capstyle="round", zorder=5)
@@ -130,10 +159,10 @@ def render_gif(
         fig.suptitle(title, fontsize=8, y=0.995)
 
     y = np.arange(len(MUSCLE_NAMES))
-    exc_bars = bx.barh(y, np.zeros(len(y)), height=0.8, color="#9fc5e8", label="excitation")
-    act_bars = bx.barh(y, np.zeros(len(y)), height=0.4, color="#0b5394", label="activation")
+    exc_bars = bx.barh(y, np.zeros(len(y)), height=0.8, color=EXC_COLOR, label="excitation")
+    act_bars = bx.barh(y, np.zeros(len(y)), height=0.4, color=ACT_COLOR, label="activation")
     bx.set_xlim(0, 1)
-    bx.set_yticks(y, MUSCLE_CODES, fontsize=8)
+    bx.set_yticks(y, MUSCLE_LABELS, fontsize=6.5)
     bx.invert_yaxis()
     bx.set_xticks([0, 0.5, 1])
     bx.tick_params(axis="x", labelsize=7)
@@ -158,16 +187,15 @@ def render_gif(
         path_line.set_data(hx[a:i + 1], hy[a:i + 1])
         target.center = (float(tx[i]), float(ty[i]))
         target.set_radius(float(rad[i]) if math.isfinite(rad[i]) else 0.0)
-        target.set_facecolor(_IN if inside[i] else _OUT)
-        target.set_edgecolor(_IN_EDGE if inside[i] else _OUT_EDGE)
+        target.set_alpha(TARGET_ALPHA_INSIDE if inside[i] else TARGET_ALPHA)
         header.set_text(f"reach {reach_ids[reach] + 1}/{n_reaches}  t = {t_all[i]:4.2f} s")
         text, color = "", "k"
         if reach in outcome:
             ok, ttt = outcome[reach]
             if ok and t_all[i] >= ttt - 1e-9:
-                text, color = f"success, {ttt:.2f} s", _IN_EDGE
+                text, color = f"success, {ttt:.2f} s", TARGET_EDGE_COLOR
             elif not ok and i == last_row[reach]:
-                text, color = "missed", _OUT_EDGE
+                text, color = "missed", MISSED_COLOR
         status.set_text(text)
         status.set_color(color)
         for bar, v in zip(exc_bars, exc[i]):

@@ -125,7 +125,7 @@ def replay(
 
     import torch
 
-    from armrepro.animation import render_gif
+    from armrepro.animation import render_gif, replay_title
     from armrepro.config import env_kwargs
     from armrepro.runs import load_run_config
     from armrepro.runs.evaluation import run_reaches
@@ -170,8 +170,7 @@ def replay(
     gif_path, n_frames = None, 0
     if gif:
         gif_path = out / GIF_FILE
-        title = (f"{key.condition} {key.relpath}  |  strength {env.params.strength:g}, "
-                 f"radius {100 * env.target_radius:g} cm, seed {seed}")
+        title = replay_title(key.condition, float(cfg.strength), key.seed, env.params.strength, env.target_radius, seed)
         n_frames = render_gif(log.steps, gif_path, log.reaches, env.params.upper_arm_length,
                               env.params.endpoint_from_elbow, every=every, dpi=dpi, title=title)
     return ReplayResult(mcap_path, gif_path, reaches, table, n_frames, settings)

@@ -26,6 +26,7 @@ from matplotlib.patches import Circle, Ellipse  # noqa: E402
 
 from armrepro.arm import MUSCLE_NAMES, ArmParams  # noqa: E402
 from armrepro.report import paper  # noqa: E402
+from armrepro.report.colors import TARGET_COLOR, TARGET_EDGE_COLOR  # noqa: E402
 
 DPI = 110
 COLORS: dict[str, str] = condition_colors()  # the algorithm registry's colours (the paper's)
@@ -214,7 +215,7 @@ def example_reaches(panels: list[ReachPanel], path: Path, arm: ArmParams | None 
             _no_data(ax, p.message or "n/a")
             continue
         if p.target is not None and math.isfinite(p.radius):
-            ax.add_patch(Circle(p.target, p.radius, facecolor="#2ca02c", edgecolor="#1b6e1b", alpha=0.35,
+            ax.add_patch(Circle(p.target, p.radius, facecolor=TARGET_COLOR, edgecolor=TARGET_EDGE_COLOR, alpha=0.35,
                                 lw=1))
         n = len(p.hand)
         ax.plot(p.hand[:, 0], p.hand[:, 1], color="0.3", lw=0.8, ls=":")
