@@ -19,6 +19,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.report",),
     ("armrepro.stages",),
     ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.animation", "armrepro.demo",
+     "armrepro.joint_controller",
      "armrepro"),
 )
 
