@@ -1,6 +1,7 @@
 # train -> evaluate -> shrink-target -> coactivation -> report   (parameters: params.yaml)
 # train-reference -> backend-compare -> report: the optional backend comparison (reference.n-seeds > 0)
-#   dvc repro                       the profile and backend in params.yaml (quick, sb3 by default)
+#   dvc repro                       the profile and backend in params.yaml (quick, batched by default)
+#   dvc exp run -S profile=smoke    the whole pipeline on the smoke profile (seconds per run)
 #   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
 # Runs live in outputs/runs/<profile>/<backend>/, every stage's tables in outputs/<profile>/<backend>/.
 # Dependencies are whole packages: a stage depends on every package it imports (tests/test_dvc_deps.py).
