@@ -32,7 +32,7 @@ def test_submitit_local_sweep_warns_once_says_where_the_logs_are_and_leaves_no_s
     """One no-op job (batched seed 1, ~15 s): the schema warning once, the log location, only the log folder."""
     cmd = [sys.executable, "-m", "armrepro", "-m", "hydra/launcher=submitit_local", "profile=smoke", "backend=batched",
            "algo=ddpg", "her=false", "strength=1.0", "seed=1", f"out_root={tmp_path}/runs"]
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    p = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stderr.count("is validated against ConfigStore schema") == 1
     logs = tmp_path / "outputs/.submitit/local"

@@ -185,7 +185,7 @@ def test_a_sweep_prints_progress_and_a_summary_and_leaves_no_markers(tmp_path: P
     """One batched smoke condition (2 jobs, ~30 s): plain progress lines off a TTY, the summary, no leftovers."""
     cmd = [sys.executable, "-m", "armrepro", "-m", "profile=smoke", "backend=batched", f"out_root={tmp_path}",
            "algo=ddpg", "her=false", "strength=1.0"]
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    p = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert p.returncode == 0, p.stderr
     assert "[armrepro] sweep: 2 jobs, 2 runs (0 finished earlier)" in p.stderr
     assert "sweep finished: 2/2 runs done (2 trained, 0 finished earlier), 0 run(s) failed" in p.stderr

@@ -40,4 +40,4 @@ class JointSpaceController:
         return self.excitation(x[:2], x[2:4], self.env.goal)
 
 
-__all__ = ["ELBOW_SIGN", "JointSpaceController", "SHOULDER_SIGN"]
+__all__ = ["ELBOW_SIGN", "SHOULDER_SIGN", "JointSpaceController"]

@@ -66,7 +66,7 @@ def format_duration(seconds: float | None) -> str:
     """``45s``, ``3m05s``, ``2h14m``; ``?`` for None."""
     if seconds is None:
         return "?"
-    s = int(round(max(0.0, seconds)))
+    s = round(max(0.0, seconds))
     if s < 60:
         return f"{s}s"
     if s < 3600:
@@ -248,7 +248,10 @@ class SweepProgress(Callback):
             jobs = sweep_job_overrides(config)
             plans = plan_jobs(jobs) if jobs is not None else None
         except Exception as e:  # noqa: BLE001 - progress must never stop a sweep
-            print(f"[armrepro] sweep progress unavailable ({type(e).__name__}: {e})", file=stream)
+            from armrepro.config import ConfigError
+
+            if not isinstance(e, ConfigError):  # a rejected config: the jobs say so themselves
+                print(f"[armrepro] sweep progress unavailable ({type(e).__name__}: {e})", file=stream)
             plans = None
         markers = Path(str(config.hydra.sweep.dir)).resolve() / f".progress-{os.getpid()}"
         markers.mkdir(parents=True, exist_ok=True)
@@ -267,7 +270,7 @@ class SweepProgress(Callback):
         if plans is not None:
             n_runs = sum(len(p.run_dirs) for p in plans)
             n_skip = sum(sum(p.skipped) for p in plans)
-            print(f"[armrepro] sweep: {len(plans)} jobs, {n_runs} runs ({n_skip} finished earlier)", file=stream,
+            print(f"[armrepro] sweep: {_n(len(plans), 'job')}, {_n(n_runs, 'run')} ({n_skip} finished earlier)", file=stream,
                   flush=True)
         thread = threading.Thread(target=self._poll_loop, name="sweep-progress", daemon=True)
         state["thread"] = thread
@@ -361,7 +364,7 @@ class SweepProgress(Callback):
                 elif snap.finished_labels:
                     stream.write(f"[armrepro] {line} (ended: {', '.join(snap.finished_labels)})\n")
                     stream.flush()
-            except Exception:  # noqa: BLE001 - a failed poll is retried, never fatal
+            except Exception:  # noqa: BLE001, S112 - a failed poll is retried, never fatal
                 continue
 
     def _close(self, how: str) -> None:
@@ -415,6 +418,10 @@ class SweepProgress(Callback):
         _touch(Path(self.markers) / f"job_{int(num)}.end", str(status))
 
 
+def _n(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
 def _touch(path: Path, text: str) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -425,5 +432,17 @@ def _touch(path: Path, text: str) -> None:
         pass  # a missing marker only makes the progress line less precise
 
 
-__all__ = ["JobPlan", "Snapshot", "SweepProgress", "curve_step", "eta_seconds", "format_duration", "format_rate",
-           "plan_jobs", "submitit_log_hint", "run_finished", "status_line", "sweep_job_overrides"]
+__all__ = [
+    "JobPlan",
+    "Snapshot",
+    "SweepProgress",
+    "curve_step",
+    "eta_seconds",
+    "format_duration",
+    "format_rate",
+    "plan_jobs",
+    "run_finished",
+    "status_line",
+    "submitit_log_hint",
+    "sweep_job_overrides",
+]
