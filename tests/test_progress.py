@@ -188,6 +188,30 @@ def test_a_sweep_prints_progress_and_a_summary_and_leaves_no_markers(tmp_path: P
     p = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert p.returncode == 0, p.stderr
     assert "[armrepro] sweep: 2 jobs, 2 runs (0 finished earlier)" in p.stderr
-    assert "sweep finished: 2/2 runs done (2 trained, 0 finished earlier), 0 run(s) failed" in p.stderr
+    assert "sweep finished: 2/2 runs done (2 trained, 0 finished earlier), none failed" in p.stderr
     assert "\r" not in p.stderr  # not a terminal: no in-place redraws
     assert not list(tmp_path.glob(".progress-*"))
+
+
+def test_summary_counts_failures_and_removes_the_markers(tmp_path: Path) -> None:
+    import threading
+    import time
+
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    (markers / "job_0.start").write_text("1")
+    (markers / "job_0.end").write_text("FAILED")
+    buf = io.StringIO()
+    thread = threading.Thread(target=lambda: None)
+    thread.start()
+    cb = SweepProgress()
+    cb.markers = str(markers)
+    cb._parent_state = {"plans": [JobPlan(0, "A", [tmp_path / "r0", tmp_path / "r1"], ["h0", "h1"], 400, 1.0,
+                                          [False, True], [0, 0])],
+                        "t0": time.perf_counter(), "stop": threading.Event(), "stream": buf, "done_reported": set(),
+                        "n_parallel": 1, "closed": False, "thread": thread}
+    cb._close("stopped")
+    cb._close("stopped")  # once only (on_multirun_end, then atexit)
+    assert buf.getvalue() == ("[armrepro] sweep stopped: 1/2 runs done (0 trained, 1 finished earlier), "
+                              "1 run failed (1 job: see the errors above), wall time 0s\n")
+    assert not markers.exists()

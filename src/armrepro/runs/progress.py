@@ -385,9 +385,10 @@ class SweepProgress(Callback):
             stream.write("\r\x1b[K")
         if snap is not None:
             trained = snap.runs_done - snap.skipped
+            failed = (f"{_n(snap.failed_runs, 'run')} failed ({_n(snap.failed_jobs, 'job')}: see the errors above)"
+                      if snap.failed_jobs else "none failed")
             msg = (f"sweep {how}: {snap.runs_done}/{snap.runs_total} runs done ({trained} trained, "
-                   f"{snap.skipped} finished earlier), {snap.failed_runs} run(s) failed"
-                   f" in {snap.failed_jobs} job(s), wall time {format_duration(elapsed)}")
+                   f"{snap.skipped} finished earlier), {failed}, wall time {format_duration(elapsed)}")
         else:
             msg = f"sweep {how}, wall time {format_duration(elapsed)}"
         stream.write(f"[armrepro] {msg}\n")
