@@ -78,3 +78,12 @@ def test_strength_is_taken_from_the_params() -> None:
     p = replace(ArmParams(), strength=0.5)
     assert peak_hand_speed(p, excitation(["AD"]), np.radians((20.0, 55.0)))[0] < \
         peak_hand_speed(ArmParams(), excitation(["AD"]), np.radians((20.0, 55.0)))[0]
+
+
+def test_fixed_controller_acquires_targets_and_reports_its_time() -> None:
+    from armrepro.probes import fixed_controller_reaches
+
+    ok, ttt = fixed_controller_reaches(ArmParams(), n_reaches=20)
+    assert ok == 1.0 and 0.0 < ttt < 0.9
+    ok_small, _ = fixed_controller_reaches(ArmParams(), n_reaches=20, target_radius=0.005)
+    assert ok_small < ok  # the same controller on 5 mm targets: the probe sees the target size

@@ -114,6 +114,22 @@ def park(p: ArmParams, level: float, *, goal_low: float = math.radians(20.0),
                    speed=np.hypot(*hand_velocity(p, x).T), chance=(dist < target_radius).mean(axis=1))
 
 
+def fixed_controller_reaches(p: ArmParams, n_reaches: int = 100, seed: int = 0, n_sub: int = 20,
+                             target_radius: float = 0.075) -> tuple[float, float]:
+    """(success rate, median time to target [s]) of the fixed joint-space reach controller
+    (:class:`armrepro.joint_controller.JointSpaceController`, default gains) over ``n_reaches``
+    reaches of the paper's task on arm ``p``: the time scale the arm allows a simple controller."""
+    from armrepro.joint_controller import JointSpaceController
+    from armrepro.runs.evaluation import run_reaches
+    from armrepro.task import ArmReachEnv
+    from armrepro.task.settings import EnvConf
+
+    env = ArmReachEnv(EnvConf(n_sub=n_sub, target_radius=target_radius), strength=p.strength, params=p)
+    rows = run_reaches(JointSpaceController(env), env, n_reaches, seed)
+    ttt = rows.loc[rows["success"].astype(bool), "time_to_target"]
+    return float(rows["success"].mean()), float(ttt.median()) if len(ttt) else math.nan
+
+
 def report(p: ArmParams, strengths: Sequence[float] = (1.0, 0.5), n_sub: int = 20) -> str:
     """The probes of arm ``p`` at each strength, as a markdown text."""
     lines = ["## Peak hand speed, single agonist set at full excitation from rest (0.3 s)", "",
@@ -125,6 +141,11 @@ def report(p: ArmParams, strengths: Sequence[float] = (1.0, 0.5), n_sub: int = 2
             v, t = peak_hand_speed(replace(p, strength=s), excitation(muscles), np.radians(q0), n_sub=n_sub)
             cells.append(f"{v:.2f} at {t:.2f}")
         lines.append(f"| {name} | ({q0[0]:g}, {q0[1]:g}) | " + " | ".join(cells) + " |")
+    lines += ["", "## The fixed joint-space reach controller (100 reaches, 7.5 cm targets)", "",
+              "| strength | success | median time to target [s] |", "|---|---|---|"]
+    for s in strengths:
+        ok, ttt = fixed_controller_reaches(replace(p, strength=s), n_sub=n_sub)
+        lines.append(f"| {s:g} | {ok:.2f} | {ttt:.2f} |")
     lines += ["", "## Where constant excitation parks the hand (5 s, 64 evaluation start postures)", "",
               "| strength | excitation | mean final angles (deg) | on a joint stop | chance success of a still hand |",
               "|---|---|---|---|---|"]
