@@ -1,15 +1,16 @@
 # One training run = one Hydra job.  Schemas: src/armrepro/config.py (typed; typos fail).
-#   python -m armrepro algo=ddpg her=false strength=0.5 seed=3 profile=quick
+#   python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # quick profile (profile=paper: the paper's budget)
 #   python -m armrepro -m                       # the grid of conf/sweep/grid.yaml (seeds: profile.n_seeds)
 #   python -m armrepro -m profile=smoke         # smoke budget, the same grid with the smoke seed count
 defaults:
   - base_config                 # schema first: everything below is merged into the typed Config
   - algo: td3
   - her: "true"                 # quoted: a bare true is a YAML bool, not the option name
-  - profile: paper
+  - profile: quick               # minutes; the published budget is profile=paper (params.yaml: the same default)
   - arm: default                # the paper's arm (arm-model.md); add conf/arm/<name>.yaml for your own
   - sweep: grid                 # one grid; its seed axis follows profile.n_seeds
-  - override hydra/launcher: local
+  - override hydra/launcher: local   # armrepro.config.DEFAULT_LAUNCHER
+  - override hydra/help: armrepro    # `python -m armrepro --help` (conf/hydra/help/armrepro.yaml)
   - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing
   - _self_
 

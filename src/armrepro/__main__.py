@@ -11,6 +11,7 @@ one resumes from its last checkpoint, a stale one (other code) is retrained unle
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
@@ -46,12 +47,56 @@ def main(cfg: DictConfig) -> float:
     return float(sum(r["fraction_success"] for r in results) / len(results))
 
 
+def precheck(args: Sequence[str]) -> str | None:
+    """The one-line error for ``args`` (Hydra flags and overrides) that would fail, or None.
+
+    Before Hydra runs (so nothing is written): an unknown key or group choice gets the closest
+    valid one (``armrepro.overrides.check_overrides``), in a sweep (``-m``) too; a single run is
+    also composed and validated (``armrepro.config.compose_config``). Flags that are not a
+    training run (``--help``, ``--cfg``, ``--info``, another config) are left to Hydra.
+    """
+    from hydra._internal.utils import get_args_parser
+
+    from armrepro.config import ConfigError, compose_config
+    from armrepro.overrides import check_overrides
+
+    try:
+        a = get_args_parser().parse_args(list(args))
+    except SystemExit:  # a flag Hydra cannot parse: Hydra says so itself
+        return None
+    not_a_run = ("help", "hydra_help", "shell_completion", "config_path", "config_name", "config_dir",
+                 "experimental_rerun")
+    if any(getattr(a, name, None) for name in not_a_run):
+        return None
+    try:
+        check_overrides(a.overrides)
+        if not a.multirun and a.cfg is None and a.info is None:
+            compose_config(a.overrides)
+    except ConfigError as err:
+        return str(err)
+    except Exception:  # noqa: BLE001 - any other composition error: Hydra reports it with its context
+        return None
+    return None
+
+
 def cli(argv: Sequence[str] | None = None) -> None:
-    """``python -m armrepro [overrides]``: run the Hydra app on ``argv`` (default ``sys.argv[1:]``)."""
+    """``python -m armrepro [overrides]``: run the Hydra app on ``argv`` (default ``sys.argv[1:]``).
+
+    A user error found before the run (see :func:`precheck`) ends with one ``error: ...`` line on
+    stderr and exit status 1.
+    """
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
-    sys.argv = [sys.argv[0], *normalize_overrides(sys.argv[1:] if argv is None else argv)]
-    main()
+    args = normalize_overrides(sys.argv[1:] if argv is None else argv)
+    problem = precheck(args)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(1)
+    sys.argv = [sys.argv[0], *args]
+    try:
+        main()
+    except BrokenPipeError:  # `python -m armrepro --help | head`: the reader left, not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 if __name__ == "__main__":

@@ -43,6 +43,13 @@ class Backend(StrEnum):
     batched = "batched"
 
 
+#: One line per backend for ``python -m armrepro --help`` (tests check every backend has one).
+BACKEND_HELP: dict[Backend, str] = {
+    Backend.sb3: "one stable-baselines3 model per job (the reference implementation)",
+    Backend.batched: "the seed=0 job trains all profile.n_seeds seeds of its condition together (faster)",
+}
+
+
 class GoalSelection(StrEnum):
     """HER goal selection strategies supported by SB3 (``random`` was dropped)."""
 
@@ -167,6 +174,29 @@ NON_RESULT_KEYS: tuple[str, ...] = ("progress_bar", "out_root", "keep_stale")
 
 cs = ConfigStore.instance()
 cs.store(name="base_config", node=Config)
+
+
+# --- `python -m armrepro --help` (conf/hydra/help/armrepro.yaml) -------------------------------
+def backends_help() -> str:
+    """One line per training backend, ``name  what it does`` (for the --help text)."""
+    width = max(len(b.value) for b in Backend)
+    return "\n".join(f"{b.value:<{width}}  {BACKEND_HELP[b]}" for b in Backend)
+
+
+def launcher_choices() -> str:
+    """The launchers of ``conf/hydra/launcher/`` (the ``hydra/launcher`` choices armrepro ships)."""
+    import importlib.resources
+
+    folder = importlib.resources.files(CONFIG_MODULE).joinpath("hydra", "launcher")
+    names = sorted(f.name.removesuffix(".yaml") for f in folder.iterdir() if f.name.endswith(".yaml"))
+    return ", ".join(f"{n} (default)" if n == DEFAULT_LAUNCHER else n for n in names)
+
+
+#: The launcher of ``-m`` (conf/config.yaml's ``override hydra/launcher``).
+DEFAULT_LAUNCHER = "local"
+
+OmegaConf.register_new_resolver("armrepro.backends", backends_help, replace=True)
+OmegaConf.register_new_resolver("armrepro.launchers", launcher_choices, replace=True)
 
 
 # --- validation -------------------------------------------------------------------------------
@@ -333,6 +363,12 @@ def _validate_profile(c: Config) -> None:
     _number("profile.eval_every", p.eval_every, 1, integer=True, unit="env steps")
     _number("profile.n_eval_reaches", p.n_eval_reaches, 1, integer=True)
     _number("profile.n_seeds", p.n_seeds, 1, SEED_MAX + 1, integer=True)
+    if c.backend == Backend.batched:
+        # the seed=0 job trains seeds 0 .. n_seeds-1 together: a larger seed would never be trained
+        _require(c.seed < p.n_seeds, "seed",
+                 f"must be < profile.n_seeds={p.n_seeds} with backend=batched (the seed=0 job trains seeds "
+                 f"0..{p.n_seeds - 1} of its condition together; raise profile.n_seeds or use backend=sb3)",
+                 c.seed)
 
 
 def _validate_algo(c: Config) -> None:
@@ -487,5 +523,5 @@ __all__ = [
     "NON_RESULT_KEYS",
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf",
     "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs",
-    "normalize_overrides", "to_config", "validate",
+    "normalize_overrides", "to_config", "validate", "BACKEND_HELP", "backends_help", "launcher_choices",
 ]

@@ -1,0 +1,140 @@
+"""Check command-line overrides before Hydra runs: an unknown key or group choice gets a "did you mean".
+
+Hydra would answer a misspelled key (``strenght=0.5``) with "use +strenght=0.5", which only moves
+the error into the job. :func:`check_overrides` composes the default config (Compose API, nothing
+written) and rejects, with the closest valid name (difflib):
+
+* a key that is not in the composed config (nested keys included), with or without ``+`` / ``++``;
+* a choice that is not an option of its config group (``algo=tdd3``, ``hydra/launcher=slrum``).
+
+Keys under ``hydra.`` and overrides with a ``@package`` are left to Hydra. Light: no torch here.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from armrepro.config import CONFIG_MODULE, CONFIG_NAME, VERSION_BASE, ConfigError, normalize_overrides
+
+
+def _flat_keys(node: Any, prefix: str = "") -> Iterable[str]:
+    """Every key of a nested dict as a dotted path (``env``, ``env.timeout``, ...)."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield prefix + str(k)
+            yield from _flat_keys(v, f"{prefix}{k}.")
+
+
+def _closest(word: str, candidates: Iterable[str]) -> str | None:
+    """The candidate closest to ``word`` (difflib ratio >= 0.6), or None."""
+    found = difflib.get_close_matches(word, sorted(set(candidates)), n=1, cutoff=0.6)
+    return found[0] if found else None
+
+
+def _values(ov: Any) -> list[Any]:
+    """The values of an override: each element of a sweep (``a,b``, ``choice(a,b)``), else the one value."""
+    if ov.is_sweep_override():
+        try:
+            return list(ov.sweep_string_iterator())
+        except Exception:  # noqa: BLE001 - e.g. a range() sweep on a group: leave it to Hydra
+            return []
+    return [ov.value()]
+
+
+class _Schema:
+    """The keys of the composed default config and the options of every config group."""
+
+    def __init__(self, loader: Any, cfg: Any) -> None:
+        from omegaconf import OmegaConf
+
+        tree = OmegaConf.to_container(cfg, resolve=False)
+        tree.pop("hydra", None)
+        self.keys = set(_flat_keys(tree))
+        self.lists = {k for k, v in self._items(tree) if isinstance(v, list)}
+        self.groups: dict[str, list[str]] = {}
+        self._collect(loader, "")
+
+    @staticmethod
+    def _items(tree: dict, prefix: str = "") -> Iterable[tuple[str, Any]]:
+        for k, v in tree.items():
+            yield prefix + str(k), v
+            if isinstance(v, dict):
+                yield from _Schema._items(v, f"{prefix}{k}.")
+
+    def _collect(self, loader: Any, parent: str) -> None:
+        for g in loader.list_groups(parent):
+            name = f"{parent}/{g}" if parent else g
+            self.groups[name] = sorted(loader.get_group_options(name))
+            self._collect(loader, name)
+
+    def is_key(self, key: str) -> bool:
+        """A key of the config, or an element below a list-valued key (``arm.f_max.0``)."""
+        parts = key.split(".")
+        return key in self.keys or any(".".join(parts[:i]) in self.lists for i in range(1, len(parts)))
+
+
+def _load_schema() -> _Schema:
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():
+        return _Schema(GlobalHydra.instance().config_loader(), compose(CONFIG_NAME, return_hydra_config=True))
+    with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):
+        gh = GlobalHydra.instance()
+        return _Schema(gh.config_loader(), compose(CONFIG_NAME, return_hydra_config=True))
+
+
+def check_overrides(overrides: Sequence[str]) -> None:
+    """Raise :class:`ConfigError` for the first override naming an unknown key or group choice.
+
+    The message is one line, e.g. ``unknown config key 'strenght'; did you mean 'strength'?``.
+    Overrides Hydra cannot parse are left for Hydra to report.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(normalize_overrides(list(overrides)))
+    except HydraException:
+        return
+    if not parsed:
+        return
+    schema = _load_schema()
+    for ov in parsed:
+        key = ov.key_or_group
+        if ov.package is not None:
+            continue
+        if key in schema.groups:
+            if ov.is_delete():
+                continue
+            options = schema.groups[key]
+            for v in _values(ov):
+                if v is None or str(v) in options:
+                    continue
+                hint = _closest(str(v), options)
+                mean = f"; did you mean '{hint}'?" if hint else ""
+                raise ConfigError(f"unknown choice '{v}' for config group '{key}'{mean} "
+                                  f"(choices: {', '.join(options)})")
+            continue
+        if key == "hydra" or key.startswith("hydra.") or key.startswith("hydra/"):
+            if "/" in key:  # a hydra group that does not exist, e.g. hydra/launchr=slurm
+                hint = _closest(key, [g for g in schema.groups if g.startswith("hydra/")])
+                mean = f"; did you mean '{hint}'?" if hint else ""
+                raise ConfigError(f"unknown config group '{key}'{mean}")
+            continue
+        if not schema.is_key(key):
+            hint = _closest(key, schema.keys | set(schema.groups))
+            if hint:
+                raise ConfigError(f"unknown config key '{key}'; did you mean '{hint}'?")
+            top = sorted(k for k in schema.keys if "." not in k)
+            raise ConfigError(f"unknown config key '{key}' (top-level keys: {', '.join(top)}; "
+                              f"`python -m armrepro --help` lists them all)")
+        if ov.is_add() and not ov.is_force_add():
+            value = ov.input_line.split("=", 1)[1] if ov.input_line and "=" in ov.input_line else "..."
+            raise ConfigError(f"config key '{key}' exists: set it with {key}={value} (a leading '+' adds "
+                              f"a new key, and the config's keys are fixed)")
+
+
+__all__ = ["check_overrides"]
