@@ -68,15 +68,24 @@ def precheck(args: Sequence[str]) -> str | None:
                  "experimental_rerun")
     if any(getattr(a, name, None) for name in not_a_run):
         return None
+    if a.multirun or a.cfg is not None or a.info is not None:
+        try:  # a sweep cannot be composed as one config: check its keys and group choices only
+            check_overrides(a.overrides)
+        except ConfigError as err:
+            return str(err)
+        return None
     try:
+        compose_config(a.overrides)
+        return None  # composes and validates: nothing to say
+    except ConfigError as err:
+        problem: str | None = str(err)
+    except Exception:  # noqa: BLE001 - Hydra reports its own composition errors with their context
+        problem = None
+    try:  # an unknown key or choice: say which valid one was meant
         check_overrides(a.overrides)
-        if not a.multirun and a.cfg is None and a.info is None:
-            compose_config(a.overrides)
     except ConfigError as err:
         return str(err)
-    except Exception:  # noqa: BLE001 - any other composition error: Hydra reports it with its context
-        return None
-    return None
+    return problem
 
 
 def cli(argv: Sequence[str] | None = None) -> None:

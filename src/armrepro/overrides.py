@@ -37,14 +37,17 @@ def _values(ov: Any) -> list[Any]:
     """The values of an override: each element of a sweep (``a,b``, ``choice(a,b)``), else the one value."""
     if ov.is_sweep_override():
         try:
-            return list(ov.sweep_string_iterator())
+            if not ov.is_discrete_sweep():
+                return []
+            # a quoted element ("true") is a QuotedString: its text is the value
+            return [getattr(v, "text", v) for v in ov.sweep_iterator()]
         except Exception:  # noqa: BLE001 - e.g. a range() sweep on a group: leave it to Hydra
             return []
     return [ov.value()]
 
 
 class _Schema:
-    """The keys of the composed default config and the options of every config group."""
+    """The keys of the composed default config, and the options of a config group (looked up lazily)."""
 
     def __init__(self, loader: Any, cfg: Any) -> None:
         from omegaconf import OmegaConf
@@ -53,8 +56,8 @@ class _Schema:
         tree.pop("hydra", None)
         self.keys = set(_flat_keys(tree))
         self.lists = {k for k, v in self._items(tree) if isinstance(v, list)}
-        self.groups: dict[str, list[str]] = {}
-        self._collect(loader, "")
+        self.loader = loader
+        self.app_groups = set(loader.list_groups(""))
 
     @staticmethod
     def _items(tree: dict, prefix: str = "") -> Iterable[tuple[str, Any]]:
@@ -63,11 +66,20 @@ class _Schema:
             if isinstance(v, dict):
                 yield from _Schema._items(v, f"{prefix}{k}.")
 
-    def _collect(self, loader: Any, parent: str) -> None:
-        for g in loader.list_groups(parent):
-            name = f"{parent}/{g}" if parent else g
-            self.groups[name] = sorted(loader.get_group_options(name))
-            self._collect(loader, name)
+    def groups_under(self, parent: str) -> list[str]:
+        """The config groups directly below ``parent`` (``hydra`` -> ``hydra/launcher``, ...)."""
+        return [f"{parent}/{g}" for g in self.loader.list_groups(parent)]
+
+    def is_group(self, key: str) -> bool:
+        """Is ``key`` a config group (``algo``, ``hydra/launcher``)?"""
+        if "/" not in key:
+            return key in self.app_groups
+        parent = key.rsplit("/", 1)[0]
+        return self.is_group(parent) and key in self.groups_under(parent)
+
+    def options(self, group: str) -> list[str]:
+        """The choices of a config group."""
+        return sorted(self.loader.get_group_options(group))
 
     def is_key(self, key: str) -> bool:
         """A key of the config, or an element below a list-valued key (``arm.f_max.0``)."""
@@ -80,10 +92,9 @@ def _load_schema() -> _Schema:
     from hydra.core.global_hydra import GlobalHydra
 
     if GlobalHydra.instance().is_initialized():
-        return _Schema(GlobalHydra.instance().config_loader(), compose(CONFIG_NAME, return_hydra_config=True))
+        return _Schema(GlobalHydra.instance().config_loader(), compose(CONFIG_NAME))
     with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):
-        gh = GlobalHydra.instance()
-        return _Schema(gh.config_loader(), compose(CONFIG_NAME, return_hydra_config=True))
+        return _Schema(GlobalHydra.instance().config_loader(), compose(CONFIG_NAME))
 
 
 def check_overrides(overrides: Sequence[str]) -> None:
@@ -106,11 +117,13 @@ def check_overrides(overrides: Sequence[str]) -> None:
         key = ov.key_or_group
         if ov.package is not None:
             continue
-        if key in schema.groups:
+        if schema.is_group(key):
             if ov.is_delete():
                 continue
-            options = schema.groups[key]
+            options = schema.options(key)
             for v in _values(ov):
+                if isinstance(v, bool) or v in ("True", "False"):  # her=true,maybe: Hydra parsed a bool
+                    v = str(v).lower()
                 if v is None or str(v) in options:
                     continue
                 hint = _closest(str(v), options)
@@ -120,12 +133,12 @@ def check_overrides(overrides: Sequence[str]) -> None:
             continue
         if key == "hydra" or key.startswith("hydra.") or key.startswith("hydra/"):
             if "/" in key:  # a hydra group that does not exist, e.g. hydra/launchr=slurm
-                hint = _closest(key, [g for g in schema.groups if g.startswith("hydra/")])
+                hint = _closest(key, schema.groups_under(key.split("/")[0]))
                 mean = f"; did you mean '{hint}'?" if hint else ""
                 raise ConfigError(f"unknown config group '{key}'{mean}")
             continue
         if not schema.is_key(key):
-            hint = _closest(key, schema.keys | set(schema.groups))
+            hint = _closest(key, schema.keys | schema.app_groups)
             if hint:
                 raise ConfigError(f"unknown config key '{key}'; did you mean '{hint}'?")
             top = sorted(k for k in schema.keys if "." not in k)

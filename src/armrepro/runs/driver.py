@@ -73,6 +73,29 @@ def _say(msg: str) -> None:
     print(f"[armrepro] {msg}", file=sys.stderr, flush=True)
 
 
+def _label(key: Any) -> str:
+    """``td3 her=true strength=1.0 seed=0``: a run's coordinates as on the command line."""
+    return f"{key.algo} her={str(key.her).lower()} strength={float(key.strength)} seed={key.seed}"
+
+
+def _say_done(result: dict[str, Any], key: Any, rd: Path) -> None:
+    """The one-line summary of a trained run: final success, wall minutes, directory."""
+    k = int(result.get("n_seeds_batched", 1))
+    minutes = (result["condition_wall_s"] if k > 1 else result["wall_s"]) / 60
+    together = f" ({k} seeds batched)" if k > 1 else ""
+    _say(f"done: {_label(key)}, final success {result['fraction_success']:.2f}, "
+         f"{minutes:.1f} min{together} -> {rd}")
+
+
+def _kernel_cached() -> bool:
+    """Does numba's cache hold the compiled arm kernel (no compilation at the first env step)?"""
+    import armrepro.arm
+
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR")
+    places = [Path(armrepro.arm.__file__).parent / "__pycache__"] + ([Path(cache_dir)] if cache_dir else [])
+    return any(next(d.rglob("kernel.*.nbi"), None) is not None for d in places if d.is_dir())
+
+
 def _log_line(run_dirs: Sequence[Path], msg: str) -> None:
     stamp = time.strftime("%Y-%m-%d %H:%M:%S")
     for rd in run_dirs:
@@ -113,7 +136,8 @@ def train_runs(cfgs: Sequence[Config], run_dirs: Sequence[str | Path] | None = N
     for i, (c, rd) in enumerate(zip(cfgs, dirs)):
         status, done = run_status(c, rd)
         if status == "finished":
-            _say(f"{rd}: finished earlier with the same config and code, skipped")
+            _say(f"done: {_label(run_key(c))}, already done (finished earlier with the same config and code), "
+                 f"skipped -> {rd}")
             if (rd / layout.CHECKPOINT_DIR).exists():  # killed between done.json and the clean-up
                 shutil.rmtree(rd / layout.CHECKPOINT_DIR, ignore_errors=True)
             results[i] = done
@@ -141,6 +165,17 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, progress: bool = F
 
 def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[str, Any]]:
     """Train (or resume) the given unfinished runs of one condition together."""
+    k0 = run_key(cfgs[0])
+    if len(cfgs) == 1:
+        _say(f"training {_label(k0)} ({cfgs[0].backend}, {cfgs[0].profile.name} profile) -> {dirs[0]}")
+    else:
+        seeds = ", ".join(str(c.seed) for c in cfgs)
+        _say(f"training {k0.algo} her={str(k0.her).lower()} strength={float(k0.strength)} seeds {seeds} "
+             f"({cfgs[0].backend}, {len(cfgs)} seeds together, {cfgs[0].profile.name} profile) -> "
+             f"{dirs[0].parent}/seed=*")
+    # the slow part of a start (~5-10 s): torch + stable-baselines3 imports, the kernel's first load
+    kernel = "compiling the arm kernel (once, cached)" if not _kernel_cached() else "loading the arm kernel"
+    _say(f"starting: importing torch and stable-baselines3, {kernel} ...")
     from armrepro.logs import ReachLogWriter
     from armrepro.runs.backends import make_backend
 
@@ -196,6 +231,8 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
     seeds_eval = [eval_seed(c.seed) for c in cfgs]
 
     bar = None
+    last_eval = ""  # the bar's postfix: simulated minutes and the last evaluation's success
+    on_step = None
     if progress:
         from tqdm import tqdm
 
@@ -203,11 +240,15 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
         desc = f"{k0.condition} s={k0.strength} " + (f"seed={k0.seed}" if K == 1 else f"K={K}")
         bar = tqdm(total=prof.total_timesteps, initial=backend.num_timesteps, unit="step", desc=desc,
                    dynamic_ncols=True)
+
+        def on_step(n: int) -> None:
+            bar.update(n)
+            bar.set_postfix_str(f"{bar.n * params.dt / 60:.1f} sim min{last_eval}", refresh=False)
     done_points = {row["step"] for row in states[0]["curve"]}
     for target in points:
         if target in done_points:
             continue
-        backend.learn(target, on_step=bar.update if bar is not None else None)
+        backend.learn(target, on_step=on_step)
         final = target == points[-1]
         if final:
             writers: list[Any] = []
@@ -244,10 +285,12 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
             _log_line([rd], msg)
             if bar is None:
                 _say(msg)
-            elif K == 1:
-                bar.set_postfix(success=f"{row['fraction_success']:.2f}")
             if not final:
                 st["wall_s"], st["cpu_s"] = wall, cpu
+        if bar is not None:
+            success = sum(st["curve"][-1]["fraction_success"] for st in states) / K
+            last_eval = f", last eval {success:.2f} success" + (" (mean of seeds)" if K > 1 else "")
+            bar.set_postfix_str(f"{backend.num_timesteps * params.dt / 60:.1f} sim min{last_eval}")
         done_points.add(target)
         if not final:
             _save_checkpoints(backend, dirs, idents, states)
@@ -281,6 +324,7 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
         write_atomic(rd / layout.DONE_FILE, json.dumps(result, indent=2))
         shutil.rmtree(rd / layout.CHECKPOINT_DIR, ignore_errors=True)
         results.append(result)
+        _say_done(result, key, rd)
     return results
 
 
