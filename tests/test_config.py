@@ -42,13 +42,21 @@ def _chain(err: BaseException) -> str:
 
 
 # --- defaults and groups ------------------------------------------------------------------------
-def test_default_config_is_typed_td3_her_paper() -> None:
+def test_default_config_is_typed_td3_her_quick() -> None:
     c = compose_config([])
     assert isinstance(c, Config)
-    assert c.algo.name == AlgoName.td3 and c.her.enabled is True and c.profile.name == "paper"
+    assert c.algo.name == AlgoName.td3 and c.her.enabled is True and c.profile.name == "quick"
     assert isinstance(c.strength, float) and c.seed == 0 and c.torch_threads == 1
-    assert c.progress_bar is None and c.out_root == "outputs/runs/paper"  # one root per profile
+    assert c.progress_bar is None and c.out_root == "outputs/runs/quick"  # one root per profile
     assert c.env.reward_mode == RewardMode.additive and c.env.target_radius == 0.075
+
+
+def test_training_and_the_pipeline_default_to_the_same_profile() -> None:
+    """A bare `python -m armrepro` trains the profile a bare `dvc repro` uses (params.yaml)."""
+    import yaml
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    assert compose_config([]).profile.name == params["profile"] == "quick"
 
 
 def test_algo_values_follow_sb2_defaults() -> None:
@@ -126,7 +134,7 @@ def test_run_and_sweep_dirs_coincide() -> None:
     # the run driver, not Hydra, chooses each run's directory (backend and variant included), so Hydra
     # creates no empty ones: a single run's job directory is the working directory (a run rejected by
     # validation leaves no directory), a sweep's is the runs root (Hydra writes multirun.yaml there)
-    assert cfg.hydra.run.dir == "." and cfg.hydra.sweep.dir == "outputs/runs/paper" and cfg.hydra.sweep.subdir == "."
+    assert cfg.hydra.run.dir == "." and cfg.hydra.sweep.dir == "outputs/runs/quick" and cfg.hydra.sweep.subdir == "."
     assert cfg.hydra.job.name == "train"
     assert isinstance(to_config(cfg), Config)  # the hydra node is dropped
 

@@ -150,9 +150,9 @@ def test_bad_override_is_rejected_before_any_file(group: str, overrides: str, ke
     err = capsys.readouterr().err
     assert exit_.value.code == 1, err
     assert key in err and "Traceback" not in err, err
-    # the allowed values: our range, or Hydra's type / options / known keys
-    assert any(w in err for w in ("must be", "full_key", "Available options", "allowed:")), err
-    if "config key '" in err:
+    # the allowed values: our range, Hydra's type, the group's choices, or the closest known key
+    assert any(w in err for w in ("must be", "full_key", "choices:", "did you mean")), err
+    if "config key '" in err and "unknown config key" not in err:
         assert " must be " in err.split("config key '", 1)[1], err
     assert sorted(p.name for p in tmp_path.rglob("*")) == []
 

@@ -1,12 +1,16 @@
 """``python -m armrepro [overrides]``: train controllers by the paper's protocol (a Hydra job).
 
-    python -m armrepro algo=ddpg her=false strength=0.5 seed=3 profile=quick
+    python -m armrepro --help                               # the groups, their choices, examples
+    python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # quick profile (the default)
+    python -m armrepro profile=paper                        # the published budget
     python -m armrepro -m                                   # the grid of the profile's sweep
     python -m armrepro -m algo=ddpg,td3 her=true,false strength=0.5,1.0 'seed=range(0,32)'
 
 Each job trains into ``outputs/runs/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``
 (see ``armrepro.runs.layout``); a finished job with the same config and code is skipped, a crashed
 one resumes from its last checkpoint, a stale one (other code) is retrained unless keep_stale=true.
+An unknown key or choice, or a value outside its range, ends with one ``error: ...`` line and exit
+status 1 before anything is written (:func:`precheck`).
 """
 
 from __future__ import annotations
@@ -28,7 +32,10 @@ def main(cfg: DictConfig) -> float:
     """Hydra entry point: one training job; returns the mean final fraction of successful reaches.
 
     The config is validated (``to_config``) before anything is written; a rejected value raises
-    ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1).
+    ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1); a
+    single run has been checked by :func:`precheck` already, a sweep's jobs are checked here.
+    With ``backend=batched`` the seed=0 job trains the condition's seeds and the others only say so
+    (a seed >= profile.n_seeds is a ConfigError); they write nothing.
     """
     from armrepro.runs.driver import condition_configs, train_runs
 
