@@ -15,6 +15,8 @@ status 1 before anything is written (:func:`precheck`).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import sys
 from collections.abc import Sequence
@@ -68,7 +70,8 @@ def precheck(args: Sequence[str]) -> str | None:
     from armrepro.overrides import check_overrides
 
     try:
-        a = get_args_parser().parse_args(list(args))
+        with contextlib.redirect_stderr(io.StringIO()):
+            a = get_args_parser().parse_args(list(args))
     except SystemExit:  # a flag Hydra cannot parse: Hydra says so itself
         return None
     not_a_run = ("help", "hydra_help", "shell_completion", "config_path", "config_name", "config_dir",
