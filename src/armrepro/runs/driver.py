@@ -91,8 +91,10 @@ def _kernel_cached() -> bool:
     """Does numba's cache hold the compiled arm kernel (no compilation at the first env step)?"""
     import armrepro.arm
 
+    # numba caches next to the source, or (read-only install) in NUMBA_CACHE_DIR / the user's cache
     cache_dir = os.environ.get("NUMBA_CACHE_DIR")
-    places = [Path(armrepro.arm.__file__).parent / "__pycache__"] + ([Path(cache_dir)] if cache_dir else [])
+    places = [Path(cache_dir)] if cache_dir else [Path(armrepro.arm.__file__).parent / "__pycache__",
+                                                  Path.home() / ".cache" / "numba"]
     return any(next(d.rglob("kernel.*.nbi"), None) is not None for d in places if d.is_dir())
 
 
