@@ -22,7 +22,7 @@ TINY = ["profile=smoke", "profile.total_timesteps=200", "profile.eval_every=100"
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "armrepro", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, check=False)
 
 
 def _files(root: Path) -> list[str]:
@@ -154,9 +154,9 @@ def test_a_run_prints_its_directory_and_a_summary(tmp_path: Path) -> None:
     # rerun: finished, says so in one line
     again = _run(args, tmp_path)
     assert again.returncode == 0
-    assert [ln for ln in again.stderr.splitlines() if ln.startswith("[armrepro]")] == [
-        f"[armrepro] done: ddpg her=false strength=1.0 seed=0, already done (finished earlier with the same "
-        f"config and code), skipped -> {run_dir}"]
+    skipped = (f"[armrepro] done: ddpg her=false strength=1.0 seed=0, already done (finished earlier with the "
+               f"same config and code), skipped -> {run_dir}")
+    assert [ln for ln in again.stderr.splitlines() if ln.startswith("[armrepro]")] == [skipped]
 
 
 @pytest.mark.timeout(300)
@@ -191,6 +191,10 @@ def test_import_armrepro_registers_the_env_without_torch(tmp_path: Path) -> None
             "obs, reward, terminated, truncated, info = env.step(env.action_space.sample())\n"
             "assert set(obs) >= {'observation', 'achieved_goal', 'desired_goal'}, obs\n"
             "print(type(env.unwrapped).__name__, float(reward))\n")
-    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                         check=False)
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith("ArmReachEnv ")
+    # gymnasium 1.x loads no plugin entry points; its "module:env_id" form imports the package itself
+    code = "import gymnasium as gym; env = gym.make('armrepro:armrepro/ArmReach-v0'); env.reset(seed=0)"
+    subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True, timeout=120)

@@ -520,8 +520,8 @@ def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
 
 
 __all__ = [
-    "NON_RESULT_KEYS",
+    "BACKEND_HELP", "DEFAULT_LAUNCHER", "NON_RESULT_KEYS",
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf",
-    "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs",
-    "normalize_overrides", "to_config", "validate", "BACKEND_HELP", "backends_help", "launcher_choices",
+    "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "backends_help", "compose_config",
+    "env_kwargs", "launcher_choices", "normalize_overrides", "to_config", "validate",
 ]

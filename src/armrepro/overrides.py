@@ -131,7 +131,7 @@ def check_overrides(overrides: Sequence[str]) -> None:
                 raise ConfigError(f"unknown choice '{v}' for config group '{key}'{mean} "
                                   f"(choices: {', '.join(options)})")
             continue
-        if key == "hydra" or key.startswith("hydra.") or key.startswith("hydra/"):
+        if key == "hydra" or key.startswith(("hydra.", "hydra/")):
             if "/" in key:  # a hydra group that does not exist, e.g. hydra/launchr=slurm
                 hint = _closest(key, schema.groups_under(key.split("/")[0]))
                 mean = f"; did you mean '{hint}'?" if hint else ""
