@@ -82,6 +82,8 @@ def test_help_choices_follow_the_code() -> None:
     (["-m", "her=true,maybe"], "unknown choice 'maybe' for config group 'her'"),
     (["-m", "hydra/launcher=slrum"], "unknown choice 'slrum' for config group 'hydra/launcher'; did you mean 'slurm'?"),
     (["+seed=3"], "config key 'seed' exists: set it with seed=3"),
+    (["-m", "seed=0,-1"], "config key 'seed' must be an integer in [0, 4294967295]"),
+    (["-m", "backend=batched", "seed=range(0,3)"], "config key 'seed' must be < profile.n_seeds=2 with backend=batched"),
     (["seed=-1"], "config key 'seed' must be an integer in [0, 4294967295]"),
 ])
 def test_precheck_names_the_closest_valid_key_or_choice(args: list[str], message: str) -> None:
@@ -128,6 +130,10 @@ def test_batched_seed_from_the_cli(tmp_path: Path) -> None:
     line = res.stderr.strip()
     assert len(line.splitlines()) == 1 and line.startswith("error: config key 'seed' must be < profile.n_seeds=2")
     assert "backend=batched" in line and "got 5" in line
+    assert _files(tmp_path) == []
+    # in a sweep too, before any job starts (no multirun.yaml)
+    res = _run(["-m", *common, "algo=td3", "her=true", "strength=1.0", "seed=0,5"], tmp_path)
+    assert res.returncode == 1 and res.stderr.startswith("error: config key 'seed' must be < profile.n_seeds=2")
     assert _files(tmp_path) == []
     # 0 < seed < n_seeds: trained by the seed=0 job; this job says so and writes nothing
     res = _run([*common, "seed=1"], tmp_path)

@@ -185,12 +185,13 @@ def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(300)  # measured 15-29 s
 def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
-    # seed=-1 fails validation inside its own job; the seed=0 job must still finish
-    cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0", "seed=0,-1", "profile.total_timesteps=200",
+    # strength=-0.5 fails validation inside its own job (a bad seed of a sweep is rejected before any
+    # job starts: tests/test_cli.py); the strength=1.0 job must still finish
+    cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0,-0.5", "seed=0", "profile.total_timesteps=200",
                "profile.eval_every=100", multirun=True)
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode != 0
-    assert "seed" in res.stderr
+    assert "config key 'strength'" in res.stderr
     root = runs_root_of(smoke_cfg(tmp_path, "profile.total_timesteps=200", "profile.eval_every=100"))
     keys = layout.find_runs(root)
     assert [(k.seed, layout.is_finished(root, k)) for k in keys] == [(0, True)]

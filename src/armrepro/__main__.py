@@ -67,7 +67,7 @@ def precheck(args: Sequence[str]) -> str | None:
     from hydra._internal.utils import get_args_parser
 
     from armrepro.config import ConfigError, compose_config
-    from armrepro.overrides import check_overrides
+    from armrepro.overrides import check_overrides, check_sweep_seeds
 
     try:
         with contextlib.redirect_stderr(io.StringIO()):
@@ -79,8 +79,10 @@ def precheck(args: Sequence[str]) -> str | None:
     if any(getattr(a, name, None) for name in not_a_run):
         return None
     if a.multirun or a.cfg is not None or a.info is not None:
-        try:  # a sweep cannot be composed as one config: check its keys and group choices only
+        try:  # a sweep cannot be composed as one config: check its keys, group choices and seeds
             check_overrides(a.overrides)
+            if a.multirun:
+                check_sweep_seeds(a.overrides)
         except ConfigError as err:
             return str(err)
         return None

@@ -150,4 +150,37 @@ def check_overrides(overrides: Sequence[str]) -> None:
                               f"a new key, and the config's keys are fixed)")
 
 
-__all__ = ["check_overrides"]
+def check_sweep_seeds(overrides: Sequence[str]) -> None:
+    """Raise :class:`ConfigError` if a seed of a ``-m`` sweep is rejected by validation (e.g. batched).
+
+    The config is composed once with the overrides that are not sweeps; each seed of the ``seed``
+    axis is validated on it (``seed=5`` with ``backend=batched`` and 4 seeds per condition fails
+    before any job starts). If that config does not compose, the jobs report it themselves.
+    """
+    from dataclasses import replace
+
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    from armrepro.config import compose_config, validate
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(normalize_overrides(list(overrides)))
+    except HydraException:
+        return
+    seeds = [ov for ov in parsed if ov.key_or_group == "seed" and ov.package is None]
+    if not seeds:
+        return
+    values = _values(seeds[-1])
+    fixed = [ov.input_line for ov in parsed
+             if not ov.is_sweep_override() and not ov.is_hydra_override() and ov.key_or_group != "seed"]
+    try:
+        base = compose_config([line for line in fixed if line])
+    except Exception:  # noqa: BLE001 - left to the jobs (and Hydra's messages)
+        return
+    for v in values:
+        if isinstance(v, int) and not isinstance(v, bool):
+            validate(replace(base, seed=v))
+
+
+__all__ = ["check_overrides", "check_sweep_seeds"]
