@@ -190,7 +190,7 @@ def test_batched_condition_prints_one_start_line_and_one_summary_per_seed(tmp_pa
 # --- gymnasium registration --------------------------------------------------------------------
 def test_import_armrepro_registers_the_env_without_torch(tmp_path: Path) -> None:
     code = ("import sys, gymnasium as gym, armrepro\n"
-            "heavy = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]\n"
+            "heavy = [m for m in ('torch', 'stable_baselines3', 'numba') if m in sys.modules]\n"
             "assert not heavy, heavy\n"
             "env = gym.make('armrepro/ArmReach-v0')\n"
             "obs, _ = env.reset(seed=0)\n"

@@ -21,6 +21,10 @@ seed plus the curve so far), written atomically and marked with the run's identi
 resumes from the newest step that every unfinished run of the batch has; older checkpoints are
 removed only once every run has written the new one.
 
+Messages (stderr, ``[armrepro] ...``): ``training <run> -> <dir>`` when a run (or a batched
+condition) starts, then what the slow start is doing, and ``done: <run>, final success 0.83,
+12.3 min -> <dir>`` per run at the end (wall minutes; a skipped run: ``already done``).
+
 Cost: ``wall_s`` / ``cpu_s`` / ``peak_rss_mb`` are each run's share of the process (the process
 totals divided by the K seeds trained together); the totals are in done.json as
 ``condition_wall_s`` etc.
