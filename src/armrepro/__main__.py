@@ -1,16 +1,23 @@
 """``python -m armrepro [overrides]``: train controllers by the paper's protocol (a Hydra job).
 
-    python -m armrepro algo=ddpg her=false strength=0.5 seed=3 profile=quick
+    python -m armrepro --help                               # the groups, their choices, examples
+    python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # quick profile (the default)
+    python -m armrepro profile=paper                        # the published budget
     python -m armrepro -m                                   # the grid of the profile's sweep
     python -m armrepro -m algo=ddpg,td3 her=true,false strength=0.5,1.0 'seed=range(0,32)'
 
 Each job trains into ``outputs/runs/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``
 (see ``armrepro.runs.layout``); a finished job with the same config and code is skipped, a crashed
 one resumes from its last checkpoint, a stale one (other code) is retrained unless keep_stale=true.
+An unknown key or choice, or a value outside its range, ends with one ``error: ...`` line and exit
+status 1 before anything is written (:func:`precheck`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -28,7 +35,10 @@ def main(cfg: DictConfig) -> float:
     """Hydra entry point: one training job; returns the mean final fraction of successful reaches.
 
     The config is validated (``to_config``) before anything is written; a rejected value raises
-    ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1).
+    ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1); a
+    single run has been checked by :func:`precheck` already, a sweep's jobs are checked here.
+    With ``backend=batched`` the seed=0 job trains the condition's seeds and the others only say so
+    (a seed >= profile.n_seeds is a ConfigError); they write nothing.
     """
     from armrepro.runs.driver import condition_configs, train_runs
 
@@ -47,13 +57,69 @@ def main(cfg: DictConfig) -> float:
     return float(sum(r["fraction_success"] for r in results) / len(results))
 
 
+def precheck(args: Sequence[str]) -> str | None:
+    """The one-line error for ``args`` (Hydra flags and overrides) that would fail, or None.
+
+    Before Hydra runs (so nothing is written): an unknown key or group choice gets the closest
+    valid one (``armrepro.overrides.check_overrides``), in a sweep (``-m``) too; a single run is
+    also composed and validated (``armrepro.config.compose_config``). Flags that are not a
+    training run (``--help``, ``--cfg``, ``--info``, another config) are left to Hydra.
+    """
+    from hydra._internal.utils import get_args_parser
+
+    from armrepro.config import ConfigError, compose_config
+    from armrepro.overrides import check_overrides, check_sweep_seeds
+
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            a = get_args_parser().parse_args(list(args))
+    except SystemExit:  # a flag Hydra cannot parse: Hydra says so itself
+        return None
+    not_a_run = ("help", "hydra_help", "shell_completion", "config_path", "config_name", "config_dir",
+                 "experimental_rerun")
+    if any(getattr(a, name, None) for name in not_a_run):
+        return None
+    if a.multirun or a.cfg is not None or a.info is not None:
+        try:  # a sweep cannot be composed as one config: check its keys, group choices and seeds
+            check_overrides(a.overrides)
+            if a.multirun:
+                check_sweep_seeds(a.overrides)
+        except ConfigError as err:
+            return str(err)
+        return None
+    try:
+        compose_config(a.overrides)
+        return None  # composes and validates: nothing to say
+    except ConfigError as err:
+        problem: str | None = str(err)
+    except Exception:  # noqa: BLE001 - Hydra reports its own composition errors with their context
+        problem = None
+    try:  # an unknown key or choice: say which valid one was meant
+        check_overrides(a.overrides)
+    except ConfigError as err:
+        return str(err)
+    return problem
+
+
 def cli(argv: Sequence[str] | None = None) -> None:
-    """``python -m armrepro [overrides]``: run the Hydra app on ``argv`` (default ``sys.argv[1:]``)."""
+    """``python -m armrepro [overrides]``: run the Hydra app on ``argv`` (default ``sys.argv[1:]``).
+
+    A user error found before the run (see :func:`precheck`) ends with one ``error: ...`` line on
+    stderr and exit status 1.
+    """
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
-    sys.argv = [sys.argv[0], *normalize_overrides(sys.argv[1:] if argv is None else argv)]
+    args = normalize_overrides(sys.argv[1:] if argv is None else argv)
+    problem = precheck(args)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(1)
+    sys.argv = [sys.argv[0], *args]
     _show_schema_warning_once()
-    main()
+    try:
+        main()
+    except BrokenPipeError:  # `python -m armrepro --help | head`: the reader left, not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _show_schema_warning_once() -> None:

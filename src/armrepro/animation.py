@@ -4,7 +4,7 @@
 
 Works on any reach log of :mod:`armrepro.logs` (``final_eval.mcap``, ``replay.mcap``).
 Frame: the right arm in the horizontal plane, shoulder at the origin, +x lateral, +y straight ahead
-(``arm-model.md`` §1.1); the body (ellipse, head circle) lies medial to the shoulder. Drawn: the
+(docs/model.md, "Frame, state and control"); the body (ellipse, head circle) lies medial to the shoulder. Drawn: the
 target circle of the reach's radius (the colour of the report's Fig 5, darker while the hand is
 inside), upper arm and forearm, the hand path of the current reach so far, and bars of the six
 muscles (full names): the excitation the controller commands at that instant (light; it acts over

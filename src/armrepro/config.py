@@ -43,6 +43,13 @@ class Backend(StrEnum):
     batched = "batched"
 
 
+#: One line per backend for ``python -m armrepro --help`` (tests check every backend has one).
+BACKEND_HELP: dict[Backend, str] = {
+    Backend.sb3: "one stable-baselines3 model per job (the reference implementation)",
+    Backend.batched: "the seed=0 job trains all profile.n_seeds seeds of its condition together (faster)",
+}
+
+
 class GoalSelection(StrEnum):
     """HER goal selection strategies supported by SB3 (``random`` was dropped)."""
 
@@ -88,7 +95,7 @@ ArmConf.__doc__ = (
 
 @dataclass
 class FidelityConf:
-    """Optional SB2 architecture details (rl-spec §3.3); values in ``conf/algo/*.yaml``."""
+    """Optional SB2 architecture details (docs/algorithms.md, "DDPG and TD3 settings"); values in ``conf/algo/*.yaml``."""
 
     obs_clip: Optional[float] = MISSING  # SB2 DDPG clips the network inputs to [-5, 5]; null = no clip
     tf_init: bool = MISSING  # glorot-uniform kernels, zero biases (DDPG: output layers U(+-3e-3))
@@ -97,7 +104,7 @@ class FidelityConf:
 
 @dataclass
 class AlgoConf:
-    """DDPG / TD3 hyperparameters; every value is set in ``conf/algo/*.yaml`` (SB2 2.10.0, rl-spec §4)."""
+    """DDPG / TD3 hyperparameters; every value is set in ``conf/algo/*.yaml`` (SB2 2.10.0; docs/algorithms.md)."""
 
     name: AlgoName = MISSING
     random_exploration: float = MISSING  # SB2 hack: P(uniform random action) per training step
@@ -121,7 +128,7 @@ class AlgoConf:
 
 @dataclass
 class HerConf:
-    """Hindsight experience replay options; every value is set in ``conf/her/*.yaml`` (rl-spec §3.2, §4)."""
+    """Hindsight experience replay options; every value is set in ``conf/her/*.yaml`` (docs/algorithms.md, "HER")."""
 
     enabled: bool = MISSING
     sb2_compat: bool = MISSING  # virtual dones = 0 and ``future`` never uses s_T (SB2 HER)
@@ -157,7 +164,7 @@ class Config:
     seed: int = 0
     backend: Backend = Backend.sb3  # batched: the seed=0 job trains all profile.n_seeds seeds of its condition
     keep_stale: bool = False  # true: a finished run trained by other code is kept (and labelled stale), not retrained
-    torch_threads: int = 1  # torch.set_num_threads per run (determinism, speed: rl-spec §5.3)
+    torch_threads: int = 1  # torch.set_num_threads per run (determinism and speed: docs/algorithms.md)
     progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
     out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
 
@@ -167,6 +174,29 @@ NON_RESULT_KEYS: tuple[str, ...] = ("progress_bar", "out_root", "keep_stale")
 
 cs = ConfigStore.instance()
 cs.store(name="base_config", node=Config)
+
+
+# --- `python -m armrepro --help` (conf/hydra/help/armrepro.yaml) -------------------------------
+def backends_help() -> str:
+    """One line per training backend, ``name  what it does`` (for the --help text)."""
+    width = max(len(b.value) for b in Backend)
+    return "\n".join(f"{b.value:<{width}}  {BACKEND_HELP[b]}" for b in Backend)
+
+
+def launcher_choices() -> str:
+    """The launchers of ``conf/hydra/launcher/`` (the ``hydra/launcher`` choices armrepro ships)."""
+    import importlib.resources
+
+    folder = importlib.resources.files(CONFIG_MODULE).joinpath("hydra", "launcher")
+    names = sorted(f.name.removesuffix(".yaml") for f in folder.iterdir() if f.name.endswith(".yaml"))
+    return ", ".join(f"{n} (default)" if n == DEFAULT_LAUNCHER else n for n in names)
+
+
+#: The launcher of ``-m`` (conf/config.yaml's ``override hydra/launcher``).
+DEFAULT_LAUNCHER = "local"
+
+OmegaConf.register_new_resolver("armrepro.backends", backends_help, replace=True)
+OmegaConf.register_new_resolver("armrepro.launchers", launcher_choices, replace=True)
 
 
 # --- validation -------------------------------------------------------------------------------
@@ -333,6 +363,12 @@ def _validate_profile(c: Config) -> None:
     _number("profile.eval_every", p.eval_every, 1, integer=True, unit="env steps")
     _number("profile.n_eval_reaches", p.n_eval_reaches, 1, integer=True)
     _number("profile.n_seeds", p.n_seeds, 1, SEED_MAX + 1, integer=True)
+    if c.backend == Backend.batched:
+        # the seed=0 job trains seeds 0 .. n_seeds-1 together: a larger seed would never be trained
+        _require(c.seed < p.n_seeds, "seed",
+                 f"must be < profile.n_seeds={p.n_seeds} with backend=batched (the seed=0 job trains seeds "
+                 f"0..{p.n_seeds - 1} of its condition together; raise profile.n_seeds or use backend=sb3)",
+                 c.seed)
 
 
 def _validate_algo(c: Config) -> None:
@@ -484,8 +520,8 @@ def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
 
 
 __all__ = [
-    "NON_RESULT_KEYS",
+    "BACKEND_HELP", "DEFAULT_LAUNCHER", "NON_RESULT_KEYS",
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf",
-    "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "compose_config", "env_kwargs",
-    "normalize_overrides", "to_config", "validate",
+    "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "backends_help", "compose_config",
+    "env_kwargs", "launcher_choices", "normalize_overrides", "to_config", "validate",
 ]
