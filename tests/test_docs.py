@@ -121,6 +121,7 @@ def _scanned_files() -> list[Path]:
         p = ROOT / name
         candidates = [p] if p.is_file() else sorted(p.rglob("*")) if p.is_dir() else []
         files += [f for f in candidates if f.is_file() and "__pycache__" not in f.parts
+                  and not any(part.endswith(".egg-info") for part in f.parts)  # pip's build copy
                   and f.suffix in TEXT_SUFFIXES]
     return files
 

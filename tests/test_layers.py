@@ -11,15 +11,17 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armrepro"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
     ("armrepro.task",),
-    ("armrepro.config", "armrepro.algorithms"),
-    ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip"),  # data formats
+    ("armrepro.config", "armrepro.algorithms", "armrepro.overrides"),
+    ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
+     "armrepro.behaviour"),  # behaviour: pure analysis of evaluation tables
     ("armrepro.rl",),
     ("armrepro.batched",),
     ("armrepro.runs",),
     ("armrepro.report",),
     ("armrepro.stages",),
     ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.animation", "armrepro.demo",
-     "armrepro.joint_controller",
+     "armrepro.joint_controller", "armrepro.probes",
+     "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),
 )
 
