@@ -21,6 +21,7 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -200,6 +201,21 @@ def run_dir_of(cfg: Config) -> Path:
     return runs_root_of(cfg) / run_key(cfg).relpath
 
 
+def run_dir_for(profile: str, backend: str, algo: str, her: str | bool, strength: str | float, seed: str | int,
+                overrides: Sequence[str] = (), out_root: str | Path | None = None) -> Path:
+    """The directory ``python -m armrepro profile=… backend=… algo=… her=… strength=… seed=… [overrides]``
+    trains into (:func:`run_dir_of` of that config): the fields in the training overrides' spelling
+    (``her=true``, ``strength=1``); ``out_root`` defaults to the config's (``outputs/runs/<profile>``).
+
+    Raises Hydra's or :class:`armrepro.config.ConfigError`'s exception for a value training would reject.
+    """
+    from armrepro.config import compose_config
+
+    ovs = [f"profile={profile}", f"backend={backend}", f"algo={algo}", f"her={her}", f"strength={strength}",
+           f"seed={seed}", *([] if out_root is None else [f"out_root={Path(out_root).as_posix()}"])]
+    return run_dir_of(compose_config([*ovs, *overrides]))
+
+
 def claim_variant(cfg: Config) -> Variant:
     """Record the variant of ``cfg`` under its out_root (``<variant>/variant.json``); error on a clash."""
     v = variant_of(cfg)
@@ -225,5 +241,5 @@ def claim_variant(cfg: Config) -> Variant:
 
 __all__ = ["FINGERPRINT_LIBRARIES", "FINGERPRINT_SOURCES", "NON_RESULT_KEYS", "PATH_KEYS", "Variant",
            "claim_variant", "code_fingerprint", "config_dict", "config_hash", "flatten", "library_versions",
-           "result_dict", "run_dir_of", "run_key", "runs_root_of", "stale_reason", "source_files", "sources_digest", "variant_name",
+           "result_dict", "run_dir_for", "run_dir_of", "run_key", "runs_root_of", "stale_reason", "source_files", "sources_digest", "variant_name",
            "variant_of"]

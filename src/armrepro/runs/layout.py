@@ -89,3 +89,102 @@ def artifact(out_root: str | Path, key: RunKey, name: str) -> Path:
 def is_finished(out_root: str | Path, key: RunKey) -> bool:
     """True when the run wrote its done.json (written last)."""
     return artifact(out_root, key, DONE_FILE).exists()
+
+
+# --- runs named by users ------------------------------------------------------------------------
+#: A run's four levels as users type them: ``her`` true/false in any case, ``strength`` any number.
+_USER_RUN_RE = re.compile(r"algo=(?P<algo>[^/]+)/her=(?P<her>true|false)/strength=(?P<strength>[^/]+)"
+                          r"/seed=(?P<seed>\d+)$", re.IGNORECASE)
+#: Levels between a runs tree (``outputs/runs``) and a run's four levels: profile, backend (variant optional).
+_MIN_PREFIX = 2
+
+
+def parse_user_relpath(rel: str | Path) -> RunKey | None:
+    """RunKey of the last four levels of ``rel`` in a user's spelling (``her=true/strength=1``); None if not."""
+    parts = Path(rel).as_posix().rstrip("/").split("/")[-4:]
+    m = _USER_RUN_RE.fullmatch("/".join(parts))
+    if m is None:
+        return None
+    try:
+        strength = float(m["strength"])
+    except ValueError:
+        return None
+    return RunKey(m["algo"], m["her"].lower() == "true", strength, int(m["seed"]))
+
+
+def resolve_run_path(path: str | Path, backend: str | None = None) -> Path:
+    """The run directory a typed path means: ``path`` itself if it exists, else its layout spelling.
+
+    ``outputs/runs/smoke/sb3/algo=td3/her=true/strength=1/seed=0`` becomes ``.../her=True/strength=1.0/
+    seed=0`` (:attr:`RunKey.relpath`); when that is absent too and ``backend`` is given, a path that
+    leaves out the backend level (``outputs/runs/smoke/algo=td3/...``) is tried with it. Returns the
+    layout spelling (which may not exist) when nothing matches; a path that does not end in a run's
+    four levels is returned unchanged.
+    """
+    path = Path(path)
+    if path.is_dir():
+        return path
+    key = parse_user_relpath(path)
+    if key is None:
+        return path
+    prefix = Path(*path.parts[:-4]) if len(path.parts) > 4 else Path(".")
+    canonical = run_dir(prefix, key)
+    if not canonical.is_dir() and backend is not None and run_dir(prefix / backend, key).is_dir():
+        return run_dir(prefix / backend, key)
+    return canonical
+
+
+def runs_tree_of(run: str | Path) -> Path | None:
+    """The runs tree (``<outputs>/runs``) a run directory lies in: its nearest ancestor named ``runs``
+    at least profile and backend levels above the run's four levels; None if there is none."""
+    parts = Path(run).resolve().parts
+    for i in range(len(parts) - 5 - _MIN_PREFIX, -1, -1):
+        if parts[i] == "runs":
+            return Path(*parts[:i + 1])
+    return None
+
+
+def derived_dir(run: str | Path, kind: str) -> Path:
+    """Where a tool writes what it derives from a run, outside the run tree (which DVC tracks):
+    ``<outputs>/<kind>/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``, the run's path
+    under ``<outputs>/runs`` mirrored under ``<outputs>/<kind>`` (``kind`` e.g. ``replays``).
+
+    ValueError when the run is not under a runs tree (then the caller needs an explicit output).
+    """
+    tree = runs_tree_of(run)
+    if tree is None:
+        raise ValueError(f"{run} is not under an outputs/runs/<profile>/<backend> tree, so there is no default "
+                         f"place for its {kind}: name an output (--out)")
+    return tree.parent / kind / Path(run).resolve().relative_to(tree)
+
+
+def run_dirs(tree: str | Path) -> list[Path]:
+    """Every run directory (finished or not) anywhere under ``tree`` (e.g. ``outputs/runs``), sorted."""
+    tree = Path(tree)
+    if not tree.is_dir():
+        return []
+    found = {d.parent.parent.parent for d in tree.glob("**/her=*/strength=*/seed=*")
+             if d.is_dir() and d.parent.parent.parent.name.startswith("algo=")}
+    return sorted(found)
+
+
+def nearest_runs(tree: str | Path, wanted: str | Path, n: int = 5) -> list[Path]:
+    """The ``n`` run directories under ``tree`` whose levels (profile, backend, variant, algo, her,
+    strength, seed) differ least from those of ``wanted`` (a run path under ``tree``), closest first."""
+    tree = Path(tree)
+    try:
+        want = Path(wanted).resolve().relative_to(tree.resolve()).parts
+    except ValueError:
+        want = Path(wanted).parts
+    want_prefix, want_run = want[:-4], want[-4:]
+
+    def distance(d: Path) -> tuple[int, str]:
+        rel = d.relative_to(tree).parts
+        prefix, run = rel[:-4], rel[-4:]
+        width = max(len(prefix), len(want_prefix))
+        pad = lambda p: tuple(p) + ("",) * (width - len(p))  # noqa: E731
+        miss = sum(a != b for a, b in zip(pad(prefix), pad(want_prefix)))
+        miss += sum(a.lower() != b.lower() for a, b in zip(run, want_run))
+        return miss, d.as_posix()
+
+    return sorted(run_dirs(tree), key=distance)[:n]

@@ -1,6 +1,6 @@
 """Stage ``coactivation``: how successful controllers use the muscles (paper §III.D, Supp. Figs 1-3).
 
-    python -m armrepro.stages.coactivation [--min-success 0.9] [--active 0.1] [--low 0.05] [--high 0.95]
+    python -m armrepro.stages.coactivation [--profile quick] [--backend batched] [--study DIR] [--min-success 0.9] [--active 0.1] [--low 0.05] [--high 0.95]
 
 From the evaluation MCAP logs of controllers with final success > ``min_success``: the
 distribution of commanded activations (the action, i.e. the excitations the controller sends;

@@ -33,7 +33,8 @@ def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:
     backend = ap.top_level("backend")
     ap.add_argument(backend_flag, dest="study_backend", choices=BACKENDS,
                     **({"default": backend} if backend is not None else {"required": True}),
-                    help="training backend of the study's runs (their directory level)")
+                    help="training backend of the study's runs (their directory level)"
+                         + (f" {ap.from_params('backend')}" if backend is not None else ""))
     ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                     help="a training override of the study's runs (e.g. env.target_radius=0.05): the "
                          "stage reads that variant's runs and writes that variant's tables; repeatable")
@@ -119,11 +120,15 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
     """The runs a stage uses: the finished runs of the study's grid (stale ones only with ``keep_stale``).
 
     Exits naming the runs when some are missing (unless ``allow_partial``) or stale (unless
-    ``keep_stale``).
+    ``keep_stale``), and with one line when the study's runs directory does not exist at all.
     """
     grid = expand_grid(profile, grid_overrides(outputs, profile, backend, list(overrides or [])))
     st = split_finished(grid)
     root = grid[0].run_dir.parents[3] if grid else runs_root(outputs, profile)
+    if not root.is_dir():
+        sys.exit(f"{stage}: no runs of profile '{profile}' (backend {backend}) under {root}: that directory does "
+                 f"not exist.\nTrain them first (python -m armrepro -m profile={profile} backend={backend}, or "
+                 "dvc repro), or pass --outputs for another outputs root.")
     missing = [f"{r.key.relpath}: {why}" for r, why in st.missing]
     stale = [f"{r.key.relpath}: {why}" for r, why in st.stale]
     head = f"{stage}: <n> of {len(grid)} runs of profile '{profile}' under {root}"

@@ -27,17 +27,40 @@ def params_path(argv: Sequence[str] | None) -> Path:
 
 def load_defaults(path: Path, sources: Sequence[str]) -> dict[str, Any]:
     """Option defaults from ``path``: each source is a top-level key or a section whose keys are options."""
+    return {k: v for k, (v, _) in _defaults_with_origin(path, sources).items()}
+
+
+def _defaults_with_origin(path: Path, sources: Sequence[str]) -> dict[str, tuple[Any, str]]:
+    """{option: (default, where in the params file: ``section.key`` or ``key``)} for ``sources``."""
     if not path.is_file():
         return {}
     params = yaml.safe_load(path.read_text()) or {}
-    out: dict[str, Any] = {}
+    out: dict[str, tuple[Any, str]] = {}
     for src in sources:
         value = params.get(src)
         if isinstance(value, dict):
-            out.update(value)
+            out.update({k: (v, f"{src}.{k}") for k, v in value.items()})
         elif value is not None:
-            out[src] = value
+            out[src] = (value, src)
     return out
+
+
+def profile_names() -> list[str]:
+    """The training profiles there are (``conf/profile/<name>.yaml``), sorted."""
+    import importlib.resources
+
+    return sorted(p.name[:-5] for p in (importlib.resources.files("armrepro.conf") / "profile").iterdir()
+                  if p.name.endswith(".yaml"))
+
+
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` lists each option's default, unless it is None/off or the help text states it already."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.default in (None, False, []) or "default" in text:
+            return text
+        return super()._get_help_string(action)
 
 
 class StageParser(argparse.ArgumentParser):
@@ -45,14 +68,31 @@ class StageParser(argparse.ArgumentParser):
 
     def __init__(self, prog: str, description: str, sources: Sequence[str],
                  argv: Sequence[str] | None = None) -> None:
-        super().__init__(prog=prog, description=description,
-                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(prog=prog, description=description, formatter_class=DefaultsFormatter)
         path = params_path(argv)
-        self.param_defaults = load_defaults(path, sources)
+        self.params_file = path
+        self._origin = _defaults_with_origin(path, sources)
+        self.param_defaults = {k: v for k, (v, _) in self._origin.items()}
         self._top = (yaml.safe_load(path.read_text()) or {}) if path.is_file() else {}
         where = f"{path}: {', '.join(sources)}" if self.param_defaults else f"{path} not found: options required"
         self.add_argument("--params", type=Path, default=PARAMS_FILE,
-                          help=f"file whose values are the defaults below ({where})")
+                          help=f"file whose values are the defaults marked 'from {path}' (read: {where}; "
+                               f"default: {PARAMS_FILE} of the working directory)")
+
+    def from_params(self, key: str, shown: str = "%(default)s") -> str:
+        """``(default: <shown>, from params.yaml section.key)``, for the help of an option read from there."""
+        where = self._origin[key][1] if key in self._origin else key
+        return f"(default: {shown}, from {self.params_file} {where})"
+
+    def parse_known_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
+                         namespace: argparse.Namespace | None = None) -> tuple[argparse.Namespace, list[str]]:
+        """Parse, then check ``--profile`` (if the parser has it) names a profile of ``conf/profile``."""
+        ns, rest = super().parse_known_args(args, namespace)
+        profile = getattr(ns, "profile", None)
+        if profile is not None and profile not in profile_names():
+            self.error(f"--profile {profile!r} is not a profile (there are: {', '.join(profile_names())}; "
+                       f"conf/profile/<name>.yaml)")
+        return ns, rest
 
     def top_level(self, key: str) -> Any:
         """A top-level value of the params file (None if absent), e.g. ``backend``."""
@@ -64,6 +104,9 @@ class StageParser(argparse.ArgumentParser):
         key = flag.lstrip("-")
         if key in self.param_defaults:
             kwargs["default"] = self.param_defaults[key]
+            flag_on = "on" if self.param_defaults[key] else "off"
+            shown = flag_on if kwargs.get("action") == "store_true" else "%(default)s"
+            kwargs["help"] = f"{kwargs.get('help', '')} {self.from_params(key, shown)}".strip()
         elif kwargs.get("action") != "store_true":
             kwargs.update(required=True, default=argparse.SUPPRESS)  # no "(default: None)" in --help
         return self.add_argument(flag, **kwargs)

@@ -9,7 +9,7 @@ when an example-reach log is unreadable and ``--allow-bad-inputs`` was not given
 skipped for unreadable inputs (their meta.json ``bad_inputs``) are listed at the report's top.
 ``report.md`` and ``figures/`` are replaced only when the report is complete.
 
-    python -m armrepro.stages.report [--profile quick] [--backend sb3] [--allow-partial] [--dpi N]   # defaults: params.yaml
+    python -m armrepro.stages.report [--profile quick] [--backend batched] [--study DIR] [--allow-partial] [--dpi N]   # defaults: params.yaml
 """
 
 from __future__ import annotations
