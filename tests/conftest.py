@@ -12,8 +12,9 @@ from helpers import train_smoke_run
 def smoke_her_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """One finished smoke-profile run per algorithm ("ddpg", "td3"), HER on: {algo: run directory}.
 
-    Shared by the export and replay tests; tests may add files (an exported actor) but must not
-    change or remove what training wrote.
+    Shared by the export and replay tests; tests must not change or remove what training wrote. The
+    runs lie in an ``outputs/runs/smoke`` tree, so replay and export write beside it by default
+    (``outputs/replays``, ``outputs/exports``).
     """
-    root = tmp_path_factory.mktemp("smoke_her_runs")
+    root = tmp_path_factory.mktemp("smoke_her_runs") / "outputs" / "runs" / "smoke"
     return {algo: train_smoke_run(root, f"algo={algo}", "her=true") for algo in ("ddpg", "td3")}

@@ -66,6 +66,16 @@ def test_onnxruntime_equals_torch(exported: dict, algo: str) -> None:
     np.testing.assert_allclose(one_got, one_ref, rtol=0, atol=TOL)
 
 
+def test_the_default_export_mirrors_the_run_outside_its_tree(exported: dict, runs: dict[str, Path]) -> None:
+    """``export RUN_DIR`` writes outputs/exports/<the run's path under outputs/runs>/actor.onnx, not into the run."""
+    for algo, run in runs.items():
+        tree = run.parents[5]
+        assert tree.name == "runs"
+        res = exported[algo][0]
+        assert res.onnx_path == tree.parent / "exports" / run.relative_to(tree) / DEFAULT_ONNX_FILE
+        assert not list(run.glob("actor.*"))
+
+
 def test_obs_clip_is_in_the_graph(exported: dict) -> None:
     obs = {"achieved_goal": np.float32([0.5, 0.6]), "desired_goal": np.float32([1.0, 1.2]),
            "observation": np.float32([0.5, 0.6, 5.0, -5.0])}

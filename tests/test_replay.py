@@ -32,8 +32,8 @@ def replayed(run: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path,
     out = tmp_path_factory.mktemp("replay")
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        main([str(run), "--reaches", str(N_REACHES), "--radius", "0.3", "--strength", "0.8",
-              "--out", str(out), "--seed", "7"])
+        main([str(run), "--reaches", str(N_REACHES), "--radius", "0.3", "--replay-strength", "0.8",
+              "--out", str(out), "--replay-seed", "7"])
     return out, buf.getvalue()
 
 
@@ -93,12 +93,31 @@ def test_gif_frames(replayed: tuple[Path, str]) -> None:
 
 
 def test_defaults_replay_the_final_evaluation(run: Path) -> None:
+    before = sorted(p.relative_to(run).as_posix() for p in run.rglob("*"))
     res = replay(run, n_reaches=3, gif=False)  # the run's radius, strength and evaluation seed
-    assert res.mcap_path == run / "replay" / MCAP_FILE and res.gif_path is None
+    tree = run.parents[5]  # .../outputs/runs: the replay mirrors the run's path beside it, outside the run
+    assert tree.name == "runs"
+    assert res.mcap_path == tree.parent / "replays" / run.relative_to(tree) / MCAP_FILE and res.gif_path is None
+    assert sorted(p.relative_to(run).as_posix() for p in run.rglob("*")) == before
     final = read_reach_log(run / layout.EVAL_LOG_FILE).reaches
     mine = read_reach_log(res.mcap_path).reaches
     cols = ["success", "start_q1", "start_q2", "target_q1", "target_q2", "radius"]
     assert mine[cols].equals(final[cols].iloc[:3])
+
+
+def test_a_run_by_its_fields_or_user_spelled_path(run: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--algo ddpg --her true --strength 1 --seed 0`` and ``her=true/strength=1`` name the run of ``run``."""
+    monkeypatch.chdir(tmp_path)  # no params.yaml: --profile given, --backend the config's default (sb3)
+    outputs = run.parents[6]
+    main(["--algo", "ddpg", "--her", "true", "--strength", "1", "--seed", "0", "--profile", "smoke",
+          "--outputs", str(outputs), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "a")])
+    typed = Path(run.as_posix().replace("her=True", "her=true").replace("strength=1.0", "strength=1"))
+    assert not typed.exists()
+    main([str(typed), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "b")])
+    out = capsys.readouterr().out
+    assert out.count(f"Replay of {layout.RunKey('ddpg', True, 1.0, 0).relpath}") == 2
+    assert (tmp_path / "a" / MCAP_FILE).is_file() and (tmp_path / "b" / MCAP_FILE).is_file()
 
 
 def test_onnx_controller_replays_like_torch(run: Path, tmp_path: Path) -> None:
@@ -120,7 +139,9 @@ def test_onnx_controller_replays_like_torch(run: Path, tmp_path: Path) -> None:
     (["--reaches", "-3"], "--reaches must be at least 1"),
     (["--radius", "0"], "--radius must be a positive length"),
     (["--radius", "-0.05"], "--radius must be a positive length"),
-    (["--strength", "0"], "--strength must be > 0"),
+    (["--replay-strength", "0"], "--replay-strength must be > 0"),
+    (["--replay-seed", "-1"], "--replay-seed must be >= 0"),
+    (["--strength", "0.5"], "the replay's own muscle strength and seed are --replay-strength and --replay-seed"),
 ])
 def test_bad_arguments(run: Path, argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exc:

@@ -1,6 +1,12 @@
 """Export a trained controller's deterministic actor to ONNX, for a 50 Hz embedded controller.
 
-    python -m armrepro.export RUN_DIR [--out actor.onnx]
+    python -m armrepro.export RUN_DIR [--out deploy/actor.onnx]
+    python -m armrepro.export --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
+
+The run is named by its directory or by its fields, spelled as training overrides
+(:mod:`armrepro.named_run`). The default output is ``outputs/exports/<profile>/<backend>[/<variant>]/
+algo=…/her=…/strength=…/seed=…/actor.onnx``: the run's path under ``outputs/runs`` mirrored, never
+inside the run tree (which DVC tracks).
 
 Only the actor is needed at run time (paper §IV.D). The ONNX graph contains everything between the
 environment's observation and the muscle command, so a runtime only has to fill one float buffer:
@@ -46,6 +52,8 @@ OPSET = 17
 INPUT_NAME = "obs"
 OUTPUT_NAME = "excitation"
 DEFAULT_ONNX_FILE = "actor.onnx"
+#: Directory under the outputs root that mirrors ``outputs/runs`` with each run's exported actor.
+EXPORTS_DIR = "exports"
 #: Tolerance of the torch vs onnxruntime check at export (excitations, 0..1).
 EXPORT_TOLERANCE = 1e-5
 
@@ -63,7 +71,7 @@ ELEMENTS: dict[str, tuple[tuple[str, str, str], ...]] = {
 }
 
 __all__ = [
-    "DEFAULT_ONNX_FILE", "ELEMENTS", "EXPORT_TOLERANCE", "INPUT_NAME", "METADATA_KEY", "OPSET", "OUTPUT_NAME",
+    "DEFAULT_ONNX_FILE", "ELEMENTS", "EXPORTS_DIR", "default_onnx_path", "EXPORT_TOLERANCE", "INPUT_NAME", "METADATA_KEY", "OPSET", "OUTPUT_NAME",
     "SIDECAR_FORMAT", "ExportResult", "OnnxActor", "Segment", "export_actor", "flatten_observation",
     "input_layout", "load_sidecar", "main", "random_observations", "sidecar_path", "torch_actor",
 ]
@@ -349,8 +357,14 @@ def _check(module: Any, model: Any, onnx_path: Path, n: int, seed: int) -> float
     return float(np.max(np.abs(got - ref)))
 
 
+def default_onnx_path(run_dir: str | Path) -> Path:
+    """Where a run's actor goes by default: ``actor.onnx`` in its path under ``outputs/runs`` mirrored under
+    ``outputs/exports`` (ValueError for a run outside an ``outputs/runs`` tree)."""
+    return layout.derived_dir(run_dir, EXPORTS_DIR) / DEFAULT_ONNX_FILE
+
+
 def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int = 256) -> ExportResult:
-    """Export the run's actor to ``out`` (default ``RUN_DIR/actor.onnx``) + sidecar; check ``check`` rows."""
+    """Export the run's actor to ``out`` (default :func:`default_onnx_path`) + sidecar; check ``check`` rows."""
     from armrepro.runs import load_controller, load_run_config
 
     run_dir = Path(run_dir)
@@ -359,11 +373,11 @@ def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int 
     if not (run_dir / layout.MODEL_FILE).exists():
         raise FileNotFoundError(f"{run_dir / layout.MODEL_FILE} not found: {run_dir} holds no trained "
                                 "controller (not a run directory, or its training has not finished)")
-    cfg = load_run_config(run_dir)
-    model = load_controller(run_dir)
-    onnx_path = Path(out) if out is not None else run_dir / DEFAULT_ONNX_FILE
+    onnx_path = Path(out) if out is not None else default_onnx_path(run_dir)
     if onnx_path.suffix != ".onnx":
         raise ValueError(f"--out must name a .onnx file, got {onnx_path}")
+    cfg = load_run_config(run_dir)
+    model = load_controller(run_dir)
     onnx_path.parent.mkdir(parents=True, exist_ok=True)
     module = torch_actor(model)
     segments = input_layout(model)
@@ -386,13 +400,15 @@ def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int 
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m armrepro.export", description=__doc__.split("\n\n")[0])
-    ap.add_argument("run_dir", type=Path, help="a finished training run (holds model.zip)")
+    from armrepro.named_run import run_from_args, run_parser
+
+    ap = run_parser("python -m armrepro.export", __doc__.split("\n\n")[0], argv)
     ap.add_argument("--out", type=Path, default=None,
-                    help=f"ONNX file to write (default RUN_DIR/{DEFAULT_ONNX_FILE}); the sidecar gets .json")
+                    help=f"ONNX file to write (default: outputs/exports/<the run's path under outputs/runs>/"
+                         f"{DEFAULT_ONNX_FILE}); the sidecar gets .json")
     args = ap.parse_args(argv)
     try:
-        res = export_actor(args.run_dir, args.out)
+        res = export_actor(run_from_args(args), args.out)
     except (FileNotFoundError, ValueError, TypeError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     s = res.sidecar

@@ -1,18 +1,21 @@
 """Replay a trained controller on N reaches: MCAP log, animated GIF and a table of the outcomes.
 
     python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--strength S] [--out DIR] [--seed K]
+    python -m armrepro.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
-Exploration is off (``predict(deterministic=True)``, or the exported ONNX actor with ``--onnx``).
-The environment is the run's (``env_kwargs`` of its ``config.yaml``) with the target radius [m]
-and muscle strength overridden if given, hard-reset once with the seed, and the arm continues
-from reach to reach, as in training and evaluation (:func:`armrepro.runs.evaluation.run_reaches`).
-The default seed is the run's evaluation seed: with the default radius and strength the first
-reaches are those of the run's ``final_eval.mcap``.
+The run is named by its directory or by its fields, spelled as training overrides
+(:mod:`armrepro.named_run`). Exploration is off (``predict(deterministic=True)``, or the exported
+ONNX actor with ``--onnx``). The environment is the run's (``env_kwargs`` of its ``config.yaml``)
+with the target radius [m] and muscle strength overridden if given (``--reach-strength``), hard-reset
+once with the seed, and the arm continues from reach to reach, as in training and evaluation
+(:func:`armrepro.runs.evaluation.run_reaches`). The default seed is the run's evaluation seed: with
+the default radius and strength the first reaches are those of the run's ``final_eval.mcap``.
 
-Writes into ``--out`` (default ``RUN_DIR/replay/``): ``replay.mcap`` (the channels of the
-evaluation logs, :mod:`armrepro.logs`; open it in Foxglove) and ``replay.gif`` (the arm
-from above, :mod:`armrepro.animation`), and prints one row per reach: success, time to target,
-start and closest distance to the target.
+Writes into ``--out`` (default ``outputs/replays/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``,
+the run's path under ``outputs/runs`` mirrored: never inside the run tree, which DVC tracks):
+``replay.mcap`` (the channels of the evaluation logs, :mod:`armrepro.logs`; open it in Foxglove) and
+``replay.gif`` (the arm from above, :mod:`armrepro.animation`), and prints one row per reach:
+success, time to target, start and closest distance to the target.
 """
 
 from __future__ import annotations
@@ -32,10 +35,12 @@ from armrepro.runs import layout
 
 MCAP_FILE = "replay.mcap"
 GIF_FILE = "replay.gif"
+#: Directory under the outputs root that mirrors ``outputs/runs`` with each run's replay.
+REPLAYS_DIR = "replays"
 DEFAULT_REACHES = 10
 REPLAY_METADATA = "armrepro.replay"
 
-__all__ = ["DEFAULT_REACHES", "GIF_FILE", "MCAP_FILE", "ReplayResult", "format_table", "main", "replay",
+__all__ = ["DEFAULT_REACHES", "GIF_FILE", "MCAP_FILE", "REPLAYS_DIR", "default_out_dir", "ReplayResult", "format_table", "main", "replay",
            "reach_table"]
 
 
@@ -100,6 +105,11 @@ def _policy(run_dir: Path, onnx_path: Path | None) -> tuple[Any, str]:
     return (lambda obs: model.predict(obs, deterministic=True)[0]), "torch:model.zip"
 
 
+def default_out_dir(run_dir: str | Path) -> Path:
+    """Where a run's replay goes by default: its path under ``outputs/runs`` mirrored under ``outputs/replays``."""
+    return layout.derived_dir(run_dir, REPLAYS_DIR)
+
+
 def replay(
     run_dir: str | Path,
     n_reaches: int = DEFAULT_REACHES,
@@ -112,7 +122,10 @@ def replay(
     gif: bool = True,
     onnx_path: str | Path | None = None,
 ) -> ReplayResult:
-    """Run the controller of ``run_dir`` on ``n_reaches`` reaches; write MCAP (+ GIF); radius in m."""
+    """Run the controller of ``run_dir`` on ``n_reaches`` reaches; write MCAP (+ GIF); radius in m.
+
+    ``out_dir`` defaults to :func:`default_out_dir` (ValueError for a run outside an ``outputs/runs`` tree).
+    """
     _check_args(n_reaches, radius, strength, every, dpi)
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -122,6 +135,7 @@ def replay(
                                 "controller (not a run directory, or its training has not finished)")
     if onnx_path is not None and not Path(onnx_path).is_file():
         raise FileNotFoundError(f"{onnx_path}: no such ONNX file")
+    out = Path(out_dir) if out_dir is not None else default_out_dir(run_dir)
 
     import torch
 
@@ -145,7 +159,6 @@ def replay(
         raise ValueError(f"the seed must be >= 0, got {seed}")
     policy, controller = _policy(run_dir, None if onnx_path is None else Path(onnx_path))
 
-    out = Path(out_dir) if out_dir is not None else run_dir / "replay"
     out.mkdir(parents=True, exist_ok=True)
     mcap_path = out / MCAP_FILE
     key = run_key(cfg)
@@ -179,40 +192,44 @@ def replay(
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m armrepro.replay", description=__doc__.split("\n\n")[0])
-    ap.add_argument("run_dir", type=Path, help="a finished training run (holds model.zip)")
-    ap.add_argument("--reaches", type=int, default=DEFAULT_REACHES,
-                    help=f"number of reaches, >= 1 (default {DEFAULT_REACHES})")
-    ap.add_argument("--radius", type=float, default=None,
-                    help="target radius in metres (default: the run's env.target_radius); the paper's "
-                         "smaller targets are params.yaml shrink_target.radii")
-    ap.add_argument("--strength", type=float, default=None,
-                    help="muscle strength factor (default: the run's; paper: 1.0, 0.5)")
-    ap.add_argument("--out", type=Path, default=None, help="output directory (default RUN_DIR/replay)")
-    ap.add_argument("--seed", type=int, default=None,
-                    help="seed of the start posture and targets (default: the run's evaluation seed)")
-    ap.add_argument("--every", type=int, default=2, help="GIF: one frame every N control steps (default 2)")
-    ap.add_argument("--dpi", type=int, default=100, help="GIF resolution (default 100: 640x360 px)")
-    ap.add_argument("--no-gif", action="store_true", help="write the MCAP only")
-    ap.add_argument("--onnx", type=Path, default=None,
-                    help="run the exported actor (python -m armrepro.export) under onnxruntime instead")
+    from armrepro.named_run import run_from_args, run_parser
+
+    ap = run_parser("python -m armrepro.replay", __doc__.split("\n\n")[0], argv)
+    r = ap.add_argument_group("the replay")
+    r.add_argument("--reaches", type=int, default=DEFAULT_REACHES, help="number of reaches, >= 1")
+    r.add_argument("--radius", type=float, default=None,
+                   help="target radius in metres (default: the run's env.target_radius); the paper's "
+                        "smaller targets are params.yaml shrink_target.radii")
+    r.add_argument("--replay-strength", type=float, default=None, metavar="S",
+                   help="muscle strength factor of the replay (default: the run's; paper: 1.0, 0.5)")
+    r.add_argument("--replay-seed", type=int, default=None, metavar="K",
+                   help="seed of the start posture and targets (default: the run's evaluation seed)")
+    r.add_argument("--out", type=Path, default=None,
+                   help="output directory (default: outputs/replays/<the run's path under outputs/runs>)")
+    r.add_argument("--every", type=int, default=2, help="GIF: one frame every N control steps")
+    r.add_argument("--dpi", type=int, default=100, help="GIF resolution (100: 640x360 px)")
+    r.add_argument("--no-gif", action="store_true", help="write the MCAP only")
+    r.add_argument("--onnx", type=Path, default=None,
+                   help="run the exported actor (python -m armrepro.export) under onnxruntime instead")
     args = ap.parse_args(argv)
     if args.reaches < 1:
         ap.error(f"--reaches must be at least 1, got {args.reaches}")
     if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
         ap.error(f"--radius must be a positive length in metres, got {args.radius}")
-    if args.strength is not None and not (math.isfinite(args.strength) and args.strength > 0):
-        ap.error(f"--strength must be > 0, got {args.strength}")
-    if args.seed is not None and args.seed < 0:
-        ap.error(f"--seed must be >= 0, got {args.seed}")
+    if args.replay_strength is not None and not (math.isfinite(args.replay_strength) and args.replay_strength > 0):
+        ap.error(f"--replay-strength must be > 0, got {args.replay_strength}")
+    if args.replay_seed is not None and args.replay_seed < 0:
+        ap.error(f"--replay-seed must be >= 0, got {args.replay_seed}")
     if args.every < 1:
         ap.error(f"--every must be >= 1, got {args.every}")
     if args.dpi < 10:
         ap.error(f"--dpi must be >= 10, got {args.dpi}")
-    if not args.run_dir.is_dir():
-        ap.error(f"{args.run_dir}: no such run directory")
+    if args.run_dir is not None and (args.strength is not None or args.seed is not None):
+        ap.error("--strength and --seed name a run by its fields (with --algo and --her); the replay's own "
+                 "muscle strength and seed are --replay-strength and --replay-seed")
     try:
-        res = replay(args.run_dir, args.reaches, args.radius, args.strength, args.out, args.seed,
+        run_dir = run_from_args(args)
+        res = replay(run_dir, args.reaches, args.radius, args.replay_strength, args.out, args.replay_seed,
                      args.every, args.dpi, gif=not args.no_gif, onnx_path=args.onnx)
     except (FileNotFoundError, ValueError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")

@@ -137,10 +137,10 @@ def resolve_run_path(path: str | Path, backend: str | None = None) -> Path:
 def runs_tree_of(run: str | Path) -> Path | None:
     """The runs tree (``<outputs>/runs``) a run directory lies in: its nearest ancestor named ``runs``
     at least profile and backend levels above the run's four levels; None if there is none."""
-    parts = Path(run).resolve().parts
-    for i in range(len(parts) - 5 - _MIN_PREFIX, -1, -1):
-        if parts[i] == "runs":
-            return Path(*parts[:i + 1])
+    for parts in (Path(run).parts, Path(run).resolve().parts):  # as typed first (relative stays relative)
+        for i in range(len(parts) - 5 - _MIN_PREFIX, -1, -1):
+            if parts[i] == "runs":
+                return Path(*parts[:i + 1])
     return None
 
 
@@ -155,7 +155,8 @@ def derived_dir(run: str | Path, kind: str) -> Path:
     if tree is None:
         raise ValueError(f"{run} is not under an outputs/runs/<profile>/<backend> tree, so there is no default "
                          f"place for its {kind}: name an output (--out)")
-    return tree.parent / kind / Path(run).resolve().relative_to(tree)
+    rel = Path(run).relative_to(tree) if Path(run).is_relative_to(tree) else Path(run).resolve().relative_to(tree)
+    return tree.parent / kind / rel
 
 
 def run_dirs(tree: str | Path) -> list[Path]:
@@ -163,7 +164,7 @@ def run_dirs(tree: str | Path) -> list[Path]:
     tree = Path(tree)
     if not tree.is_dir():
         return []
-    found = {d.parent.parent.parent for d in tree.glob("**/her=*/strength=*/seed=*")
+    found = {d for d in tree.glob("**/her=*/strength=*/seed=*")
              if d.is_dir() and d.parent.parent.parent.name.startswith("algo=")}
     return sorted(found)
 
