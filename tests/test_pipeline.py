@@ -92,6 +92,32 @@ def test_second_repro_does_nothing(repo):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_replay_and_export_by_name_leave_the_pipeline_up_to_date(repo):
+    """A replay by fields and an export by a user-spelled path write outside the tracked run tree."""
+    import importlib.util
+
+    dvc(repo, "commit", "-f")
+    assert "up to date" in dvc(repo, "status").stdout
+    run = subprocess.run([sys.executable, "-m", "armrepro.replay", "--algo", "td3", "--her", "true", "--strength",
+                          "1", "--seed", "0", "--reaches", "2", "--every", "10"],  # profile, backend: params.yaml
+                         cwd=repo, env=_env(), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    rel = Path("smoke", "sb3", "algo=td3", "her=True", "strength=1.0", "seed=0")
+    assert (repo / "outputs" / "replays" / rel / "replay.mcap").is_file()
+    assert (repo / "outputs" / "replays" / rel / "replay.gif").is_file()
+    if importlib.util.find_spec("onnx") is not None:
+        typed = "outputs/runs/smoke/sb3/algo=ddpg/her=false/strength=0.5/seed=1"  # the user's spelling
+        exp = subprocess.run([sys.executable, "-m", "armrepro.export", typed], cwd=repo, env=_env(),
+                             capture_output=True, text=True, timeout=300)
+        assert exp.returncode == 0, exp.stderr
+        assert (repo / "outputs" / "exports" / "smoke" / "sb3" / "algo=ddpg" / "her=False" / "strength=0.5"
+                / "seed=1" / "actor.onnx").is_file()
+    status = dvc(repo, "status").stdout
+    assert "up to date" in status and "changed" not in status, status
+
+
+@pytest.mark.slow
 @pytest.mark.timeout(400)  # measured 31-83 s
 def test_report_parameter_reruns_only_report(repo):
     params = yaml.safe_load((repo / "params.yaml").read_text())

@@ -143,7 +143,8 @@ def test_stage_defaults_come_from_params_yaml(tmp_path, monkeypatch) -> None:
     ap.add_param("--radius", type=float, help="radius")
     a = ap.parse_args(["--params", str(path), "--jobs", "3"])
     assert (a.profile, a.jobs, a.allow_partial, a.n_reaches, a.radius) == (params["profile"], 3, False, 7, 0.01)
-    assert "(default: 7)" in ap.format_help() and ap.prog == "python -m armrepro.stages.evaluate"
+    shown = " ".join(ap.format_help().split())
+    assert f"(default: 7, from {path} evaluate.n-reaches)" in shown and ap.prog == "python -m armrepro.stages.evaluate"
     monkeypatch.chdir(tmp_path)  # no params.yaml here: the options are required
     bare = StageParser("python -m armrepro.stages.coactivation", "d", ("coactivation",), [])
     bare.add_param("--low", type=float, help="low")

@@ -62,6 +62,12 @@ class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
             return text
         return super()._get_help_string(action)
 
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        """Wrap at spaces only: ``pipeline.allow-bad-inputs`` and long paths stay whole."""
+        import textwrap
+
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False, break_long_words=False)
+
 
 class StageParser(argparse.ArgumentParser):
     """Argument parser of a stage: option defaults from ``params.yaml``, shown by ``--help``."""
