@@ -36,7 +36,7 @@ def test_stage_help_names_the_module_and_shows_profile_and_its_source(stage, cap
     text = _help(f"armrepro.stages.{stage}", capsys, monkeypatch)
     assert text.startswith(f"usage: python -m armrepro.stages.{stage} ")
     assert ".py" not in text.split("options:")[0]  # not "usage: evaluate.py"
-    assert f"--profile PROFILE" in text
+    assert "--profile PROFILE" in text
     assert f"(default: {PARAMS['profile']}, from params.yaml profile)" in text
     assert "(default: None)" not in text
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from armrepro import tables
 from armrepro.runs import layout
-from armrepro.stages.defaults import StageParser
+from armrepro.stages.defaults import StageParser, profile_names
 
 FIELDS = ("algo", "her", "strength", "seed")
 N_NEAREST = 5
@@ -45,7 +45,7 @@ def run_parser(prog: str, description: str, argv: list[str] | None = None) -> St
     g.add_argument("--seed", help="seed of the run (0, 1, ...)")
     profile = ap.param_defaults.get("profile")
     g.add_argument("--profile", default=profile,
-                   help="training profile of the run (paper|quick|smoke)"
+                   help=f"training profile of the run ({'|'.join(profile_names())})"
                         + (f" {ap.from_params('profile')}" if profile is not None else ""))
     backend = ap.top_level("backend")
     g.add_argument("--backend", choices=[b.value for b in Backend], default=backend or Backend.sb3.value,

@@ -1,15 +1,16 @@
 """Replay a trained controller on N reaches: MCAP log, animated GIF and a table of the outcomes.
 
-    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--strength S] [--out DIR] [--seed K]
+    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K]
     python -m armrepro.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
 The run is named by its directory or by its fields, spelled as training overrides
 (:mod:`armrepro.named_run`). Exploration is off (``predict(deterministic=True)``, or the exported
 ONNX actor with ``--onnx``). The environment is the run's (``env_kwargs`` of its ``config.yaml``)
-with the target radius [m] and muscle strength overridden if given (``--reach-strength``), hard-reset
-once with the seed, and the arm continues from reach to reach, as in training and evaluation
-(:func:`armrepro.runs.evaluation.run_reaches`). The default seed is the run's evaluation seed: with
-the default radius and strength the first reaches are those of the run's ``final_eval.mcap``.
+with the target radius [m] and muscle strength overridden if given (``--radius``,
+``--replay-strength``), hard-reset once with the seed (``--replay-seed``), and the arm continues
+from reach to reach, as in training and evaluation (:func:`armrepro.runs.evaluation.run_reaches`).
+The default seed is the run's evaluation seed: with the default radius and strength the first
+reaches are those of the run's ``final_eval.mcap``. (``--strength`` and ``--seed`` name the run.)
 
 Writes into ``--out`` (default ``outputs/replays/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``,
 the run's path under ``outputs/runs`` mirrored: never inside the run tree, which DVC tracks):

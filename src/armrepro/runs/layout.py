@@ -5,6 +5,9 @@ with ``out_root = outputs/runs/<profile>`` by default, so runs of different prof
 never overwrite each other. ``<variant>`` names the settings in which the run's config
 differs from its profile's defaults (``armrepro.runs.identity.variant_of``; absent for the defaults),
 with a ``variant.json`` beside it that lists them. Stages find runs only through this module.
+Tools that derive files from a run (replay, export) write them under ``outputs/<kind>/`` with the
+run's path mirrored (:func:`derived_dir`), never into the run tree; a run path typed in the users'
+spelling (``her=true/strength=1``) is resolved by :func:`resolve_run_path`.
 """
 
 from __future__ import annotations

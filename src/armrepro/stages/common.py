@@ -17,7 +17,7 @@ import pandas as pd
 
 from armrepro import tables
 from armrepro.config import Backend
-from armrepro.stages.defaults import StageParser
+from armrepro.stages.defaults import StageParser, profile_names
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
 BACKENDS = tuple(b.value for b in Backend)
@@ -28,7 +28,7 @@ R = TypeVar("R")
 
 def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:
     """The options that name a study: profile, outputs root, backend and variant overrides."""
-    ap.add_param("--profile", help="profile whose sweep grid is reported (paper|quick|smoke)")
+    ap.add_param("--profile", help=f"profile whose sweep grid is reported ({'|'.join(profile_names())})")
     ap.add_argument("--outputs", default=str(tables.OUTPUTS), help="outputs root")
     backend = ap.top_level("backend")
     ap.add_argument(backend_flag, dest="study_backend", choices=BACKENDS,
