@@ -18,8 +18,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.runs",),
     ("armrepro.report",),
     ("armrepro.stages",),
-    ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.animation", "armrepro.demo",
-     "armrepro"),
+    ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
+     "armrepro.demo", "armrepro"),
 )
 
 #: (importing package, imported package) pairs that are known and being removed; keep this short.
