@@ -95,7 +95,9 @@ def find_run(profile: str, backend: str, algo: str, her: str, strength: str, see
     except HydraException as err:
         raise ValueError(f"not a run training could make: {_short(err)}") from None
     if not path.is_dir():
-        raise RunNotFoundError(_not_found(path, Path(outputs) / tables.RUNS_ROOT.name))
+        train = " ".join(["python -m armrepro", f"profile={profile}", f"backend={backend}", f"algo={algo}",
+                          f"her={her}", f"strength={strength}", f"seed={seed}", *(overrides or [])])
+        raise RunNotFoundError(_not_found(path, Path(outputs) / tables.RUNS_ROOT.name, train))
     return path
 
 
@@ -109,12 +111,12 @@ def find_run_path(path: str | Path, backend: str | None = None, outputs: str | P
     raise RunNotFoundError(_not_found(found, layout.runs_tree_of(found) or Path(outputs) / tables.RUNS_ROOT.name))
 
 
-def _not_found(path: Path, tree: Path) -> str:
+def _not_found(path: Path, tree: Path,
+               train: str = "python -m armrepro profile=... algo=... her=... strength=... seed=...") -> str:
     """``<path>: no such run directory`` and the nearest runs under ``tree`` (or that there are none)."""
     near = layout.nearest_runs(tree, path, N_NEAREST)
     if not near:
-        return (f"{path}: no such run directory, and no runs at all under {tree}. Train it first "
-                "(python -m armrepro profile=... algo=... her=... strength=... seed=...).")
+        return f"{path}: no such run directory, and no runs at all under {tree}. Train it first ({train})."
     return f"{path}: no such run directory. The nearest runs there are:\n  " + "\n  ".join(p.as_posix() for p in near)
 
 
