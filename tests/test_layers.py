@@ -19,8 +19,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.runs",),
     ("armrepro.report",),
     ("armrepro.stages",),
-    ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.animation", "armrepro.demo",
-     "armrepro.joint_controller", "armrepro.probes",
+    ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
+     "armrepro.demo", "armrepro.joint_controller", "armrepro.probes",
      "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),
 )
