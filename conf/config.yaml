@@ -8,6 +8,7 @@ defaults:
   - her: "true"                 # quoted: a bare true is a YAML bool, not the option name
   - profile: quick               # minutes; the published budget is profile=paper (params.yaml: the same default)
   - arm: default                # the paper's arm (docs/model.md); add conf/arm/<name>.yaml for your own
+  - reading: []                 # readings of the paper's open points (conf/reading/, docs/fidelity.md): reading=[a,b]
   - sweep: grid                 # one grid; its seed axis follows profile.n_seeds
   - override hydra/launcher: local   # armrepro.config.DEFAULT_LAUNCHER
   - override hydra/help: armrepro    # `python -m armrepro --help` (conf/hydra/help/armrepro.yaml)

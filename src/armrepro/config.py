@@ -167,10 +167,16 @@ class Config:
     torch_threads: int = 1  # torch.set_num_threads per run (determinism and speed: docs/algorithms.md)
     progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
     out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
+    #: the readings applied (conf/reading/<name>.yaml each sets readings.<name>: true): names only; the
+    #: settings they change are in the config itself (and name the run's variant, runs.identity)
+    readings: dict[str, bool] = field(default_factory=dict)
 
 
 #: Config keys that do not change a run's results (left out of its hash and of its variant).
-NON_RESULT_KEYS: tuple[str, ...] = ("progress_bar", "out_root", "keep_stale")
+NON_RESULT_KEYS: tuple[str, ...] = ("progress_bar", "out_root", "keep_stale", "readings")
+#: HER settings that cannot change a run without HER (no relabelling): left out of its hash and variant.
+HER_ONLY_KEYS: tuple[str, ...] = ("sb2_compat", "n_sampled_goal", "goal_selection_strategy", "copy_info_dict",
+                                  "relabel_penalty")
 
 cs = ConfigStore.instance()
 cs.store(name="base_config", node=Config)
@@ -520,7 +526,7 @@ def env_kwargs(c: Config, **env: Any) -> dict[str, Any]:
 
 
 __all__ = [
-    "BACKEND_HELP", "DEFAULT_LAUNCHER", "NON_RESULT_KEYS",
+    "BACKEND_HELP", "DEFAULT_LAUNCHER", "HER_ONLY_KEYS", "NON_RESULT_KEYS",
     "AlgoConf", "AlgoName", "ArmConf", "Backend", "Config", "ConfigError", "EnvConf", "FidelityConf",
     "GoalSelection", "HerConf", "ProfileConf", "RewardMode", "arm_params", "backends_help", "compose_config",
     "env_kwargs", "launcher_choices", "normalize_overrides", "to_config", "validate",

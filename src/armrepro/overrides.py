@@ -121,7 +121,10 @@ def check_overrides(overrides: Sequence[str]) -> None:
             if ov.is_delete():
                 continue
             options = schema.options(key)
-            for v in _values(ov):
+            # a list-valued group (reading=[a,b]) selects several options: check each
+            values = [e for v in _values(ov) for e in (v if isinstance(v, list) else [v])]
+            for v in values:
+                v = getattr(v, "text", v)
                 if isinstance(v, bool) or v in ("True", "False"):  # her=true,maybe: Hydra parsed a bool
                     v = str(v).lower()
                 if v is None or str(v) in options:

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from armrepro.config import NON_RESULT_KEYS, Config
+from armrepro.config import HER_ONLY_KEYS, NON_RESULT_KEYS, Config
 from armrepro.runs import layout
 
 #: Keys that have their own level in the run's path (so they are not part of its variant).
@@ -44,8 +44,11 @@ def config_dict(cfg: Config) -> dict[str, Any]:
 
 
 def result_dict(cfg: Config) -> dict[str, Any]:
-    """The config values that can change a result."""
-    return {k: v for k, v in config_dict(cfg).items() if k not in NON_RESULT_KEYS}
+    """The config values that can change a result (without HER, the relabelling settings cannot)."""
+    out = {k: v for k, v in config_dict(cfg).items() if k not in NON_RESULT_KEYS}
+    if not cfg.her.enabled:
+        out["her"] = {k: v for k, v in out["her"].items() if k not in HER_ONLY_KEYS}
+    return out
 
 
 def config_hash(cfg: Config) -> str:
@@ -139,6 +142,8 @@ class Variant:
 
     name: str | None
     settings: dict[str, Any] = field(default_factory=dict)
+    readings: tuple[str, ...] = ()  # the readings that name it (active_readings)
+    extra: dict[str, Any] = field(default_factory=dict)  # settings beyond those readings
 
 
 _NAME_OK = re.compile(r"[A-Za-z0-9_.=,+\-]+")
@@ -174,21 +179,51 @@ def variant_name(settings: dict[str, Any]) -> str | None:
     return "variant-" + hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
 
 
-@functools.lru_cache(maxsize=64)
-def _defaults_flat(profile: str, algo: str, her: bool) -> dict[str, Any]:
+@functools.lru_cache(maxsize=256)
+def _defaults_flat(profile: str, algo: str, her: bool, readings: tuple[str, ...] = ()) -> dict[str, Any]:
     from armrepro.config import compose_config
 
-    c = compose_config([f"profile={profile}", f"algo={algo}", f"her={'true' if her else 'false'}"])
-    return flatten(result_dict(c))
+    overrides = [f"profile={profile}", f"algo={algo}", f"her={'true' if her else 'false'}"]
+    if readings:
+        overrides.append(f"reading=[{','.join(readings)}]")
+    return flatten(result_dict(compose_config(overrides)))
+
+
+def _diff(ours: dict[str, Any], ref: dict[str, Any]) -> dict[str, Any]:
+    return {k: ours.get(k) for k in sorted(set(ours) | set(ref)) if k not in PATH_KEYS and ours.get(k) != ref.get(k)}
+
+
+def active_readings(cfg: Config) -> tuple[str, ...]:
+    """The readings of ``cfg`` that change something for its profile, algorithm and HER choice, sorted.
+
+    ``shared-hparams`` changes nothing for TD3 and ``relabel-penalty`` nothing without HER: such runs
+    are the baseline's (same hash, same directory), so a readings study reuses them.
+    """
+    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
+    base = _defaults_flat(*key)
+    return tuple(r for r in sorted(cfg.readings) if cfg.readings[r] and _defaults_flat(*key, (r,)) != base)
 
 
 def variant_of(cfg: Config) -> Variant:
-    """The settings of ``cfg`` that differ from the defaults of its profile, algorithm and HER choice."""
+    """The settings of ``cfg`` that differ from the defaults of its profile, algorithm and HER choice.
+
+    Named ``reading=<a>+<b>`` by the readings that change something (:func:`active_readings`), followed
+    by ``,key=value...`` for any setting beyond them; else by the settings alone.
+    """
     ours = flatten(result_dict(cfg))
-    ref = _defaults_flat(str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
-    diff = {k: ours.get(k) for k in sorted(set(ours) | set(ref))
-            if k not in PATH_KEYS and ours.get(k) != ref.get(k)}
-    return Variant(variant_name(diff), diff)
+    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
+    diff = _diff(ours, _defaults_flat(*key))
+    active = active_readings(cfg)
+    if not active:
+        return Variant(variant_name(diff), diff)
+    extra = _diff(ours, _defaults_flat(*key, active))
+    name = "reading=" + "+".join(active)
+    if extra:
+        rest = variant_name(extra)
+        name = f"{name},{rest}" if rest and not rest.startswith("variant-") else str(variant_name(diff))
+    if len(name) > 2 * MAX_READABLE:
+        name = str(variant_name(diff))
+    return Variant(name, diff, active, extra)
 
 
 def runs_root_of(cfg: Config) -> Path:
@@ -222,13 +257,17 @@ def claim_variant(cfg: Config) -> Variant:
     if v.name is None:
         return v
     path = runs_root_of(cfg) / layout.VARIANT_FILE
-    record = {"variant": v.name, "profile": str(cfg.profile.name), "settings": v.settings}
+    record = {"variant": v.name, "profile": str(cfg.profile.name), "settings": v.settings,
+              "readings": list(v.readings), "extra": v.extra}
+    # a variant named by readings may set other values per condition (a reading of DDPG's values):
+    # what must agree is the readings and any setting beyond them
+    same = ("readings", "extra") if v.readings else ("settings",)
     if path.exists():
         try:
             old = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError):
             old = None
-        if old is not None and old.get("settings") != json.loads(json.dumps(v.settings)):
+        if old is not None and any(old.get(k) != json.loads(json.dumps(record[k])) for k in same):
             raise ValueError(f"{path} records other settings for variant {v.name!r}: {old.get('settings')} "
                              f"(this run: {v.settings}); remove that directory or choose another out_root")
         return v
@@ -240,6 +279,6 @@ def claim_variant(cfg: Config) -> Variant:
 
 
 __all__ = ["FINGERPRINT_LIBRARIES", "FINGERPRINT_SOURCES", "NON_RESULT_KEYS", "PATH_KEYS", "Variant",
-           "claim_variant", "code_fingerprint", "config_dict", "config_hash", "flatten", "library_versions",
+           "active_readings", "claim_variant", "code_fingerprint", "config_dict", "config_hash", "flatten", "library_versions",
            "result_dict", "run_dir_for", "run_dir_of", "run_key", "runs_root_of", "stale_reason", "source_files", "sources_digest", "variant_name",
            "variant_of"]

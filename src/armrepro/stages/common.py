@@ -26,6 +26,20 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
+class _ReadingAction(argparse.Action):
+    """``--reading NAME`` (repeatable): one ``reading=[a,b,...]`` override among the ``--override`` list."""
+
+    def __call__(self, parser: argparse.ArgumentParser, ns: argparse.Namespace, value: Any,
+                 option: str | None = None) -> None:
+        overrides = [o for o in (getattr(ns, "override", None) or [])]
+        names: list[str] = []
+        for o in overrides:
+            if o.startswith("reading=["):
+                names = [n for n in o[len("reading=["):-1].split(",") if n]
+        overrides = [o for o in overrides if not o.startswith("reading=[")]
+        ns.override = [*overrides, f"reading=[{','.join([*names, str(value)])}]"]
+
+
 def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:
     """The options that name a study: profile, outputs root, backend and variant overrides."""
     ap.add_param("--profile", help=f"profile whose sweep grid is reported ({'|'.join(profile_names())})")
@@ -38,6 +52,9 @@ def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:
     ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                     help="a training override of the study's runs (e.g. env.target_radius=0.05): the "
                          "stage reads that variant's runs and writes that variant's tables; repeatable")
+    ap.add_argument("--reading", action=_ReadingAction, metavar="NAME",
+                    help="a reading of the paper's open points (conf/reading/NAME.yaml, docs/fidelity.md): the "
+                         "study of runs trained with reading=[NAME,...]; repeatable, combined")
 
 
 def add_study_dir_arg(ap: argparse.ArgumentParser) -> None:
@@ -87,7 +104,12 @@ def study_variant(runs: list[GridRun]) -> str | None:
     """The variant name shared by the runs of a study (None: the profile's defaults)."""
     from armrepro.runs.identity import variant_name, variant_of
 
-    names = sorted({variant_of(r.config).name or "" for r in runs})
+    variants = [variant_of(r.config) for r in runs]
+    requested = sorted({name for r in runs for name, on in r.config.readings.items() if on} - {"baseline"})
+    if requested and all(v.name is None or v.readings and not v.extra for v in variants):
+        # a readings study: its runs live under the readings that change them (or are the baseline's)
+        return "reading=" + "+".join(requested)
+    names = sorted({v.name or "" for v in variants})
     if names == [""]:
         return None
     if len(names) == 1:
