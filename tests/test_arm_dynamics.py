@@ -287,3 +287,42 @@ def test_joint_stops_hold():
         assert not np.any((q == q_min) & (dq < 0))
         assert not np.any((q == q_max) & (dq > 0))
     assert np.any(x[:, :2] == q_min) or np.any(x[:, :2] == q_max)  # stops were actually hit
+
+
+# --- joint damping (reading joint-damping) ----------------------------------------------------------
+P_DAMPED = ArmParams(joint_damping=1.0)
+
+
+def test_damping_adds_minus_b_dq_to_the_joint_torques():
+    from armrepro.arm import mass_matrix
+
+    x = rest_state(np.radians([55, 55]))
+    x[2:4] = (1.0, -2.0)  # relaxed (a = 0): no muscle force in the target box
+    extra = derivatives(P_DAMPED, x, np.zeros(6))[2:4] - derivatives(P, x, np.zeros(6))[2:4]
+    np.testing.assert_allclose(extra, np.linalg.solve(mass_matrix(P, x[1]), -1.0 * x[2:4]), rtol=1e-12)
+
+
+def test_damped_kernel_matches_numpy_reference():
+    rng = np.random.default_rng(2)
+    x, u = random_states(rng, 100), rng.uniform(0, 1, size=(100, 6))
+    np.testing.assert_allclose(step(P_DAMPED, x, u), step_reference(P_DAMPED, x, u, 20), rtol=1e-9, atol=1e-9)
+    assert not np.allclose(step(P_DAMPED, x, u), step(P, x, u))
+
+
+def test_damping_dissipates_b_times_the_squared_joint_speed():
+    fine = ArmParams(joint_damping=1.0, dt=0.001)  # one 1 ms Euler step = one sub-step of the 20 ms step
+    x = rest_state(np.radians([55, 55]))
+    x[2:4] = (1.0, -1.0)
+    ke0 = kinetic_energy(fine, x[:2], x[2:4])
+    dissipated = 0.0
+    for _ in range(500):  # 0.5 s relaxed
+        x_next = step(fine, x, np.zeros(6), n_sub=1)
+        dissipated += 1.0 * 0.5 * (np.sum(x[2:4] ** 2) + np.sum(x_next[2:4] ** 2)) * fine.dt  # b |dq|^2, trapezoid
+        x = x_next
+    lost = ke0 - kinetic_energy(fine, x[:2], x[2:4])
+    assert lost == pytest.approx(dissipated, rel=0.005) and lost > 0.1 * ke0
+
+
+def test_damping_must_be_non_negative():
+    with pytest.raises(ValueError, match="joint_damping"):
+        ArmParams(joint_damping=-1.0)

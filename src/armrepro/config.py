@@ -304,6 +304,7 @@ def _validate_arm(c: Config) -> ArmParams:
         _number(f"arm.{name}", getattr(arm, name), 0, lo_open=True, unit=unit)
     _number("arm.fv_g_max", arm.fv_g_max, 1, lo_open=True, why="eccentric force above the isometric one")
     _number("arm.pee_cap", arm.pee_cap, 0, unit="F_max")
+    _number("arm.joint_damping", arm.joint_damping, 0, unit="N m s/rad")
     muscles = f"muscle ({', '.join(MUSCLE_CODES)})"
     _numbers("arm.f_max", arm.f_max, N_MUSCLES, muscles, 0, lo_open=True, unit="N")
     _numbers("arm.l_opt", arm.l_opt, N_MUSCLES, muscles, 0, lo_open=True, unit="m")

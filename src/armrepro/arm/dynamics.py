@@ -36,7 +36,7 @@ def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """State derivative dx/dt for x (..., 10) and excitations u (..., 6) in [0, 1]."""
     x = np.asarray(x, dtype=np.float64)
     q, dq, a = x[..., 0:2], x[..., 2:4], x[..., 4:]
-    tau = joint_torques(p, q, dq, a) - coriolis(p, q, dq)
+    tau = joint_torques(p, q, dq, a) - coriolis(p, q, dq) - p.joint_damping * dq
     m = mass_matrix(p, q[..., 1])
     det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] ** 2
     ddq1 = (m[..., 1, 1] * tau[..., 0] - m[..., 0, 1] * tau[..., 1]) / det

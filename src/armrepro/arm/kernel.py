@@ -19,6 +19,7 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 SCALARS: tuple[str, ...] = (
     "mass_a", "mass_b", "mass_d", "t_act", "t_deact", "fl_width", "fv_a_hill", "fv_g_max",
     "pee_slack", "pee_stiffness", "pee_cap", "q_opt1", "q_opt2", "q_min1", "q_min2", "q_max1", "q_max2",
+    "joint_damping",
 )
 #: Columns of the per-muscle table ``mus`` (names of :meth:`ArmParams.kernel_muscle_columns`).
 MUSCLE_COLUMNS: tuple[str, ...] = ("f_max", "l_opt", "v_max", "r_shoulder", "r_elbow")
@@ -41,6 +42,7 @@ S_Q_MIN1 = SCALARS.index("q_min1")  # rad
 S_Q_MIN2 = SCALARS.index("q_min2")  # rad
 S_Q_MAX1 = SCALARS.index("q_max1")  # rad
 S_Q_MAX2 = SCALARS.index("q_max2")  # rad
+S_JOINT_DAMPING = SCALARS.index("joint_damping")  # N m s/rad
 M_F_MAX = MUSCLE_COLUMNS.index("f_max")  # N, strength included
 M_L_OPT = MUSCLE_COLUMNS.index("l_opt")  # m
 M_V_MAX = MUSCLE_COLUMNS.index("v_max")  # m/s
@@ -60,6 +62,7 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
     slack, k_pe, cap = sc[S_PEE_SLACK], sc[S_PEE_STIFFNESS], sc[S_PEE_CAP]
     q_opt1, q_opt2 = sc[S_Q_OPT1], sc[S_Q_OPT2]
     q_min1, q_min2, q_max1, q_max2 = sc[S_Q_MIN1], sc[S_Q_MIN2], sc[S_Q_MAX1], sc[S_Q_MAX2]
+    damping = sc[S_JOINT_DAMPING]
     ecc = a_hill * (g_max - 1.0) / (a_hill + 1.0)  # eccentric constant c / V_max
     h = dt / n_sub
     q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
@@ -97,6 +100,8 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
         hs = b_m * math.sin(q2)
         tau1 += hs * (2.0 * dq1 * dq2 + dq2 * dq2)  # minus the Coriolis term c1 = -h (...)
         tau2 -= hs * dq1 * dq1
+        tau1 -= damping * dq1  # joint viscous damping (0 by default: exactly no change)
+        tau2 -= damping * dq2
         m11 = a_m + 2.0 * b_m * c2
         m12 = d_m + b_m * c2
         det = m11 * d_m - m12 * m12

@@ -120,6 +120,7 @@ class ArmParams:
     q_min: tuple[float, float] = (0.0, 0.0)  # rad, joint stops [chosen: MotorNet TwoDofArm]
     q_max: tuple[float, float] = (140.0 * _DEG, 160.0 * _DEG)  # rad [chosen: MotorNet TwoDofArm]
     dt: float = 0.020  # s, control period [paper]
+    joint_damping: float = 0.0  # N m s/rad, viscous damping per joint [paper: none; reading joint-damping: 1.0]
 
     def __post_init__(self) -> None:
         # Normalise sequences to tuples of floats so the dataclass stays hashable and frozen.
@@ -138,6 +139,8 @@ class ArmParams:
             value = getattr(self, name)
             if not (value > 0.0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not (self.joint_damping >= 0.0 and math.isfinite(self.joint_damping)):
+            raise ValueError(f"joint_damping must be a non-negative finite number [N m s/rad], got {self.joint_damping!r}")
         if self.fv_g_max <= 1.0:
             raise ValueError(f"fv_g_max must exceed 1 (eccentric force > isometric), got {self.fv_g_max}")
         for name in ("f_max", "l_opt", "moment_arms"):
@@ -247,6 +250,7 @@ class ArmParams:
             "pee_slack": self.pee_slack, "pee_stiffness": self.pee_stiffness, "pee_cap": self.pee_cap,
             "q_opt1": self.q_opt[0], "q_opt2": self.q_opt[1], "q_min1": self.q_min[0],
             "q_min2": self.q_min[1], "q_max1": self.q_max[0], "q_max2": self.q_max[1],
+            "joint_damping": self.joint_damping,
         }
 
     def kernel_muscle_columns(self) -> dict[str, np.ndarray]:
@@ -257,7 +261,7 @@ class ArmParams:
 
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (17,)), laid out by name."""
+        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (18,)), laid out by name."""
         from armrepro.arm.kernel import MUSCLE_COLUMNS, SCALARS  # the layout lives with the kernel
 
         cols, scalars = self.kernel_muscle_columns(), self.kernel_scalars()
