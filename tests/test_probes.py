@@ -87,3 +87,22 @@ def test_fixed_controller_acquires_targets_and_reports_its_time() -> None:
     assert ok == 1.0 and 0.0 < ttt < 0.9
     ok_small, _ = fixed_controller_reaches(ArmParams(), n_reaches=20, target_radius=0.005)
     assert ok_small < ok  # the same controller on 5 mm targets: the probe sees the target size
+
+
+def test_arm_readings_are_those_that_change_the_arm() -> None:
+    from armrepro.probes import arm_readings
+
+    assert arm_readings() == ["baseline", "activation-15-50", "activation-50-66", "das3-hill", "euler-single-step",
+                              "joint-damping"]
+
+
+def test_readings_table_probes_each_reading_arm() -> None:
+    from armrepro.probes import reading_arm, readings_table
+
+    p, n_sub = reading_arm("joint-damping", 0.5)
+    assert (p.joint_damping, p.strength, n_sub) == (1.0, 0.5, 20)
+    assert reading_arm("euler-single-step")[1] == 1
+    rows = {line.split("|")[1].strip(): line for line in readings_table(["baseline", "joint-damping"], (1.0,))
+            .splitlines()[2:]}
+    ad = {r: float(line.split("|")[3].split("/")[0]) for r, line in rows.items()}
+    assert ad["joint-damping"] < 0.6 * ad["baseline"]  # 1 N m s/rad brakes the shoulder's fastest swing

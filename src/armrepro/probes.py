@@ -7,6 +7,7 @@ that changes where an idle or untrained controller parks the hand changes the su
 controllers that never learned (a still hand inside the target is a success).
 
     python -m armrepro.probes                       # the paper's arm at 100 % and 50 % strength
+    python -m armrepro.probes --readings            # every arm reading (conf/reading/) side by side
 """
 
 from __future__ import annotations
@@ -158,14 +159,56 @@ def report(p: ArmParams, strengths: Sequence[float] = (1.0, 0.5), n_sub: int = 2
     return "\n".join(lines) + "\n"
 
 
+def reading_arm(reading: str, strength: float = 1.0) -> tuple[ArmParams, int]:
+    """The arm (at ``strength``) and Euler sub-steps a training run under ``reading`` would use."""
+    from armrepro.config import arm_params, compose_config
+
+    c = compose_config(["profile=smoke", f"strength={strength}", f"reading={reading}"])
+    return arm_params(c), int(c.env.n_sub)
+
+
+def arm_readings() -> list[str]:
+    """The readings (conf/reading/) that change the arm or its integration, baseline first."""
+    from importlib.resources import files
+
+    names = sorted(p.name[:-5] for p in files("armrepro.conf").joinpath("reading").iterdir()
+                   if p.name.endswith(".yaml"))
+    base = reading_arm("baseline")
+    return ["baseline"] + [r for r in names if r != "baseline" and reading_arm(r) != base]
+
+
+def readings_table(readings: Sequence[str], strengths: Sequence[float] = (1.0, 0.5)) -> str:
+    """One row per reading and strength: peak hand speeds, the fixed controller, parking (markdown)."""
+    lines = ["| reading | strength | peak hand speed AD / TRIsh [m/s] | fixed controller: success, median time "
+             "to target [s] | relaxed arm: chance success | 0.5 excitation: on a stop, chance success |",
+             "|---|---|---|---|---|---|"]
+    for r in readings:
+        for s in strengths:
+            p, n_sub = reading_arm(r, s)
+            (m_ad, q_ad), (m_tri, q_tri) = PEAK_PATTERNS["AD"], PEAK_PATTERNS["TRIsh"]
+            v_ad = peak_hand_speed(p, excitation(m_ad), np.radians(q_ad), n_sub=n_sub)[0]
+            v_tri = peak_hand_speed(p, excitation(m_tri), np.radians(q_tri), n_sub=n_sub)[0]
+            ok, ttt = fixed_controller_reaches(p, n_sub=n_sub)
+            relaxed, half = park(p, 0.0, n_sub=n_sub), park(p, 0.5, n_sub=n_sub)
+            lines.append(f"| {r} | {s:g} | {v_ad:.2f} / {v_tri:.2f} | {ok:.2f}, {ttt:.2f} | "
+                         f"{relaxed.chance_success:.3f} | {half.stop_share:.0%}, {half.chance_success:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m armrepro.probes``: print the probes of the paper's arm."""
     ap = argparse.ArgumentParser(prog="python -m armrepro.probes", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--strength", type=float, nargs="+", default=[1.0, 0.5], help="muscle strengths (1 = 100 %%)")
     ap.add_argument("--n-sub", type=int, default=20, help="Euler sub-steps per 20 ms control step")
+    ap.add_argument("--readings", nargs="*", metavar="NAME", default=None,
+                    help="instead: one table comparing these readings (conf/reading/; no names: every reading "
+                         "that changes the arm)")
     a = ap.parse_args(argv)
     try:
+        if a.readings is not None:
+            sys.stdout.write(readings_table(a.readings or arm_readings(), a.strength))
+            return 0
         sys.stdout.write(report(ArmParams(), a.strength, a.n_sub))
     except ValueError as e:
         ap.error(str(e))
