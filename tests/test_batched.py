@@ -427,3 +427,41 @@ def test_sb2_ddpg_actor_gradient_order_option() -> None:
     for n in sb2:
         assert th.equal(sb2[n], frozen_critic[n]), n
     assert any(not th.equal(sb2[n], sb3[n]) for n in sb2)
+
+
+# --- action noise (reading action-noise) -----------------------------------------------------------
+def test_action_noise_on_the_policy_steps_only_and_resumable() -> None:
+    cfg = smoke("algo=td3", "algo.action_noise_std=0.2")
+    tr = BatchedTrainer([replace(cfg, seed=s) for s in range(8)])
+    tr.learn(100)  # warm-up: uniform actions, no noise drawn
+    snap = [tr.seed_state(k) for k in range(8)]
+    tr.learn(200)  # steps 100..199 act with the initial actor
+    fresh = BatchedTrainer([replace(cfg, seed=s) for s in range(8)])
+    with th.no_grad():
+        greedy = fresh.policy.actor(th.from_numpy(tr.buffer.obs[:, 100:200])).numpy()
+    plain = BatchedTrainer([replace(smoke("algo=td3"), seed=s) for s in range(8)])  # the same seeds, no noise
+    plain.learn(200)
+    with th.no_grad():
+        greedy_plain = fresh.policy.actor(th.from_numpy(plain.buffer.obs[:, 100:200])).numpy()
+    policy_step = np.abs(plain.buffer.act[:, 100:200] - greedy_plain).max(axis=2) < 1e-5  # not the uniform 30 %
+    assert 0.6 < policy_step.mean() < 0.8
+    acts = tr.buffer.act[:, 100:200]
+    np.testing.assert_array_equal(acts[~policy_step], plain.buffer.act[:, 100:200][~policy_step])
+    inner = policy_step[..., None] & (np.abs(greedy) < 0.4)  # away from the clip at +-1
+    noise = (acts - greedy)[inner]
+    assert noise.std() == pytest.approx(0.2, rel=0.05) and abs(noise.mean()) < 0.02
+    # a trainer restored from the step-100 state draws the same noise
+    back = BatchedTrainer([replace(cfg, seed=s) for s in range(8)])
+    back.load_seed_states(snap)
+    back.learn(200)
+    np.testing.assert_array_equal(back.buffer.act, tr.buffer.act)
+
+
+def test_sb3_model_gets_normal_action_noise_only_when_set() -> None:
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from armrepro.rl.build import action_noise, model_kwargs
+
+    assert model_kwargs(smoke("algo=ddpg"))["action_noise"] is None and action_noise(0.0) is None
+    noise = model_kwargs(smoke("algo=ddpg", "algo.action_noise_std=0.2"))["action_noise"]
+    assert type(noise) is NormalActionNoise and np.all(noise._sigma == 0.2) and np.all(noise._mu == 0.0)

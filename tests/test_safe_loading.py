@@ -346,6 +346,28 @@ def test_sb3_checkpoint_is_plain_and_resumes_bit_identically(tmp_path: Path, smo
     assert _policy_files(run) == _policy_files(ref)
 
 
+def test_sb3_run_with_action_noise_resumes_bit_identically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The reading action-noise (SB3 NormalActionNoise draws from np.random, whose state is checkpointed)."""
+    whole = smoke(f"out_root={tmp_path / 'whole'}", "algo=ddpg", "her=true", "reading=action-noise")
+    driver.train_run(whole)
+    cfg = smoke(f"out_root={tmp_path / 'cut'}", "algo=ddpg", "her=true", "reading=action-noise")
+    original = driver._save_checkpoints
+
+    def crash(backend: Any, *args: Any, **kw: Any) -> None:
+        original(backend, *args, **kw)
+        if backend.num_timesteps == 200:
+            raise KeyboardInterrupt("simulated crash after the checkpoint at step 200")
+
+    monkeypatch.setattr(driver, "_save_checkpoints", crash)
+    with pytest.raises(KeyboardInterrupt):
+        driver.train_run(cfg)
+    monkeypatch.undo()
+    driver.train_run(cfg)
+    assert "resumed from step 200" in (run_dir_of(cfg) / layout.TRAIN_LOG_FILE).read_text()
+    pd.testing.assert_frame_equal(curve_without_timing(run_dir_of(cfg)), curve_without_timing(run_dir_of(whole)))
+    assert _policy_files(run_dir_of(cfg)) == _policy_files(run_dir_of(whole))
+
+
 def test_sb3_checkpoint_with_a_planted_pickle_is_refused(tmp_path: Path) -> None:
     cfg = smoke("algo=ddpg", "her=false")
     b = Sb3Backend([cfg])

@@ -1,6 +1,7 @@
 # SB2 2.10.0 DDPG defaults (docs/algorithms.md#ddpg-and-td3-settings) -> armrepro.rl.algos.SB2DDPG
 name: ddpg
 random_exploration: 0.3          # paper (SB2 zoo her.yml / OpenAI HER random_eps)
+action_noise_std: 0.0            # no action noise (SB2 zoo default; reading action-noise: 0.2)
 gamma: 0.99                      # SB2 DDPG default
 learning_rate: 1.0e-3            # SB3 arg; overridden per net by actor_lr / critic_lr
 actor_lr: 1.0e-4                 # SB2 DDPG default

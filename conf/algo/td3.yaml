@@ -1,6 +1,7 @@
 # SB2 2.10.0 TD3 defaults (docs/algorithms.md#ddpg-and-td3-settings) -> armrepro.rl.algos.SB2TD3
 name: td3
 random_exploration: 0.3          # paper
+action_noise_std: 0.0            # no action noise (SB2 zoo default; reading action-noise: 0.2)
 gamma: 0.99                      # SB2 TD3 default
 learning_rate: 3.0e-4            # SB2 TD3 default (actor = critics)
 actor_lr: null

@@ -108,6 +108,7 @@ class AlgoConf:
 
     name: AlgoName = MISSING
     random_exploration: float = MISSING  # SB2 hack: P(uniform random action) per training step
+    action_noise_std: float = MISSING  # Gaussian noise N(0, std) on the policy's [-1, 1] action in training (0 = none)
     gamma: float = MISSING
     learning_rate: float = MISSING  # SB3 ``learning_rate`` (used for any net without its own lr)
     actor_lr: Optional[float] = MISSING  # SB2 DDPG actor_lr; null = learning_rate
@@ -381,6 +382,7 @@ def _validate_profile(c: Config) -> None:
 def _validate_algo(c: Config) -> None:
     a, p = c.algo, c.profile
     _number("algo.random_exploration", a.random_exploration, 0, 1, why="a probability per step")
+    _number("algo.action_noise_std", a.action_noise_std, 0, 10, why="std of N(0, std) on the [-1, 1] action")
     _number("algo.gamma", a.gamma, 0, 1, lo_open=True)
     _number("algo.learning_rate", a.learning_rate, 0, lo_open=True)
     for key in ("actor_lr", "critic_lr"):

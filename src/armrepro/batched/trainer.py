@@ -4,7 +4,8 @@ The loop is the SB3 backend's (``SB2DDPG`` / ``SB2TD3`` ``learn`` as the run dri
 per seed:
 
 * rollouts of ``train_freq`` steps: uniform random actions while ``num_timesteps <
-  learning_starts`` (TD3 warm-up), else the actor's action, replaced by a uniform one with
+  learning_starts`` (TD3 warm-up), else the actor's action (plus N(0, ``algo.action_noise_std``) on
+  its [-1, 1] value, clipped, when that is set: SB3's ``action_noise``), replaced by a uniform one with
   probability ``random_exploration`` (SB2); the buffer stores the [-1, 1] action; every reach end is
   stored as terminal (``her.handle_timeout_termination=false``), the terminal observation is the
   next observation, and the next reach starts where the arm is;
@@ -47,7 +48,7 @@ from armrepro.config import NON_RESULT_KEYS, Config, env_kwargs
 BACKEND = "batched"
 CHECKPOINT_FILE = "seed_state.pt"  # one per run directory and checkpoint
 #: SeedSequence tags of the per-seed streams (the env stream is Gymnasium's, from the seed itself)
-TAG_EXPLORE, TAG_SAMPLE, TAG_INIT, TAG_NOISE = 0xB1, 0xB2, 0xB3, 0xB4
+TAG_EXPLORE, TAG_SAMPLE, TAG_INIT, TAG_NOISE, TAG_ACTION_NOISE = 0xB1, 0xB2, 0xB3, 0xB4, 0xB5
 GATHER_CHUNK = 25  # batches gathered from the buffers at once (memory vs. numpy call overhead)
 
 def seed_rng(seed: int, tag: int) -> np.random.Generator:
@@ -93,6 +94,8 @@ class BatchedTrainer:
         self.explore_rngs = [seed_rng(s, TAG_EXPLORE) for s in seeds]
         self.sample_rngs = [seed_rng(s, TAG_SAMPLE) for s in seeds]
         self.noise_gens = [seed_torch_gen(s, TAG_NOISE) for s in seeds]
+        self.action_noise_rngs = [seed_rng(s, TAG_ACTION_NOISE) for s in seeds]  # drawn only if std > 0
+        self.action_noise_std = float(a.action_noise_std)
         self.num_timesteps = 0
         self.random_exploration = float(a.random_exploration)
         self.learning_starts = int(a.learning_starts)
@@ -103,14 +106,18 @@ class BatchedTrainer:
         return len(self.seeds)
 
     # --- acting -------------------------------------------------------------------------------
-    def _actions(self, rnd: np.ndarray, explore_u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(env action, buffer action) for every seed, as ``RandomExplorationMixin._sample_action``."""
+    def _actions(self, rnd: np.ndarray, explore_u: np.ndarray,
+                 noise: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(env action, buffer action) for every seed, as ``RandomExplorationMixin._sample_action``:
+        ``noise`` (K, 6), if given, is added to the policy's [-1, 1] action and clipped (SB3 action_noise)."""
         if self.num_timesteps < self.learning_starts:  # SB3 warm-up: uniform, through scale/unscale
             scaled = scale_action(rnd)
             return unscale_action(scaled), scaled
         with th.no_grad():
             a = self.policy.actor(th.from_numpy(self.obs[:, None, :]))[:, 0].numpy()
         scaled = scale_action(unscale_action(a))
+        if noise is not None:
+            scaled = np.clip(scaled + noise, -1.0, 1.0).astype(scaled.dtype)
         env_a, buf_a = unscale_action(scaled), scaled
         mask = explore_u < self.random_exploration
         if mask.any():
@@ -126,8 +133,13 @@ class BatchedTrainer:
         for k, g in enumerate(self.explore_rngs):  # one draw per seed and rollout
             explore_u[:, k] = g.random(n_steps)
             rnd[:, k] = g.uniform(0.0, 1.0, size=(n_steps, 6)).astype(np.float32)
+        noise = None
+        if self.action_noise_std > 0.0:
+            noise = np.empty((n_steps, K, 6))
+            for k, g in enumerate(self.action_noise_rngs):
+                noise[:, k] = g.normal(0.0, self.action_noise_std, size=(n_steps, 6))
         for i in range(n_steps):
-            env_a, buf_a = self._actions(rnd[i], explore_u[i])
+            env_a, buf_a = self._actions(rnd[i], explore_u[i], None if noise is None else noise[i])
             out = self.env.step(env_a)
             self.buffer.add(self.obs, out.obs, buf_a, out.reward.astype(np.float32), out.terminated,
                             out.truncated, out.penalty)
@@ -223,6 +235,7 @@ class BatchedTrainer:
             "explore_rng": self.explore_rngs[k].bit_generator.state,
             "sample_rng": self.sample_rngs[k].bit_generator.state,
             "noise_gen": self.noise_gens[k].get_state(),
+            "action_noise_rng": self.action_noise_rngs[k].bit_generator.state,
         }
 
     def load_seed_states(self, states: Sequence[dict[str, Any]]) -> None:
@@ -251,6 +264,8 @@ class BatchedTrainer:
             g.bit_generator.state = s["sample_rng"]
         for g, s in zip(self.noise_gens, states):
             g.set_state(s["noise_gen"])
+        for g, s in zip(self.action_noise_rngs, states):
+            g.bit_generator.state = s["action_noise_rng"]
 
 
 __all__ = ["BACKEND", "CHECKPOINT_FILE", "BatchedTrainer", "seed_rng", "seed_torch_gen"]

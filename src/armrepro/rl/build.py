@@ -49,6 +49,15 @@ from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, SB2DD
 ADAM_KWARGS: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}  # SB2 MpiAdam / tf.train.AdamOptimizer
 
 
+def action_noise(std: float, n_actions: int = 6) -> Any:
+    """SB3 ``NormalActionNoise(0, std)`` on the [-1, 1] action (stateless: draws from ``np.random``), or None for 0."""
+    if std <= 0.0:
+        return None
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    return NormalActionNoise(mean=np.zeros(n_actions), sigma=np.full(n_actions, float(std)))
+
+
 def model_kwargs(cfg: Config) -> dict[str, Any]:
     """Keyword arguments of the SB3 algorithm class for ``cfg`` (without env, seed and device)."""
     a, h = cfg.algo, cfg.her
@@ -85,7 +94,7 @@ def model_kwargs(cfg: Config) -> dict[str, Any]:
         "gamma": float(a.gamma),
         "train_freq": (int(a.train_freq), "step"),
         "gradient_steps": int(a.gradient_steps),
-        "action_noise": None,
+        "action_noise": action_noise(float(a.action_noise_std)),
         "replay_buffer_class": replay_buffer_class,
         "replay_buffer_kwargs": replay_buffer_kwargs,
         "optimize_memory_usage": False,

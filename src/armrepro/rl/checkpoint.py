@@ -55,9 +55,11 @@ ARM_ENV_FIELDS = ("_x", "_x_next", "_u", "_has_state", "_goal", "_goal_xy", "_fl
 def save_training_state(model: Any, directory: str | Path) -> None:
     """Write weights, optimizer states, replay buffer, env and RNG states into an existing ``directory``."""
     d = Path(directory)
-    if model.action_noise is not None:
-        raise TypeError("save_training_state: action noise has a state of its own, not checkpointed "
-                        "(rl.build.model_kwargs sets action_noise=None)")
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    if model.action_noise is not None and type(model.action_noise) is not NormalActionNoise:
+        raise TypeError("save_training_state: this action noise has a state of its own, not checkpointed "
+                        "(only the stateless NormalActionNoise of rl.build.action_noise is supported)")
     save_torch(d / POLICY_FILE, _torch_state(model))
     save_npz(d / BUFFER_FILE, _buffer_state(model.replay_buffer))
     save_npz(d / TRAINING_STATE_FILE, {
