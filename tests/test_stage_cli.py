@@ -19,7 +19,7 @@ from armrepro.runs.identity import run_dir_of
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text())
-STAGES = ("evaluate", "shrink_target", "coactivation", "report", "backend_compare", "train_reference")
+STAGES = ("evaluate", "shrink_target", "coactivation", "behaviour", "report", "backend_compare", "train_reference")
 
 
 # --- stage --help -------------------------------------------------------------------------------
@@ -63,7 +63,7 @@ def _status(main, argv: list[str]) -> int | str | None:
         return exc.code
 
 
-@pytest.mark.parametrize("stage", ["coactivation", "report"])
+@pytest.mark.parametrize("stage", ["coactivation", "behaviour", "report"])
 def test_table_stages_take_profile_for_their_study(stage, tmp_path, capsys, monkeypatch) -> None:
     """coactivation and report read outputs/<profile>/<backend>: --profile chooses it, --study overrides it."""
     monkeypatch.chdir(REPO)

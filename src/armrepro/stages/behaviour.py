@@ -22,9 +22,7 @@ from armrepro import tables
 from armrepro.arm.params import ArmParams
 from armrepro.behaviour import LABELS, BehaviourRule, summarise
 from armrepro.runs.layout import RunKey
-from armrepro.stages.common import (Timer, add_allow_bad_inputs, add_study_args, add_study_dir_arg, at,
-                                    inside, run_frame, study_of, write_csv, write_meta)
-from armrepro.stages.defaults import StageParser
+from armrepro.stages.common import Timer, at, inside, log_stage_parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,
                                     stop_on_bad_input)
 from armrepro.stages.staging import staged
@@ -61,11 +59,7 @@ def counts(runs: pd.DataFrame) -> pd.DataFrame:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = StageParser("python -m armrepro.stages.behaviour", __doc__.split("\n\n")[0],
-                     ("profile", "pipeline", "behaviour"), argv)
-    add_study_args(ap)
-    add_study_dir_arg(ap)
-    add_allow_bad_inputs(ap)
+    ap = log_stage_parser("behaviour", __doc__, argv)
     ap.add_param("--reaching-min", type=float, help="a controller acquiring at least this share of targets is reaching")
     ap.add_param("--still-path", type=float, help="median hand path per reach [m] below which the hand is still")
     ap.add_param("--stop-share", type=float, help="share of steps on a joint stop that makes a still hand parked")

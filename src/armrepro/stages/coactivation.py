@@ -23,9 +23,7 @@ import pandas as pd
 from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES
 from armrepro.runs.layout import RunKey
-from armrepro.stages.common import (Timer, add_allow_bad_inputs, add_study_args, add_study_dir_arg, at,
-                                    inside, run_frame, study_of, write_csv, write_meta)
-from armrepro.stages.defaults import StageParser
+from armrepro.stages.common import Timer, at, inside, log_stage_parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,
                                     stop_on_bad_input)
 from armrepro.stages.staging import staged
@@ -100,11 +98,7 @@ def n_active(cmds: pd.DataFrame, threshold: float) -> pd.DataFrame:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    ap = StageParser("python -m armrepro.stages.coactivation", __doc__.split("\n\n")[0],
-                     ("profile", "pipeline", "coactivation"), argv)
-    add_study_args(ap)
-    add_study_dir_arg(ap)
-    add_allow_bad_inputs(ap)
+    ap = log_stage_parser("coactivation", __doc__, argv)
     ap.add_param("--min-success", type=float, help="include controllers above this final success")
     ap.add_param("--active", type=float, help="a muscle is active above this command")
     ap.add_param("--low", type=float, help="share of commands below this")

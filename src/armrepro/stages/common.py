@@ -84,6 +84,16 @@ def add_allow_bad_inputs(ap: StageParser) -> None:
                       "breaks its schema instead of stopping; meta.json counts it and the report lists it")
 
 
+def log_stage_parser(name: str, doc: str, argv: Sequence[str] | None) -> StageParser:
+    """The parser of a stage that reads the evaluate stage's tables and logs (defaults: params.yaml's
+    ``profile``, ``pipeline`` and ``<name>`` sections): the study options, ``--study`` and ``--allow-bad-inputs``."""
+    ap = StageParser(f"python -m armrepro.stages.{name}", doc.split("\n\n")[0], ("profile", "pipeline", name), argv)
+    add_study_args(ap)
+    add_study_dir_arg(ap)
+    add_allow_bad_inputs(ap)
+    return ap
+
+
 def study_of(a: argparse.Namespace) -> Path:
     """The study root named by :func:`add_study_args` options (``outputs/<profile>/<backend>[/<variant>]``)."""
     if getattr(a, "study", None):
