@@ -50,13 +50,14 @@ def repo(tmp_path_factory) -> Path:
 @pytest.mark.timeout(1200)  # measured 402 s, the repo fixture's dvc repro included
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
-    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "train-reference",
-                               "backend-compare", "report"}
+    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "behaviour",
+                               "train-reference", "backend-compare", "report"}
     study = repo / "outputs" / "smoke" / "sb3"
     report = (study / "report.md").read_text()
     headings = [line for line in report.splitlines() if line.startswith("## ")]
     for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
-                    "Supplementary Fig 2", "Supplementary Fig 3", "claims", "Training cost",
+                    "Supplementary Fig 2", "Supplementary Fig 3", "What the final controllers do", "claims",
+                    "Training cost",
                     "Training backends compared"):
         assert any(section.lower() in h.lower() for h in headings), section
     links = figure_links(report)
@@ -67,6 +68,8 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
         assert png.read_bytes()[:8] == PNG_MAGIC, link
     runs = pd.read_csv(study / "eval" / "runs.csv")
     assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
+    behaviour = pd.read_csv(study / "behaviour" / "runs.csv")
+    assert len(behaviour) == 16 and behaviour["label"].notna().all()
     ref = pd.read_csv(study / "backend_compare" / "runs.csv")
     assert sorted(ref["condition"]) == ["DDPG-HER", "DDPG-HER", "TD3-HER", "TD3-HER"]
     assert set(ref["backend"]) == {"batched"} and set(runs["backend"]) == {"sb3"}
