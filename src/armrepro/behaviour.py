@@ -3,7 +3,7 @@
 The paper (section IV.A, Fig 5) sorts its final controllers by what they do: good ones accelerate
 the hand to the target and decelerate in it; borderline ones move indirectly and acquire some
 targets; failed ones "tended to remain nearly motionless near the limits of motion" with outputs
-"close to 0". :func:`classify` gives each controller one of four labels from its evaluation's steps:
+"close to 0". :func:`summarise` gives each controller one of four labels from its evaluation's steps:
 
 * ``reaching``: it acquires at least ``reaching_min`` of its targets;
 * ``parked on a joint stop``: otherwise, the hand hardly moves (median path per reach below
@@ -77,9 +77,10 @@ def summarise(steps: pd.DataFrame, reaches: pd.DataFrame, q_min: Sequence[float]
     q = steps[["q1", "q2"]].to_numpy()
     stop = on_stop(q, q_min, q_max, rule.stop_tol)
     exc = steps[[f"exc_{m}" for m in MUSCLE_NAMES]].to_numpy()
-    last = steps.sort_values(["reach", "step"]).groupby("reach").tail(1)
+    ordered = steps.sort_values(["reach", "step"])
+    last = ordered.groupby("reach").tail(1)
     success = float(reaches["success"].astype(bool).mean())
-    path = float(hand_paths(steps).median())
+    path = float(hand_paths(ordered).median())
     stop_share = float(stop.mean())
     if success >= rule.reaching_min:
         label = REACHING

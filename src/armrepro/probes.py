@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from armrepro.arm.kinematics import endpoint
+from armrepro.behaviour import on_stop as joint_on_stop
 from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams
 
 #: Single agonist sets at full excitation from rest, with their start postures [deg]: the patterns
@@ -107,8 +108,7 @@ def park(p: ArmParams, level: float, *, goal_low: float = math.radians(20.0),
     for _ in range(int(round(duration / p.dt))):
         x = step(p, x, u, n_sub=n_sub)
     q = x[:, :2].copy()
-    lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
-    on_stop = np.any((q <= lo + 1e-9) | (q >= hi - 1e-9), axis=1)
+    on_stop = joint_on_stop(q, p.q_min, p.q_max, tol=1e-9)
     hand = endpoint(p, q)
     dist = np.linalg.norm(hand[:, None, :] - targets[None, :, :], axis=-1)
     return Parking(level=float(level), q_final=q, on_stop=on_stop,

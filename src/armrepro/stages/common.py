@@ -31,7 +31,7 @@ class _ReadingAction(argparse.Action):
 
     def __call__(self, parser: argparse.ArgumentParser, ns: argparse.Namespace, value: Any,
                  option: str | None = None) -> None:
-        overrides = [o for o in (getattr(ns, "override", None) or [])]
+        overrides = list(getattr(ns, "override", None) or [])
         names: list[str] = []
         for o in overrides:
             if o.startswith("reading=["):
