@@ -54,6 +54,11 @@ def write_checkpoint(run_dir: Path, step: int, chash: str, write: Callable[[Path
     """Write a checkpoint atomically: ``write(tmp_dir)``, the marker, then one rename; returns its dir."""
     final = checkpoint_dir(run_dir, step)
     final.parent.mkdir(exist_ok=True)
+    return _write_marked(final, chash, write)
+
+
+def _write_marked(final: Path, chash: str, write: Callable[[Path], None]) -> Path:
+    """``write(tmp_dir)``, the completion marker holding ``chash``, then one rename onto ``final``."""
     tmp = final.with_name(final.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
@@ -62,6 +67,11 @@ def write_checkpoint(run_dir: Path, step: int, chash: str, write: Callable[[Path
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
     return final
+
+
+def write_final_state(run_dir: Path, chash: str, write: Callable[[Path], None]) -> Path:
+    """Write a finished run's end-of-training state atomically into ``final_state/`` (marker, one rename)."""
+    return _write_marked(run_dir / layout.FINAL_STATE_DIR, chash, write)
 
 
 def prune_checkpoints(run_dir: Path, keep: Path) -> None:

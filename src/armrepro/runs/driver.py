@@ -19,7 +19,9 @@ written. A finished run whose code (or whose config, because a code default chan
 Resume: at every evaluation but the last, each run gets a checkpoint (the backend's state of that
 seed plus the curve so far), written atomically and marked with the run's identity. A rerun
 resumes from the newest step that every unfinished run of the batch has; older checkpoints are
-removed only once every run has written the new one.
+removed only once every run has written the new one. At the end each run keeps its backend state
+in ``final_state/`` (marked like a checkpoint), from which extra training resumes exactly
+(:mod:`armrepro.runs.extension`); it is safe to delete.
 
 Messages (stderr, ``[armrepro] ...``): ``training <run> -> <dir>`` when a run (or a batched
 condition) starts, then what the slow start is doing, and ``done: <run>, final success 0.83,
@@ -56,6 +58,7 @@ from armrepro.runs.artifacts import (
     to_yaml,
     write_atomic,
     write_checkpoint,
+    write_final_state,
 )
 from armrepro.runs.evaluation import summarize
 from armrepro.runs.identity import (
@@ -303,6 +306,8 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
     if bar is not None:
         bar.close()
 
+    for k, (rd, h) in enumerate(zip(dirs, idents)):  # the end state, for extra training (runs.extension)
+        write_final_state(rd, h, lambda tmp, k=k: backend.save_state(k, tmp))
     rss = peak_rss_mb()
     results = []
     for h, rd, key, st in zip(hashes, dirs, keys, states):

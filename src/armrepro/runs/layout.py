@@ -24,6 +24,7 @@ EVAL_LOG_FILE = "final_eval.mcap"
 DONE_FILE = "done.json"
 TRAIN_LOG_FILE = "train.log"
 CHECKPOINT_DIR = "checkpoints"
+FINAL_STATE_DIR = "final_state"  # the training state at the end (extra training resumes from it)
 VARIANT_FILE = "variant.json"
 
 _RUN_RE = re.compile(r"algo=(?P<algo>[^/]+)/her=(?P<her>True|False)/strength=(?P<strength>[^/]+)/seed=(?P<seed>\d+)$")
