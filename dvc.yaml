@@ -1,4 +1,6 @@
 # train -> evaluate -> shrink-target -> coactivation -> behaviour -> report   (parameters: params.yaml)
+# train -> evaluate -> extra-training -> report: the paper's extra-training experiment (extra_training.max-per-class > 0)
+# sensitivity -> report: the readings study (sensitivity.n-seeds > 0; its own runs and tables under sensitivity.root)
 # train-reference -> backend-compare -> report: the optional backend comparison (reference.n-seeds > 0)
 #   dvc repro                       the profile and backend in params.yaml (quick, batched by default)
 #   dvc exp run -S profile=smoke    the whole pipeline on the smoke profile (seconds per run)
@@ -197,6 +199,71 @@ stages:
     outs:
       - outputs/${profile}/${backend}/behaviour:
           cache: false
+  extra-training:
+    cmd: python -m armrepro.stages.extra_training --profile ${profile} --backend ${backend} ${workers} ${extra_training}
+    deps:
+      - outputs/runs/${profile}/${backend}
+      - outputs/${profile}/${backend}/eval
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
+      - src/armrepro/logs
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
+    params:
+      - profile
+      - backend
+      - pipeline
+      - workers
+      - extra_training
+    outs:
+      - outputs/runs/${profile}-extra/${backend}:
+          persist: true      # finished extensions are skipped
+          cache: false
+      - outputs/${profile}/${backend}/extra_training:
+          cache: false
+  sensitivity:
+    cmd: python -m armrepro.stages.sensitivity --profile ${profile} --backend ${backend} ${workers} ${sensitivity}
+    deps:
+      - conf
+      - src/armrepro/__main__.py
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
+      - src/armrepro/logs
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
+      - src/armrepro/behaviour.py
+    params:
+      - profile
+      - backend
+      - pipeline
+      - workers
+      - evaluate
+      - coactivation
+      - behaviour
+      - sensitivity
+    outs:
+      - ${sensitivity.root}/runs/${profile}/${backend}:
+          persist: true      # finished runs are skipped, crashed ones resume
+          cache: false
+      - ${sensitivity.root}/${profile}/${backend}:
+          cache: false
   report:
     cmd: python -m armrepro.stages.report --profile ${profile} --backend ${backend} ${report}
     deps:
@@ -205,6 +272,8 @@ stages:
       - outputs/${profile}/${backend}/coactivation
       - outputs/${profile}/${backend}/behaviour
       - outputs/${profile}/${backend}/backend_compare
+      - outputs/${profile}/${backend}/extra_training
+      - ${sensitivity.root}/${profile}/${backend}
       - conf
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
@@ -226,6 +295,7 @@ stages:
       - backend
       - pipeline
       - report
+      - sensitivity.root
     outs:
       - outputs/${profile}/${backend}/report.md:
           cache: false

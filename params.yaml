@@ -31,6 +31,19 @@ behaviour:               # what the final controllers do (paper §IV.A; armrepro
   reaching-min: 0.9      # share of targets acquired that counts as reaching ("nearly 100 %")
   still-path: 0.02       # m: median hand path per reach below this is a still hand
   stop-share: 0.5        # share of steps with a joint on its limit that makes a still hand "parked"
+extra_training:          # paper §IV.A: borderline and failed controllers of the main study trained on (stages/extra_training.py)
+  max-per-class: 0       # controllers per class (failed, borderline), condition and strength; 0 = off (quick default); paper: 3
+  extra-fraction: 1.0    # extra steps as a fraction of the profile's budget (paper profile: +100 000 steps)
+  borderline-max: 0.9    # final success above 0 and below this is borderline ("some targets")
+sensitivity:             # the readings of the paper's open points, each trained beside a baseline of the same budget
+                         # (stages/sensitivity.py; docs/fidelity.md). The budget: n-seeds x 4 conditions x strengths
+                         # x (1 + readings) runs of the profile (a reading that changes nothing for a condition
+                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: about 8 h on 2 cores.
+  n-seeds: 0             # seeds per condition and study; 0 = no sensitivity study (the quick default); paper study: 8
+  strengths: [1.0]       # fractions of F_max
+  readings: [shared-hparams, action-noise, reward-replace, relabel-penalty, euler-single-step, activation-15-50,
+             activation-50-66, das3-hill, joint-damping]
+  root: outputs/sensitivity  # its runs (runs/<profile>/<backend>/...) and tables (<profile>/<backend>/...)
 report:
   dpi: 110               # figure resolution (PNG dots per inch)
 reference:               # backend comparison (report: "Training backends compared")

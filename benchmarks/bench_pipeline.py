@@ -54,7 +54,7 @@ import bench_stages as bs
 from armrepro.batched.nets import ACT_DIM, OBS_DIM  # the actor's input (observation + goal, flattened) and output
 from armrepro.runs.schedule import mlp_flops
 
-STAGES = ("train", "evaluate", "shrink-target", "coactivation", "behaviour", "report")
+STAGES = ("train", "evaluate", "shrink-target", "coactivation", "behaviour", "extra-training", "sensitivity", "report")
 K_BATCHED = 32
 GRID_PER_SEED = 8  # 2 algos x 2 HER x 2 strengths
 # the targets: (figure, comparison, threshold)

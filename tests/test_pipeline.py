@@ -25,7 +25,7 @@ def _env() -> dict[str, str]:
 
 def dvc(repo: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
     res = subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=repo, env=_env(),
-                         capture_output=True, text=True, timeout=900)
+                         capture_output=True, text=True, timeout=1500)
     if check and res.returncode != 0:
         raise AssertionError(f"dvc {' '.join(args)} failed:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
     return res
@@ -40,24 +40,26 @@ def repo(tmp_path_factory) -> Path:
     """A copy of the tracked (and new, not ignored) files, smoke profile, its own git repo."""
     dst = copy_project(tmp_path_factory.mktemp("pipeline") / "repo", {
         "profile": "smoke", "backend": "sb3", "evaluate": {"n-reaches": 6}, "shrink_target": {"n-reaches": 4},
-        "reference": {"backend": "batched", "n-seeds": 2}})  # the comparison, end to end
+        "reference": {"backend": "batched", "n-seeds": 2},  # the comparison, end to end
+        "extra_training": {"max-per-class": 1},  # the extra-training experiment, end to end
+        "sensitivity": {"n-seeds": 1, "readings": ["action-noise"]}})  # a smoke sensitivity study
     first = dvc(dst, "repro")
     (dst / "first_repro.log").write_text(first.stdout)
     return dst
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1200)  # measured 402 s, the repo fixture's dvc repro included
+@pytest.mark.timeout(1500)  # measured 402 s before the sensitivity and extra-training stages; the repo fixture's dvc repro included
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
     assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "behaviour",
-                               "train-reference", "backend-compare", "report"}
+                               "train-reference", "backend-compare", "extra-training", "sensitivity", "report"}
     study = repo / "outputs" / "smoke" / "sb3"
     report = (study / "report.md").read_text()
     headings = [line for line in report.splitlines() if line.startswith("## ")]
     for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
                     "Supplementary Fig 2", "Supplementary Fig 3", "What the final controllers do", "claims",
-                    "Training cost",
+                    "Training cost", "Why our numbers differ",
                     "Training backends compared"):
         assert any(section.lower() in h.lower() for h in headings), section
     links = figure_links(report)
@@ -76,6 +78,16 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     backends = report[report.index("## Training backends compared"):]
     assert "backend **sb3**" in backends and "backend **batched**" in backends
     assert "(n=2)" in backends and "Not available" not in backends
+    # the smoke sensitivity study: baseline and one reading, 4 conditions x 1 seed at 100 %, in the report
+    sens = repo / "outputs" / "sensitivity" / "smoke" / "sb3"
+    for sub in ("", "reading=action-noise/"):
+        sruns = pd.read_csv(sens / f"{sub}eval" / "runs.csv")
+        assert len(sruns) == 4 and set(sruns["strength"]) == {1.0}, sub
+    why = report[report.index("## Why our numbers differ"):]
+    assert "| baseline" in why and "| action-noise" in why and "Not available" not in why.split("## ")[1]
+    extra = pd.read_csv(study / "extra_training" / "runs.csv")
+    assert len(extra) >= 1 and set(extra["class"]) <= {"failed", "borderline"}
+    assert (extra["steps"] == 2 * extra["steps_before"]).all()  # +1 x the smoke budget
     # Table I counts equal a recount from the evaluation table
     rows = {}
     for line in report.splitlines():

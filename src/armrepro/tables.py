@@ -92,6 +92,14 @@ BEHAV_COUNTS = BEHAV_DIR / "counts.csv"
 BEHAV_COUNT_COLUMNS = ["algo", "her", "strength", "condition", "label", "n_runs", "fraction"]
 BEHAV_META = BEHAV_DIR / "meta.json"
 
+# --- extra_training stage (paper §IV.A: borderline and failed controllers trained on) ---------
+EXTRA_DIR = OUTPUTS / "extra_training"
+#: one row per controller trained on: its class before, its final success before and after
+EXTRA_RUNS = EXTRA_DIR / "runs.csv"
+EXTRA_RUN_COLUMNS = RUN_COLUMNS + ["class", "steps_before", "steps", "fraction_success_before", "fraction_success",
+                                   "ttt_median_before", "ttt_median", "extra_wall_s"]
+EXTRA_META = EXTRA_DIR / "meta.json"
+
 # --- backend comparison (issue 6) ----------------------------------------------------------
 #: the reference runs (the same conditions trained with the other backend) live in
 #: ``outputs/runs/<profile>-reference``; ``reference.json`` there records what was asked for

@@ -17,7 +17,7 @@ from armrepro.logs import FORMAT_METADATA
 from armrepro.logs.complete import IncompleteLogError, read_complete_log
 from armrepro.report import backends
 from armrepro.report import claims as claims_mod
-from armrepro.report import examples, figures, paper, results, stats
+from armrepro.report import examples, figures, paper, results, stats, why
 from armrepro.report import tables as T
 from armrepro.report.inputs import (ReportInputs, bad_inputs, missing_runs, partial_reasons, resolve_log,
                                     stale_runs, under)
@@ -500,6 +500,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
     body += _supplementary(inp, figures_dir, report_dir, dpi)
     body += _behaviour(inp)
     body += _claims(inp)
+    body += why.section(inp, inp.sensitivity_index)
     body += _cost(inp)
     body += _backends(inp, figures_dir, report_dir, dpi)
     head = ["# Reproduction report: Crowder, Abreu & Kirsch (2021), HER for a 6-muscle arm", ""]
@@ -514,7 +515,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
              "in its text. Force = maximum muscle force as % of able-bodied.", "",
              "Contents: Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
              "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · what the final controllers do (§IV.A) · the paper's "
-             "claims · training cost · training backends compared.", ""]
+             "claims · why our numbers differ (the readings measured) · training cost · training backends compared.", ""]
     return "\n".join(head + body).rstrip() + "\n"
 
 

@@ -117,6 +117,7 @@ class ReportInputs:
     behav_counts: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_COUNT_COLUMNS))
     behav_meta: dict[str, Any] | None = None  # meta.json of the behaviour stage, None if not run
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
+    sensitivity_index: dict[str, Any] | None = None  # index.json of the sensitivity stage, None if not run
     #: unreadable inputs the report itself met (example-reach logs): {"stage", "run", "file", "reason"}
     bad_inputs_found: list[dict[str, str]] = field(default_factory=list)
 

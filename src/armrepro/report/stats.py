@@ -55,6 +55,27 @@ def quartiles(values: Sequence[float]) -> tuple[float, float, float, int]:
     return (float(q25), float(q50), float(q75), int(v.size))
 
 
+def median_interval(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float]:
+    """Distribution-free interval of the median from order statistics (binomial); (min, max) when n < 6.
+
+    The interval [x_(k), x_(n-k+1)] of the sorted finite values with the largest k whose coverage
+    1 - 2 P(Bin(n, 1/2) <= k - 1) is still >= ``confidence``; with fewer than 6 values no pair
+    reaches 95 %, and the whole range is returned. NaNs when there are no values.
+    """
+    v = np.sort(_finite(values))
+    n = v.size
+    if n == 0:
+        return (math.nan, math.nan)
+    alpha = 1.0 - confidence
+    k = 0
+    for j in range(1, n // 2 + 1):
+        if 2.0 * _st.binom.cdf(j - 1, n, 0.5) <= alpha + 1e-12:
+            k = j
+    if k == 0:
+        return (float(v[0]), float(v[-1]))
+    return (float(v[k - 1]), float(v[n - k]))
+
+
 def median_range(values: Sequence[float]) -> tuple[float, float, float, int]:
     """(median, min, max, n) of the finite values; nans and n = 0 when there are none."""
     v = np.asarray(values, dtype=float)

@@ -68,9 +68,12 @@ def main(argv: list[str] | None = None) -> None:
         rule = BehaviourRule(reaching_min=a.reaching_min, still_path=a.still_path, stop_share=a.stop_share)
     except ValueError as e:
         ap.error(str(e))
-    from armrepro.config import arm_params, compose_config
+    from armrepro.config import arm_params
+    from armrepro.stages.common import grid_overrides
+    from armrepro.stages.grid import expand_grid
 
-    arm = arm_params(compose_config([f"profile={a.profile}", *a.override]))
+    # the joint limits of the study's arm (a run of its grid: overrides may sweep grid axes, e.g. seed=range(0,8))
+    arm = arm_params(expand_grid(a.profile, grid_overrides(a.outputs, a.profile, a.study_backend, a.override))[0].config)
     timer = Timer()
     study = study_of(a)
     eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "behaviour", "evaluate")

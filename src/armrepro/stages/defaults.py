@@ -45,12 +45,17 @@ def _defaults_with_origin(path: Path, sources: Sequence[str]) -> dict[str, tuple
     return out
 
 
-def profile_names() -> list[str]:
-    """The training profiles there are (``conf/profile/<name>.yaml``), sorted."""
+def group_names(group: str) -> list[str]:
+    """The options of a config group (``conf/<group>/<name>.yaml``), sorted."""
     import importlib.resources
 
-    return sorted(p.name[:-5] for p in (importlib.resources.files("armrepro.conf") / "profile").iterdir()
+    return sorted(p.name[:-5] for p in (importlib.resources.files("armrepro.conf") / group).iterdir()
                   if p.name.endswith(".yaml"))
+
+
+def profile_names() -> list[str]:
+    """The training profiles there are (``conf/profile/<name>.yaml``), sorted."""
+    return group_names("profile")
 
 
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -104,6 +109,11 @@ class StageParser(argparse.ArgumentParser):
         """A top-level value of the params file (None if absent), e.g. ``backend``."""
         value = self._top.get(key)
         return None if isinstance(value, dict) else value
+
+    def section_value(self, section: str, key: str) -> Any:
+        """``section.key`` of the params file (None if absent), e.g. ``sensitivity.root``."""
+        sec = self._top.get(section)
+        return sec.get(key) if isinstance(sec, dict) else None
 
     def add_param(self, flag: str, **kwargs: Any) -> argparse.Action:
         """Add ``--key``; its default is ``key`` of params.yaml, else it is required (flags default off)."""

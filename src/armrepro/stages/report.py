@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status (0 = report written)."""
     ap = StageParser("python -m armrepro.stages.report", __doc__.split("\n\n")[0], ("profile", "pipeline", "report"),
                      argv)
+    sens_root = ap.section_value("sensitivity", "root") or "outputs/sensitivity"
     add_study_args(ap)
     add_study_dir_arg(ap)
     ap.add_param("--allow-partial", action="store_true",
@@ -40,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                  help="(the pipeline's flag) stale runs the stages accepted are labelled at the report's top")
     add_allow_bad_inputs(ap)
     ap.add_param("--dpi", type=int, help="figure resolution (PNG dots per inch)")
+    ap.add_argument("--sensitivity-root", default=sens_root,
+                    help="the sensitivity stage's outputs root (its <profile>/<backend>/index.json feeds the section "
+                         f"'Why our numbers differ') (default: {sens_root}, from params.yaml sensitivity.root)")
     a = ap.parse_args(argv)
     if a.dpi < 20:
         ap.error("--dpi must be at least 20")
@@ -48,6 +52,10 @@ def main(argv: list[str] | None = None) -> int:
     except MissingInputError as exc:
         print(f"report: {exc}", file=sys.stderr)
         return EXIT_MISSING_TABLE
+    from armrepro.report.why import INDEX_FILE, read_index
+    from armrepro.stages.common import study_root
+
+    inp.sensitivity_index = read_index(study_root(a.sensitivity_root, a.profile, a.study_backend) / INDEX_FILE)
     reasons = partial_reasons(inp)
     if reasons and not a.allow_partial:
         miss = missing_runs(inp)

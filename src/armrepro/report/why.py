@@ -1,0 +1,236 @@
+"""Report section "Why our numbers differ": each measured reading beside the baseline, claim by claim.
+
+The sensitivity stage (:mod:`armrepro.stages.sensitivity`) trains the baseline and every reading
+with the same budget and evaluates them with the main study's stages; its ``index.json`` lists
+the studies. For each study this module computes the quantities behind the claims that differ
+and behind every Table I cell, each with a 95 % interval, and the verdict against the paper by
+the rules of :mod:`armrepro.report.claims` (the same tolerances):
+
+* Table I cell: trained k/n with its Wilson interval; agrees when the paper's fraction is inside;
+* final success (median over runs) with the distribution-free interval of the median
+  (:func:`armrepro.report.stats.median_interval`): HER >= 0.90, without HER |median - 0.10| <= 0.10;
+* final time to target with HER (median over runs with a value): |median - 0.3 s| <= 0.10 s;
+* plateau time with HER: |ours - paper| <= 5 min (no interval: one median curve);
+* commands below 5 % or above 95 % (pooled over HER controllers above 90 % success), the mode of the
+  number of coactive muscles and the share of steps with exactly 3 (no interval: pooled steps are
+  not independent);
+* failure mode: the share of untrained controllers (no target acquired) that hold the hand still,
+  parked on a joint stop or motionless (behaviour stage), with its Wilson interval; agrees at >= 0.5
+  ("tended to remain nearly motionless near the limits of motion").
+
+A reading *explains* a row when the baseline differs there and the reading agrees; what it *costs*
+is the rows where the baseline agrees and the reading differs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from armrepro import tables
+from armrepro.report import claims, paper, results, stats
+from armrepro.report.inputs import OPTIONAL_TABLES, ReportInputs, read_table, under
+from armrepro.report.tables import interval, markdown, num, pct
+
+INDEX_FILE = "index.json"
+STILL_LABELS = ("parked on a joint stop", "motionless in the workspace")
+FAILED_STILL_MIN = 0.5
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One study's value for one row: text with interval, and the verdict."""
+
+    text: str
+    verdict: str
+
+
+@dataclass
+class StudyResult:
+    """One column: a study's name, its number of runs and its cells by row label."""
+
+    name: str
+    n_runs: int
+    cells: dict[str, Cell] = field(default_factory=dict)
+
+
+def load_study(study: Path) -> ReportInputs:
+    """The tables of one sensitivity study (evaluate, coactivation, behaviour; no shrinking targets)."""
+    need = {"eval_runs": (tables.EVAL_RUNS, tables.EVAL_RUN_COLUMNS, "evaluate"),
+            "eval_curves": (tables.EVAL_CURVES, tables.EVAL_CURVE_COLUMNS, "evaluate"),
+            "coact_hist": (tables.COACT_HIST, tables.COACT_HIST_COLUMNS, "coactivation"),
+            "coact_extremes": (tables.COACT_EXTREMES, tables.COACT_EXTREME_COLUMNS, "coactivation"),
+            "coact_nactive": (tables.COACT_NACTIVE, tables.COACT_NACTIVE_COLUMNS, "coactivation")}
+    frames = {k: read_table(under(p, study), cols, st) for k, (p, cols, st) in need.items()}
+    opt = {k: read_table(under(p, study), cols, st) for k, (p, cols, st) in OPTIONAL_TABLES.items()
+           if k in ("behav_runs", "eval_reaches") and under(p, study).is_file()}
+    return ReportInputs(outputs=study, shrink_runs=pd.DataFrame(columns=tables.SHRINK_RUN_COLUMNS),
+                        **frames, **opt)
+
+
+def _median_cell(values: np.ndarray, ok: bool | None, digits: int = 2, unit: str = "") -> Cell:
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return Cell("no data", claims.NA)
+    lo, hi = stats.median_interval(v)
+    return Cell(f"{num(float(np.median(v)), digits)}{unit} {interval(lo, hi, digits)} (n={v.size})",
+                claims.verdict(ok))
+
+
+def study_cells(inp: ReportInputs) -> dict[str, Cell]:
+    """Every row this module reports for one study, by row label (rows without runs are left out)."""
+    out: dict[str, Cell] = {}
+    runs = inp.eval_runs
+    for r in results.table_i(runs).itertuples(index=False):
+        if r.n == 0:
+            continue
+        ok = bool(r.ci_lo - 1e-12 <= r.paper <= r.ci_hi + 1e-12)
+        out[f"Table I: {r.condition}, {pct(r.strength)} (paper {r.paper_k}/{r.paper_n})"] = Cell(
+            f"{r.k}/{r.n} {interval(r.ci_lo, r.ci_hi)}", claims.verdict(ok))
+    fs = results.final_summary(runs, inp.eval_curves)
+    for r in fs.itertuples(index=False):
+        if r.n == 0:
+            continue
+        part = results.cell(runs, r.condition, r.strength)
+        succ = part["fraction_success"].to_numpy(float)
+        med = float(np.median(succ)) if succ.size else math.nan
+        if r.condition in results.HER_CONDITIONS:
+            ok = None if not math.isfinite(med) else med >= claims.SUCCESS_HER_MIN - 1e-12
+            label = f"final success with HER: {r.condition}, {pct(r.strength)} (paper ≈ 1.0)"
+        else:
+            ok = claims._within(med, paper.FINAL_SUCCESS_NO_HER.number, claims.SUCCESS_NO_HER_TOL)
+            label = f"final success without HER: {r.condition}, {pct(r.strength)} (paper ≈ 0.10)"
+        out[label] = _median_cell(succ, ok)
+        if r.condition in results.HER_CONDITIONS:
+            ttt = part["ttt_median"].to_numpy(float)
+            fin = ttt[np.isfinite(ttt)]
+            m = float(np.median(fin)) if fin.size else math.nan
+            out[f"final time to target: {r.condition}, {pct(r.strength)} (paper ≈ 0.3 s)"] = _median_cell(
+                ttt, claims._within(m, paper.FINAL_TIME_TO_TARGET_S.number, claims.TTT_TOL_S), unit=" s")
+            pv = paper.PLATEAU_MINUTES[(r.condition, r.strength)].number
+            if math.isfinite(r.plateau_min) and r.last_min >= pv - 1e-9:
+                cell_ = Cell(f"{num(r.plateau_min, 1)} min",
+                             claims.verdict(abs(r.plateau_min - pv) <= claims.PLATEAU_TOL_MIN + 1e-9))
+            else:
+                cell_ = Cell("n/a", claims.NA)
+            out[f"plateau time: {r.condition}, {pct(r.strength)} (paper {pv:g} min)"] = cell_
+    frac, n_cmd = results.extremes_pooled(inp.coact_extremes)
+    ef = paper.EXTREME_FRACTION.number
+    out[f"commands < 5 % or > 95 %, HER pooled (paper {ef:.2f})"] = (
+        Cell(f"{num(frac)} ({n_cmd} commands)", claims.verdict(claims._within(frac, ef, claims.FRACTION_TOL)))
+        if n_cmd else Cell("no controller > 90 %", claims.NA))
+    dist = results.nactive_pooled(inp.coact_nactive)
+    have = bool(np.isfinite(dist.to_numpy(float)).all()) and float(dist.sum()) > 0
+    mode = int(dist.idxmax()) if have else None
+    out[f"mode of coactive muscles (paper {paper.COACTIVATION_MODE.value})"] = (
+        Cell(str(mode), claims.verdict(mode == paper.COACTIVATION_MODE.value)) if have else Cell("no data", claims.NA))
+    e3 = paper.COACTIVATION_EXACTLY_3.number
+    exactly = float(dist.loc[3]) if have and 3 in dist.index else math.nan
+    out[f"steps with exactly 3 coactive (paper {e3:.2f})"] = (
+        Cell(num(exactly), claims.verdict(claims._within(exactly, e3, claims.FRACTION_TOL))) if have
+        else Cell("no data", claims.NA))
+    b = inp.behav_runs
+    if len(b):
+        failed = b[b["fraction_success"].astype(float) <= 0]
+        k, n = int(failed["label"].isin(STILL_LABELS).sum()), int(len(failed))
+        lo, hi = stats.wilson_interval(k, n)
+        out["untrained controllers holding the hand still (paper: \"nearly motionless\")"] = (
+            Cell(f"{k}/{n} {interval(lo, hi)}", claims.verdict(k / n >= FAILED_STILL_MIN - 1e-12)) if n
+            else Cell("no untrained controller", claims.NA))
+    return out
+
+
+def read_index(path: Path) -> dict[str, Any] | None:
+    """The sensitivity stage's index.json, or None when absent or unreadable."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def compute(main: ReportInputs, index: dict[str, Any]) -> list[StudyResult]:
+    """The main study's column, then one per study of the index (baseline first)."""
+    cols = [StudyResult(f"main study ({len(main.eval_runs)} runs)", len(main.eval_runs), study_cells(main))]
+    for st in index.get("studies", []):
+        inp = load_study(Path(st["study"]))
+        cols.append(StudyResult(str(st["name"]), len(inp.eval_runs), study_cells(inp)))
+    return cols
+
+
+def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> list[str]:
+    """For each row where the baseline differs: the readings that agree there, and what each costs elsewhere."""
+    base = next((c for c in cols if c.name == baseline), None)
+    if base is None:
+        return []
+    readings = [c for c in cols if c.name not in (baseline,) and not c.name.startswith("main study")]
+    lines = []
+    for row, cell_ in base.cells.items():
+        if cell_.verdict != claims.DIFFERS:
+            continue
+        fixes = []
+        for r in readings:
+            if r.cells.get(row, Cell("", claims.NA)).verdict == claims.AGREES:
+                costs = [k for k, v in base.cells.items()
+                         if v.verdict == claims.AGREES and r.cells.get(k, Cell("", claims.NA)).verdict == claims.DIFFERS]
+                fixes.append(f"`{r.name}` ({r.cells[row].text}" + (f"; but it breaks: {'; '.join(costs)}" if costs
+                                                                    else "; no agreeing row lost") + ")")
+        lines.append(f"- **{row}**: baseline {cell_.text}. "
+                     + ("Brought into agreement by " + ", ".join(fixes) + "." if fixes
+                        else "No measured reading brings it into agreement."))
+    return lines
+
+
+def ranking(cols: Sequence[StudyResult]) -> pd.DataFrame:
+    """Agreeing / differing rows per sensitivity study (the main study left out), most agreements first."""
+    rows = []
+    for c in cols:
+        if c.name.startswith("main study"):
+            continue
+        v = [x.verdict for x in c.cells.values()]
+        rows.append({"study": c.name, "agrees": v.count(claims.AGREES), "differs": v.count(claims.DIFFERS),
+                     "n/a": v.count(claims.NA), "runs": c.n_runs})
+    return pd.DataFrame(rows).sort_values(["agrees", "differs"], ascending=[False, True], kind="stable")
+
+
+def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
+    """The markdown lines of the section (a note when the sensitivity stage did not run)."""
+    out = ["## Why our numbers differ: the readings measured", ""]
+    if not index or not index.get("studies"):
+        out += ["Not available: the sensitivity stage did not run (params.yaml `sensitivity.n-seeds: 0`, the quick "
+                "default). `dvc exp run -S profile=paper -S sensitivity.n-seeds=8` trains every reading of "
+                "`conf/reading/` beside a baseline of the same budget; this section then shows which reading moves "
+                "which number.", ""]
+        return out
+    cols = compute(main, index)
+    rows = list(dict.fromkeys(k for c in cols for k in c.cells))
+    strengths = ", ".join(pct(s) for s in index.get("strengths", []))
+    out += [f"Each reading of `conf/reading/` (docs/fidelity.md) was trained with {index.get('n_seeds')} seeds per "
+            f"condition at {strengths}, beside a baseline of the same budget, and evaluated by the main study's "
+            "stages. A cell is our value with its 95 % interval and the verdict against the paper (rules: the "
+            "claims section; intervals: Wilson for counts, the distribution-free interval of the median for "
+            "medians). The main study's column holds all its runs.", ""]
+    headers = ["row"] + [c.name for c in cols]
+    body = []
+    for row in rows:
+        body.append([row] + [f"{c.cells[row].text} — {c.cells[row].verdict}" if row in c.cells else "—"
+                             for c in cols])
+    out += [markdown(headers, body), ""]
+    out += ["### What each reading explains, and what it costs", ""]
+    lines = explanations(cols)
+    out += (lines or ["The baseline of the sensitivity study differs from the paper on no row it measures."]) + [""]
+    rank = ranking(cols)
+    out += ["### Readings ranked by rows in agreement", "",
+            markdown(["study", "agrees", "differs", "n/a", "runs"], rank.itertuples(index=False, name=None)), ""]
+    return out
+
+
+__all__ = ["Cell", "StudyResult", "compute", "explanations", "load_study", "ranking", "read_index", "section",
+           "study_cells"]

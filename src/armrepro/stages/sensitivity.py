@@ -1,0 +1,191 @@
+"""Stage ``sensitivity``: every reading of the paper's open points trained and evaluated beside a baseline of the same budget.
+
+    python -m armrepro.stages.sensitivity [--n-seeds 8] [--strengths 1.0] [--readings a b ...]   # defaults: params.yaml
+
+A *reading* (``conf/reading/``, docs/fidelity.md) is one way to read a sentence the paper leaves
+open. For the baseline and for each reading this stage trains ``--n-seeds`` seeds (0 ..
+n-1) of the four conditions at each of ``--strengths``, with the profile's budget, and evaluates
+them with the main study's own stages (evaluate, coactivation, behaviour), so every number is
+computed by the same code as the main study's. ``--n-seeds 0`` turns the stage off (the quick
+default): it then writes only an index saying so.
+
+Runs live under ``<sensitivity-root>/runs/<profile>/<backend>/[reading=<r>/]...`` and each study's
+tables under ``<sensitivity-root>/<profile>/<backend>/[reading=<r>/]{eval,coactivation,behaviour}``.
+A reading that changes nothing for a condition (``shared-hparams`` for TD3) uses the baseline's
+runs of that condition (the run directory is named by the readings that change the run), so it
+is trained once. Training is one queue over ``--jobs`` processes, costliest condition first;
+finished runs are skipped and crashed ones resume (the run driver's checkpoints), so the stage
+can be stopped and rerun. ``index.json`` (last) lists the studies, their tables and the cost.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from armrepro.stages.common import Timer, grid_overrides, study_root, study_variant, write_meta
+from armrepro.stages.defaults import StageParser, group_names
+from armrepro.stages.grid import GridRun, expand_grid, split_finished
+
+INDEX_FILE = "index.json"
+BASELINE = "baseline"
+
+
+@dataclass(frozen=True)
+class Study:
+    """One column of the sensitivity table: the baseline or one reading, as stage overrides."""
+
+    name: str
+    overrides: tuple[str, ...]
+
+    def stage_args(self) -> list[str]:
+        """The ``--override`` flags that select this study's runs in the evaluation stages."""
+        return [x for o in self.overrides for x in ("--override", o)]
+
+
+def studies(readings: Sequence[str], n_seeds: int, strengths: Sequence[float]) -> list[Study]:
+    """The baseline and one study per reading, each over seeds 0 .. n_seeds-1 at ``strengths``."""
+    if n_seeds < 1:
+        raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
+    if not strengths:
+        raise ValueError("need at least one strength")
+    grid = (f"seed=range(0,{int(n_seeds)})", "strength=" + ",".join(repr(float(s)) for s in strengths))
+    names = [r for r in readings if r != BASELINE]
+    if len(set(names)) != len(names):
+        raise ValueError(f"a reading is listed twice: {list(readings)}")
+    return [Study(BASELINE, grid)] + [Study(r, (*grid, f"reading=[{r}]")) for r in names]
+
+
+def training_queue(profile: str, backend: str, outputs: str | Path, plan: Sequence[Study]) -> list[list[GridRun]]:
+    """The unfinished runs of every study, one group per condition directory, costliest group first.
+
+    A run shared by several studies (a reading inactive for its condition) appears once.
+    """
+    from armrepro.runs.schedule import training_cost
+
+    by_dir: dict[Path, GridRun] = {}
+    for st in plan:
+        for r in expand_grid(profile, grid_overrides(outputs, profile, backend, list(st.overrides))):
+            by_dir.setdefault(r.run_dir, r)
+    status = split_finished(list(by_dir.values()))
+    todo = [r for r, _ in status.missing] + [r for r, _ in status.stale]
+    groups: dict[Path, list[GridRun]] = {}
+    for r in todo:
+        # the seeds of one condition train together (batched) when they share everything but the seed
+        groups.setdefault(r.run_dir.parent, []).append(r)
+    out = [sorted(g, key=lambda r: r.key.seed) for g in groups.values()]
+    return sorted(out, key=lambda g: (-training_cost(g[0].config) * len(g), str(g[0].run_dir)))
+
+
+def train_group(runs: Sequence[GridRun]) -> str:
+    """Train (or resume) the runs of one condition with the run driver; returns the condition's directory."""
+    from armrepro.runs.driver import train_runs
+
+    train_runs([r.config for r in runs], [r.run_dir for r in runs])
+    return str(runs[0].run_dir.parent)
+
+
+def train_queue(queue: Sequence[Sequence[GridRun]], jobs: int) -> None:
+    """Train the groups of ``queue`` over ``jobs`` worker processes (spawned: no state shared), in order."""
+    if not queue:
+        return
+    n_runs = sum(len(g) for g in queue)
+    print(f"sensitivity: training {n_runs} runs in {len(queue)} conditions, {jobs} at a time", file=sys.stderr)
+    timer = Timer()
+    if jobs <= 1:
+        for i, g in enumerate(queue, 1):
+            print(f"sensitivity: [{i}/{len(queue)}] {train_group(g)} ({timer.seconds / 60:.1f} min)", file=sys.stderr)
+        return
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(train_group, list(g)) for g in queue]
+        for i, f in enumerate(as_completed(futures), 1):
+            print(f"sensitivity: [{i}/{len(queue)}] {f.result()} ({timer.seconds / 60:.1f} min)", file=sys.stderr)
+
+
+def evaluate_study(st: Study, common: list[str]) -> None:
+    """Run the evaluate, coactivation and behaviour stages on one study (their own defaults: params.yaml)."""
+    from armrepro.stages import behaviour, coactivation, evaluate
+
+    evaluate.main([*common, "--jobs", _jobs(common), *st.stage_args()])
+    coactivation.main([*_without_jobs(common), *st.stage_args()])
+    behaviour.main([*_without_jobs(common), *st.stage_args()])
+
+
+def _jobs(common: list[str]) -> str:
+    return common[common.index("--jobs") + 1] if "--jobs" in common else "1"
+
+
+def _without_jobs(common: list[str]) -> list[str]:
+    out, skip = [], False
+    for x in common:
+        if skip:
+            skip = False
+        elif x == "--jobs":
+            skip = True
+        else:
+            out.append(x)
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = StageParser("python -m armrepro.stages.sensitivity", __doc__.split("\n\n")[0],
+                     ("profile", "backend", "workers", "sensitivity"), argv)
+    ap.add_param("--profile", help="the training budget of every study (conf/profile/)")
+    ap.add_param("--backend", choices=("batched", "sb3"), help="training backend")
+    ap.add_param("--jobs", type=int, help="training and evaluation worker processes")
+    ap.add_param("--n-seeds", type=int, help="seeds per condition and study; 0 = the stage is off")
+    ap.add_param("--strengths", type=float, nargs="+", help="muscle strengths (fractions of F_max)")
+    ap.add_param("--readings", nargs="+", help="readings of conf/reading/ to study beside the baseline")
+    ap.add_param("--root", help="sensitivity outputs root (runs and tables below it)")
+    a = ap.parse_args(argv)
+    if a.n_seeds < 0 or a.jobs < 1 or any(not 0 < s <= 1 for s in a.strengths):
+        ap.error("--n-seeds must be >= 0, --jobs >= 1 and every strength in (0, 1]")
+    _check_readings(ap, a.readings)
+    timer = Timer()
+    index_path = study_root(a.root, a.profile, a.backend) / INDEX_FILE
+    if a.n_seeds == 0:
+        write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": 0, "studies": [],
+                                "note": "sensitivity.n-seeds is 0: no sensitivity study (set it to 8 for one)"})
+        print(f"sensitivity: off (n-seeds 0) -> {index_path}")
+        return
+    plan = studies(a.readings, a.n_seeds, a.strengths)
+    queue = training_queue(a.profile, a.backend, a.root, plan)
+    train_queue(queue, a.jobs)
+    train_min = timer.seconds / 60
+    common = ["--profile", a.profile, "--backend", a.backend, "--outputs", str(a.root), "--jobs", str(a.jobs),
+              "--params", str(a.params)]
+    entries: list[dict[str, Any]] = []
+    for st in plan:
+        evaluate_study(st, common)
+        grid = expand_grid(a.profile, grid_overrides(a.root, a.profile, a.backend, list(st.overrides)))
+        entries.append({"name": st.name, "overrides": list(st.overrides),
+                        "study": study_root(a.root, a.profile, a.backend, study_variant(grid)).as_posix(),
+                        "n_runs": len(grid)})
+    write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
+                            "strengths": list(a.strengths), "studies": entries,
+                            "trained_runs": sum(len(g) for g in queue), "train_wall_min": round(train_min, 1),
+                            "stage_wall_min": round(timer.seconds / 60, 1)})
+    print(f"sensitivity: {len(plan)} studies ({a.n_seeds} seeds x {len(a.strengths)} strengths) in "
+          f"{timer.seconds / 60:.1f} min -> {index_path}")
+
+
+def _check_readings(ap: StageParser, readings: Sequence[str]) -> None:
+    """Exit naming the closest reading when one is not in conf/reading/."""
+    import difflib
+
+    known = group_names("reading")
+    for r in readings:
+        if r not in known:
+            near = difflib.get_close_matches(r, known, n=1)
+            ap.error(f"unknown reading {r!r}" + (f" (did you mean {near[0]!r}?)" if near else "")
+                     + f"; known: {', '.join(sorted(known))}")
+
+
+if __name__ == "__main__":
+    main()

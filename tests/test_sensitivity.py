@@ -1,0 +1,126 @@
+"""The sensitivity study (stages/sensitivity.py), its report section (report/why.py) and the
+extra-training selection (stages/extra_training.py): plans, queues, intervals and verdicts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from armrepro.report import claims, stats, why
+from armrepro.report.why import Cell, StudyResult
+from armrepro.stages import extra_training as xt
+from armrepro.stages.grid import GridRun
+from armrepro.stages.sensitivity import BASELINE, studies, training_queue
+
+
+def test_studies_baseline_first_each_reading_over_the_same_grid() -> None:
+    plan = studies(["action-noise", "baseline", "joint-damping"], 8, [1.0, 0.5])
+    assert [s.name for s in plan] == [BASELINE, "action-noise", "joint-damping"]
+    assert plan[0].overrides == ("seed=range(0,8)", "strength=1.0,0.5")
+    assert plan[1].overrides == (*plan[0].overrides, "reading=[action-noise]")
+    assert plan[2].stage_args()[-2:] == ["--override", "reading=[joint-damping]"]
+    with pytest.raises(ValueError, match="twice"):
+        studies(["das3-hill", "das3-hill"], 8, [1.0])
+    with pytest.raises(ValueError, match="n_seeds"):
+        studies([], 0, [1.0])
+
+
+def test_queue_trains_a_run_shared_by_studies_once_costliest_first(tmp_path: Path) -> None:
+    plan = studies(["shared-hparams"], 2, [1.0])
+    queue = training_queue("smoke", "batched", tmp_path, plan)
+    dirs = [g[0].run_dir.parent.relative_to(tmp_path / "runs" / "smoke" / "batched").as_posix() for g in queue]
+    # shared-hparams changes only DDPG (it gives DDPG TD3's values): its TD3 runs are the baseline's
+    assert sorted(dirs) == sorted([f"algo={a}/her={h}/strength=1.0" for a in ("ddpg", "td3") for h in (False, True)]
+                                  + [f"reading=shared-hparams/algo=ddpg/her={h}/strength=1.0" for h in (False, True)])
+    assert all([r.key.seed for r in g] == [0, 1] for g in queue)
+    assert dirs[0].startswith("algo=td3")  # TD3 (one update per step, twin critics) costs the most
+    # a finished run leaves the queue
+    first = queue[0][0]
+    first.run_dir.mkdir(parents=True)
+    done = {"config_hash": first.config_hash, "code_fingerprint": _fingerprint()}
+    (first.run_dir / "done.json").write_text(__import__("json").dumps(done))
+    again = training_queue("smoke", "batched", tmp_path, plan)
+    assert sum(len(g) for g in again) == sum(len(g) for g in queue) - 1
+
+
+def _fingerprint() -> str:
+    from armrepro.runs.identity import code_fingerprint
+
+    return code_fingerprint()["id"]
+
+
+def test_median_interval_order_statistics() -> None:
+    x = np.arange(1.0, 33.0)  # 1..32: the 95 % interval of the median is [x_(10), x_(23)]
+    assert stats.median_interval(x) == (10.0, 23.0)
+    assert stats.median_interval(np.arange(8.0)) == (0.0, 7.0)  # n = 8: k = 1, coverage 99.2 %
+    assert stats.median_interval([3.0, 1.0, 2.0]) == (1.0, 3.0)  # n < 6: the range
+    assert all(np.isnan(stats.median_interval([np.nan])))
+    assert stats.median_interval(np.arange(1.0, 33.0), confidence=0.99)[0] < 10.0
+
+
+def _eval_runs(rows: list[tuple[str, bool, float, int, float]]) -> pd.DataFrame:
+    return pd.DataFrame([{"algo": a, "her": h, "strength": s, "seed": i, "condition": ("DDPG" if a == "ddpg" else "TD3")
+                          + ("-HER" if h else ""), "fraction_success": f, "trained": f > 0, "ttt_median": 0.3 if f else np.nan}
+                         for a, h, s, i, f in rows])
+
+
+def test_table_i_cell_and_no_her_success_verdicts() -> None:
+    from armrepro.report.inputs import ReportInputs
+    from armrepro import tables
+
+    # TD3 at 100 %: 3/8 trained -> Wilson [0.14, 0.69]: the paper's 0.75 is outside -> differs;
+    # TD3-HER: 8/8 -> [0.68, 1.00]: 0.94 inside -> agrees
+    rows = [("td3", False, 1.0, i, 0.05 if i < 3 else 0.0) for i in range(8)]
+    rows += [("td3", True, 1.0, i, 1.0) for i in range(8)]
+    runs = _eval_runs(rows)
+    curves = pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS)
+    empty = {n: pd.DataFrame(columns=c) for n, c in (("coact_hist", tables.COACT_HIST_COLUMNS),
+                                                     ("coact_extremes", tables.COACT_EXTREME_COLUMNS),
+                                                     ("coact_nactive", tables.COACT_NACTIVE_COLUMNS))}
+    inp = ReportInputs(outputs=Path("."), eval_runs=runs, eval_curves=curves,
+                       shrink_runs=pd.DataFrame(columns=tables.SHRINK_RUN_COLUMNS), **empty)
+    cells = why.study_cells(inp)
+    t = cells["Table I: TD3, 100 % (paper 24/32)"]
+    assert t.text.startswith("3/8 [0.14, 0.69]") and t.verdict == claims.DIFFERS
+    assert cells["Table I: TD3-HER, 100 % (paper 30/32)"].verdict == claims.AGREES
+    s = cells["final success without HER: TD3, 100 % (paper ≈ 0.10)"]
+    assert s.text.startswith("0.00 [0.00, 0.05] (n=8)") and s.verdict == claims.AGREES  # |0 - 0.1| <= 0.1
+    assert cells["final time to target: TD3-HER, 100 % (paper ≈ 0.3 s)"].verdict == claims.AGREES
+    assert not any("50 %" in k for k in cells)  # no runs at 50 %: no rows
+
+
+def test_explanations_name_the_fix_and_its_cost() -> None:
+    A, D = claims.AGREES, claims.DIFFERS
+    base = StudyResult("baseline", 32, {"ttt": Cell("0.15 s", D), "table": Cell("30/32", A), "coact": Cell("4", D)})
+    fast = StudyResult("joint-damping", 32, {"ttt": Cell("0.28 s", A), "table": Cell("10/32", D), "coact": Cell("4", D)})
+    noise = StudyResult("action-noise", 32, {"ttt": Cell("0.31 s", A), "table": Cell("31/32", A), "coact": Cell("3", A)})
+    lines = why.explanations([StudyResult("main study (256 runs)", 256, {}), base, fast, noise])
+    ttt = next(l for l in lines if "**ttt**" in l)
+    assert "`joint-damping` (0.28 s; but it breaks: table)" in ttt and "`action-noise` (0.31 s; no agreeing row lost)" in ttt
+    coact = next(l for l in lines if "**coact**" in l)
+    assert "joint-damping" not in coact and "action-noise" in coact
+    assert not any("**table**" in l for l in lines)  # the baseline agrees there
+    rank = why.ranking([base, fast, noise])
+    assert list(rank["study"]) == ["action-noise", "baseline", "joint-damping"]
+    assert why.section(None, None)[2].startswith("Not available: the sensitivity stage did not run")  # type: ignore[arg-type]
+
+
+def test_extra_training_classes_and_pick() -> None:
+    runs = _eval_runs([("td3", False, 1.0, i, f) for i, f in enumerate([0.0, 0.02, 0.95, 0.0, 0.5, 0.0])]
+                      + [("td3", True, 0.5, 0, 0.0)])
+    assert list(xt.classify(runs, 0.9)) == ["failed", "borderline", "", "failed", "borderline", "failed", "failed"]
+    picked = xt.pick(runs, 0.9, 2)
+    got = sorted(zip(picked["her"], picked["class"], picked["seed"]))
+    assert got == [(False, "borderline", 1), (False, "borderline", 4), (False, "failed", 0), (False, "failed", 3),
+                   (True, "failed", 0)]
+
+
+def test_extra_dir_mirrors_the_run_under_the_extra_root() -> None:
+    from armrepro.stages.grid import expand_grid
+
+    run: GridRun = expand_grid("smoke", ["backend=batched", "out_root=outputs/runs/smoke", "seed=1",
+                                         "algo=td3", "her=true", "strength=1.0"])[0]
+    assert xt.extra_dir(run, "smoke") == Path("outputs/runs/smoke-extra/batched/algo=td3/her=True/strength=1.0/seed=1")
