@@ -55,7 +55,7 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     study = repo / "outputs" / "smoke" / "sb3"
     report = (study / "report.md").read_text()
     headings = [line for line in report.splitlines() if line.startswith("## ")]
-    for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
+    for section in ("The arm model (Fig 1)", "Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
                     "Supplementary Fig 2", "Supplementary Fig 3", "What the final controllers do", "claims",
                     "Training cost",
                     "Training backends compared"):

@@ -38,12 +38,23 @@ def digest(root: Path) -> dict[str, str]:
 # --- report content ----------------------------------------------------------------------------
 def test_report_has_every_section(built: tuple[Path, str]) -> None:
     _, text = built
-    for heading in ("## Run set", "## Table I", "## Fig 3", "## Fig 4", "## Fig 5", "## Fig 6", "## Fig 7",
+    for heading in ("## The arm model (Fig 1)", "## Run set", "## Table I", "## Fig 3", "## Fig 4", "## Fig 5", "## Fig 6", "## Fig 7",
                     "## Supplementary Fig 1", "## Supplementary Fig 2", "## Supplementary Fig 3",
                     "## The paper's claims", "## Training cost per run"):
         assert heading in text, heading
     assert "WARNING" not in text
     assert "`abc1234`" in text and "| numpy" in text and "paper" in section(text, "## Run set")
+
+
+def test_report_opens_with_fig1_drawn_from_our_parameters(built: tuple[Path, str]) -> None:
+    root, text = built
+    assert text.index("## The arm model (Fig 1)") < text.index("## Run set")
+    sec = section(text, "## The arm model (Fig 1)")
+    assert "not the paper's image" in sec and "ArmParams" in sec
+    link = figure_links(sec)
+    assert [Path(x).name for x in link] == [FIGURE_FILES["fig1"]]
+    assert (under(tables.REPORT, root).parent / link[0]).read_bytes()[:8] == PNG_MAGIC
+    assert re.search(r"\| BIC +\| biceps +\| \+0\.028 +\| \+0\.028 +\| 849 ", sec)
 
 
 def test_linked_figures_exist_and_are_png(built: tuple[Path, str]) -> None:

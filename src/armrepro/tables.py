@@ -92,6 +92,13 @@ BEHAV_COUNTS = BEHAV_DIR / "counts.csv"
 BEHAV_COUNT_COLUMNS = ["algo", "her", "strength", "condition", "label", "n_runs", "fraction"]
 BEHAV_META = BEHAV_DIR / "meta.json"
 
+# --- extra training (paper section IV.A; written by the extra-training stage) ---------------------
+EXTRA_DIR = OUTPUTS / "extra_training"
+#: one row per controller trained on beyond the study's length: ``class`` ("borderline" | "failed"),
+#: its final success before and after the extra training (more columns may follow; the report reads these)
+EXTRA_RUNS = EXTRA_DIR / "runs.csv"
+EXTRA_RUN_REPORT_COLUMNS = ["class", "fraction_success_before", "fraction_success"]
+
 # --- backend comparison (issue 6) ----------------------------------------------------------
 #: the reference runs (the same conditions trained with the other backend) live in
 #: ``outputs/runs/<profile>-reference``; ``reference.json`` there records what was asked for

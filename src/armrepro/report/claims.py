@@ -17,7 +17,38 @@ Verdicts: "agrees", "differs", or "n/a (not enough data)". Tolerances (absolute 
   radius >= 1.25 cm ("all but the smallest");
 * cost (TD3-HER, the paper's most expensive algorithm; hardware differs, so a factor 2 is allowed):
   wall time scaled to the paper's 100 000 steps <= 2 x 6 min; peak memory <= 2 x 500 MB; CPU
-  cores busy (CPU time / wall time) <= 2 x 0.8.
+  cores busy (CPU time / wall time) <= 2 x 0.8;
+* DDPG without HER acquires no target "at the beginning of training": at every checkpoint of the
+  first 5 simulated minutes (the paper's first evaluation interval; 0 and 5 min in the paper's
+  protocol) at most 10 % of the DDPG runs acquire >= 1 target; n/a without such a checkpoint;
+* DDPG without HER has the highest time to target (100 % force only; the paper says it for Fig 3B
+  alone): for every other condition, the DDPG median time-to-target curve is higher at more than
+  half of the checkpoints where both curves have a value; n/a when no checkpoint is shared;
+* time to target rises from about 0 s to about 0.3 s: the median over all runs with a value
+  (all conditions pooled) is within 0.10 s of 0 s at the first checkpoint and within 0.10 s of
+  0.3 s at the last one;
+* HER plateaus later at 50 % than at 100 % force: our plateau time (as above) at 50 % is later
+  than at 100 %, per HER algorithm (the interval is a bootstrap over runs, 95 %); n/a when either
+  plateau is undefined or either training is shorter than the paper's plateau time;
+* "training a new controller takes only 20-25 minutes" (§IV.A; read as simulated minutes to the
+  plateau, since §IV.D puts a whole 33-minute training at 6 wall minutes): the median plateau time
+  of the HER conditions x forces trained for >= 25 min lies in [20 - 5, 25 + 5] min;
+* failure modes (behaviour stage): of the controllers that acquired no target, more than half are
+  "parked on a joint stop" (motionless near the limits of motion), and their median mean
+  excitation is <= 0.05 (the paper's own "below 5 %" cut, §III.D) for "close to 0"; of those that
+  acquired some but fewer than the "reaching" share of targets, more than half move (label
+  "moving but missing"); whether they move *indirectly* or enter the target *near its edge* is not
+  measured (the behaviour tables keep the hand path per reach, not its directness or entry point);
+* activation and coactivation distributions "similar": the total variation distance (half the sum
+  of absolute differences of two normalised histograms) between every two HER condition x force
+  groups is <= 0.20 (activations: mean over the six muscles of the per-muscle distances; the 20
+  bins of width 0.05);
+* coactivation distribution "left-skewed": the sample skewness of the number of active muscles
+  per time step is < 0 in every HER condition x force with data (the paper gives no value; its
+  12 % below 3 vs 38 % above 3 alone does not fix the sign);
+* extra training (§IV.A, the extra-training stage's table, n/a until it exists): borderline
+  controllers reach a median final success >= 0.90 ("nearly 100 %"); failed ("no movement")
+  controllers gain at most 0.10 in median success ("did not improve").
 """
 
 from __future__ import annotations
@@ -28,6 +59,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from armrepro import behaviour
+from armrepro.behaviour import BehaviourRule
 from armrepro.report import paper, results, stats
 from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import interval, num, pct
@@ -42,6 +75,11 @@ FRACTION_TOL = 0.10
 SHRINK_ACQUIRE_MIN = 0.95
 SHRINK_DROP_MAX = 0.10
 COST_FACTOR = 2.0
+EARLY_MINUTES = 5.0
+EARLY_DDPG_MAX_SHARE = 0.10
+FAILED_EXCITATION_MAX = 0.05  # = paper.EXTREME_LOW ("below 5 %")
+MAJORITY = 0.5
+SIMILAR_TVD_MAX = 0.20
 
 
 @dataclass(frozen=True)
@@ -228,9 +266,258 @@ def _cost_claims(inp: ReportInputs) -> list[Claim]:
     return out
 
 
+def said(pv: paper.PaperValue, fmt: str = "{:g}") -> str:
+    """The paper cell of a claim: its label and, when the paper's words are known, the quote."""
+    return pv.label(fmt) + (f': "{pv.quote}"' if pv.quote else "")
+
+
+def _share(k: int, n: int) -> str:
+    lo, hi = stats.wilson_interval(k, n)
+    return f"{k}/{n} = {num(k / n)} {interval(lo, hi)}" if n else "no runs"
+
+
+def _early_ddpg_claims(inp: ReportInputs) -> list[Claim]:
+    out = []
+    curves = inp.eval_curves.assign(sim_minutes=inp.eval_curves["sim_minutes"].astype(float).round(6))
+    early = curves[curves["sim_minutes"] <= EARLY_MINUTES + 1e-9]
+    for s in results.FIGURE_STRENGTHS:
+        ddpg = results.cell(early, "DDPG", s)
+        others = early[(early["condition"] != "DDPG") & np.isclose(early["strength"].astype(float), s)]
+        acquired = ddpg["fraction_success"].astype(float) > 0
+        per = [(m, int(g.sum()), int(g.size)) for m, g in acquired.groupby(ddpg["sim_minutes"], sort=True)]
+        ok = None if not per else all(k <= EARLY_DDPG_MAX_SHARE * n + 1e-9 for _, k, n in per)
+        ours = ("no checkpoint in the first 5 min" if not per else
+                "DDPG runs acquiring >= 1 target: " + ", ".join(f"{k}/{n} at {m:g} min" for m, k, n in per)
+                + f"; pooled {_share(int(acquired.sum()), int(acquired.size))}; other conditions: "
+                + _share(int((others["fraction_success"].astype(float) > 0).sum()), len(others)))
+        out.append(Claim(f"DDPG without HER acquires no target early in training ({pct(s)})",
+                         said(paper.DDPG_NO_TARGETS_EARLY), ours,
+                         f"at every checkpoint <= {EARLY_MINUTES:g} min, <= {EARLY_DDPG_MAX_SHARE:.2f} of the "
+                         "DDPG runs acquire >= 1 target", verdict(ok)))
+    return out
+
+
+def _ddpg_slowest_claim(inp: ReportInputs) -> Claim:
+    s = 1.0  # the paper says it for Fig 3B (100 %) only
+    _, tb = results.curve_bands(inp.eval_curves)
+    mine = results.cell(tb, "DDPG", s)
+    mine = mine[np.isfinite(mine["median"].astype(float))].set_index("sim_minutes")["median"]
+    parts, oks = [], []
+    for c in paper.CONDITIONS:
+        if c == "DDPG":
+            continue
+        other = results.cell(tb, c, s)
+        other = other[np.isfinite(other["median"].astype(float))].set_index("sim_minutes")["median"]
+        common = mine.index.intersection(other.index)
+        if len(common) == 0:
+            parts.append(f"{c}: no shared checkpoint")
+            continue
+        higher = int((mine.loc[common].to_numpy(float) > other.loc[common].to_numpy(float)).sum())
+        oks.append(higher > MAJORITY * len(common))
+        parts.append(f"higher than {c} at {higher}/{len(common)}")
+    fin = inp.eval_runs[np.isclose(inp.eval_runs["strength"].astype(float), s)]
+    a = fin.loc[fin["condition"] == "DDPG", "ttt_median"].to_numpy(float)
+    b = fin.loc[fin["condition"] != "DDPG", "ttt_median"].to_numpy(float)
+    shift = stats.hodges_lehmann(a, b)
+    final = (f"; final evaluation, DDPG minus the others: {num(shift)} s {interval(*stats.shift_interval(a, b))} "
+             "(Hodges-Lehmann, bootstrap 95 %)" if math.isfinite(shift) else "")
+    return Claim("DDPG without HER has the highest time to target (100 %)", said(paper.DDPG_TTT_HIGHEST),
+                 "checkpoints where both have a value: " + "; ".join(parts) + final,
+                 f"DDPG median curve higher than each other condition's at > {MAJORITY:.0%} of shared "
+                 "checkpoints", verdict(all(oks) if oks else None))
+
+
+def _ttt_at(q: tuple[float, float, float, int], n: int, minute: float) -> str:
+    where = f"at {minute:.1f} min ({q[3]}/{n} runs with a value)"
+    return f"{num(q[1])} s {interval(q[0], q[2])} {where}" if q[3] else f"no value {where}"
+
+
+def _ttt_rise_claims(inp: ReportInputs) -> list[Claim]:
+    out = []
+    curves = inp.eval_curves.assign(sim_minutes=inp.eval_curves["sim_minutes"].astype(float).round(6))
+    t0, t1 = paper.INITIAL_TIME_TO_TARGET_S.number, paper.FINAL_TIME_TO_TARGET_S.number
+    for s in results.FIGURE_STRENGTHS:
+        part = curves[np.isclose(curves["strength"].astype(float), s)]
+        if part.empty:
+            out.append(Claim(f"time to target rises from about 0 s to about 0.3 s ({pct(s)})",
+                             said(paper.INITIAL_TIME_TO_TARGET_S), "no learning curve",
+                             f"first checkpoint within {TTT_TOL_S:.2f} s of {t0:g} s, last within {TTT_TOL_S:.2f} s "
+                             f"of {t1:g} s", verdict(None)))
+            continue
+        first, last = float(part["sim_minutes"].min()), float(part["sim_minutes"].max())
+        q_first = stats.quartiles(part.loc[part["sim_minutes"] == first, "ttt_median"].to_numpy(float))
+        q_last = stats.quartiles(part.loc[part["sim_minutes"] == last, "ttt_median"].to_numpy(float))
+        n_first = int((part["sim_minutes"] == first).sum())
+        n_last = int((part["sim_minutes"] == last).sum())
+        a, b = _within(q_first[1], t0, TTT_TOL_S), _within(q_last[1], t1, TTT_TOL_S)
+        ok = None if a is None or b is None else a and b
+        ours = (f"{_ttt_at(q_first, n_first, first)} -> {_ttt_at(q_last, n_last, last)}; median [IQR] over the "
+                "runs with a value, all conditions")
+        out.append(Claim(f"time to target rises from about 0 s to about 0.3 s ({pct(s)})",
+                         said(paper.INITIAL_TIME_TO_TARGET_S), ours,
+                         f"|first - {t0:g} s| <= {TTT_TOL_S:.2f} s and |last - {t1:g} s| <= {TTT_TOL_S:.2f} s",
+                         verdict(ok)))
+    return out
+
+
+def _success_matrix(curves: pd.DataFrame, condition: str, strength: float, minutes: list[float]) -> np.ndarray:
+    part = results.cell(curves, condition, strength)
+    if part.empty:
+        return np.empty((0, len(minutes)))
+    m = part.pivot_table(index="seed", columns="sim_minutes", values="fraction_success", aggfunc="mean")
+    return m.reindex(columns=minutes).to_numpy(float)
+
+
+def _later_plateau_claims(inp: ReportInputs) -> list[Claim]:
+    out = []
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves).set_index(["condition", "strength"])
+    curves = inp.eval_curves.assign(sim_minutes=inp.eval_curves["sim_minutes"].astype(float).round(6))
+    minutes = sorted(float(m) for m in curves["sim_minutes"].unique())
+    for c in results.HER_CONDITIONS:
+        r100, r50 = fs.loc[(c, 1.0)], fs.loc[(c, 0.5)]
+        p100, p50 = float(r100["plateau_min"]), float(r50["plateau_min"])
+        short = [f"{pct(s)}" for s, r in ((1.0, r100), (0.5, r50))
+                 if not float(r["last_min"]) >= paper.PLATEAU_MINUTES[(c, s)].number - 1e-9]
+        ok: bool | None
+        if not (math.isfinite(p100) and math.isfinite(p50)):
+            ok, ours = None, f"n/a (plateau undefined: 100 % {num(p100, 1)}, 50 % {num(p50, 1)} min)"
+        else:
+            lo, hi = stats.plateau_shift_interval(minutes, _success_matrix(curves, c, 1.0, minutes),
+                                                  _success_matrix(curves, c, 0.5, minutes))
+            ours = (f"100 %: {num(p100, 1)} min, 50 %: {num(p50, 1)} min (50 % minus 100 %: "
+                    f"{num(p50 - p100, 1)} min {interval(lo, hi, 1)})")
+            ok = None if short else p50 > p100 + 1e-9
+            if short:
+                ours += f"; training at {', '.join(short)} shorter than the paper's plateau"
+        out.append(Claim(f"HER plateaus later at 50 % than at 100 % force ({c})", said(paper.WEAKER_PLATEAUS_LATER),
+                         ours, "plateau at 50 % > plateau at 100 %; n/a if either is undefined or training "
+                         "is shorter than the paper's plateau", verdict(ok)))
+    return out
+
+
+def _retrain_claim(inp: ReportInputs) -> Claim:
+    lo, hi = paper.RETRAIN_MINUTES_RANGE
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves)
+    her = fs[fs["condition"].isin(results.HER_CONDITIONS)]
+    usable = her[np.isfinite(her["plateau_min"].astype(float)) & (her["last_min"].astype(float) >= hi - 1e-9)]
+    med = float(np.median(usable["plateau_min"].astype(float))) if len(usable) else math.nan
+    ok = None if not math.isfinite(med) else lo - PLATEAU_TOL_MIN - 1e-9 <= med <= hi + PLATEAU_TOL_MIN + 1e-9
+    cells = ", ".join(f"{r.condition} {pct(r.strength)}: {num(r.plateau_min, 1)}" for r in usable.itertuples())
+    ours = (f"median plateau {num(med, 1)} simulated min ({cells})" if len(usable)
+            else f"n/a (no HER learning curve of >= {hi:g} min with a plateau)")
+    return Claim("a new HER controller trains in 20-25 min (simulated minutes to the plateau)",
+                 said(paper.RETRAIN_MINUTES), ours,
+                 f"median HER plateau in [{lo - PLATEAU_TOL_MIN:g}, {hi + PLATEAU_TOL_MIN:g}] min", verdict(ok))
+
+
+def _curve_claims(inp: ReportInputs) -> list[Claim]:
+    return (_early_ddpg_claims(inp) + [_ddpg_slowest_claim(inp)] + _ttt_rise_claims(inp)
+            + _later_plateau_claims(inp) + [_retrain_claim(inp)])
+
+
+def _group_pairs(groups: dict[str, np.ndarray]) -> tuple[float, str]:
+    """Largest total variation distance between two groups' histograms, and which pair."""
+    worst, pair = math.nan, ""
+    names = sorted(groups)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            d = float(np.mean([stats.total_variation(x, y) for x, y in zip(groups[a], groups[b])]))
+            if math.isfinite(d) and not d <= worst:
+                worst, pair = d, f"{a} vs {b}"
+    return worst, pair
+
+
+def _similar_claims(inp: ReportInputs) -> list[Claim]:
+    out = []
+    hist = results.her_only(inp.coact_hist)
+    act: dict[str, np.ndarray] = {}
+    for (c, s), g in hist.groupby(["condition", "strength"], sort=True):
+        if float(g["count"].sum()) > 0:
+            mat = g.pivot_table(index="muscle", columns="bin_lo", values="count", aggfunc="sum", fill_value=0)
+            act[f"{c} {pct(s)}"] = mat.to_numpy(float)
+    nact: dict[str, np.ndarray] = {}
+    for (c, s), g in results.her_only(inp.coact_nactive).groupby(["condition", "strength"], sort=True):
+        if float(g["count"].sum()) > 0:
+            nact[f"{c} {pct(s)}"] = g.set_index("n_active")["count"].reindex(range(7), fill_value=0).to_numpy(
+                float)[None, :]
+    for label, groups, pv in (("commanded activation distributions similar across HER groups", act,
+                               paper.ACTIVATIONS_SIMILAR),
+                              ("coactivation distributions similar across HER groups", nact,
+                               paper.COACTIVATION_SIMILAR)):
+        worst, pair = _group_pairs(groups) if len(groups) >= 2 else (math.nan, "")
+        ours = (f"largest total variation distance {num(worst)} ({pair}; {len(groups)} groups)"
+                if math.isfinite(worst) else f"{len(groups)} group(s) with data: nothing to compare")
+        out.append(Claim(label, said(pv), ours, f"every pairwise distance <= {SIMILAR_TVD_MAX:.2f}",
+                         verdict(_within(worst, 0.0, SIMILAR_TVD_MAX))))
+    skews = {k: stats.weighted_skewness(np.arange(7), v[0]) for k, v in nact.items()}
+    pooled = results.her_only(inp.coact_nactive).groupby("n_active")["count"].sum()
+    g_all = stats.weighted_skewness(pooled.index.to_numpy(float), pooled.to_numpy(float)) if len(pooled) else math.nan
+    finite = [v for v in skews.values() if math.isfinite(v)]
+    ours = ("skewness " + ", ".join(f"{k}: {num(v)}" for k, v in skews.items()) + f"; pooled {num(g_all)}"
+            if skews else "no data")
+    out.append(Claim("coactivation distribution left-skewed", said(paper.COACTIVATION_LEFT_SKEWED), ours,
+                     "sample skewness of the number of active muscles < 0 in every HER condition x force",
+                     verdict(None if not finite else all(v < 0 for v in finite))))
+    return out
+
+
+def _behaviour_claims(inp: ReportInputs) -> list[Claim]:
+    runs = inp.behav_runs
+    meta = inp.behav_meta or {}
+    reaching_min = float(meta.get("reaching_min", BehaviourRule().reaching_min))
+    failed = runs[runs["fraction_success"].astype(float) <= 0.0]
+    some = runs[(runs["fraction_success"].astype(float) > 0.0) & (runs["label"] != behaviour.REACHING)]
+    k_parked, n_failed = int((failed["label"] == behaviour.PARKED).sum()), len(failed)
+    k_moving, n_some = int((some["label"] == behaviour.MISSING).sum()), len(some)
+    q = stats.quartiles(failed["mean_excitation"].to_numpy(float))
+    return [
+        Claim("failed controllers stay nearly motionless near the limits of motion", said(paper.FAILED_BEHAVIOUR),
+              f"parked on a joint stop: {_share(k_parked, n_failed)}" if n_failed else "no failed controller",
+              f"> {MAJORITY:.0%} of the controllers with no target acquired are parked",
+              verdict(None if not n_failed else k_parked > MAJORITY * n_failed)),
+        Claim("failed controllers output stimulation close to 0", said(paper.FAILED_BEHAVIOUR),
+              f"mean excitation {num(q[1], 3)} {interval(q[0], q[2], 3)} (median [IQR] of {q[3]})"
+              if q[3] else "no failed controller",
+              f"median <= {FAILED_EXCITATION_MAX:.2f}",
+              verdict(None if not q[3] else q[1] <= FAILED_EXCITATION_MAX + 1e-12)),
+        Claim("borderline controllers move (towards the target)", said(paper.BORDERLINE_BEHAVIOUR),
+              f"moving but missing: {_share(k_moving, n_some)}" if n_some
+              else "no controller with some but not most targets",
+              f"> {MAJORITY:.0%} of the controllers with 0 < success < {reaching_min:.2f} move; 'indirectly' and "
+              "'near the edge' are not measured", verdict(None if not n_some else k_moving > MAJORITY * n_some)),
+    ]
+
+
+def _extra_training_claims(inp: ReportInputs) -> list[Claim]:
+    """Hook for the extra-training stage (§IV.A): n/a until ``extra_training/runs.csv`` exists."""
+    extra = inp.extra_runs
+    cls = extra["class"].astype(str).str.strip().str.lower() if len(extra) else pd.Series(dtype=str)
+    before = extra["fraction_success_before"].astype(float) if len(extra) else pd.Series(dtype=float)
+    after = extra["fraction_success"].astype(float) if len(extra) else pd.Series(dtype=float)
+    b = cls == "borderline"
+    qb, q0 = stats.quartiles(after[b].to_numpy(float)), stats.quartiles(before[b].to_numpy(float))
+    f = cls == "failed"
+    gain = stats.quartiles((after[f] - before[f]).to_numpy(float))
+    k_up = int((after[f] > before[f] + 1e-12).sum())
+    return [
+        Claim("extra training: borderline controllers reach nearly 100 %", said(paper.EXTRA_TRAINING_BORDERLINE,
+                                                                                "{:.2f}"),
+              f"median success {num(q0[1])} -> {num(qb[1])} {interval(qb[0], qb[2])} ({qb[3]} controllers)"
+              if qb[3] else "n/a (no extra-training table or no borderline controller)",
+              f"median success after >= {SUCCESS_HER_MIN:.2f}",
+              verdict(None if not qb[3] else qb[1] >= SUCCESS_HER_MIN - 1e-12)),
+        Claim("extra training: failed controllers do not improve", said(paper.EXTRA_TRAINING_FAILED),
+              f"median gain {num(gain[1])} {interval(gain[0], gain[2])}; improved {_share(k_up, gain[3])}"
+              if gain[3] else "n/a (no extra-training table or no failed controller)",
+              f"median gain <= {FRACTION_TOL:.2f}",
+              verdict(None if not gain[3] else gain[1] <= FRACTION_TOL + 1e-12)),
+    ]
+
+
 def evaluate_claims(inp: ReportInputs) -> list[Claim]:
     """Every textual claim of the paper with our value, the agreement rule and the verdict."""
-    return (_trained_claims(inp) + _final_claims(inp) + _coactivation_claims(inp) + _shrink_claims(inp)
+    return (_trained_claims(inp) + _final_claims(inp) + _curve_claims(inp) + _coactivation_claims(inp)
+            + _similar_claims(inp) + _shrink_claims(inp) + _behaviour_claims(inp) + _extra_training_claims(inp)
             + _cost_claims(inp))
 
 

@@ -17,13 +17,14 @@ from armrepro.logs import FORMAT_METADATA
 from armrepro.logs.complete import IncompleteLogError, read_complete_log
 from armrepro.report import backends
 from armrepro.report import claims as claims_mod
-from armrepro.report import examples, figures, paper, results, stats
+from armrepro.report import examples, figures, model_figure, paper, results, stats
 from armrepro.report import tables as T
 from armrepro.report.inputs import (ReportInputs, bad_inputs, missing_runs, partial_reasons, resolve_log,
                                     stale_runs, under)
 from armrepro.runs.layout import RunKey
 
 FIGURE_FILES: dict[str, str] = {
+    "fig1": "fig1_arm_model.png",
     "fig3": "fig3_learning_curves_100.png",
     "fig4": "fig4_learning_curves_50.png",
     "fig5": "fig5_example_reaches.png",
@@ -138,6 +139,24 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
         out += ["Library versions (evaluate stage):", "",
                 T.markdown(["library", "version"], [[k, str(versions[k])] for k in sorted(versions)]), ""]
     return out
+
+
+def _fig1(figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    """The model section: Fig 1 drawn from the default ``ArmParams`` and its muscle table."""
+    arm = ArmParams()
+    path = model_figure.arm_model(arm, figs / FIGURE_FILES["fig1"], dpi=dpi)
+    q1, q2 = (math.degrees(v) for v in model_figure.posture(arm))
+    return ["## The arm model (Fig 1)", "", _image("Fig 1", path, report_dir), "",
+            "Fig 1 as drawn by this project from its own parameters (`armrepro.arm.ArmParams()`, the default "
+            "arm; `docs/model.md` explains every value), **not the paper's image**. "
+            "The paper's Fig 1 (its caption) shows the same layout: shoulder at the origin, +x to the right, "
+            "+y anterior, "
+            "upper arm blue, forearm orange, muscles A-F in the order below. Posture drawn: q = "
+            f"({q1:.0f}°, {q2:.0f}°), the muscles' optimal-length posture `q_opt`. Each muscle is a line offset "
+            "from the bones by its constant moment arm at each joint it crosses (+ = the counter-clockwise side = "
+            "flexor; solid = flexor, dashed = extensor); where the lines begin and end is for drawing only. "
+            f"Forces at strength 1.0 (the study's {T.pct(0.5)} condition halves them).", "",
+            T.markdown(model_figure.MUSCLE_HEADERS[1:], [r[1:] for r in model_figure.muscle_rows(arm)]), ""]
 
 
 def _table_i(inp: ReportInputs) -> list[str]:
@@ -492,6 +511,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
     """The report's markdown text; writes every figure into ``figures_dir`` as a side effect."""
     report_dir = report_path.parent
     body: list[str] = []
+    body += _fig1(figures_dir, report_dir, dpi)
     body += _header(inp, report_dir)
     body += _table_i(inp)
     body += _learning(inp, figures_dir, report_dir, dpi)
@@ -512,7 +532,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
              "Every value from the paper comes from `armrepro/report/paper.py` and is labelled **paper** "
              "with its table, figure or section; **≈** marks values the paper states only approximately "
              "in its text. Force = maximum muscle force as % of able-bodied.", "",
-             "Contents: Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
+             "Contents: Fig 1 (the arm model) · run set · Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
              "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · what the final controllers do (§IV.A) · the paper's "
              "claims · training cost · training backends compared.", ""]
     return "\n".join(head + body).rstrip() + "\n"

@@ -29,6 +29,7 @@ OPTIONAL_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "compare_curves": (tables.COMPARE_CURVES, tables.EVAL_CURVE_COLUMNS, "backend_compare"),
     "behav_runs": (tables.BEHAV_RUNS, tables.BEHAV_RUN_COLUMNS, "behaviour"),
     "behav_counts": (tables.BEHAV_COUNTS, tables.BEHAV_COUNT_COLUMNS, "behaviour"),
+    "extra_runs": (tables.EXTRA_RUNS, tables.EXTRA_RUN_REPORT_COLUMNS, "extra_training"),
 }
 META_FILES: dict[str, Path] = {
     "evaluate": tables.EVAL_META,
@@ -115,6 +116,8 @@ class ReportInputs:
     compare_curves: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS))
     behav_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_RUN_COLUMNS))
     behav_counts: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_COUNT_COLUMNS))
+    #: hook for the extra-training stage (§IV.A): empty until ``extra_training/runs.csv`` exists
+    extra_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EXTRA_RUN_REPORT_COLUMNS))
     behav_meta: dict[str, Any] | None = None  # meta.json of the behaviour stage, None if not run
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
     #: unreadable inputs the report itself met (example-reach logs): {"stage", "run", "file", "reason"}

@@ -108,6 +108,23 @@ PLATEAU_MINUTES: dict[tuple[str, float], PaperValue] = {
 }
 NO_HER_PLATEAU = PaperValue("not reached in 33 min", "§III.B-C",
                             quote="did not complete training by the end of the 33 minute training period")
+INITIAL_TIME_TO_TARGET_S = PaperValue(
+    0.0, "§III.B-C, Figs 3B/4B", approximate=True, unit="s",
+    quote="Time to target typically increased from around 0 seconds at the beginning of training (because the "
+          "controller only acquired targets that spawned on top of the endpoint of the arm) to around 0.3 "
+          "seconds at the end of training")
+DDPG_NO_TARGETS_EARLY = PaperValue(
+    "DDPG without HER: no target acquired at the beginning of training", "§III.B-C, Figs 3B/4B",
+    quote="controllers trained using DDPG without HER were unable to acquire any targets at the beginning of "
+          "training")
+DDPG_TTT_HIGHEST = PaperValue(
+    "DDPG without HER: time to target higher than every other condition", "§III.B, Fig 3B",
+    quote="times to target were higher than for all other conditions (Figure 3b, green curve)")  # 100 % only
+WEAKER_PLATEAUS_LATER = PaperValue(
+    "HER plateau later at 50 % (25-30 min) than at 100 % (20 min)", "§III.C, Figs 3A/4A",
+    quote="In the 100% muscle force condition, performance plateaued in 20 minutes, whereas for the 50% muscle "
+          "force condition, performance plateaued in 25–30 minutes for controllers trained using HER. This "
+          "suggests that decreasing muscle forces increased training time for controllers trained using HER.")
 FIG3_CAPTION = PaperValue(
     "HER controllers performed better; DDPG without HER acquired no targets at early time points",
     "Fig 3 caption")
@@ -147,6 +164,17 @@ COACTIVATION_EXACTLY_3 = PaperValue(0.50, "§III.D, Suppl. Fig 3",
 COACTIVATION_MORE_THAN_3 = PaperValue(0.38, "§III.D, Suppl. Fig 3",
                                       quote="during another 38% ... more than 3 muscles")
 
+ACTIVATIONS_SIMILAR = PaperValue(
+    "similar activation distributions across HER algorithms and forces", "§III.D, Suppl. Figs 1-2",
+    quote="For both conditions and both controller configurations (DDPG-HER and TD3-HER), the controllers "
+          "adopted similar strategies.")
+COACTIVATION_SIMILAR = PaperValue(
+    "similar coactivation distributions across HER algorithms and forces", "§III.D, Suppl. Fig 3",
+    quote="The distributions of coactivated muscles for all conditions and all controllers were similar.")
+COACTIVATION_LEFT_SKEWED = PaperValue(
+    "left-skewed distribution of coactive muscles", "§III.D, Suppl. Fig 3",
+    quote="The distributions were left-skewed and had a single mode at 3 muscles activated.")
+
 # --- Training cost (§IV.D), TD3-HER on a quad-core Intel Core i7-4810MQ at 2.8 GHz ------------
 FAILED_BEHAVIOUR = PaperValue(
     "nearly motionless near the limits of motion, outputs close to 0", "§IV.A, Fig 5C",
@@ -163,3 +191,20 @@ TRAIN_MEMORY_MB = PaperValue(500, "§IV.D", approximate=True, unit="MB", quote="
 #: 20 % of a 4-core machine, expressed as cores busy
 TRAIN_CPU_CORES = PaperValue(0.2 * 4, "§IV.D", approximate=True, unit="cores",
                              quote="20% of the computational power of a machine with a quad-core ... CPU")
+
+# --- §IV.A: retraining and extra training ----------------------------------------------------
+RETRAIN_MINUTES = PaperValue(
+    "20-25 min", "§IV.A", approximate=True,
+    quote="a new controller could be trained quickly. [...] this is not a major concern since training a new "
+          "controller takes only 20–25 minutes.")
+#: the span of RETRAIN_MINUTES [simulated minutes]; §IV.D puts a whole 33-minute training at 6 wall
+#: minutes, so "20-25 minutes" reads as simulated time to the plateau (§III.B-C: 20, 25-30 min)
+RETRAIN_MINUTES_RANGE: tuple[float, float] = (20.0, 25.0)
+EXTRA_TRAINING_BORDERLINE = PaperValue(
+    1.0, "§IV.A", approximate=True,
+    quote="In a few cases, we provided these controllers with additional training time, and the controllers "
+          "were able to learn to acquire nearly 100% of targets")
+EXTRA_TRAINING_FAILED = PaperValue(
+    "no improvement", "§IV.A",
+    quote="Providing additional training time to controllers that did not produce movement did not improve "
+          "results")

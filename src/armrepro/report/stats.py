@@ -1,9 +1,10 @@
 """Statistics of the report: Wilson intervals, Fisher and Mann-Whitney tests, percentile bands,
-plateau times. Pure functions of numbers; no plotting, no files."""
+plateau times, skewness, histogram distances. Pure functions of numbers; no plotting, no files."""
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -147,3 +148,74 @@ def holm(pvalues: Sequence[float]) -> np.ndarray:
         running = max(running, min(1.0, (m - rank) * p[i]))
         out[i] = running
     return out
+
+
+def weighted_skewness(values: Sequence[float], counts: Sequence[float]) -> float:
+    """Sample skewness g1 = m3 / m2^1.5 of ``values`` repeated ``counts`` times; nan if undefined.
+
+    Negative = left-skewed (the longer tail on the side of small values); nan when the total count
+    is 0 or every sample has the same value.
+    """
+    x = np.asarray(values, dtype=float)
+    w = np.asarray(counts, dtype=float)
+    keep = np.isfinite(x) & np.isfinite(w) & (w > 0)
+    x, w = x[keep], w[keep]
+    total = float(w.sum())
+    if total <= 0:
+        return math.nan
+    mu = float((w * x).sum() / total)
+    m2 = float((w * (x - mu) ** 2).sum() / total)
+    m3 = float((w * (x - mu) ** 3).sum() / total)
+    return math.nan if m2 <= 1e-15 else m3 / m2 ** 1.5
+
+
+def total_variation(p: Sequence[float], q: Sequence[float]) -> float:
+    """Total variation distance 0.5 * sum |p - q| of two histograms (each normalised to sum 1; in [0, 1]).
+
+    nan when either histogram is empty (sums to 0) or their lengths differ.
+    """
+    a, b = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    if a.shape != b.shape or not (a.sum() > 0 and b.sum() > 0):
+        return math.nan
+    return float(0.5 * np.abs(a / a.sum() - b / b.sum()).sum())
+
+
+def _plateau_rows(minutes: np.ndarray, curves: np.ndarray, fraction: float) -> np.ndarray:
+    """:func:`plateau_time` of every row of ``curves`` (rows x checkpoints, ``minutes`` ascending)."""
+    ok = np.isfinite(curves)
+    n_ok = ok.sum(axis=1)
+    last = curves.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+    final = curves[np.arange(len(curves)), last]
+    with np.errstate(invalid="ignore"):
+        hit = ok & (curves >= fraction * final[:, None] - 1e-12)
+    out = minutes[np.argmax(hit, axis=1)]
+    return np.where((n_ok >= 2) & (final > 0) & hit.any(axis=1), out, np.nan)
+
+
+def plateau_shift_interval(minutes: Sequence[float], early: np.ndarray, late: np.ndarray,
+                           confidence: float = 0.95, fraction: float = 0.95, n_boot: int = 2000,
+                           seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of plateau(late) - plateau(early) [min] over runs.
+
+    ``early`` and ``late`` are (runs x checkpoints) matrices of success on the checkpoints
+    ``minutes``; each is resampled by run on its own, its median curve (NaNs ignored) is taken
+    and :func:`plateau_time` is applied. Resamples whose difference is undefined are dropped;
+    (nan, nan) when either matrix has no rows or no resample is defined.
+    """
+    t = np.asarray(minutes, dtype=float)
+    a, b = np.asarray(early, dtype=float), np.asarray(late, dtype=float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[0] == 0 or b.shape[0] == 0:
+        return (math.nan, math.nan)
+    order = np.argsort(t, kind="stable")
+    t, a, b = t[order], a[:, order], b[:, order]
+    rng = np.random.default_rng(seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN checkpoints of a resample
+        ma = np.nanmedian(a[rng.integers(0, a.shape[0], (n_boot, a.shape[0]))], axis=1)
+        mb = np.nanmedian(b[rng.integers(0, b.shape[0], (n_boot, b.shape[0]))], axis=1)
+    d = _plateau_rows(t, mb, fraction) - _plateau_rows(t, ma, fraction)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return (math.nan, math.nan)
+    lo, hi = np.percentile(d, [50 * (1 - confidence), 50 * (1 + confidence)])
+    return (float(lo), float(hi))
