@@ -286,7 +286,7 @@ def _early_ddpg_claims(inp: ReportInputs) -> list[Claim]:
         acquired = ddpg["fraction_success"].astype(float) > 0
         per = [(m, int(g.sum()), int(g.size)) for m, g in acquired.groupby(ddpg["sim_minutes"], sort=True)]
         ok = None if not per else all(k <= EARLY_DDPG_MAX_SHARE * n + 1e-9 for _, k, n in per)
-        ours = ("no checkpoint in the first 5 min" if not per else
+        ours = (f"no checkpoint in the first {EARLY_MINUTES:g} min" if not per else
                 "DDPG runs acquiring >= 1 target: " + ", ".join(f"{k}/{n} at {m:g} min" for m, k, n in per)
                 + f"; pooled {_share(int(acquired.sum()), int(acquired.size))}; other conditions: "
                 + _share(int((others["fraction_success"].astype(float) > 0).sum()), len(others)))
