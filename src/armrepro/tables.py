@@ -99,6 +99,8 @@ EXTRA_RUNS = EXTRA_DIR / "runs.csv"
 EXTRA_RUN_COLUMNS = RUN_COLUMNS + ["class", "steps_before", "steps", "fraction_success_before", "fraction_success",
                                    "ttt_median_before", "ttt_median", "extra_wall_s"]
 EXTRA_META = EXTRA_DIR / "meta.json"
+#: the columns the report reads (claims: "borderline -> nearly 100 %", "failed -> no improvement")
+EXTRA_RUN_REPORT_COLUMNS = ["class", "fraction_success_before", "fraction_success"]
 
 # --- backend comparison (issue 6) ----------------------------------------------------------
 #: the reference runs (the same conditions trained with the other backend) live in
