@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup run demo test test-fast bench clean
+.PHONY: setup run demo test test-fast bench publish clean
 
 setup: $(STAMP)
 
@@ -30,6 +30,9 @@ test-fast: setup
 bench: setup
 	$(BIN)/python benchmarks/bench_arm.py
 	$(BIN)/python benchmarks/bench_train.py
+
+publish: setup
+	$(BIN)/python -m armrepro.publish --profile paper --backend batched --readme README.md
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -20,7 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.report",),
     ("armrepro.stages",),
     ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
-     "armrepro.demo", "armrepro.joint_controller", "armrepro.probes",
+     "armrepro.demo", "armrepro.joint_controller", "armrepro.probes", "armrepro.publish",
      "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),
 )

@@ -410,6 +410,27 @@ def _behaviour(inp: ReportInputs) -> list[str]:
     return out
 
 
+def _extra(inp: ReportInputs) -> list[str]:
+    out = ["## Extra training (§IV.A)", ""]
+    ex = inp.extra_runs
+    if ex.empty:
+        return out + ["_The extra-training stage did not run (params.yaml `extra_training.max-per-class: 0`, the "
+                      "quick default; `dvc exp run -S extra_training.max-per-class=3` runs it)._", ""]
+    rows = []
+    for (cond, s, cls), part in ex.groupby(["condition", "strength", "class"], sort=True):
+        before, after = (part[c].astype(float) for c in ("fraction_success_before", "fraction_success"))
+        rows.append([cond, T.pct(float(s)), cls, len(part), T.num(before.median()), T.num(after.median()),
+                     int((after >= 0.9).sum()), int((after > before).sum())])
+    out += ["Failed (no target) and borderline (some targets, below 90 %) controllers of the main study, trained "
+            "on for another budget from their own end state (`final_state/`: weights, optimizers, replay "
+            "buffer), and evaluated on their own evaluation targets. Paper: borderline controllers \"were able "
+            "to learn to acquire nearly 100% of targets\"; for those \"that did not produce movement\" extra "
+            "training \"did not improve results\".", "",
+            T.markdown(["condition", "force", "class", "controllers", "median success before", "after",
+                        "after >= 0.90", "improved"], rows), ""]
+    return out
+
+
 def _claims(inp: ReportInputs) -> list[str]:
     cl = claims_mod.evaluate_claims(inp)
     counts = claims_mod.summary_counts(cl)
@@ -519,6 +540,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
     body += _shrink(inp, figures_dir, report_dir, dpi)
     body += _supplementary(inp, figures_dir, report_dir, dpi)
     body += _behaviour(inp)
+    body += _extra(inp)
     body += _claims(inp)
     body += why.section(inp, inp.sensitivity_index)
     body += _cost(inp)
@@ -534,7 +556,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
              "with its table, figure or section; **≈** marks values the paper states only approximately "
              "in its text. Force = maximum muscle force as % of able-bodied.", "",
              "Contents: Fig 1 (the arm model) · run set · Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
-             "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · what the final controllers do (§IV.A) · the paper's "
+             "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · what the final controllers do (§IV.A) · extra training (§IV.A) · the paper's "
              "claims · why our numbers differ (the readings measured) · training cost · training backends compared.", ""]
     return "\n".join(head + body).rstrip() + "\n"
 

@@ -1,0 +1,202 @@
+"""Publish a finished study's results into ``results/<profile>/``: what gets committed, stamped.
+
+    python -m armrepro.publish [--profile paper] [--backend batched] [--dest results] [--readme README.md]
+
+Copies the study's ``report.md``, its ``figures/`` and every small stage table (CSV and meta.json
+up to ``--max-table-mb``; no MCAP logs, runs or models) into ``<dest>/<profile>/`` in the same
+layout, so the report's links keep working; the sensitivity study's tables go to
+``<dest>/<profile>/sensitivity/<study>/``. ``STAMP.md`` (and ``stamp.json``) records what produced
+them: git commit, profile, backend, the code fingerprint of the runs, machine and date. With
+``--readme`` the block between ``<!-- results:begin -->`` and ``<!-- results:end -->`` of that
+file gets the headline Table I and the link.
+
+It refuses (exit 1, saying why) when the study is partial or holds stale runs, when the runs were
+trained by other code than the current one, or when the working tree has uncommitted changes to
+the code or configuration (the stamp's commit would then not be the code that ran): the published
+results are always those of a full run of the code at the stamped commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+CODE_PATHS = ("src", "conf", "params.yaml", "dvc.yaml", "pyproject.toml")
+STAGE_DIRS = ("eval", "shrink_target", "coactivation", "behaviour", "extra_training", "robustness",
+              "backend_compare")
+
+
+def machine() -> dict[str, Any]:
+    """CPU model, logical cores, memory [GiB] and OS of this machine."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                mem = round(int(line.split()[1]) / 2**20, 1)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": mem, "os": platform.platform()}
+
+
+def git_state(repo: Path) -> tuple[str | None, list[str]]:
+    """(HEAD commit or None, paths of the code and configuration with uncommitted changes)."""
+    def run(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10,
+                              check=False).stdout
+    commit = run("rev-parse", "HEAD").strip() or None
+    dirty = [line[3:] for line in run("status", "--porcelain", "--", *CODE_PATHS).splitlines() if line.strip()]
+    return commit, dirty
+
+
+def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: list[str]) -> list[str]:
+    """Why the study cannot be published as a full run of the current code (empty: it can)."""
+    out = []
+    if not (study / "report.md").is_file():
+        out.append(f"{study / 'report.md'} not found: run the pipeline first (dvc repro)")
+    if eval_meta.get("partial") or eval_meta.get("missing_runs"):
+        out.append(f"the study is partial ({len(eval_meta.get('missing_runs') or [])} runs missing)")
+    if eval_meta.get("stale_runs"):
+        out.append(f"{len(eval_meta['stale_runs'])} runs are stale (trained by older code)")
+    if eval_meta.get("n_bad_inputs"):
+        out.append(f"{eval_meta['n_bad_inputs']} runs were skipped for unreadable inputs")
+    if eval_meta.get("code_fingerprint") not in (None, fingerprint):
+        out.append(f"the runs were evaluated with code {eval_meta.get('code_fingerprint')}, the current code is "
+                   f"{fingerprint}: rerun the pipeline")
+    if dirty:
+        out.append("uncommitted changes to code or configuration: " + ", ".join(dirty[:10]))
+    return out
+
+
+def copy_tables(src: Path, dst: Path, max_bytes: int) -> list[str]:
+    """Copy the small CSV and JSON tables of the stage directories under ``src``; returns what was left out."""
+    left = []
+    for d in STAGE_DIRS:
+        if not (src / d).is_dir():
+            continue
+        for f in sorted((src / d).rglob("*")):
+            if not f.is_file() or f.suffix not in (".csv", ".json") or "logs" in f.relative_to(src).parts:
+                continue
+            rel = f.relative_to(src)
+            if f.stat().st_size > max_bytes:
+                left.append(f"{rel} ({f.stat().st_size / 2**20:.1f} MB)")
+                continue
+            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(f, dst / rel)
+    return left
+
+
+def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: str) -> str:
+    """The README's results block: the link, the stamp line and Table I."""
+    m = stamp["machine"]
+    return "\n".join([
+        BEGIN,
+        f"**Results of the {profile} profile** ([report]({rel_dest}/report.md), [stamp]({rel_dest}/STAMP.md)): "
+        f"{stamp['n_runs']} runs, backend {stamp['backend']}, code at commit `{(stamp['git_commit'] or '?')[:12]}`, "
+        f"{m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}. Table I, fraction of controllers trained, ours "
+        "(the paper's):", "", table_i, "", END])
+
+
+def replace_block(text: str, block: str) -> str:
+    """``text`` with the marked results block replaced (appended when absent)."""
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        return head + block + rest.split(END, 1)[1]
+    return text.rstrip() + "\n\n" + block + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    ap = argparse.ArgumentParser(prog="python -m armrepro.publish", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--profile", default="paper")
+    ap.add_argument("--backend", default="batched")
+    ap.add_argument("--outputs", default="outputs", help="outputs root of the study")
+    ap.add_argument("--sensitivity-root", default="outputs/sensitivity")
+    ap.add_argument("--dest", default="results", help="results root (committed)")
+    ap.add_argument("--readme", default=None, help="README whose results block gets Table I (e.g. README.md)")
+    ap.add_argument("--max-table-mb", type=float, default=2.0)
+    ap.add_argument("--allow-dirty", action="store_true", help="publish despite uncommitted code changes (stamped)")
+    a = ap.parse_args(argv)
+
+    import pandas as pd
+
+    from armrepro.report import results as R
+    from armrepro.report import tables as T
+    from armrepro.report.inputs import normalize
+    from armrepro.runs.identity import code_fingerprint, library_versions
+
+    study = Path(a.outputs) / a.profile / a.backend
+    meta_path = study / "eval" / "meta.json"
+    eval_meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    commit, dirty = git_state(Path.cwd())
+    fp = code_fingerprint()["id"]
+    why = problems(study, eval_meta, fp, [] if a.allow_dirty else dirty)
+    if not eval_meta:
+        why.insert(0, f"{meta_path} not found: run the pipeline first (dvc repro)")
+    if why:
+        print("publish: refused:\n  " + "\n  ".join(why), file=sys.stderr)
+        return 1
+    dest = Path(a.dest) / a.profile
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    shutil.copy2(study / "report.md", tmp / "report.md")
+    if (study / "figures").is_dir():
+        shutil.copytree(study / "figures", tmp / "figures")
+    left = copy_tables(study, tmp, int(a.max_table_mb * 2**20))
+    index_path = Path(a.sensitivity_root) / a.profile / a.backend / "index.json"
+    index = json.loads(index_path.read_text()) if index_path.is_file() else None
+    sens = []
+    if index and index.get("studies"):
+        (tmp / "sensitivity").mkdir()
+        shutil.copy2(index_path, tmp / "sensitivity" / "index.json")
+        for st in index["studies"]:
+            left += copy_tables(Path(st["study"]), tmp / "sensitivity" / st["name"], int(a.max_table_mb * 2**20))
+            sens.append(st["name"])
+    runs = normalize(pd.read_csv(study / "eval" / "runs.csv"))
+    stamp = {"git_commit": (commit or "?") + ("-dirty" if dirty else ""), "profile": a.profile,
+             "backend": a.backend, "n_runs": int(len(runs)), "code_fingerprint": fp,
+             "runs_code_fingerprint": eval_meta.get("code_fingerprint"),
+             "machine": machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+             "versions": library_versions(), "sensitivity_studies": sens, "left_out": left,
+             "regenerate": f"dvc repro (params.yaml profile: {a.profile}), then python -m armrepro.publish "
+                           f"--profile {a.profile} --backend {a.backend} --readme README.md"}
+    (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
+    m = stamp["machine"]
+    (tmp / "STAMP.md").write_text("\n".join([
+        f"# Results: {a.profile} profile, {a.backend} backend", "",
+        f"- produced by the code at commit `{stamp['git_commit']}` (runs' code fingerprint "
+        f"`{stamp['runs_code_fingerprint']}`)",
+        f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}",
+        f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
+        f"- date: {stamp['date']}",
+        f"- regenerate: `{stamp['regenerate']}`",
+        "- not copied (too large; in the study's outputs): " + (", ".join(left) or "nothing"), ""]))
+    shutil.rmtree(dest, ignore_errors=True)
+    os.replace(tmp, dest)
+    if a.readme:
+        readme = Path(a.readme)
+        block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(runs)))
+        readme.write_text(replace_block(readme.read_text(), block))
+    print(f"publish: {study} -> {dest} ({stamp['n_runs']} runs, commit {stamp['git_commit'][:12]})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

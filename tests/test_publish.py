@@ -1,0 +1,77 @@
+"""Publishing a study's results (armrepro.publish): what is copied, what is refused, the stamp, the README block."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from armrepro import publish
+from armrepro.runs.identity import code_fingerprint
+
+
+def _git(repo: Path, *args: str) -> None:
+    subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+
+
+@pytest.fixture()
+def study(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A git repo with a finished (fake) paper study under outputs/paper/batched, committed code."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "code.py").write_text("x = 1\n")
+    (tmp_path / "README.md").write_text(f"# x\n\nintro\n\n{publish.BEGIN}\nold\n{publish.END}\n\n## More\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "add", "-A")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "commit", "-qm", "code")
+    s = tmp_path / "outputs" / "paper" / "batched"
+    (s / "eval" / "logs").mkdir(parents=True)
+    (s / "figures").mkdir()
+    (s / "report.md").write_text("# report\n![f](figures/a.png)\n")
+    (s / "figures" / "a.png").write_bytes(b"\x89PNG")
+    rows = [{"algo": a, "her": h, "strength": st, "seed": i, "condition": ("DDPG" if a == "ddpg" else "TD3")
+             + ("-HER" if h else ""), "trained": i % 2 == 0, "fraction_success": 0.5}
+            for a in ("ddpg", "td3") for h in (False, True) for st in (0.5, 1.0) for i in range(4)]
+    pd.DataFrame(rows).to_csv(s / "eval" / "runs.csv", index=False)
+    (s / "eval" / "reaches.csv").write_text("a\n" + "1\n" * 400_000)  # > 0.5 MB: left out below
+    (s / "eval" / "logs" / "r.mcap").write_bytes(b"\x89MCAP0\r\n")
+    (s / "eval" / "meta.json").write_text(json.dumps({"partial": False, "missing_runs": [], "stale_runs": [],
+                                                      "n_bad_inputs": 0,
+                                                      "code_fingerprint": code_fingerprint()["id"]}))
+    return s
+
+
+def test_publish_copies_small_tables_and_figures_stamps_and_fills_the_readme(study: Path, tmp_path: Path) -> None:
+    assert publish.main(["--readme", "README.md", "--max-table-mb", "0.5"]) == 0
+    out = tmp_path / "results" / "paper"
+    assert (out / "report.md").read_text() == (study / "report.md").read_text()
+    assert (out / "figures" / "a.png").is_file() and (out / "eval" / "runs.csv").is_file()
+    assert not (out / "eval" / "reaches.csv").exists() and not list(out.rglob("*.mcap"))
+    stamp = json.loads((out / "stamp.json").read_text())
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=tmp_path).stdout.strip()
+    assert stamp["git_commit"] == head and stamp["profile"] == "paper" and stamp["backend"] == "batched"
+    assert stamp["n_runs"] == 32 and stamp["machine"]["cores"] and "eval/reaches.csv" in stamp["left_out"][0]
+    assert head[:12] in (out / "STAMP.md").read_text()
+    readme = (tmp_path / "README.md").read_text()
+    assert "old" not in readme and readme.endswith("## More\n") and "results/paper/report.md" in readme
+    assert "0.50 (paper 0.34)" in readme  # Table I grid: 2 of 4 DDPG at 100 % trained, beside the paper's
+
+
+def test_publish_refuses_partial_stale_or_uncommitted(study: Path, tmp_path: Path, capsys) -> None:
+    meta = json.loads((study / "eval" / "meta.json").read_text())
+    (study / "eval" / "meta.json").write_text(json.dumps({**meta, "partial": True, "missing_runs": ["x"]}))
+    assert publish.main([]) == 1
+    assert "partial (1 runs missing)" in capsys.readouterr().err
+    (study / "eval" / "meta.json").write_text(json.dumps({**meta, "code_fingerprint": "other"}))
+    assert publish.main([]) == 1
+    assert "evaluated with code other" in capsys.readouterr().err
+    (study / "eval" / "meta.json").write_text(json.dumps(meta))
+    (tmp_path / "src" / "code.py").write_text("x = 2\n")
+    assert publish.main([]) == 1
+    assert "uncommitted changes to code or configuration: src/code.py" in capsys.readouterr().err
+    assert not (tmp_path / "results").exists()
+    assert publish.main(["--allow-dirty"]) == 0
+    assert json.loads((tmp_path / "results" / "paper" / "stamp.json").read_text())["git_commit"].endswith("-dirty")
