@@ -1,4 +1,4 @@
-# train -> evaluate -> shrink-target -> coactivation -> behaviour -> report   (parameters: params.yaml)
+# train -> evaluate -> shrink-target -> coactivation -> behaviour -> robustness -> report   (parameters: params.yaml)
 # train-reference -> backend-compare -> report: the optional backend comparison (reference.n-seeds > 0)
 #   dvc repro                       the profile and backend in params.yaml (quick, batched by default)
 #   dvc exp run -S profile=smoke    the whole pipeline on the smoke profile (seconds per run)
@@ -197,6 +197,35 @@ stages:
     outs:
       - outputs/${profile}/${backend}/behaviour:
           cache: false
+  robustness:
+    cmd: python -m armrepro.stages.robustness --profile ${profile} --backend ${backend} ${workers} --radius ${evaluate.radius} ${robustness}
+    deps:
+      - outputs/runs/${profile}/${backend}
+      - outputs/${profile}/${backend}/eval
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
+      - src/armrepro/logs
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
+    params:
+      - profile
+      - backend
+      - pipeline
+      - workers
+      - evaluate.radius
+      - robustness
+    outs:
+      - outputs/${profile}/${backend}/robustness:
+          cache: false
   report:
     cmd: python -m armrepro.stages.report --profile ${profile} --backend ${backend} ${report}
     deps:
@@ -204,6 +233,7 @@ stages:
       - outputs/${profile}/${backend}/shrink_target
       - outputs/${profile}/${backend}/coactivation
       - outputs/${profile}/${backend}/behaviour
+      - outputs/${profile}/${backend}/robustness
       - outputs/${profile}/${backend}/backend_compare
       - conf
       - src/armrepro/config.py

@@ -31,6 +31,9 @@ behaviour:               # what the final controllers do (paper §IV.A; armrepro
   reaching-min: 0.9      # share of targets acquired that counts as reaching ("nearly 100 %")
   still-path: 0.02       # m: median hand path per reach below this is a still hand
   stop-share: 0.5        # share of steps with a joint on its limit that makes a still hand "parked"
+robustness:              # how robust is "trained"? every final controller on independent target sequences
+  n-sequences: 10        # sequences per controller (seeds: armrepro.stages.robustness.sequence_seed)
+  n-reaches: 100         # reaches per sequence, as the main evaluation (radius: evaluate.radius)
 report:
   dpi: 110               # figure resolution (PNG dots per inch)
 reference:               # backend comparison (report: "Training backends compared")

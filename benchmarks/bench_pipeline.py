@@ -54,7 +54,7 @@ import bench_stages as bs
 from armrepro.batched.nets import ACT_DIM, OBS_DIM  # the actor's input (observation + goal, flattened) and output
 from armrepro.runs.schedule import mlp_flops
 
-STAGES = ("train", "evaluate", "shrink-target", "coactivation", "behaviour", "report")
+STAGES = ("train", "evaluate", "shrink-target", "coactivation", "behaviour", "robustness", "report")
 K_BATCHED = 32
 GRID_PER_SEED = 8  # 2 algos x 2 HER x 2 strengths
 # the targets: (figure, comparison, threshold)
@@ -331,11 +331,11 @@ def project(res: dict[tuple[str, str], dict], roofs: dict[str, dict[str, float]]
                 f"measured with 1 job, divided by {cores} workers")
         if e2e is not None:
             secs, n_e2e = e2e
-            extra = (secs["coactivation"] + secs["behaviour"]) / n_e2e * n_study + secs["report"]
-            note += (f" + coactivation and behaviour scaled per run from the end-to-end part + report once "
+            extra = (secs["coactivation"] + secs["behaviour"] + secs["robustness"]) / n_e2e * n_study + secs["report"]
+            note += (f" + coactivation, behaviour and robustness scaled per run from the end-to-end part + report once "
                      f"({extra:.0f} s, one process)")
         else:
-            note += " (coactivation, behaviour and report left out: --skip-quick)"
+            note += " (coactivation, behaviour, robustness and report left out: --skip-quick)"
         stage_b, stage_p = stage_b + extra, stage_p + extra
         print(f"  stages, batched path: {stage_b:.0f} s = {note}")
         print(f"  (per-run figures measured on groups of {stages.group} seeds; the batched path evaluates a "

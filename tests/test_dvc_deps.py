@@ -49,6 +49,8 @@ def test_stage_deps_cover_every_imported_armrepro_file(stage):
              "armrepro.stages.evaluate": ["armrepro.runs.controller", "armrepro.rl.build"],
              "armrepro.stages.shrink_target": ["armrepro.runs.controller", "armrepro.rl.build"],
              "armrepro.stages.backend_compare": ["armrepro.runs.controller", "armrepro.rl.build"],
+             "armrepro.stages.robustness": ["armrepro.runs.controller", "armrepro.rl.build",
+                                            "armrepro.batched.evaluation"],
              "armrepro.stages.train_reference": ["armrepro"]}
     files: set[str] = set()
     for m in [module, *extra.get(module, [])]:

@@ -40,6 +40,7 @@ def repo(tmp_path_factory) -> Path:
     """A copy of the tracked (and new, not ignored) files, smoke profile, its own git repo."""
     dst = copy_project(tmp_path_factory.mktemp("pipeline") / "repo", {
         "profile": "smoke", "backend": "sb3", "evaluate": {"n-reaches": 6}, "shrink_target": {"n-reaches": 4},
+        "robustness": {"n-sequences": 2, "n-reaches": 6},
         "reference": {"backend": "batched", "n-seeds": 2}})  # the comparison, end to end
     first = dvc(dst, "repro")
     (dst / "first_repro.log").write_text(first.stdout)
@@ -50,13 +51,14 @@ def repo(tmp_path_factory) -> Path:
 @pytest.mark.timeout(1200)  # measured 402 s, the repo fixture's dvc repro included
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
-    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "behaviour",
+    assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "behaviour", "robustness",
                                "train-reference", "backend-compare", "report"}
     study = repo / "outputs" / "smoke" / "sb3"
     report = (study / "report.md").read_text()
     headings = [line for line in report.splitlines() if line.startswith("## ")]
     for section in ("Table I", "Fig 3", "Fig 4", "Fig 5", "Fig 6", "Fig 7", "Supplementary Fig 1",
                     "Supplementary Fig 2", "Supplementary Fig 3", "What the final controllers do", "claims",
+                    'How robust is "trained"?',
                     "Training cost",
                     "Training backends compared"):
         assert any(section.lower() in h.lower() for h in headings), section
@@ -70,6 +72,9 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
     behaviour = pd.read_csv(study / "behaviour" / "runs.csv")
     assert len(behaviour) == 16 and behaviour["label"].notna().all()
+    robust = pd.read_csv(study / "robustness" / "sequences.csv")
+    assert len(robust) == 16 * 2 and (robust["n_reaches"] == 6).all()
+    assert "The robustness stage was not run" not in report
     ref = pd.read_csv(study / "backend_compare" / "runs.csv")
     assert sorted(ref["condition"]) == ["DDPG-HER", "DDPG-HER", "TD3-HER", "TD3-HER"]
     assert set(ref["backend"]) == {"batched"} and set(runs["backend"]) == {"sb3"}

@@ -19,7 +19,8 @@ from armrepro.runs.identity import run_dir_of
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text())
-STAGES = ("evaluate", "shrink_target", "coactivation", "behaviour", "report", "backend_compare", "train_reference")
+STAGES = ("evaluate", "shrink_target", "coactivation", "behaviour", "robustness", "report", "backend_compare",
+          "train_reference")
 
 
 # --- stage --help -------------------------------------------------------------------------------

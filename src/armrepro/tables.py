@@ -92,6 +92,29 @@ BEHAV_COUNTS = BEHAV_DIR / "counts.csv"
 BEHAV_COUNT_COLUMNS = ["algo", "her", "strength", "condition", "label", "n_runs", "fraction"]
 BEHAV_META = BEHAV_DIR / "meta.json"
 
+# --- robustness (how robust is "trained"?) -------------------------------------------------
+ROBUST_DIR = OUTPUTS / "robustness"
+#: one row per run x independent target sequence (armrepro.stages.robustness.sequence_seed) of the
+#: final controller: successes, trained (>= 1), reaches that started with the hand in the target,
+#: successes at t = 0 (time to target 0: started inside and stayed) and trained without those
+ROBUST_SEQUENCES = ROBUST_DIR / "sequences.csv"
+ROBUST_SEQUENCE_COLUMNS = RUN_COLUMNS + [
+    "sequence", "sequence_seed", "n_reaches", "fraction_success", "n_success", "trained", "n_start_inside",
+    "n_success_from_inside", "trained_excluding_inside",
+]
+#: one row per condition x strength: trained in the single main evaluation (single_*; source:
+#: evaluate stage or learning curve), the trained fraction over sequences (mean, min, max, 2.5 and
+#: 97.5 percentiles), the same without successes at t = 0, runs trained in every / no sequence, and
+#: the main evaluation's trained runs whose only successes were at t = 0 (NaN without eval/reaches.csv)
+ROBUST_CELLS = ROBUST_DIR / "cells.csv"
+ROBUST_CELL_COLUMNS = ["algo", "her", "strength", "condition", "n_runs", "n_sequences", "single_trained",
+                       "single_source"] + [
+    f"{p}_{s}" for p in ("trained_fraction", "trained_fraction_excl_inside")
+    for s in ("mean", "min", "max", "p025", "p975")] + [
+    "n_runs_always_trained", "n_runs_never_trained", "single_trained_only_at_start", "single_share_only_at_start",
+]
+ROBUST_META = ROBUST_DIR / "meta.json"
+
 # --- backend comparison (issue 6) ----------------------------------------------------------
 #: the reference runs (the same conditions trained with the other backend) live in
 #: ``outputs/runs/<profile>-reference``; ``reference.json`` there records what was asked for

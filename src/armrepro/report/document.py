@@ -166,6 +166,59 @@ def _table_i_sensitivity(inp: ReportInputs) -> list[str]:
             "those reaches (evaluate stage's per-reach table):", "", T.table_i_start_sensitivity(sens), ""]
 
 
+def _robustness(inp: ReportInputs) -> list[str]:
+    out = ['## How robust is "trained"? (Table I over independent target sequences)', ""]
+    meta, cells = inp.robust_meta, inp.robust_cells
+    if meta is None or cells.empty:
+        return out + ["_The robustness stage was not run (python -m armrepro.stages.robustness, or dvc repro)._",
+                      ""]
+    n_seq, n_reach = meta.get("n_sequences", "?"), meta.get("n_reaches", "?")
+    out += ["Table I rests on one evaluation per controller: one sequence of targets (the run's evaluation "
+            "seed), in which a single success makes a controller *trained*. The robustness stage evaluates "
+            f"every final controller again on {n_seq} independent target sequences of {n_reach} reaches "
+            "(`armrepro.stages.robustness`: the same env and radius, exploration off, seeds derived with "
+            "numpy `SeedSequence` from the run seed, a stage tag and the sequence index). Per cell: the "
+            "paper's count; ours in the main evaluation (evaluate stage); the expected trained fraction = "
+            "mean over the sequences of (runs trained on the sequence) / (runs), with its 2.5-97.5 % "
+            "percentiles and min-max over the sequences; the same with successes at t = 0 left out "
+            "(a target that spawned on the hand, held for the dwell: time to target 0); the runs trained "
+            "on every and on no sequence; and the main evaluation's trained runs whose only successes "
+            "were at t = 0.", ""]
+    rows = []
+    for s in paper.STRENGTHS:
+        for c in paper.CONDITIONS:
+            part = results.cell(cells, c, s)
+            if part.empty:
+                continue
+            r = part.iloc[0]
+            n = int(r["n_runs"])
+            k_only, share = r["single_trained_only_at_start"], r["single_share_only_at_start"]
+            only = (f"{int(k_only)}/{int(r['single_trained'])} = {T.num(share)}"
+                    if not pd.isna(k_only) and int(r["single_trained"]) else
+                    ("0 trained" if not pd.isna(k_only) else T.NA))
+            pn = int(paper.SEEDS_PER_CONDITION.number)
+            rows.append([T.pct(s), c, f"{paper.TABLE_I[(c, s)]:.2f} ({paper.table_i_count(c, s)}/{pn})",
+                         f"{int(r['single_trained'])}/{n}",
+                         _spread_cell(r, "trained_fraction"), _spread_cell(r, "trained_fraction_excl_inside"),
+                         f"{int(r['n_runs_always_trained'])} / {int(r['n_runs_never_trained'])} of {n}",
+                         only])
+    out += [T.markdown(["force", "condition", f"paper ({paper.TABLE_I_SOURCE})", "ours: main evaluation",
+                        f"ours: expected over {n_seq} sequences [2.5-97.5 %] (min-max)",
+                        "without successes at t = 0", "runs trained on every / no sequence",
+                        "main-evaluation trained runs only by successes at t = 0"], rows), ""]
+    if meta.get("partial") or meta.get("n_bad_inputs"):
+        out += [f"_The robustness stage ran on {meta.get('evaluated_runs', '?')} runs "
+                f"({len(meta.get('missing_runs') or [])} missing, {meta.get('n_bad_inputs', 0)} skipped for "
+                "unreadable inputs)._", ""]
+    return out
+
+
+def _spread_cell(r: pd.Series, prefix: str) -> str:
+    """'mean [p2.5, p97.5] (min-max)' of a robustness cell's per-sequence trained fractions."""
+    return (f"{T.num(r[f'{prefix}_mean'])} {T.interval(r[f'{prefix}_p025'], r[f'{prefix}_p975'])} "
+            f"({T.num(r[f'{prefix}_min'])}-{T.num(r[f'{prefix}_max'])})")
+
+
 def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
     sb, tb = results.curve_bands(inp.eval_curves)
     fs = results.final_summary(inp.eval_runs, inp.eval_curves)
@@ -494,6 +547,7 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
     body: list[str] = []
     body += _header(inp, report_dir)
     body += _table_i(inp)
+    body += _robustness(inp)
     body += _learning(inp, figures_dir, report_dir, dpi)
     body += _fig5(inp, figures_dir, report_dir, dpi)
     body += _shrink(inp, figures_dir, report_dir, dpi)
@@ -512,7 +566,8 @@ def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = f
              "Every value from the paper comes from `armrepro/report/paper.py` and is labelled **paper** "
              "with its table, figure or section; **≈** marks values the paper states only approximately "
              "in its text. Force = maximum muscle force as % of able-bodied.", "",
-             "Contents: Table I · Figs 3-4 (learning curves) · Fig 5 (example reaches) · Figs 6-7 "
+             "Contents: Table I · how robust 'trained' is · Figs 3-4 (learning curves) · Fig 5 (example reaches) · "
+             "Figs 6-7 "
              "(smaller targets) · Supplementary Figs 1-3 (activations, coactivation) · what the final controllers do (§IV.A) · the paper's "
              "claims · training cost · training backends compared.", ""]
     return "\n".join(head + body).rstrip() + "\n"

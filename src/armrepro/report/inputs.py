@@ -22,13 +22,15 @@ REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "coact_extremes": (tables.COACT_EXTREMES, tables.COACT_EXTREME_COLUMNS, "coactivation"),
     "coact_nactive": (tables.COACT_NACTIVE, tables.COACT_NACTIVE_COLUMNS, "coactivation"),
 }
-#: tables of the optional backend comparison (absent -> empty, and the report says it was not run)
+#: tables of the optional stages (backend comparison, behaviour, robustness) and the per-reach table
+#: (absent -> empty, and the report says the stage was not run)
 OPTIONAL_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "eval_reaches": (tables.EVAL_REACHES, tables.EVAL_REACH_COLUMNS, "evaluate"),
     "compare_runs": (tables.COMPARE_RUNS, tables.EVAL_RUN_COLUMNS, "backend_compare"),
     "compare_curves": (tables.COMPARE_CURVES, tables.EVAL_CURVE_COLUMNS, "backend_compare"),
     "behav_runs": (tables.BEHAV_RUNS, tables.BEHAV_RUN_COLUMNS, "behaviour"),
     "behav_counts": (tables.BEHAV_COUNTS, tables.BEHAV_COUNT_COLUMNS, "behaviour"),
+    "robust_cells": (tables.ROBUST_CELLS, tables.ROBUST_CELL_COLUMNS, "robustness"),
 }
 META_FILES: dict[str, Path] = {
     "evaluate": tables.EVAL_META,
@@ -116,6 +118,8 @@ class ReportInputs:
     behav_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_RUN_COLUMNS))
     behav_counts: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_COUNT_COLUMNS))
     behav_meta: dict[str, Any] | None = None  # meta.json of the behaviour stage, None if not run
+    robust_cells: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.ROBUST_CELL_COLUMNS))
+    robust_meta: dict[str, Any] | None = None  # meta.json of the robustness stage, None if not run
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
     #: unreadable inputs the report itself met (example-reach logs): {"stage", "run", "file", "reason"}
     bad_inputs_found: list[dict[str, str]] = field(default_factory=list)
@@ -143,7 +147,8 @@ def load(outputs: str | Path) -> ReportInputs:
                 for name, (path, cols, stage) in OPTIONAL_TABLES.items() if under(path, outputs).is_file()}
     return ReportInputs(outputs=outputs, meta=meta, missing_meta=missing, **frames, **optional,
                         compare_meta=read_meta(under(tables.COMPARE_META, outputs)),
-                        behav_meta=read_meta(under(tables.BEHAV_META, outputs)))
+                        behav_meta=read_meta(under(tables.BEHAV_META, outputs)),
+                        robust_meta=read_meta(under(tables.ROBUST_META, outputs)))
 
 
 def missing_runs(inp: ReportInputs) -> list[str]:
