@@ -253,6 +253,17 @@ def test_the_stage_on_smoke_runs(smoke_study: tuple[Path, Path], tmp_path: Path)
 
     _check_report_section(study)
 
+    # a damaged controller stops the stage, naming it; with --allow-bad-inputs it is skipped and counted
+    model_zip = run_dir_of(cfg) / "model.zip"
+    model_zip.write_bytes(model_zip.read_bytes()[:100])
+    with pytest.raises(SystemExit) as exc:
+        robustness.main(args)
+    assert "algo=td3/her=False/strength=1.0/seed=1" in str(exc.value.code) and "model.zip" in str(exc.value.code)
+    robustness.main([*args, "--allow-bad-inputs"])
+    assert len(pd.read_csv(study / "robustness" / "sequences.csv")) == 3
+    meta = json.loads((study / "robustness" / "meta.json").read_text())
+    assert meta["n_bad_inputs"] == 1 and meta["evaluated_runs"] == 1
+
 
 def _check_report_section(study: Path) -> None:
     from armrepro.report.document import _robustness
