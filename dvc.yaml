@@ -1,4 +1,4 @@
-# train -> evaluate -> shrink-target -> coactivation -> behaviour -> report   (parameters: params.yaml)
+# train -> evaluate -> shrink-target -> coactivation -> behaviour -> robustness -> report   (parameters: params.yaml)
 # train -> evaluate -> extra-training -> report: the paper's extra-training experiment (extra_training.max-per-class > 0)
 # sensitivity -> report: the readings study (sensitivity.n-seeds > 0; its own runs and tables under sensitivity.root)
 # train-reference -> backend-compare -> report: the optional backend comparison (reference.n-seeds > 0)
@@ -199,6 +199,35 @@ stages:
     outs:
       - outputs/${profile}/${backend}/behaviour:
           cache: false
+  robustness:
+    cmd: python -m armrepro.stages.robustness --profile ${profile} --backend ${backend} ${workers} --radius ${evaluate.radius} ${robustness}
+    deps:
+      - outputs/runs/${profile}/${backend}
+      - outputs/${profile}/${backend}/eval
+      - conf
+      - src/armrepro/config.py
+      - src/armrepro/algorithms.py
+      - src/armrepro/version.py
+      - src/armrepro/tables.py
+      - src/armrepro/plainstate.py
+      - src/armrepro/model_zip.py
+      - src/armrepro/logs
+      - src/armrepro/arm
+      - src/armrepro/task
+      - src/armrepro/rl
+      - src/armrepro/batched
+      - src/armrepro/runs
+      - src/armrepro/stages
+    params:
+      - profile
+      - backend
+      - pipeline
+      - workers
+      - evaluate.radius
+      - robustness
+    outs:
+      - outputs/${profile}/${backend}/robustness:
+          cache: false
   extra-training:
     cmd: python -m armrepro.stages.extra_training --profile ${profile} --backend ${backend} ${workers} ${extra_training}
     deps:
@@ -271,6 +300,7 @@ stages:
       - outputs/${profile}/${backend}/shrink_target
       - outputs/${profile}/${backend}/coactivation
       - outputs/${profile}/${backend}/behaviour
+      - outputs/${profile}/${backend}/robustness
       - outputs/${profile}/${backend}/backend_compare
       - outputs/${profile}/${backend}/extra_training
       - ${sensitivity.root}/${profile}/${backend}

@@ -31,6 +31,9 @@ behaviour:               # what the final controllers do (paper §IV.A; armrepro
   reaching-min: 0.9      # share of targets acquired that counts as reaching ("nearly 100 %")
   still-path: 0.02       # m: median hand path per reach below this is a still hand
   stop-share: 0.5        # share of steps with a joint on its limit that makes a still hand "parked"
+robustness:              # how robust is "trained"? every final controller on independent target sequences
+  n-sequences: 10        # sequences per controller (seeds: armrepro.stages.robustness.sequence_seed)
+  n-reaches: 100         # reaches per sequence, as the main evaluation (radius: evaluate.radius)
 extra_training:          # paper §IV.A: borderline and failed controllers of the main study trained on (stages/extra_training.py)
   max-per-class: 0       # controllers per class (failed, borderline), condition and strength; 0 = off (quick default); paper: 3
   extra-fraction: 1.0    # extra steps as a fraction of the profile's budget (paper profile: +100 000 steps)
