@@ -286,6 +286,7 @@ stages:
       - evaluate
       - coactivation
       - behaviour
+      - robustness
       - sensitivity
     outs:
       - ${sensitivity.root}/runs/${profile}/${backend}:

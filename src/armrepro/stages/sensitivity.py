@@ -5,12 +5,12 @@
 A *reading* (``conf/reading/``, docs/fidelity.md) is one way to read a sentence the paper leaves
 open. For the baseline and for each reading this stage trains ``--n-seeds`` seeds (0 ..
 n-1) of the four conditions at each of ``--strengths``, with the profile's budget, and evaluates
-them with the main study's own stages (evaluate, coactivation, behaviour), so every number is
+them with the main study's own stages (evaluate, robustness, coactivation, behaviour), so every number is
 computed by the same code as the main study's. ``--n-seeds 0`` turns the stage off (the quick
 default): it then writes only an index saying so.
 
 Runs live under ``<sensitivity-root>/runs/<profile>/<backend>/[reading=<r>/]...`` and each study's
-tables under ``<sensitivity-root>/<profile>/<backend>/[reading=<r>/]{eval,coactivation,behaviour}``.
+tables under ``<sensitivity-root>/<profile>/<backend>/[reading=<r>/]{eval,robustness,coactivation,behaviour}``.
 A reading that changes nothing for a condition (``shared-hparams`` for TD3) uses the baseline's
 runs of that condition (the run directory is named by the readings that change the run), so it
 is trained once. Training is one queue over ``--jobs`` processes, costliest condition first;
@@ -108,16 +108,13 @@ def train_queue(queue: Sequence[Sequence[GridRun]], jobs: int) -> None:
 
 
 def evaluate_study(st: Study, common: list[str]) -> None:
-    """Run the evaluate, coactivation and behaviour stages on one study (their own defaults: params.yaml)."""
-    from armrepro.stages import behaviour, coactivation, evaluate
+    """Run the evaluate, robustness, coactivation and behaviour stages on one study (their defaults: params.yaml)."""
+    from armrepro.stages import behaviour, coactivation, evaluate, robustness
 
-    evaluate.main([*common, "--jobs", _jobs(common), *st.stage_args()])
+    evaluate.main([*common, *st.stage_args()])
+    robustness.main([*common, *st.stage_args()])
     coactivation.main([*_without_jobs(common), *st.stage_args()])
     behaviour.main([*_without_jobs(common), *st.stage_args()])
-
-
-def _jobs(common: list[str]) -> str:
-    return common[common.index("--jobs") + 1] if "--jobs" in common else "1"
 
 
 def _without_jobs(common: list[str]) -> list[str]:
