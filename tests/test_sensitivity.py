@@ -124,3 +124,14 @@ def test_extra_dir_mirrors_the_run_under_the_extra_root() -> None:
     run: GridRun = expand_grid("smoke", ["backend=batched", "out_root=outputs/runs/smoke", "seed=1",
                                          "algo=td3", "her=true", "strength=1.0"])[0]
     assert xt.extra_dir(run, "smoke") == Path("outputs/runs/smoke-extra/batched/algo=td3/her=True/strength=1.0/seed=1")
+
+
+def test_movement_window_keeps_steps_up_to_the_time_to_target() -> None:
+    from armrepro.stages.coactivation import movement_mask
+
+    steps = pd.DataFrame({"reach": [0] * 4 + [1] * 4, "step": [1, 2, 3, 4] * 2,
+                          "t": [0.02, 0.04, 0.06, 0.08] * 2})
+    reaches = pd.DataFrame({"reach": [0, 1], "success": [True, False], "time_to_target": [0.04, np.nan]})
+    assert movement_mask(steps, reaches).tolist() == [True, True, False, False, True, True, True, True]
+    start = pd.DataFrame({"reach": [0], "success": [True], "time_to_target": [0.0]})  # started inside
+    assert not movement_mask(steps[steps["reach"] == 0], start).any()

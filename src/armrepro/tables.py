@@ -77,6 +77,10 @@ COACT_NACTIVE = COACT_DIR / "n_active.csv"
 COACT_NACTIVE_COLUMNS = ["algo", "her", "strength", "condition", "n_active", "count", "fraction"]
 #: which runs were included (success > 90 %)
 COACT_RUNS = COACT_DIR / "runs.csv"
+#: the same two tables over the movement only (an evaluation reading): steps of a successful reach up to
+#: its time to target (the hand reaching the target), every step of a failed one
+COACT_EXTREMES_MOVE = COACT_DIR / "extremes_movement.csv"
+COACT_NACTIVE_MOVE = COACT_DIR / "n_active_movement.csv"
 COACT_META = COACT_DIR / "meta.json"
 
 # --- behaviour (failure modes, paper section IV.A) -------------------------------------------

@@ -29,6 +29,8 @@ OPTIONAL_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "compare_runs": (tables.COMPARE_RUNS, tables.EVAL_RUN_COLUMNS, "backend_compare"),
     "compare_curves": (tables.COMPARE_CURVES, tables.EVAL_CURVE_COLUMNS, "backend_compare"),
     "behav_runs": (tables.BEHAV_RUNS, tables.BEHAV_RUN_COLUMNS, "behaviour"),
+    "coact_extremes_move": (tables.COACT_EXTREMES_MOVE, tables.COACT_EXTREME_COLUMNS, "coactivation"),
+    "coact_nactive_move": (tables.COACT_NACTIVE_MOVE, tables.COACT_NACTIVE_COLUMNS, "coactivation"),
     "behav_counts": (tables.BEHAV_COUNTS, tables.BEHAV_COUNT_COLUMNS, "behaviour"),
     "extra_runs": (tables.EXTRA_RUNS, tables.EXTRA_RUN_REPORT_COLUMNS, "extra_training"),
     "robust_cells": (tables.ROBUST_CELLS, tables.ROBUST_CELL_COLUMNS, "robustness"),
@@ -117,6 +119,8 @@ class ReportInputs:
     compare_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_RUN_COLUMNS))
     compare_curves: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS))
     behav_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_RUN_COLUMNS))
+    coact_extremes_move: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.COACT_EXTREME_COLUMNS))
+    coact_nactive_move: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.COACT_NACTIVE_COLUMNS))
     behav_counts: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.BEHAV_COUNT_COLUMNS))
     #: hook for the extra-training stage (§IV.A): empty until ``extra_training/runs.csv`` exists
     extra_runs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=tables.EXTRA_RUN_REPORT_COLUMNS))

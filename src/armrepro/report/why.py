@@ -13,7 +13,8 @@ the rules of :mod:`armrepro.report.claims` (the same tolerances):
 * plateau time with HER: |ours - paper| <= 5 min (no interval: one median curve);
 * commands below 5 % or above 95 % (pooled over HER controllers above 90 % success), the mode of the
   number of coactive muscles and the share of steps with exactly 3 (no interval: pooled steps are
-  not independent);
+  not independent), over all steps and over the movement only (an evaluation reading: the steps of a
+  successful reach up to its time to target);
 * failure mode: the share of untrained controllers (no target acquired) that hold the hand still,
   parked on a joint stop or motionless (behaviour stage), with its Wilson interval; agrees at >= 0.5
   ("tended to remain nearly motionless near the limits of motion").
@@ -70,7 +71,8 @@ def load_study(study: Path) -> ReportInputs:
             "coact_nactive": (tables.COACT_NACTIVE, tables.COACT_NACTIVE_COLUMNS, "coactivation")}
     frames = {k: read_table(under(p, study), cols, st) for k, (p, cols, st) in need.items()}
     opt = {k: read_table(under(p, study), cols, st) for k, (p, cols, st) in OPTIONAL_TABLES.items()
-           if k in ("behav_runs", "eval_reaches") and under(p, study).is_file()}
+           if k in ("behav_runs", "eval_reaches", "coact_extremes_move", "coact_nactive_move")
+           and under(p, study).is_file()}
     return ReportInputs(outputs=study, shrink_runs=pd.DataFrame(columns=tables.SHRINK_RUN_COLUMNS),
                         **frames, **opt)
 
@@ -82,6 +84,27 @@ def _median_cell(values: np.ndarray, ok: bool | None, digits: int = 2, unit: str
     lo, hi = stats.median_interval(v)
     return Cell(f"{num(float(np.median(v)), digits)}{unit} {interval(lo, hi, digits)} (n={v.size})",
                 claims.verdict(ok))
+
+
+def _coactivation_cells(extremes: pd.DataFrame, nactive: pd.DataFrame, window: str) -> dict[str, Cell]:
+    """The coactivation rows (extreme commands, mode, exactly 3) from one window's tables."""
+    out: dict[str, Cell] = {}
+    frac, n_cmd = results.extremes_pooled(extremes)
+    ef = paper.EXTREME_FRACTION.number
+    out[f"commands < 5 % or > 95 %, HER pooled{window} (paper {ef:.2f})"] = (
+        Cell(f"{num(frac)} ({n_cmd} commands)", claims.verdict(claims._within(frac, ef, claims.FRACTION_TOL)))
+        if n_cmd else Cell("no controller > 90 %", claims.NA))
+    dist = results.nactive_pooled(nactive)
+    have = bool(np.isfinite(dist.to_numpy(float)).all()) and float(dist.sum()) > 0
+    mode = int(dist.idxmax()) if have else None
+    out[f"mode of coactive muscles{window} (paper {paper.COACTIVATION_MODE.value})"] = (
+        Cell(str(mode), claims.verdict(mode == paper.COACTIVATION_MODE.value)) if have else Cell("no data", claims.NA))
+    e3 = paper.COACTIVATION_EXACTLY_3.number
+    exactly = float(dist.loc[3]) if have and 3 in dist.index else math.nan
+    out[f"steps with exactly 3 coactive{window} (paper {e3:.2f})"] = (
+        Cell(num(exactly), claims.verdict(claims._within(exactly, e3, claims.FRACTION_TOL))) if have
+        else Cell("no data", claims.NA))
+    return out
 
 
 def study_cells(inp: ReportInputs) -> dict[str, Cell]:
@@ -121,21 +144,9 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
             else:
                 cell_ = Cell("n/a", claims.NA)
             out[f"plateau time: {r.condition}, {pct(r.strength)} (paper {pv:g} min)"] = cell_
-    frac, n_cmd = results.extremes_pooled(inp.coact_extremes)
-    ef = paper.EXTREME_FRACTION.number
-    out[f"commands < 5 % or > 95 %, HER pooled (paper {ef:.2f})"] = (
-        Cell(f"{num(frac)} ({n_cmd} commands)", claims.verdict(claims._within(frac, ef, claims.FRACTION_TOL)))
-        if n_cmd else Cell("no controller > 90 %", claims.NA))
-    dist = results.nactive_pooled(inp.coact_nactive)
-    have = bool(np.isfinite(dist.to_numpy(float)).all()) and float(dist.sum()) > 0
-    mode = int(dist.idxmax()) if have else None
-    out[f"mode of coactive muscles (paper {paper.COACTIVATION_MODE.value})"] = (
-        Cell(str(mode), claims.verdict(mode == paper.COACTIVATION_MODE.value)) if have else Cell("no data", claims.NA))
-    e3 = paper.COACTIVATION_EXACTLY_3.number
-    exactly = float(dist.loc[3]) if have and 3 in dist.index else math.nan
-    out[f"steps with exactly 3 coactive (paper {e3:.2f})"] = (
-        Cell(num(exactly), claims.verdict(claims._within(exactly, e3, claims.FRACTION_TOL))) if have
-        else Cell("no data", claims.NA))
+    out.update(_coactivation_cells(inp.coact_extremes, inp.coact_nactive, ""))
+    if len(inp.coact_nactive_move):
+        out.update(_coactivation_cells(inp.coact_extremes_move, inp.coact_nactive_move, ", movement only"))
     b = inp.behav_runs
     if len(b):
         failed = b[b["fraction_success"].astype(float) <= 0]

@@ -7,7 +7,9 @@ distribution of commanded activations (the action, i.e. the excitations the cont
 the paper calls them "relative activations") per muscle, the fraction of commands below ``low`` or
 above ``high``, and the distribution of the number of muscles active (command > ``active``) per
 time step. The t = 0 sample of each reach (no command yet) is left out. Grouped by algorithm,
-HER and strength. Writes ``outputs/coactivation/*.csv`` and ``meta.json``, replaced together only when
+HER and strength. The fractions and counts are also written over the movement only
+(``*_movement.csv``: the steps of a successful reach up to its time to target, every step of a failed
+one), a reading of the paper, which does not say whether the steps after acquisition count. Writes ``outputs/coactivation/*.csv`` and ``meta.json``, replaced together only when
 the stage succeeds. Every log read must be complete (all its reaches, CRCs intact): a truncated or
 damaged one stops the stage, naming the run and the log, unless ``--allow-bad-inputs`` (then the
 run is left out and listed in ``meta.json``).
@@ -52,12 +54,21 @@ def commands(eval_runs: pd.DataFrame, outputs: str | Path, min_success: float,
         used.append(i)
         steps = log.steps[log.steps["step"] >= 1]
         exc = steps[[f"exc_{m}" for m in MUSCLE_NAMES]].set_axis(list(MUSCLE_NAMES), axis=1)
+        exc["movement"] = movement_mask(steps, log.reaches)
         for c in GROUP + ["seed"]:
             exc[c] = getattr(row, c)
         frames.append(exc)
-    cols = GROUP + ["seed", *MUSCLE_NAMES]
+    cols = GROUP + ["seed", *MUSCLE_NAMES, "movement"]
     cmds = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
     return sel.loc[used], cmds, bad
+
+
+def movement_mask(steps: pd.DataFrame, reaches: pd.DataFrame) -> np.ndarray:
+    """Per step: True while the reach is still moving to its target (t <= time to target [s]; a failed reach: always)."""
+    ttt = reaches.set_index("reach")["time_to_target"].astype(float)
+    ok = reaches.set_index("reach")["success"].astype(bool)
+    limit = np.where(ok.reindex(steps["reach"]).to_numpy(), ttt.reindex(steps["reach"]).to_numpy(), np.inf)
+    return steps["t"].to_numpy(float) <= limit + 1e-9
 
 
 def histograms(cmds: pd.DataFrame) -> pd.DataFrame:
@@ -117,11 +128,16 @@ def main(argv: list[str] | None = None) -> None:
         write_csv(histograms(cmds), inside(out, tables.COACT_HIST, tables.COACT_DIR))
         write_csv(extremes(cmds, a.low, a.high), inside(out, tables.COACT_EXTREMES, tables.COACT_DIR))
         write_csv(n_active(cmds, a.active), inside(out, tables.COACT_NACTIVE, tables.COACT_DIR))
+        move = cmds[cmds["movement"].astype(bool)] if len(cmds) else cmds
+        write_csv(extremes(move, a.low, a.high), inside(out, tables.COACT_EXTREMES_MOVE, tables.COACT_DIR))
+        write_csv(n_active(move, a.active), inside(out, tables.COACT_NACTIVE_MOVE, tables.COACT_DIR))
         write_csv(sel[["algo", "her", "strength", "seed", "condition", "fraction_success"]],
                   inside(out, tables.COACT_RUNS, tables.COACT_DIR))
         write_meta(inside(out, tables.COACT_META, tables.COACT_DIR), {
             "min_success": a.min_success, "active_threshold": a.active, "low": a.low, "high": a.high,
-            "n_runs": int(len(sel)), "n_time_steps": int(len(cmds)), "signal": "commanded excitation (action)",
+            "n_runs": int(len(sel)), "n_time_steps": int(len(cmds)),
+            "n_time_steps_movement": int(cmds["movement"].astype(bool).sum()) if len(cmds) else 0,
+            "signal": "commanded excitation (action)",
             "bad_inputs": bad, "n_bad_inputs": len(bad), "stage_wall_s": round(timer.seconds, 1)})
     print(f"coactivation: {len(sel)} controllers, {len(cmds)} time steps in {timer.seconds:.0f} s")
 
