@@ -33,7 +33,7 @@ def test_extension_points() -> None:
         extension_points(400, 200, 0)
 
 
-@pytest.mark.parametrize("backend,seeds", [("batched", [0, 1]), ("sb3", [0])])
+@pytest.mark.parametrize("backend,seeds", [("batched", [0, 1]), ("sb3", [0, 1])])
 def test_extension_equals_one_longer_run(tmp_path: Path, backend: str, seeds: list[int]) -> None:
     """Train 400 steps then extend by 400 = train 800 steps in one go: the same curve rows, bit for bit."""
     short, short_dirs = _condition(tmp_path / "short", backend, 400, seeds)

@@ -27,7 +27,7 @@ from typing import Any
 
 import pandas as pd
 
-from armrepro.config import Config
+from armrepro.config import Backend, Config
 from armrepro.runs import layout
 from armrepro.runs.artifacts import CHECKPOINT_COMPLETE, cpu_seconds, read_done, to_yaml, write_atomic
 from armrepro.runs.evaluation import summarize
@@ -90,6 +90,8 @@ def extend_runs(cfgs: Sequence[Config], run_dirs: Sequence[Path], out_dirs: Sequ
     cfgs, run_dirs, out_dirs = list(cfgs), [Path(d) for d in run_dirs], [Path(d) for d in out_dirs]
     if not (len(cfgs) == len(run_dirs) == len(out_dirs)) or not cfgs:
         raise ValueError("need one run directory and one output directory per config, and at least one")
+    if cfgs[0].backend == Backend.sb3 and len(cfgs) > 1:  # one model per process: one run after another
+        return [r for c, d, o in zip(cfgs, run_dirs, out_dirs) for r in extend_runs([c], [d], [o], extra_steps)]
     todo = [i for i in range(len(cfgs)) if not is_finished(out_dirs[i], run_dirs[i], extra_steps)]
     results: dict[int, dict[str, Any]] = {i: read_done(out_dirs[i]) for i in range(len(cfgs)) if i not in todo}
     if todo:
