@@ -29,12 +29,14 @@ import pandas as pd
 
 from armrepro import tables
 from armrepro.runs.layout import RunKey
-from armrepro.stages.common import (Timer, at, inside, parser, run_frame, select_runs, write_csv, write_meta)
+from armrepro.stages.common import (Timer, at, inside, parser, run_frame, runs_root, select_runs, write_csv,
+                                    write_meta)
 from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import read_stage_table
 from armrepro.stages.staging import staged
 
 EXTRA_SUFFIX = "-extra"
+REQUEST_FILE = "request.json"  # in the extra runs' root: what the stage was last asked for
 FAILED, BORDERLINE = "failed", "borderline"
 
 
@@ -93,6 +95,10 @@ def main(argv: list[str] | None = None) -> None:
     if a.max_per_class < 0 or not a.extra_fraction > 0 or not 0 < a.borderline_max <= 1:
         ap.error("--max-per-class must be >= 0, --extra-fraction > 0 and --borderline-max in (0, 1]")
     timer = Timer()
+    # the DVC output exists even when nothing is trained on (max-per-class 0, the quick default)
+    write_meta(runs_root(a.outputs, a.profile + EXTRA_SUFFIX) / a.study_backend / REQUEST_FILE,
+               {"max_per_class": a.max_per_class, "extra_fraction": a.extra_fraction,
+                "borderline_max": a.borderline_max})
     sel = select_runs(a.profile, a.outputs, a.allow_partial, "extra_training", a.study_backend, a.override,
                       a.keep_stale)
     study = sel.study(a.outputs, a.profile, a.study_backend)

@@ -28,11 +28,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armrepro.stages.common import Timer, grid_overrides, study_root, study_variant, write_meta
+from armrepro.stages.common import Timer, grid_overrides, runs_root, study_root, study_variant, write_meta
 from armrepro.stages.defaults import StageParser, group_names
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
 INDEX_FILE = "index.json"
+REQUEST_FILE = "request.json"  # in the runs' root: what the stage was last asked for
 BASELINE = "baseline"
 
 
@@ -146,6 +147,9 @@ def main(argv: list[str] | None = None) -> None:
     _check_readings(ap, a.readings)
     timer = Timer()
     index_path = study_root(a.root, a.profile, a.backend) / INDEX_FILE
+    # the DVC output exists even when nothing is trained (n-seeds 0, the quick default)
+    write_meta(runs_root(a.root, a.profile) / a.backend / REQUEST_FILE,
+               {"n_seeds": a.n_seeds, "strengths": list(a.strengths), "readings": list(a.readings)})
     if a.n_seeds == 0:
         write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": 0, "studies": [],
                                 "note": "sensitivity.n-seeds is 0: no sensitivity study (set it to 8 for one)"})
