@@ -102,6 +102,54 @@ def _within(x: float, target: float, tol: float) -> bool | None:
     return None if not math.isfinite(x) else abs(x - target) <= tol + 1e-12
 
 
+# One rule per quantity, used by this table and by the "Why our numbers differ" section (report/why.py).
+def fraction_inside(target: float, lo: float, hi: float) -> bool:
+    """The paper's fraction lies inside our 95 % interval [lo, hi]."""
+    return bool(lo - 1e-12 <= target <= hi + 1e-12)
+
+
+def success_her_ok(median: float) -> bool | None:
+    """Median final success with HER agrees with "almost 100 %": >= SUCCESS_HER_MIN."""
+    return None if not math.isfinite(median) else median >= SUCCESS_HER_MIN - 1e-12
+
+
+def success_no_her_ok(median: float) -> bool | None:
+    """Median final success without HER agrees with "about 10 %": within SUCCESS_NO_HER_TOL."""
+    return _within(median, paper.FINAL_SUCCESS_NO_HER.number, SUCCESS_NO_HER_TOL)
+
+
+def time_to_target_ok(median_s: float) -> bool | None:
+    """Median final time to target (s) agrees with "around 0.3 s": within TTT_TOL_S."""
+    return _within(median_s, paper.FINAL_TIME_TO_TARGET_S.number, TTT_TOL_S)
+
+
+def plateau_ok(plateau_min: float, last_min: float, target_min: float) -> bool | None:
+    """Plateau time (simulated min) within PLATEAU_TOL_MIN; None without a curve, a plateau, or training as long."""
+    if not math.isfinite(last_min) or not math.isfinite(plateau_min) or last_min < target_min - 1e-9:
+        return None
+    return abs(plateau_min - target_min) <= PLATEAU_TOL_MIN + 1e-9
+
+
+def extremes_ok(fraction: float) -> bool | None:
+    """Share of commands below 5 % or above 95 % within FRACTION_TOL of the paper's 80 %."""
+    return _within(fraction, paper.EXTREME_FRACTION.number, FRACTION_TOL)
+
+
+def mode_ok(mode: int | None) -> bool | None:
+    """The pooled mode of the number of coactive muscles equals the paper's."""
+    return None if mode is None else mode == paper.COACTIVATION_MODE.value
+
+
+def exactly_3_ok(fraction: float) -> bool | None:
+    """Share of steps with exactly 3 coactive muscles within FRACTION_TOL of the paper's."""
+    return _within(fraction, paper.COACTIVATION_EXACTLY_3.number, FRACTION_TOL)
+
+
+def more_than_3_ok(fraction: float) -> bool | None:
+    """Share of steps with more than 3 coactive muscles within FRACTION_TOL of the paper's."""
+    return _within(fraction, paper.COACTIVATION_MORE_THAN_3.number, FRACTION_TOL)
+
+
 def _final_claims(inp: ReportInputs) -> list[Claim]:
     fs = results.final_summary(inp.eval_runs, inp.eval_curves)
     out: list[Claim] = []
@@ -110,14 +158,13 @@ def _final_claims(inp: ReportInputs) -> list[Claim]:
         where = f"{r.condition}, {pct(r.strength)}"
         ours = f"{num(r.success_median)} (median of {r.n} runs)" if r.n else "no runs"
         if r.condition.endswith("-HER"):
-            ok = None if not math.isfinite(r.success_median) else r.success_median >= SUCCESS_HER_MIN - 1e-12
             out.append(Claim(f"final success with HER ({where})", paper.FINAL_SUCCESS_HER.label("{:.2f}"),
-                             ours, f"median >= {SUCCESS_HER_MIN:.2f}", verdict(ok)))
+                             ours, f"median >= {SUCCESS_HER_MIN:.2f}", verdict(success_her_ok(r.success_median))))
         else:
             out.append(Claim(f"final success without HER ({where})",
                              paper.FINAL_SUCCESS_NO_HER.label("{:.2f}"), ours,
                              f"|median - {low:.2f}| <= {SUCCESS_NO_HER_TOL:.2f}",
-                             verdict(_within(r.success_median, low, SUCCESS_NO_HER_TOL))))
+                             verdict(success_no_her_ok(r.success_median))))
     for r in fs[fs["condition"].isin(results.HER_CONDITIONS)].itertuples(index=False):
         where = f"{r.condition}, {pct(r.strength)}"
         ours = (f"{num(r.ttt_median)} s (median over the {r.n_ttt} of {r.n} runs with a value)"
@@ -126,21 +173,19 @@ def _final_claims(inp: ReportInputs) -> list[Claim]:
         out.append(Claim(f"final time to target with HER ({where})",
                          paper.FINAL_TIME_TO_TARGET_S.label("{:.1f}"), ours,
                          f"|median - {target:g} s| <= {TTT_TOL_S:.2f} s",
-                         verdict(_within(r.ttt_median, target, TTT_TOL_S))))
+                         verdict(time_to_target_ok(r.ttt_median))))
     for r in fs[fs["condition"].isin(results.HER_CONDITIONS)].itertuples(index=False):
         pv = paper.PLATEAU_MINUTES[(r.condition, r.strength)]
         target = pv.number
-        ok: bool | None
+        ok = plateau_ok(r.plateau_min, r.last_min, target)
         if not math.isfinite(r.last_min):
-            ok, ours = None, "n/a (no learning curve)"
+            ours = "n/a (no learning curve)"
         elif not math.isfinite(r.plateau_min):
-            ok, ours = None, "n/a (the median curve ends at 0)"
+            ours = "n/a (the median curve ends at 0)"
         elif r.last_min < target - 1e-9:
-            ok = None
             ours = (f"{num(r.plateau_min, 1)} min (training ended at {num(r.last_min, 1)} min, before the "
                     "paper's plateau)")
         else:
-            ok = abs(r.plateau_min - target) <= PLATEAU_TOL_MIN + 1e-9
             ours = f"{num(r.plateau_min, 1)} min"
         out.append(Claim(f"plateau time with HER ({r.condition}, {pct(r.strength)})", pv.label("{:g}"), ours,
                          f"|ours - paper| <= {PLATEAU_TOL_MIN:g} min; n/a if our training is shorter than "
@@ -156,7 +201,7 @@ def _trained_claims(inp: ReportInputs) -> list[Claim]:
         part = runs[runs["condition"].isin(conds)]
         k, n = int(part["trained"].sum()), int(len(part))
         lo, hi = stats.wilson_interval(k, n)
-        ok = None if n == 0 else bool(lo - 1e-12 <= pv.number <= hi + 1e-12)
+        ok = None if n == 0 else fraction_inside(pv.number, lo, hi)
         ours = f"{k}/{n} = {num(k / n)} {interval(lo, hi)}" if n else "no runs"
         out.append(Claim(f"controllers successfully trained {label} (both strengths)", pv.label("{:.2f}"),
                          ours, "paper value inside our 95 % Wilson CI", verdict(ok)))
@@ -165,35 +210,28 @@ def _trained_claims(inp: ReportInputs) -> list[Claim]:
 
 def _coactivation_claims(inp: ReportInputs) -> list[Claim]:
     out = []
-    frac, n_cmd = results.extremes_pooled(inp.coact_extremes)
+    co = results.coactivation_pooled(inp.coact_extremes, inp.coact_nactive)
     ef, e3, m3 = paper.EXTREME_FRACTION, paper.COACTIVATION_EXACTLY_3, paper.COACTIVATION_MORE_THAN_3
     out.append(Claim("commands below 5 % or above 95 % (HER, pooled)", paper.EXTREME_FRACTION.label("{:.2f}"),
-                     f"{num(frac)} of {n_cmd} commands" if n_cmd else "no controller passed the > 90 % rule",
-                     f"|ours - {ef.number:.2f}| <= {FRACTION_TOL:.2f}",
-                     verdict(_within(frac, ef.number, FRACTION_TOL))))
-    dist = results.nactive_pooled(inp.coact_nactive)
-    have = bool(np.isfinite(dist.to_numpy(float)).all()) and float(dist.sum()) > 0
+                     f"{num(co.extreme_fraction)} of {co.n_commands} commands" if co.n_commands
+                     else "no controller passed the > 90 % rule",
+                     f"|ours - {ef.number:.2f}| <= {FRACTION_TOL:.2f}", verdict(extremes_ok(co.extreme_fraction))))
     h = results.her_only(inp.coact_nactive)
     modes = []
     for (c, s), g in h.groupby(["condition", "strength"], sort=True):
         if g["count"].sum() > 0:
             top = g.sort_values(["count", "n_active"], ascending=[False, True]).iloc[0]
             modes.append(f"{c} {pct(s)}: {int(top['n_active'])}")
-    mode = int(dist.idxmax()) if have else None
     out.append(Claim("mode of the number of coactive muscles (> 10 %)", paper.COACTIVATION_MODE.label("{:d}"),
-                     (f"{mode} (pooled; " + ", ".join(modes) + ")") if have else "no data",
-                     f"pooled mode == {paper.COACTIVATION_MODE.value}",
-                     verdict(None if mode is None else mode == paper.COACTIVATION_MODE.value)))
-    exactly = float(dist.loc[3]) if have else math.nan
-    more = float(dist.loc[4:].sum()) if have else math.nan
+                     (f"{co.mode} (pooled; " + ", ".join(modes) + ")") if co.mode is not None else "no data",
+                     f"pooled mode == {paper.COACTIVATION_MODE.value}", verdict(mode_ok(co.mode))))
+    have = co.mode is not None
     out.append(Claim("time steps with exactly 3 coactive muscles",
-                     paper.COACTIVATION_EXACTLY_3.label("{:.2f}"), num(exactly) if have else "no data",
-                     f"|ours - {e3.number:.2f}| <= {FRACTION_TOL:.2f}",
-                     verdict(_within(exactly, e3.number, FRACTION_TOL))))
+                     paper.COACTIVATION_EXACTLY_3.label("{:.2f}"), num(co.exactly_3) if have else "no data",
+                     f"|ours - {e3.number:.2f}| <= {FRACTION_TOL:.2f}", verdict(exactly_3_ok(co.exactly_3))))
     out.append(Claim("time steps with more than 3 coactive muscles",
-                     paper.COACTIVATION_MORE_THAN_3.label("{:.2f}"), num(more) if have else "no data",
-                     f"|ours - {m3.number:.2f}| <= {FRACTION_TOL:.2f}",
-                     verdict(_within(more, m3.number, FRACTION_TOL))))
+                     paper.COACTIVATION_MORE_THAN_3.label("{:.2f}"), num(co.more_than_3) if have else "no data",
+                     f"|ours - {m3.number:.2f}| <= {FRACTION_TOL:.2f}", verdict(more_than_3_ok(co.more_than_3))))
     return out
 
 

@@ -9,6 +9,7 @@ median, and ``n_value`` says how many runs had a value.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -211,6 +212,26 @@ def nactive_pooled(nactive: pd.DataFrame) -> pd.Series:
     counts = h.groupby("n_active")["count"].sum().reindex(range(7), fill_value=0).astype(float)
     total = counts.sum()
     return counts / total if total > 0 else counts * math.nan
+
+
+@dataclass(frozen=True)
+class CoactivationPooled:
+    """The coactivation quantities the paper states, pooled over HER conditions x strengths (fractions)."""
+
+    extreme_fraction: float
+    n_commands: int
+    mode: int | None
+    exactly_3: float
+    more_than_3: float
+
+
+def coactivation_pooled(extremes: pd.DataFrame, nactive: pd.DataFrame) -> CoactivationPooled:
+    """Extreme-command share, mode of the number of coactive muscles, shares of exactly 3 and of > 3."""
+    frac, n_cmd = extremes_pooled(extremes)
+    dist = nactive_pooled(nactive)
+    if not (bool(np.isfinite(dist.to_numpy(float)).all()) and float(dist.sum()) > 0):
+        return CoactivationPooled(frac, n_cmd, None, math.nan, math.nan)
+    return CoactivationPooled(frac, n_cmd, int(dist.idxmax()), float(dist.loc[3]), float(dist.loc[4:].sum()))
 
 
 def extremes_pooled(extremes: pd.DataFrame) -> tuple[float, int]:

@@ -26,7 +26,6 @@ is the rows where the baseline agrees and the reading differs.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,13 +34,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro import tables
+from armrepro import behaviour, tables
 from armrepro.report import claims, paper, results, stats
 from armrepro.report.inputs import OPTIONAL_TABLES, ReportInputs, read_table, under
 from armrepro.report.tables import interval, markdown, num, pct
 
 INDEX_FILE = "index.json"
-STILL_LABELS = ("parked on a joint stop", "motionless in the workspace")
+STILL_LABELS = (behaviour.PARKED, behaviour.MOTIONLESS)
 FAILED_STILL_MIN = 0.5
 
 
@@ -88,23 +87,20 @@ def _median_cell(values: np.ndarray, ok: bool | None, digits: int = 2, unit: str
 
 def _coactivation_cells(extremes: pd.DataFrame, nactive: pd.DataFrame, window: str) -> dict[str, Cell]:
     """The coactivation rows (extreme commands, mode, exactly 3) from one window's tables."""
-    out: dict[str, Cell] = {}
-    frac, n_cmd = results.extremes_pooled(extremes)
-    ef = paper.EXTREME_FRACTION.number
-    out[f"commands < 5 % or > 95 %, HER pooled{window} (paper {ef:.2f})"] = (
-        Cell(f"{num(frac)} ({n_cmd} commands)", claims.verdict(claims._within(frac, ef, claims.FRACTION_TOL)))
-        if n_cmd else Cell("no controller > 90 %", claims.NA))
-    dist = results.nactive_pooled(nactive)
-    have = bool(np.isfinite(dist.to_numpy(float)).all()) and float(dist.sum()) > 0
-    mode = int(dist.idxmax()) if have else None
-    out[f"mode of coactive muscles{window} (paper {paper.COACTIVATION_MODE.value})"] = (
-        Cell(str(mode), claims.verdict(mode == paper.COACTIVATION_MODE.value)) if have else Cell("no data", claims.NA))
-    e3 = paper.COACTIVATION_EXACTLY_3.number
-    exactly = float(dist.loc[3]) if have and 3 in dist.index else math.nan
-    out[f"steps with exactly 3 coactive{window} (paper {e3:.2f})"] = (
-        Cell(num(exactly), claims.verdict(claims._within(exactly, e3, claims.FRACTION_TOL))) if have
-        else Cell("no data", claims.NA))
-    return out
+    co = results.coactivation_pooled(extremes, nactive)
+    ef, e3, pm = paper.EXTREME_FRACTION.number, paper.COACTIVATION_EXACTLY_3.number, paper.COACTIVATION_MODE.value
+    no_data = Cell("no data", claims.NA)
+    return {
+        f"commands < 5 % or > 95 %, HER pooled{window} (paper {ef:.2f})":
+            Cell(f"{num(co.extreme_fraction)} ({co.n_commands} commands)",
+                 claims.verdict(claims.extremes_ok(co.extreme_fraction)))
+            if co.n_commands else Cell("no controller > 90 %", claims.NA),
+        f"mode of coactive muscles{window} (paper {pm})":
+            Cell(str(co.mode), claims.verdict(claims.mode_ok(co.mode))) if co.mode is not None else no_data,
+        f"steps with exactly 3 coactive{window} (paper {e3:.2f})":
+            Cell(num(co.exactly_3), claims.verdict(claims.exactly_3_ok(co.exactly_3))) if co.mode is not None
+            else no_data,
+    }
 
 
 def study_cells(inp: ReportInputs) -> dict[str, Cell]:
@@ -114,36 +110,30 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
     for r in results.table_i(runs).itertuples(index=False):
         if r.n == 0:
             continue
-        ok = bool(r.ci_lo - 1e-12 <= r.paper <= r.ci_hi + 1e-12)
         out[f"Table I: {r.condition}, {pct(r.strength)} (paper {r.paper_k}/{r.paper_n})"] = Cell(
-            f"{r.k}/{r.n} {interval(r.ci_lo, r.ci_hi)}", claims.verdict(ok))
+            f"{r.k}/{r.n} {interval(r.ci_lo, r.ci_hi)}", claims.verdict(claims.fraction_inside(r.paper, r.ci_lo, r.ci_hi)))
+    her_paper = paper.FINAL_SUCCESS_HER.text("{:.1f}")
+    no_her_paper = paper.FINAL_SUCCESS_NO_HER.text("{:.2f}")
+    ttt_paper = paper.FINAL_TIME_TO_TARGET_S.text("{:.1f}")
     fs = results.final_summary(runs, inp.eval_curves)
     for r in fs.itertuples(index=False):
         if r.n == 0:
             continue
         part = results.cell(runs, r.condition, r.strength)
         succ = part["fraction_success"].to_numpy(float)
-        med = float(np.median(succ)) if succ.size else math.nan
+        where = f"{r.condition}, {pct(r.strength)}"
         if r.condition in results.HER_CONDITIONS:
-            ok = None if not math.isfinite(med) else med >= claims.SUCCESS_HER_MIN - 1e-12
-            label = f"final success with HER: {r.condition}, {pct(r.strength)} (paper ≈ 1.0)"
-        else:
-            ok = claims._within(med, paper.FINAL_SUCCESS_NO_HER.number, claims.SUCCESS_NO_HER_TOL)
-            label = f"final success without HER: {r.condition}, {pct(r.strength)} (paper ≈ 0.10)"
-        out[label] = _median_cell(succ, ok)
-        if r.condition in results.HER_CONDITIONS:
-            ttt = part["ttt_median"].to_numpy(float)
-            fin = ttt[np.isfinite(ttt)]
-            m = float(np.median(fin)) if fin.size else math.nan
-            out[f"final time to target: {r.condition}, {pct(r.strength)} (paper ≈ 0.3 s)"] = _median_cell(
-                ttt, claims._within(m, paper.FINAL_TIME_TO_TARGET_S.number, claims.TTT_TOL_S), unit=" s")
+            out[f"final success with HER: {where} (paper {her_paper})"] = _median_cell(
+                succ, claims.success_her_ok(r.success_median))
+            out[f"final time to target: {where} (paper {ttt_paper})"] = _median_cell(
+                part["ttt_median"].to_numpy(float), claims.time_to_target_ok(r.ttt_median), unit=" s")
             pv = paper.PLATEAU_MINUTES[(r.condition, r.strength)].number
-            if math.isfinite(r.plateau_min) and r.last_min >= pv - 1e-9:
-                cell_ = Cell(f"{num(r.plateau_min, 1)} min",
-                             claims.verdict(abs(r.plateau_min - pv) <= claims.PLATEAU_TOL_MIN + 1e-9))
-            else:
-                cell_ = Cell("n/a", claims.NA)
-            out[f"plateau time: {r.condition}, {pct(r.strength)} (paper {pv:g} min)"] = cell_
+            ok = claims.plateau_ok(r.plateau_min, r.last_min, pv)
+            out[f"plateau time: {where} (paper {pv:g} min)"] = (
+                Cell(f"{num(r.plateau_min, 1)} min", claims.verdict(ok)) if ok is not None else Cell("n/a", claims.NA))
+        else:
+            out[f"final success without HER: {where} (paper {no_her_paper})"] = _median_cell(
+                succ, claims.success_no_her_ok(r.success_median))
     out.update(_coactivation_cells(inp.coact_extremes, inp.coact_nactive, ""))
     if len(inp.coact_nactive_move):
         out.update(_coactivation_cells(inp.coact_extremes_move, inp.coact_nactive_move, ", movement only"))

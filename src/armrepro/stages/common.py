@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import os
 import sys
 import time
 from dataclasses import dataclass
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence, TypeVar
 
@@ -251,6 +252,30 @@ def map_runs(fn: Callable[[T], R], items: Iterable[T], jobs: int, desc: str) -> 
                     bar.update(1)
     finally:
         bar.close()
+    return out
+
+
+def spawn_map(fn: Callable[[T], R], items: Iterable[T], jobs: int, name: str,
+              describe: Callable[[R], str] = lambda _: "done") -> list[R]:
+    """``[fn(x) for x in items]`` in ``jobs`` spawned processes (fresh interpreters, no torch or RNG state
+    shared), submitted in order, results in order; one stderr line per finished item (for long trainings)."""
+    items = list(items)
+    timer = Timer()
+    out: list[Any] = [None] * len(items)
+
+    def say(n: int, r: R) -> None:
+        print(f"{name}: [{n}/{len(items)}] {describe(r)} ({timer.seconds / 60:.1f} min)", file=sys.stderr)
+
+    if jobs <= 1 or len(items) <= 1:
+        for i, x in enumerate(items):
+            out[i] = fn(x)
+            say(i + 1, out[i])
+        return out
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
+        for n, f in enumerate(as_completed(futures), 1):
+            out[futures[f]] = f.result()
+            say(n, out[futures[f]])
     return out
 
 

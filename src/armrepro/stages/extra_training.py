@@ -18,10 +18,7 @@ skipped, so the stage can be stopped and rerun.
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import sys
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +26,8 @@ import pandas as pd
 
 from armrepro import tables
 from armrepro.runs.layout import RunKey
-from armrepro.stages.common import (Timer, at, inside, parser, run_frame, runs_root, select_runs, write_csv,
-                                    write_meta)
+from armrepro.stages.common import (Timer, at, inside, parser, run_frame, runs_root, select_runs, spawn_map,
+                                    write_csv, write_meta)
 from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import read_stage_table
 from armrepro.stages.staging import staged
@@ -69,21 +66,6 @@ def extend_group(args: tuple[list[GridRun], list[str], int]) -> list[dict[str, A
     return extend_runs([r.config for r in runs], [r.run_dir for r in runs], [Path(o) for o in outs], steps)
 
 
-def run_groups(items: Sequence[tuple[list[GridRun], list[str], int]], jobs: int) -> list[list[dict[str, Any]]]:
-    """:func:`extend_group` over ``items`` in ``jobs`` spawned processes; results in order."""
-    timer = Timer()
-    if jobs <= 1 or len(items) <= 1:
-        return [extend_group(x) for x in items]
-    out: list[Any] = [None] * len(items)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(extend_group, x): i for i, x in enumerate(items)}
-        for n, f in enumerate(as_completed(futures), 1):
-            out[futures[f]] = f.result()
-            print(f"extra_training: [{n}/{len(items)}] conditions done ({timer.seconds / 60:.1f} min)",
-                  file=sys.stderr)
-    return out
-
-
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = parser("python -m armrepro.stages.extra_training", __doc__.split("\n\n")[0],
@@ -103,6 +85,7 @@ def main(argv: list[str] | None = None) -> None:
                       a.keep_stale)
     study = sel.study(a.outputs, a.profile, a.study_backend)
     eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "extra_training", "evaluate")
+    classes = classify(eval_runs, a.borderline_max)
     picked = pick(eval_runs, a.borderline_max, a.max_per_class) if a.max_per_class else eval_runs.iloc[0:0]
     by_key = {r.key: r for r in sel.runs}
     groups: dict[Path, list[tuple[GridRun, str]]] = {}
@@ -118,7 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     if n:
         print(f"extra_training: {n} controllers in {len(items)} conditions, +{items[0][2]} steps each",
               file=sys.stderr)
-    done = run_groups(items, a.jobs)
+    done = spawn_map(extend_group, items, a.jobs, "extra_training", lambda r: f"{len(r)} controllers trained on")
     rows = []
     for members, results in zip(groups.values(), done):
         for (run, cls), res in zip(members, results):
@@ -136,7 +119,7 @@ def main(argv: list[str] | None = None) -> None:
         write_meta(inside(out, tables.EXTRA_META, tables.EXTRA_DIR), {
             "profile": a.profile, "backend": a.study_backend, "max_per_class": a.max_per_class,
             "extra_fraction": a.extra_fraction, "borderline_max": a.borderline_max, "n_runs": len(rows),
-            "candidates": {c: int((classify(eval_runs, a.borderline_max) == c).sum()) for c in (FAILED, BORDERLINE)},
+            "candidates": {c: int((classes == c).sum()) for c in (FAILED, BORDERLINE)},
             "stage_wall_s": round(timer.seconds, 1)})
     print(f"extra_training: {len(rows)} controllers trained on in {timer.seconds / 60:.1f} min -> {study}")
 

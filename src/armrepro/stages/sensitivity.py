@@ -20,15 +20,14 @@ can be stopped and rerun. ``index.json`` (last) lists the studies, their tables 
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armrepro.stages.common import Timer, grid_overrides, runs_root, study_root, study_variant, write_meta
+from armrepro.stages.common import (Timer, grid_overrides, runs_root, spawn_map, study_root, study_variant,
+                                    write_meta)
 from armrepro.stages.defaults import StageParser, group_names
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
@@ -97,37 +96,17 @@ def train_queue(queue: Sequence[Sequence[GridRun]], jobs: int) -> None:
         return
     n_runs = sum(len(g) for g in queue)
     print(f"sensitivity: training {n_runs} runs in {len(queue)} conditions, {jobs} at a time", file=sys.stderr)
-    timer = Timer()
-    if jobs <= 1:
-        for i, g in enumerate(queue, 1):
-            print(f"sensitivity: [{i}/{len(queue)}] {train_group(g)} ({timer.seconds / 60:.1f} min)", file=sys.stderr)
-        return
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(train_group, list(g)) for g in queue]
-        for i, f in enumerate(as_completed(futures), 1):
-            print(f"sensitivity: [{i}/{len(queue)}] {f.result()} ({timer.seconds / 60:.1f} min)", file=sys.stderr)
+    spawn_map(train_group, [list(g) for g in queue], jobs, "sensitivity", str)
 
 
-def evaluate_study(st: Study, common: list[str]) -> None:
+def evaluate_study(st: Study, common: list[str], jobs: int) -> None:
     """Run the evaluate, robustness, coactivation and behaviour stages on one study (their defaults: params.yaml)."""
     from armrepro.stages import behaviour, coactivation, evaluate, robustness
 
-    evaluate.main([*common, *st.stage_args()])
-    robustness.main([*common, *st.stage_args()])
-    coactivation.main([*_without_jobs(common), *st.stage_args()])
-    behaviour.main([*_without_jobs(common), *st.stage_args()])
-
-
-def _without_jobs(common: list[str]) -> list[str]:
-    out, skip = [], False
-    for x in common:
-        if skip:
-            skip = False
-        elif x == "--jobs":
-            skip = True
-        else:
-            out.append(x)
-    return out
+    evaluate.main([*common, "--jobs", str(jobs), *st.stage_args()])
+    robustness.main([*common, "--jobs", str(jobs), *st.stage_args()])
+    coactivation.main([*common, *st.stage_args()])  # one process: these read tables, they train nothing
+    behaviour.main([*common, *st.stage_args()])
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -159,11 +138,10 @@ def main(argv: list[str] | None = None) -> None:
     queue = training_queue(a.profile, a.backend, a.root, plan)
     train_queue(queue, a.jobs)
     train_min = timer.seconds / 60
-    common = ["--profile", a.profile, "--backend", a.backend, "--outputs", str(a.root), "--jobs", str(a.jobs),
-              "--params", str(a.params)]
+    common = ["--profile", a.profile, "--backend", a.backend, "--outputs", str(a.root), "--params", str(a.params)]
     entries: list[dict[str, Any]] = []
     for st in plan:
-        evaluate_study(st, common)
+        evaluate_study(st, common, a.jobs)
         grid = expand_grid(a.profile, grid_overrides(a.root, a.profile, a.backend, list(st.overrides)))
         entries.append({"name": st.name, "overrides": list(st.overrides),
                         "study": study_root(a.root, a.profile, a.backend, study_variant(grid)).as_posix(),
