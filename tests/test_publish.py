@@ -24,9 +24,12 @@ def study(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     (tmp_path / "src").mkdir()
     (tmp_path / "src" / "code.py").write_text("x = 1\n")
     (tmp_path / "README.md").write_text(f"# x\n\nintro\n\n{publish.BEGIN}\nold\n{publish.END}\n\n## More\n")
+    (tmp_path / "params.yaml").write_text("profile: quick\nsensitivity:\n  n-seeds: 0\n  strengths: [1.0]\n")
     _git(tmp_path, "init", "-q")
     _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "add", "-A")
     _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "commit", "-qm", "code")
+    # as `dvc exp run -S profile=paper -S sensitivity.n-seeds=8` leaves it
+    (tmp_path / "params.yaml").write_text("profile: paper\nsensitivity:\n  n-seeds: 8\n  strengths: [1.0]\n")
     s = tmp_path / "outputs" / "paper" / "batched"
     (s / "eval" / "logs").mkdir(parents=True)
     (s / "figures").mkdir()
@@ -55,6 +58,11 @@ def test_publish_copies_small_tables_and_figures_stamps_and_fills_the_readme(stu
     assert stamp["git_commit"] == head and stamp["profile"] == "paper" and stamp["backend"] == "batched"
     assert stamp["n_runs"] == 32 and stamp["machine"]["cores"] and "eval/reaches.csv" in stamp["left_out"][0]
     assert head[:12] in (out / "STAMP.md").read_text()
+    # the parameters as run are kept beside the results, and what differs from the committed ones is stamped
+    assert (out / "params.yaml").read_text() == (tmp_path / "params.yaml").read_text()
+    assert stamp["params_changed"] == {"profile": ["quick", "paper"], "sensitivity.n-seeds": [0, 8]}
+    assert "`sensitivity.n-seeds` 0 → 8" in (out / "STAMP.md").read_text()
+    assert stamp["regenerate"].startswith("cp results/paper/params.yaml params.yaml && dvc repro")
     readme = (tmp_path / "README.md").read_text()
     assert "old" not in readme and readme.endswith("## More\n") and "results/paper/report.md" in readme
     assert "0.50 (paper 0.34)" in readme  # Table I grid: 2 of 4 DDPG at 100 % trained, beside the paper's
@@ -73,5 +81,9 @@ def test_publish_refuses_partial_stale_or_uncommitted(study: Path, tmp_path: Pat
     assert publish.main([]) == 1
     assert "uncommitted changes to code or configuration: src/code.py" in capsys.readouterr().err
     assert not (tmp_path / "results").exists()
+    (tmp_path / "params.yaml").write_text("profile: quick\n")
+    assert publish.main(["--allow-dirty"]) == 1
+    assert "params.yaml says profile 'quick', not 'paper'" in capsys.readouterr().err
+    (tmp_path / "params.yaml").write_text("profile: paper\n")
     assert publish.main(["--allow-dirty"]) == 0
     assert json.loads((tmp_path / "results" / "paper" / "stamp.json").read_text())["git_commit"].endswith("-dirty")

@@ -11,9 +11,12 @@ them: git commit, profile, backend, the code fingerprint of the runs, machine an
 file gets the headline Table I and the link.
 
 It refuses (exit 1, saying why) when the study is partial or holds stale runs, when the runs were
-trained by other code than the current one, or when the working tree has uncommitted changes to
-the code or configuration (the stamp's commit would then not be the code that ran): the published
-results are always those of a full run of the code at the stamped commit.
+trained by other code than the current one, when the working tree has uncommitted changes to
+the code or configuration (the stamp's commit would then not be the code that ran), or when
+params.yaml names another profile: the published results are always those of a full run of the
+code at the stamped commit. The parameters may differ from the committed params.yaml (``dvc exp
+run -S profile=paper`` edits it in place): params.yaml and dvc.lock are copied beside the results
+and the stamp lists every changed key.
 """
 
 from __future__ import annotations
@@ -30,7 +33,10 @@ from pathlib import Path
 from typing import Any
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
-CODE_PATHS = ("src", "conf", "params.yaml", "dvc.yaml", "pyproject.toml")
+CODE_PATHS = ("src", "conf", "dvc.yaml", "pyproject.toml")
+#: the pipeline's parameters as they ran (``dvc exp run -S`` edits params.yaml in place) and DVC's record
+#: of every stage's inputs, outputs and parameters: copied beside the results, their changes stamped
+RUN_RECORDS = ("params.yaml", "dvc.lock")
 STAGE_DIRS = ("eval", "shrink_target", "coactivation", "behaviour", "extra_training", "robustness",
               "backend_compare")
 
@@ -63,6 +69,25 @@ def git_state(repo: Path) -> tuple[str | None, list[str]]:
     commit = run("rev-parse", "HEAD").strip() or None
     dirty = [line[3:] for line in run("status", "--porcelain", "--", *CODE_PATHS).splitlines() if line.strip()]
     return commit, dirty
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def params_changes(repo: Path, params: Path) -> dict[str, list[Any]]:
+    """Keys of ``params`` whose value differs from the committed params.yaml: {key: [committed, as run]}."""
+    import yaml
+
+    committed = subprocess.run(["git", "-C", str(repo), "show", f"HEAD:{params.name}"], capture_output=True,
+                               text=True, timeout=10, check=False).stdout
+    old, new = _flat(yaml.safe_load(committed) or {}), _flat(yaml.safe_load(params.read_text()) or {})
+    return {k: [old.get(k), new.get(k)] for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)}
 
 
 def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: list[str]) -> list[str]:
@@ -135,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     import pandas as pd
+    import yaml
 
     from armrepro.report import results as R
     from armrepro.report import tables as T
@@ -147,6 +173,12 @@ def main(argv: list[str] | None = None) -> int:
     commit, dirty = git_state(Path.cwd())
     fp = code_fingerprint()["id"]
     why = problems(study, eval_meta, fp, [] if a.allow_dirty else dirty)
+    params = Path("params.yaml")
+    changes = params_changes(Path.cwd(), params) if params.is_file() else {}
+    ran = _flat(yaml.safe_load(params.read_text()) or {}) if params.is_file() else {}
+    if params.is_file() and ran.get("profile") != a.profile:
+        why.append(f"params.yaml says profile {ran.get('profile')!r}, not {a.profile!r}: publish with the params.yaml "
+                   "the study ran with (e.g. after `dvc exp run -S profile=paper`)")
     if not eval_meta:
         why.insert(0, f"{meta_path} not found: run the pipeline first (dvc repro)")
     if why:
@@ -160,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     if (study / "figures").is_dir():
         shutil.copytree(study / "figures", tmp / "figures")
     left = copy_tables(study, tmp, int(a.max_table_mb * 2**20))
+    for f in RUN_RECORDS:
+        if Path(f).is_file():
+            shutil.copy2(f, tmp / f)
     index_path = Path(a.sensitivity_root) / a.profile / a.backend / "index.json"
     index = json.loads(index_path.read_text()) if index_path.is_file() else None
     sens = []
@@ -175,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
              "runs_code_fingerprint": eval_meta.get("code_fingerprint"),
              "machine": machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
              "versions": library_versions(), "sensitivity_studies": sens, "left_out": left,
-             "regenerate": f"dvc repro (params.yaml profile: {a.profile}), then python -m armrepro.publish "
+             "params_changed": changes,
+             "regenerate": f"cp {dest.as_posix()}/params.yaml params.yaml && dvc repro && python -m armrepro.publish "
                            f"--profile {a.profile} --backend {a.backend} --readme README.md"}
     (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
     m = stamp["machine"]
@@ -186,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
         f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}",
         f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
         f"- date: {stamp['date']}",
+        "- parameters as run: `params.yaml` here (DVC's record of every stage: `dvc.lock`); changed from the "
+        "committed params.yaml: " + (", ".join(f"`{k}` {v[0]!r} → {v[1]!r}" for k, v in changes.items()) or "nothing"),
         f"- regenerate: `{stamp['regenerate']}`",
         "- not copied (too large; in the study's outputs): " + (", ".join(left) or "nothing"), ""]))
     shutil.rmtree(dest, ignore_errors=True)
