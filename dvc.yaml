@@ -284,6 +284,7 @@ stages:
       - pipeline
       - workers
       - evaluate
+      - shrink_target
       - coactivation
       - behaviour
       - robustness

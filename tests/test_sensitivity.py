@@ -76,6 +76,7 @@ def test_table_i_cell_and_no_her_success_verdicts() -> None:
     rows = [("td3", False, 1.0, i, 0.05 if i < 3 else 0.0) for i in range(8)]
     rows += [("td3", True, 1.0, i, 1.0) for i in range(8)]
     runs = _eval_runs(rows)
+    runs = runs.reindex(columns=list(dict.fromkeys([*runs.columns, *tables.EVAL_RUN_COLUMNS])))  # as evaluate writes
     curves = pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS)
     empty = {n: pd.DataFrame(columns=c) for n, c in (("coact_hist", tables.COACT_HIST_COLUMNS),
                                                      ("coact_extremes", tables.COACT_EXTREME_COLUMNS),
@@ -89,7 +90,15 @@ def test_table_i_cell_and_no_her_success_verdicts() -> None:
     s = cells["final success without HER: TD3, 100 % (paper ≈ 0.10)"]
     assert s.text.startswith("0.00 [0.00, 0.05] (n=8)") and s.verdict == claims.AGREES  # |0 - 0.1| <= 0.1
     assert cells["final time to target: TD3-HER, 100 % (paper ≈ 0.3 s)"].verdict == claims.AGREES
-    assert not any("50 %" in k for k in cells)  # no runs at 50 %: no rows
+    assert not any("50 %" in k for k in cells if not k.startswith("claim: "))  # no runs at 50 %: no rows
+    # every claim of the claims table is a row: the detailed ones above once, the others as "claim: ..."
+    names = [c.claim for c in claims.evaluate_claims(inp)]
+    for prefix in why.DETAILED_CLAIMS:
+        assert any(n.startswith(prefix) for n in names), prefix  # the list follows the claims table
+    other = [n for n in names if not n.startswith(why.DETAILED_CLAIMS)]
+    assert other and len([k for k in cells if k.startswith("claim: ")]) == len(other)
+    trained = next(v for k, v in cells.items() if k.startswith("claim: controllers successfully trained without HER"))
+    assert trained.text.startswith("3/8") and trained.verdict == claims.AGREES  # paper 67/128 = 0.52 inside [0.14, 0.69]
 
 
 def test_explanations_name_the_fix_and_its_cost() -> None:

@@ -19,6 +19,9 @@ the rules of :mod:`armrepro.report.claims` (the same tolerances):
   parked on a joint stop or motionless (behaviour stage), with its Wilson interval; agrees at >= 0.5
   ("tended to remain nearly motionless near the limits of motion").
 
+* every other claim of the claims table, with its value and verdict as that table computes them
+  (intervals where the claim has one), so that each claim that differs is measured against every reading.
+
 A reading *explains* a row when the baseline differs there and the reading agrees; what it *costs*
 is the rows where the baseline agrees and the reading differs.
 """
@@ -34,12 +37,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro import behaviour, tables
+from armrepro import behaviour
 from armrepro.report import claims, paper, results, stats
-from armrepro.report.inputs import OPTIONAL_TABLES, ReportInputs, read_table, under
+from armrepro.report import inputs
+from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import interval, markdown, num, pct
 
 INDEX_FILE = "index.json"
+#: claims of the claims table that this section reports in detail, with intervals (rows above); every
+#: other claim gets a row of its own, the claims table's value and verdict
+DETAILED_CLAIMS = ("final success with HER", "final success without HER", "final time to target with HER",
+                   "plateau time with HER", "commands below 5 % or above 95 %", "mode of the number of coactive",
+                   "time steps with exactly 3")
 STILL_LABELS = (behaviour.PARKED, behaviour.MOTIONLESS)
 FAILED_STILL_MIN = 0.5
 
@@ -62,18 +71,8 @@ class StudyResult:
 
 
 def load_study(study: Path) -> ReportInputs:
-    """The tables of one sensitivity study (evaluate, coactivation, behaviour; no shrinking targets)."""
-    need = {"eval_runs": (tables.EVAL_RUNS, tables.EVAL_RUN_COLUMNS, "evaluate"),
-            "eval_curves": (tables.EVAL_CURVES, tables.EVAL_CURVE_COLUMNS, "evaluate"),
-            "coact_hist": (tables.COACT_HIST, tables.COACT_HIST_COLUMNS, "coactivation"),
-            "coact_extremes": (tables.COACT_EXTREMES, tables.COACT_EXTREME_COLUMNS, "coactivation"),
-            "coact_nactive": (tables.COACT_NACTIVE, tables.COACT_NACTIVE_COLUMNS, "coactivation")}
-    frames = {k: read_table(under(p, study), cols, st) for k, (p, cols, st) in need.items()}
-    opt = {k: read_table(under(p, study), cols, st) for k, (p, cols, st) in OPTIONAL_TABLES.items()
-           if k in ("behav_runs", "eval_reaches", "coact_extremes_move", "coact_nactive_move")
-           and under(p, study).is_file()}
-    return ReportInputs(outputs=study, shrink_runs=pd.DataFrame(columns=tables.SHRINK_RUN_COLUMNS),
-                        **frames, **opt)
+    """The tables of one sensitivity study (the main study's stages: :func:`armrepro.report.inputs.load`)."""
+    return inputs.load(study)
 
 
 def _median_cell(values: np.ndarray, ok: bool | None, digits: int = 2, unit: str = "") -> Cell:
@@ -145,6 +144,9 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
         out["untrained controllers holding the hand still (paper: \"nearly motionless\")"] = (
             Cell(f"{k}/{n} {interval(lo, hi)}", claims.verdict(k / n >= FAILED_STILL_MIN - 1e-12)) if n
             else Cell("no untrained controller", claims.NA))
+    for c in claims.evaluate_claims(inp):
+        if not c.claim.startswith(DETAILED_CLAIMS):
+            out[f"claim: {c.claim} ({c.paper.removeprefix('paper: ')})"] = Cell(c.ours, c.verdict)
     return out
 
 

@@ -5,7 +5,7 @@
 A *reading* (``conf/reading/``, docs/fidelity.md) is one way to read a sentence the paper leaves
 open. For the baseline and for each reading this stage trains ``--n-seeds`` seeds (0 ..
 n-1) of the four conditions at each of ``--strengths``, with the profile's budget, and evaluates
-them with the main study's own stages (evaluate, robustness, coactivation, behaviour), so every number is
+them with the main study's own stages (evaluate, shrink-target, robustness, coactivation, behaviour), so every number is
 computed by the same code as the main study's. ``--n-seeds 0`` turns the stage off (the quick
 default): it then writes only an index saying so.
 
@@ -100,10 +100,12 @@ def train_queue(queue: Sequence[Sequence[GridRun]], jobs: int) -> None:
 
 
 def evaluate_study(st: Study, common: list[str], jobs: int) -> None:
-    """Run the evaluate, robustness, coactivation and behaviour stages on one study (their defaults: params.yaml)."""
-    from armrepro.stages import behaviour, coactivation, evaluate, robustness
+    """Run the main study's evaluation stages on one study: evaluate, shrink-target, robustness, coactivation,
+    behaviour (their defaults: params.yaml), so that every claim of the report can be checked per reading."""
+    from armrepro.stages import behaviour, coactivation, evaluate, robustness, shrink_target
 
     evaluate.main([*common, "--jobs", str(jobs), *st.stage_args()])
+    shrink_target.main([*common, "--jobs", str(jobs), *st.stage_args()])
     robustness.main([*common, "--jobs", str(jobs), *st.stage_args()])
     coactivation.main([*common, *st.stage_args()])  # one process: these read tables, they train nothing
     behaviour.main([*common, *st.stage_args()])
