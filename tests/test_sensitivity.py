@@ -144,3 +144,39 @@ def test_movement_window_keeps_steps_up_to_the_time_to_target() -> None:
     assert movement_mask(steps, reaches).tolist() == [True, True, False, False, True, True, True, True]
     start = pd.DataFrame({"reach": [0], "success": [True], "time_to_target": [0.0]})  # started inside
     assert not movement_mask(steps[steps["reach"] == 0], start).any()
+
+
+def test_combination_study_supersedes_its_single_reading_and_is_reported_beside_the_main_study() -> None:
+    from armrepro.report.inputs import ReportInputs
+    from armrepro import tables
+    from armrepro.stages import sensitivity
+
+    assert sensitivity.combination_study([]) is None and sensitivity.combination_study(["baseline"]) is None
+    combo = sensitivity.combination_study(["joint-damping", "action-noise", "action-noise"])
+    assert combo is not None and combo.name == "combination action-noise+joint-damping"
+    assert combo.overrides == ("reading=[action-noise,joint-damping]",)  # the whole grid: no seed or strength
+    # a one-reading combination has that reading's study directory (the whole grid supersedes its subset)
+    plan = sensitivity.studies(["joint-damping", "action-noise"], 2, [1.0])
+    one = sensitivity.combination_study(["joint-damping"])
+    dirs = {st.name: sensitivity._study_dir("outputs/sensitivity", "smoke", "batched", st) for st in [*plan, one]}
+    assert dirs["joint-damping"] == dirs["combination joint-damping"] != dirs["action-noise"]
+
+    def inputs(k_td3: int) -> ReportInputs:
+        rows = [("td3", False, 1.0, i, 0.5 if i < k_td3 else 0.0) for i in range(8)]
+        runs = _eval_runs(rows)
+        empty = {n: pd.DataFrame(columns=c) for n, c in (("coact_hist", tables.COACT_HIST_COLUMNS),
+                                                         ("coact_extremes", tables.COACT_EXTREME_COLUMNS),
+                                                         ("coact_nactive", tables.COACT_NACTIVE_COLUMNS))}
+        return ReportInputs(outputs=Path("."), eval_runs=runs, eval_curves=pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS),
+                            shrink_runs=pd.DataFrame(columns=tables.SHRINK_RUN_COLUMNS), **empty)
+
+    A, D = claims.AGREES, claims.DIFFERS
+    main = StudyResult("main study (8 runs)", 8, {"Table I": Cell("2/8", D), "ttt": Cell("0.15 s", D), "x": Cell("1", A)})
+    comb = StudyResult("combination a+b", 8, {"Table I": Cell("6/8", A), "ttt": Cell("0.15 s", D), "x": Cell("2", D)})
+    lines = why.combination_lines(inputs(2), [main, comb], {"name": "combination a+b", "combination": True}, inputs(6))
+    text = "\n".join(lines)
+    assert "agrees with the paper on 1 of the 3 rows both studies measure; the main study (the current default) on 1" in text
+    assert "It brings into agreement: Table I." in text and "It loses: x." in text
+    row = next(l for l in text.splitlines() if l.startswith("| 100 %") and "| TD3 " in l)  # the Table I row
+    assert [c.strip()[:5] for c in row.strip("|").split("|")] == ["100 %", "TD3", "2/8 [", "6/8 [", "24/32"]
+    assert "Not trained" in why.combination_lines(inputs(2), [main], None, None)[2]

@@ -232,8 +232,40 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
     rank = ranking(cols)
     out += ["### Readings ranked by rows in agreement", "",
             markdown(["study", "agrees", "differs", "n/a", "runs"], rank.itertuples(index=False, name=None)), ""]
+    entry = next((st for st in index.get("studies", []) if st.get("combination")), None)
+    out += combination_lines(main, cols, entry, load_study(Path(entry["study"])) if entry else None)
     return out
 
 
-__all__ = ["Cell", "StudyResult", "compute", "explanations", "load_study", "ranking", "read_index", "section",
+def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: dict[str, Any] | None,
+                      combo_inp: ReportInputs | None) -> list[str]:
+    """The combination study (index ``entry``, its tables ``combo_inp``) beside the main study (``cols[0]``)."""
+    out = ["### The best combination, on the whole grid", ""]
+    if entry is None or combo_inp is None:
+        return out + ["Not trained: set `sensitivity.combination` in params.yaml to the readings the ranking above "
+                      "favours; the stage then trains them together on the profile's whole grid.", ""]
+    combo = next(c for c in cols if c.name == entry["name"])
+    main_col = cols[0]
+    both = [k for k in combo.cells if k in main_col.cells]
+    n_main = sum(main_col.cells[k].verdict == claims.AGREES for k in both)
+    n_combo = sum(combo.cells[k].verdict == claims.AGREES for k in both)
+    gained = [k for k in both if combo.cells[k].verdict == claims.AGREES and main_col.cells[k].verdict == claims.DIFFERS]
+    lost = [k for k in both if combo.cells[k].verdict == claims.DIFFERS and main_col.cells[k].verdict == claims.AGREES]
+    t_main = results.table_i(main.eval_runs)
+    t_combo = results.table_i(combo_inp.eval_runs)
+    body = [[pct(a.strength), a.condition, f"{a.k}/{a.n} {interval(a.ci_lo, a.ci_hi)}",
+             f"{b.k}/{b.n} {interval(b.ci_lo, b.ci_hi)}", f"{a.paper_k}/{a.paper_n}"]
+            for a, b in zip(t_main.itertuples(index=False), t_combo.itertuples(index=False))]
+    return out + [
+        f"`{entry['name']}` ({combo.n_runs} runs) agrees with the paper on {n_combo} of the {len(both)} rows both "
+        f"studies measure; the main study (the current default) on {n_main}.", "",
+        "- It brings into agreement: " + ("; ".join(gained) or "nothing") + ".",
+        "- It loses: " + ("; ".join(lost) or "nothing") + ".", "",
+        "Table I, trained k/n with the Wilson 95 % interval:", "",
+        markdown(["force", "condition", "main study (default)", entry["name"], "paper"], body), "",
+        "Whether it becomes the default is a decision argued in docs/fidelity.md (\"Which reading is the "
+        "default\"); the old default stays one override away.", ""]
+
+
+__all__ = ["Cell", "StudyResult", "combination_lines", "compute", "explanations", "load_study", "ranking", "read_index", "section",
            "study_cells"]

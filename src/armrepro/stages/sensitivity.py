@@ -1,6 +1,7 @@
 """Stage ``sensitivity``: every reading of the paper's open points trained and evaluated beside a baseline of the same budget.
 
-    python -m armrepro.stages.sensitivity [--n-seeds 8] [--strengths 1.0] [--readings a b ...]   # defaults: params.yaml
+    python -m armrepro.stages.sensitivity [--n-seeds 8] [--strengths 1.0] [--readings a b ...] [--combination a b]
+    # defaults: params.yaml
 
 A *reading* (``conf/reading/``, docs/fidelity.md) is one way to read a sentence the paper leaves
 open. For the baseline and for each reading this stage trains ``--n-seeds`` seeds (0 ..
@@ -16,6 +17,10 @@ runs of that condition (the run directory is named by the readings that change t
 is trained once. Training is one queue over ``--jobs`` processes, costliest condition first;
 finished runs are skipped and crashed ones resume (the run driver's checkpoints), so the stage
 can be stopped and rerun. ``index.json`` (last) lists the studies, their tables and the cost.
+
+``--combination a b`` adds one more study: the readings a and b together on the profile's whole
+grid (every seed and strength: 256 runs on the paper profile), the candidate for a new default,
+to be read beside the main study (the report's "Why our numbers differ").
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from armrepro.stages.grid import GridRun, expand_grid, split_finished
 INDEX_FILE = "index.json"
 REQUEST_FILE = "request.json"  # in the runs' root: what the stage was last asked for
 BASELINE = "baseline"
+COMBINATION_PREFIX = "combination "  # the name of the combination study: "combination a+b"
 
 
 @dataclass(frozen=True)
@@ -59,6 +65,14 @@ def studies(readings: Sequence[str], n_seeds: int, strengths: Sequence[float]) -
     if len(set(names)) != len(names):
         raise ValueError(f"a reading is listed twice: {list(readings)}")
     return [Study(BASELINE, grid)] + [Study(r, (*grid, f"reading=[{r}]")) for r in names]
+
+
+def combination_study(readings: Sequence[str]) -> Study | None:
+    """The readings together on the profile's whole grid (no seed or strength restriction); None if empty."""
+    names = sorted(dict.fromkeys(r for r in readings if r != BASELINE))
+    if not names:
+        return None
+    return Study(COMBINATION_PREFIX + "+".join(names), (f"reading=[{','.join(names)}]",))
 
 
 def training_queue(profile: str, backend: str, outputs: str | Path, plan: Sequence[Study]) -> list[list[GridRun]]:
@@ -121,22 +135,29 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_param("--n-seeds", type=int, help="seeds per condition and study; 0 = the stage is off")
     ap.add_param("--strengths", type=float, nargs="+", help="muscle strengths (fractions of F_max)")
     ap.add_param("--readings", nargs="+", help="readings of conf/reading/ to study beside the baseline")
+    ap.add_param("--combination", nargs="*", help="readings trained together on the profile's whole grid (none: off)")
     ap.add_param("--root", help="sensitivity outputs root (runs and tables below it)")
     a = ap.parse_args(argv)
     if a.n_seeds < 0 or a.jobs < 1 or any(not 0 < s <= 1 for s in a.strengths):
         ap.error("--n-seeds must be >= 0, --jobs >= 1 and every strength in (0, 1]")
-    _check_readings(ap, a.readings)
+    _check_readings(ap, [*a.readings, *a.combination])
     timer = Timer()
     index_path = study_root(a.root, a.profile, a.backend) / INDEX_FILE
     # the DVC output exists even when nothing is trained (n-seeds 0, the quick default)
     write_meta(runs_root(a.root, a.profile) / a.backend / REQUEST_FILE,
-               {"n_seeds": a.n_seeds, "strengths": list(a.strengths), "readings": list(a.readings)})
-    if a.n_seeds == 0:
+               {"n_seeds": a.n_seeds, "strengths": list(a.strengths), "readings": list(a.readings),
+                "combination": list(a.combination)})
+    combo = combination_study(a.combination)
+    if a.n_seeds == 0 and combo is None:
         write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": 0, "studies": [],
                                 "note": "sensitivity.n-seeds is 0: no sensitivity study (set it to 8 for one)"})
         print(f"sensitivity: off (n-seeds 0) -> {index_path}")
         return
-    plan = studies(a.readings, a.n_seeds, a.strengths)
+    plan = studies(a.readings, a.n_seeds, a.strengths) if a.n_seeds else []
+    if combo is not None:
+        # a one-reading combination has that reading's study directory: its whole grid supersedes the subset
+        where = _study_dir(a.root, a.profile, a.backend, combo)
+        plan = [st for st in plan if _study_dir(a.root, a.profile, a.backend, st) != where] + [combo]
     queue = training_queue(a.profile, a.backend, a.root, plan)
     train_queue(queue, a.jobs)
     train_min = timer.seconds / 60
@@ -144,16 +165,21 @@ def main(argv: list[str] | None = None) -> None:
     entries: list[dict[str, Any]] = []
     for st in plan:
         evaluate_study(st, common, a.jobs)
-        grid = expand_grid(a.profile, grid_overrides(a.root, a.profile, a.backend, list(st.overrides)))
-        entries.append({"name": st.name, "overrides": list(st.overrides),
-                        "study": study_root(a.root, a.profile, a.backend, study_variant(grid)).as_posix(),
-                        "n_runs": len(grid)})
+        entries.append({"name": st.name, "overrides": list(st.overrides), "combination": st is combo,
+                        "study": _study_dir(a.root, a.profile, a.backend, st).as_posix(),
+                        "n_runs": len(expand_grid(a.profile, grid_overrides(a.root, a.profile, a.backend,
+                                                                            list(st.overrides))))})
     write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
                             "strengths": list(a.strengths), "studies": entries,
                             "trained_runs": sum(len(g) for g in queue), "train_wall_min": round(train_min, 1),
                             "stage_wall_min": round(timer.seconds / 60, 1)})
     print(f"sensitivity: {len(plan)} studies ({a.n_seeds} seeds x {len(a.strengths)} strengths) in "
           f"{timer.seconds / 60:.1f} min -> {index_path}")
+
+
+def _study_dir(root: str | Path, profile: str, backend: str, st: Study) -> Path:
+    grid = expand_grid(profile, grid_overrides(root, profile, backend, list(st.overrides)))
+    return study_root(root, profile, backend, study_variant(grid))
 
 
 def _check_readings(ap: StageParser, readings: Sequence[str]) -> None:
