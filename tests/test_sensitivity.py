@@ -28,6 +28,23 @@ def test_studies_baseline_first_each_reading_over_the_same_grid() -> None:
         studies([], 0, [1.0])
 
 
+def test_a_larger_budget_for_one_reading_and_the_baseline_covers_it() -> None:
+    from armrepro.stages.sensitivity import parse_more
+
+    more = parse_more(["joint-damping=16@0.5,1.0", "action-noise=12"])
+    assert more == {"joint-damping": (16, (0.5, 1.0)), "action-noise": (12, ())}
+    plan = {s.name: s.overrides for s in studies(["action-noise", "joint-damping", "das3-hill"], 8, [1.0], more)}
+    assert plan[BASELINE] == ("seed=range(0,16)", "strength=1.0,0.5")  # the most seeds, every strength
+    assert plan["joint-damping"][:2] == ("seed=range(0,16)", "strength=0.5,1.0")
+    assert plan["action-noise"][:2] == ("seed=range(0,12)", "strength=1.0")  # strengths: the study's
+    assert plan["das3-hill"][:2] == ("seed=range(0,8)", "strength=1.0")
+    for bad in ("joint-damping", "joint-damping=0", "joint-damping=16@1.5", "=16", "x=y"):
+        with pytest.raises(ValueError, match="bad budget"):
+            parse_more([bad])
+    with pytest.raises(ValueError, match="not studied"):
+        studies(["das3-hill"], 8, [1.0], {"joint-damping": (16, ())})
+
+
 def test_queue_trains_a_run_shared_by_studies_once_costliest_first(tmp_path: Path) -> None:
     plan = studies(["shared-hparams"], 2, [1.0])
     queue = training_queue("smoke", "batched", tmp_path, plan)

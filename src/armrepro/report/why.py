@@ -215,6 +215,9 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
     cols = compute(main, index)
     rows = list(dict.fromkeys(k for c in cols for k in c.cells))
     strengths = ", ".join(pct(s) for s in index.get("strengths", []))
+    if index.get("more"):
+        strengths += (" (larger budgets, seeds@strengths: " + ", ".join(f"`{m}`" for m in index["more"])
+                      + "; the baseline covers them all)")
     out += [f"Each reading of `conf/reading/` (docs/fidelity.md) was trained with {index.get('n_seeds')} seeds per "
             f"condition at {strengths}, beside a baseline of the same budget, and evaluated by the main study's "
             "stages. A cell is our value with its 95 % interval and the verdict against the paper (rules: the "

@@ -1,6 +1,7 @@
 """Stage ``sensitivity``: every reading of the paper's open points trained and evaluated beside a baseline of the same budget.
 
-    python -m armrepro.stages.sensitivity [--n-seeds 8] [--strengths 1.0] [--readings a b ...] [--combination a b]
+    python -m armrepro.stages.sensitivity [--n-seeds 8] [--strengths 1.0] [--readings a b ...]
+        [--more a=16@0.5,1.0 ...] [--combination a b]
     # defaults: params.yaml
 
 A *reading* (``conf/reading/``, docs/fidelity.md) is one way to read a sentence the paper leaves
@@ -54,17 +55,57 @@ class Study:
         return [x for o in self.overrides for x in ("--override", o)]
 
 
-def studies(readings: Sequence[str], n_seeds: int, strengths: Sequence[float]) -> list[Study]:
-    """The baseline and one study per reading, each over seeds 0 .. n_seeds-1 at ``strengths``."""
+Budget = tuple[int, tuple[float, ...]]  # (seeds, strengths) of one study
+
+
+def parse_more(items: Sequence[str]) -> dict[str, Budget]:
+    """``["joint-damping=16@0.5,1.0", "action-noise=16"]`` -> {reading: (seeds, strengths or ())}."""
+    out: dict[str, Budget] = {}
+    for item in items:
+        name, sep, rest = item.partition("=")
+        seeds, _, strengths = rest.partition("@")
+        try:
+            n = int(seeds)
+            ss = tuple(float(x) for x in strengths.split(",")) if strengths else ()
+        except ValueError:
+            n, ss = -1, ()
+        if not sep or not name or n < 1 or any(not 0 < x <= 1 for x in ss):
+            raise ValueError(f"bad budget {item!r}: expected READING=SEEDS or READING=SEEDS@S1,S2 "
+                             "(seeds >= 1, strengths in (0, 1]), e.g. joint-damping=16@0.5,1.0")
+        out[name] = (n, ss)
+    return out
+
+
+def _grid(n_seeds: int, strengths: Sequence[float]) -> tuple[str, str]:
+    return (f"seed=range(0,{int(n_seeds)})", "strength=" + ",".join(repr(float(s)) for s in strengths))
+
+
+def studies(readings: Sequence[str], n_seeds: int, strengths: Sequence[float],
+            more: dict[str, Budget] | None = None) -> list[Study]:
+    """The baseline and one study per reading, each over seeds 0 .. n_seeds-1 at ``strengths``.
+
+    ``more`` gives a reading a larger budget (more seeds, other strengths: the issue's "16 seeds where
+    a reading moves a Table I cell, and 50 % force where the effect could depend on strength"); the
+    baseline then covers every budget (the most seeds, every strength), so each reading has its
+    comparison.
+    """
     if n_seeds < 1:
         raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
     if not strengths:
         raise ValueError("need at least one strength")
-    grid = (f"seed=range(0,{int(n_seeds)})", "strength=" + ",".join(repr(float(s)) for s in strengths))
     names = [r for r in readings if r != BASELINE]
     if len(set(names)) != len(names):
         raise ValueError(f"a reading is listed twice: {list(readings)}")
-    return [Study(BASELINE, grid)] + [Study(r, (*grid, f"reading=[{r}]")) for r in names]
+    more = dict(more or {})
+    unknown = sorted(set(more) - set(names))
+    if unknown:
+        raise ValueError(f"a budget is given for readings not studied: {unknown}")
+    budgets = {r: (max(n_seeds, more[r][0]), more[r][1] or tuple(strengths)) if r in more
+               else (n_seeds, tuple(strengths)) for r in names}
+    base_seeds = max([n_seeds, *(b[0] for b in budgets.values())])
+    base_strengths = list(dict.fromkeys(float(x) for b in [(0, tuple(strengths)), *budgets.values()] for x in b[1]))
+    return [Study(BASELINE, _grid(base_seeds, base_strengths))] + [
+        Study(r, (*_grid(*budgets[r]), f"reading=[{r}]")) for r in names]
 
 
 def combination_study(readings: Sequence[str]) -> Study | None:
@@ -135,25 +176,33 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_param("--n-seeds", type=int, help="seeds per condition and study; 0 = the stage is off")
     ap.add_param("--strengths", type=float, nargs="+", help="muscle strengths (fractions of F_max)")
     ap.add_param("--readings", nargs="+", help="readings of conf/reading/ to study beside the baseline")
+    ap.add_param("--more", nargs="*", help="larger budgets for some readings: READING=SEEDS[@S1,S2] (the baseline "
+                 "covers them all)")
     ap.add_param("--combination", nargs="*", help="readings trained together on the profile's whole grid (none: off)")
     ap.add_param("--root", help="sensitivity outputs root (runs and tables below it)")
     a = ap.parse_args(argv)
     if a.n_seeds < 0 or a.jobs < 1 or any(not 0 < s <= 1 for s in a.strengths):
         ap.error("--n-seeds must be >= 0, --jobs >= 1 and every strength in (0, 1]")
     _check_readings(ap, [*a.readings, *a.combination])
+    try:
+        more = parse_more(a.more)
+        if a.n_seeds:
+            studies(a.readings, a.n_seeds, a.strengths, more)
+    except ValueError as exc:
+        ap.error(str(exc))
     timer = Timer()
     index_path = study_root(a.root, a.profile, a.backend) / INDEX_FILE
     # the DVC output exists even when nothing is trained (n-seeds 0, the quick default)
     write_meta(runs_root(a.root, a.profile) / a.backend / REQUEST_FILE,
                {"n_seeds": a.n_seeds, "strengths": list(a.strengths), "readings": list(a.readings),
-                "combination": list(a.combination)})
+                "more": list(a.more), "combination": list(a.combination)})
     combo = combination_study(a.combination)
     if a.n_seeds == 0 and combo is None:
         write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": 0, "studies": [],
                                 "note": "sensitivity.n-seeds is 0: no sensitivity study (set it to 8 for one)"})
         print(f"sensitivity: off (n-seeds 0) -> {index_path}")
         return
-    plan = studies(a.readings, a.n_seeds, a.strengths) if a.n_seeds else []
+    plan = studies(a.readings, a.n_seeds, a.strengths, more) if a.n_seeds else []
     if combo is not None:
         # a one-reading combination has that reading's study directory: its whole grid supersedes the subset
         where = _study_dir(a.root, a.profile, a.backend, combo)
@@ -170,7 +219,7 @@ def main(argv: list[str] | None = None) -> None:
                         "n_runs": len(expand_grid(a.profile, grid_overrides(a.root, a.profile, a.backend,
                                                                             list(st.overrides))))})
     write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
-                            "strengths": list(a.strengths), "studies": entries,
+                            "strengths": list(a.strengths), "more": list(a.more), "studies": entries,
                             "trained_runs": sum(len(g) for g in queue), "train_wall_min": round(train_min, 1),
                             "stage_wall_min": round(timer.seconds / 60, 1)})
     print(f"sensitivity: {len(plan)} studies ({a.n_seeds} seeds x {len(a.strengths)} strengths) in "
