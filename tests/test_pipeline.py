@@ -25,7 +25,7 @@ def _env() -> dict[str, str]:
 
 def dvc(repo: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
     res = subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=repo, env=_env(),
-                         capture_output=True, text=True, timeout=1500)
+                         capture_output=True, text=True, timeout=3000)
     if check and res.returncode != 0:
         raise AssertionError(f"dvc {' '.join(args)} failed:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
     return res
@@ -43,14 +43,15 @@ def repo(tmp_path_factory) -> Path:
         "robustness": {"n-sequences": 2, "n-reaches": 6},
         "reference": {"backend": "batched", "n-seeds": 2},  # the comparison, end to end
         "extra_training": {"max-per-class": 1},  # the extra-training experiment, end to end
-        "sensitivity": {"n-seeds": 1, "readings": ["action-noise"]}})  # a smoke sensitivity study
+        # a smoke sensitivity study, and a combination on the whole grid (shared-hparams changes DDPG only)
+        "sensitivity": {"n-seeds": 1, "readings": ["action-noise"], "combination": ["shared-hparams"]}})
     first = dvc(dst, "repro")
     (dst / "first_repro.log").write_text(first.stdout)
     return dst
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1500)  # measured 402 s before the sensitivity and extra-training stages; the repo fixture's dvc repro included
+@pytest.mark.timeout(3000)  # 5 tests: 402 s before the sensitivity, extra-training and combination stages; 16 min with them, beside a 2-core training
 def test_every_stage_runs_and_the_report_is_complete(repo):
     out = (repo / "first_repro.log").read_text()
     assert ran_stages(out) == {"train", "evaluate", "shrink-target", "coactivation", "behaviour", "robustness",
@@ -90,6 +91,11 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
         assert len(sruns) == 4 and set(sruns["strength"]) == {1.0}, sub
     why = report[report.index("## Why our numbers differ"):]
     assert "| baseline" in why and "| action-noise" in why and "Not available" not in why.split("## ")[1]
+    index = yaml.safe_load((sens / "index.json").read_text())
+    combo = [st for st in index["studies"] if st["combination"]]
+    assert [(st["name"], st["n_runs"]) for st in combo] == [("combination shared-hparams", 16)]
+    assert len(pd.read_csv(repo / combo[0]["study"] / "eval" / "runs.csv")) == 16  # relative to the repo
+    assert "`combination shared-hparams` (16 runs) agrees with the paper on" in why
     extra = pd.read_csv(study / "extra_training" / "runs.csv")
     assert len(extra) >= 1 and set(extra["class"]) <= {"failed", "borderline"}
     assert (extra["steps"] == 2 * extra["steps_before"]).all()  # +1 x the smoke budget
