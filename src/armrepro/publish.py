@@ -175,9 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     why = problems(study, eval_meta, fp, [] if a.allow_dirty else dirty)
     params = Path("params.yaml")
     changes = params_changes(Path.cwd(), params) if params.is_file() else {}
-    ran = _flat(yaml.safe_load(params.read_text()) or {}) if params.is_file() else {}
-    if params.is_file() and ran.get("profile") != a.profile:
-        why.append(f"params.yaml says profile {ran.get('profile')!r}, not {a.profile!r}: publish with the params.yaml "
+    ran = (yaml.safe_load(params.read_text()) or {}).get("profile") if params.is_file() else a.profile
+    if ran != a.profile:
+        why.append(f"params.yaml says profile {ran!r}, not {a.profile!r}: publish with the params.yaml "
                    "the study ran with (e.g. after `dvc exp run -S profile=paper`)")
     if not eval_meta:
         why.insert(0, f"{meta_path} not found: run the pipeline first (dvc repro)")

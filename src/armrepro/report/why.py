@@ -68,6 +68,7 @@ class StudyResult:
     name: str
     n_runs: int
     cells: dict[str, Cell] = field(default_factory=dict)
+    inputs: ReportInputs | None = None  # the study's tables (None for hand-made columns)
 
 
 def load_study(study: Path) -> ReportInputs:
@@ -161,10 +162,10 @@ def read_index(path: Path) -> dict[str, Any] | None:
 
 def compute(main: ReportInputs, index: dict[str, Any]) -> list[StudyResult]:
     """The main study's column, then one per study of the index (baseline first)."""
-    cols = [StudyResult(f"main study ({len(main.eval_runs)} runs)", len(main.eval_runs), study_cells(main))]
+    cols = [StudyResult(f"main study ({len(main.eval_runs)} runs)", len(main.eval_runs), study_cells(main), main)]
     for st in index.get("studies", []):
         inp = load_study(Path(st["study"]))
-        cols.append(StudyResult(str(st["name"]), len(inp.eval_runs), study_cells(inp)))
+        cols.append(StudyResult(str(st["name"]), len(inp.eval_runs), study_cells(inp), inp))
     return cols
 
 
@@ -236,7 +237,8 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
     out += ["### Readings ranked by rows in agreement", "",
             markdown(["study", "agrees", "differs", "n/a", "runs"], rank.itertuples(index=False, name=None)), ""]
     entry = next((st for st in index.get("studies", []) if st.get("combination")), None)
-    out += combination_lines(main, cols, entry, load_study(Path(entry["study"])) if entry else None)
+    combo = next((c for c in cols if entry and c.name == entry["name"]), None)
+    out += combination_lines(main, cols, entry, combo.inputs if combo else None)
     return out
 
 

@@ -162,7 +162,7 @@ def evaluate_study(st: Study, common: list[str], jobs: int) -> None:
     evaluate.main([*common, "--jobs", str(jobs), *st.stage_args()])
     shrink_target.main([*common, "--jobs", str(jobs), *st.stage_args()])
     robustness.main([*common, "--jobs", str(jobs), *st.stage_args()])
-    coactivation.main([*common, *st.stage_args()])  # one process: these read tables, they train nothing
+    coactivation.main([*common, *st.stage_args()])  # these two take no --jobs: one process each
     behaviour.main([*common, *st.stage_args()])
 
 
@@ -203,10 +203,11 @@ def main(argv: list[str] | None = None) -> None:
         print(f"sensitivity: off (n-seeds 0) -> {index_path}")
         return
     plan = studies(a.readings, a.n_seeds, a.strengths, more) if a.n_seeds else []
+    grids = {st: _study_grid(a.root, a.profile, a.backend, st) for st in [*plan, *([combo] if combo else [])]}
+    where = {st: study_root(a.root, a.profile, a.backend, study_variant(g)) for st, g in grids.items()}
     if combo is not None:
         # a one-reading combination has that reading's study directory: its whole grid supersedes the subset
-        where = _study_dir(a.root, a.profile, a.backend, combo)
-        plan = [st for st in plan if _study_dir(a.root, a.profile, a.backend, st) != where] + [combo]
+        plan = [st for st in plan if where[st] != where[combo]] + [combo]
     queue = training_queue(a.profile, a.backend, a.root, plan)
     train_queue(queue, a.jobs)
     train_min = timer.seconds / 60
@@ -215,9 +216,7 @@ def main(argv: list[str] | None = None) -> None:
     for st in plan:
         evaluate_study(st, common, a.jobs)
         entries.append({"name": st.name, "overrides": list(st.overrides), "combination": st is combo,
-                        "study": _study_dir(a.root, a.profile, a.backend, st).as_posix(),
-                        "n_runs": len(expand_grid(a.profile, grid_overrides(a.root, a.profile, a.backend,
-                                                                            list(st.overrides))))})
+                        "study": where[st].as_posix(), "n_runs": len(grids[st])})
     write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
                             "strengths": list(a.strengths), "more": list(a.more), "studies": entries,
                             "trained_runs": sum(len(g) for g in queue), "train_wall_min": round(train_min, 1),
@@ -226,9 +225,13 @@ def main(argv: list[str] | None = None) -> None:
           f"{timer.seconds / 60:.1f} min -> {index_path}")
 
 
+def _study_grid(root: str | Path, profile: str, backend: str, st: Study) -> list[GridRun]:
+    return expand_grid(profile, grid_overrides(root, profile, backend, list(st.overrides)))
+
+
 def _study_dir(root: str | Path, profile: str, backend: str, st: Study) -> Path:
-    grid = expand_grid(profile, grid_overrides(root, profile, backend, list(st.overrides)))
-    return study_root(root, profile, backend, study_variant(grid))
+    """Where the tables of study ``st`` live (its runs' variant under the sensitivity root)."""
+    return study_root(root, profile, backend, study_variant(_study_grid(root, profile, backend, st)))
 
 
 def _check_readings(ap: StageParser, readings: Sequence[str]) -> None:
