@@ -108,6 +108,8 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
     cpu = float(runs["train_cpu_s"].astype(float).sum()) if len(runs) else math.nan
     stage_walls = {s: inp.meta.get(s, {}).get("stage_wall_s") for s in ("evaluate", "shrink_target",
                                                                          "coactivation")}
+    stage_walls |= {s: (m_ or {}).get("stage_wall_s") for s, m_ in (("behaviour", inp.behav_meta),
+                                                                    ("robustness", inp.robust_meta))}
     n_paper = int(paper.SEEDS_PER_CONDITION.number)
     n_cells = len(paper.CONDITIONS) * len(paper.STRENGTHS)
     expected = f"{m.get('expected_runs', T.NA)} / {m.get('finished_runs', T.NA)}"
@@ -123,7 +125,8 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
          paper.TOTAL_TIMESTEPS.label("{:d}")],
         ["evaluation reaches per controller", str(m.get("n_reaches", T.NA)),
          paper.EVAL_REACHES.label("{:d}")],
-        ["git commit", f"`{commit}`", ""],
+        ["code fingerprint of the runs (evaluate meta)", f"`{m.get('code_fingerprint') or 'unknown'}`", ""],
+        ["git commit (the first run's training; runs of one fingerprint may span commits)", f"`{commit}`", ""],
         ["total training compute (sum over runs)", f"wall {_fmt_hours(wall)}; CPU {_fmt_hours(cpu)}", ""],
         ["stage wall time", "; ".join(f"{k} {T.num(v, 1)} s" for k, v in stage_walls.items()
                                       if v is not None) or T.NA, ""],
