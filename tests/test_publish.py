@@ -66,6 +66,16 @@ def test_publish_copies_small_tables_and_figures_stamps_and_fills_the_readme(stu
     readme = (tmp_path / "README.md").read_text()
     assert "old" not in readme and readme.endswith("## More\n") and "results/paper/report.md" in readme
     assert "0.50 (paper 0.34)" in readme  # Table I grid: 2 of 4 DDPG at 100 % trained, beside the paper's
+    # what the published study does not hold yet is said in the block
+    assert "readings studies: none yet; extra training (§IV.A): not yet run." in readme
+    assert stamp["extra_training_runs"] == 0 and "extra-training controllers: 0" in (out / "STAMP.md").read_text()
+
+
+def test_publish_names_the_extra_training_it_holds(study: Path, tmp_path: Path) -> None:
+    (study / "extra_training").mkdir()
+    (study / "extra_training" / "meta.json").write_text(json.dumps({"n_runs": 5, "max_per_class": 3}))
+    assert publish.main(["--readme", "README.md"]) == 0
+    assert "extra training (§IV.A): 5 controllers." in (tmp_path / "README.md").read_text()
 
 
 def test_publish_refuses_partial_stale_or_uncommitted(study: Path, tmp_path: Path, capsys) -> None:

@@ -127,6 +127,12 @@ def copy_tables(src: Path, dst: Path, max_bytes: int) -> list[str]:
     return left
 
 
+def _extra_runs(study: Path) -> int:
+    """Controllers the study's extra-training stage trained on (0 when it did not run)."""
+    meta = study / "extra_training" / "meta.json"
+    return int(json.loads(meta.read_text()).get("n_runs", 0)) if meta.is_file() else 0
+
+
 def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: str) -> str:
     """The README's results block: the link, the stamp line and Table I."""
     m = stamp["machine"]
@@ -134,8 +140,11 @@ def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: st
         BEGIN,
         f"**Results of the {profile} profile** ([report]({rel_dest}/report.md), [stamp]({rel_dest}/STAMP.md)): "
         f"{stamp['n_runs']} runs, backend {stamp['backend']}, code at commit `{(stamp['git_commit'] or '?')[:12]}`, "
-        f"{m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}. Table I, fraction of controllers trained, ours "
-        "(the paper's):", "", table_i, "", END])
+        f"{m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}; readings studies: "
+        f"{', '.join(stamp['sensitivity_studies']) or 'none yet'}; extra training (§IV.A): "
+        f"{stamp.get('extra_training_runs') or 'not yet run'}"
+        f"{' controllers' if stamp.get('extra_training_runs') else ''}. Table I, fraction of controllers trained, "
+        "ours (the paper's):", "", table_i, "", END])
 
 
 def replace_block(text: str, block: str) -> str:
@@ -210,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
              "runs_code_fingerprint": eval_meta.get("code_fingerprint"),
              "machine": machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
              "versions": library_versions(), "sensitivity_studies": sens, "left_out": left,
-             "params_changed": changes,
+             "params_changed": changes, "extra_training_runs": _extra_runs(study),
              "regenerate": f"cp {dest.as_posix()}/params.yaml params.yaml && dvc repro && python -m armrepro.publish "
                            f"--profile {a.profile} --backend {a.backend} --readme README.md"}
     (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
@@ -219,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         f"# Results: {a.profile} profile, {a.backend} backend", "",
         f"- produced by the code at commit `{stamp['git_commit']}` (runs' code fingerprint "
         f"`{stamp['runs_code_fingerprint']}`)",
-        f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}",
+        f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}; extra-training controllers: "
+        f"{stamp['extra_training_runs']}",
         f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
         f"- date: {stamp['date']}",
         "- parameters as run: `params.yaml` here (DVC's record of every stage: `dvc.lock`); changed from the "
