@@ -223,6 +223,7 @@ def make_outputs(root: Path, *, partial: bool = False, coact: bool = True, logs:
         tables.EVAL_META: {"profile": "paper", "n_seeds": N_SEEDS, "n_reaches": 20,
                            "expected_runs": len(runs) + len(missing), "finished_runs": len(runs),
                            "missing_runs": missing, "partial": partial, "git_commit": "abc1234",
+                           "code_fingerprint": "f00dfeedf00dfeed",
                            "versions": {"numpy": np.__version__, "python": "3.11"}, "stage_wall_s": 12.5},
         tables.SHRINK_META: {"profile": "paper", "missing_runs": missing, "partial": partial,
                              "stage_wall_s": 3.0},

@@ -44,6 +44,8 @@ def test_report_has_every_section(built: tuple[Path, str]) -> None:
         assert heading in text, heading
     assert "WARNING" not in text
     assert "`abc1234`" in text and "| numpy" in text and "paper" in section(text, "## Run set")
+    row = [ln for ln in section(text, "## Run set").splitlines() if "code fingerprint of the runs" in ln]
+    assert len(row) == 1 and "`f00dfeedf00dfeed`" in row[0]  # the runs' code identity, from the evaluate meta
 
 
 def test_report_opens_with_fig1_drawn_from_our_parameters(built: tuple[Path, str]) -> None:
