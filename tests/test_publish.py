@@ -97,3 +97,82 @@ def test_publish_refuses_partial_stale_or_uncommitted(study: Path, tmp_path: Pat
     (tmp_path / "params.yaml").write_text("profile: paper\n")
     assert publish.main(["--allow-dirty"]) == 0
     assert json.loads((tmp_path / "results" / "paper" / "stamp.json").read_text())["git_commit"].endswith("-dirty")
+
+
+def _sensitivity(tmp_path: Path, fingerprint: str, partial: bool = False) -> Path:
+    """A finished (fake) readings study under outputs/sensitivity/paper/batched: index.json and two studies."""
+    root = tmp_path / "outputs" / "sensitivity" / "paper" / "batched"
+    entries = []
+    for name, sub in (("baseline", ""), ("joint-damping", "reading=joint-damping")):
+        st = root / sub if sub else root
+        (st / "eval").mkdir(parents=True, exist_ok=True)
+        (st / "eval" / "runs.csv").write_text("algo,seed\nddpg,0\n")
+        (st / "eval" / "meta.json").write_text(json.dumps({"partial": partial, "missing_runs": ["x"] if partial else [],
+                                                          "stale_runs": [], "code_fingerprint": fingerprint}))
+        entries.append({"name": name, "study": st.relative_to(tmp_path).as_posix(), "n_runs": 32})
+    (root / "index.json").write_text(json.dumps({"profile": "paper", "backend": "batched", "n_seeds": 8,
+                                                 "strengths": [1.0], "studies": entries, "trained_runs": 64,
+                                                 "train_wall_min": 90.0, "stage_wall_min": 100.0}))
+    return root
+
+
+@pytest.fixture()
+def fake_section(monkeypatch: pytest.MonkeyPatch) -> list:
+    """why.section and the table loader replaced: the section's content is tested in test_report; here only
+    what publish does with it. Records the main-study directory the section was given."""
+    from armrepro.report import inputs, why
+
+    seen: list = []
+    monkeypatch.setattr(inputs, "load", lambda path: seen.append(Path(path)) or "main-inputs")
+    monkeypatch.setattr(why, "section", lambda main, index: ["## Why", "", f"rows of {len(index['studies'])} studies",
+                                                             f"main: {main}"])
+    return seen
+
+
+def test_publish_sensitivity_only_beside_the_published_main_study(study: Path, tmp_path: Path,
+                                                                  fake_section: list) -> None:
+    assert publish.main(["--readme", "README.md"]) == 0  # the main study first
+    main_report = (tmp_path / "results" / "paper" / "report.md").read_text()
+    _sensitivity(tmp_path, code_fingerprint()["id"])
+    assert publish.main(["--sensitivity-only", "--readme", "README.md"]) == 0
+    out = tmp_path / "results" / "paper" / "sensitivity"
+    assert (out / "index.json").is_file() and (out / "baseline" / "eval" / "runs.csv").is_file()
+    assert (out / "joint-damping" / "eval" / "runs.csv").is_file() and (out / "params.yaml").is_file()
+    assert fake_section == [tmp_path / "results" / "paper"] or fake_section == [Path("results/paper")]
+    text = (out / "why.md").read_text()
+    assert text.startswith("# Why our numbers differ") and "rows of 2 studies" in text and "main: main-inputs" in text
+    stamp = json.loads((out / "stamp.json").read_text())
+    assert stamp["studies"] == ["baseline", "joint-damping"] and stamp["n_runs"] == 64
+    assert stamp["code_fingerprint"] == code_fingerprint()["id"] and stamp["train_wall_min"] == 90.0
+    assert stamp["regenerate"].endswith("--sensitivity-only --profile paper --backend batched --readme README.md")
+    # the main study's results are untouched, and the README block gets a line for the readings study
+    assert (tmp_path / "results" / "paper" / "report.md").read_text() == main_report
+    readme = (tmp_path / "README.md").read_text()
+    assert "readings studies: published separately, below" in readme
+    assert "[why our numbers differ](results/paper/sensitivity/why.md)" in readme and "baseline, joint-damping" in readme
+    # a later publish of the main study (same code) whose outputs hold no readings study keeps the published one
+    (tmp_path / "outputs" / "sensitivity" / "paper" / "batched" / "index.json").unlink()
+    assert publish.main(["--readme", "README.md"]) == 0
+    assert (out / "why.md").read_text() == text and "sensitivity/why.md" in (tmp_path / "README.md").read_text()
+
+
+def test_publish_sensitivity_only_refuses_without_comparable_main_study_or_with_unfinished_studies(
+        study: Path, tmp_path: Path, fake_section: list, capsys) -> None:
+    fp = code_fingerprint()["id"]
+    _sensitivity(tmp_path, fp)
+    assert publish.main(["--sensitivity-only"]) == 1
+    assert "publish the main study first" in capsys.readouterr().err
+    assert publish.main([]) == 0
+    stamp_path = tmp_path / "results" / "paper" / "stamp.json"
+    stamp = json.loads(stamp_path.read_text())
+    stamp_path.write_text(json.dumps({**stamp, "runs_code_fingerprint": "other"}))
+    assert publish.main(["--sensitivity-only"]) == 1
+    assert "main study's runs are of code other" in capsys.readouterr().err
+    stamp_path.write_text(json.dumps(stamp))
+    _sensitivity(tmp_path, fp, partial=True)
+    assert publish.main(["--sensitivity-only"]) == 1
+    assert "study 'joint-damping': the study is partial (1 runs missing)" in capsys.readouterr().err
+    _sensitivity(tmp_path, "older")
+    assert publish.main(["--sensitivity-only"]) == 1
+    assert "study 'baseline': the runs were evaluated with code older" in capsys.readouterr().err
+    assert not (tmp_path / "results" / "paper" / "sensitivity" / "why.md").exists() and fake_section == []

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+SENSITIVITY_DIR = "sensitivity"  # the readings study's tables, under results/<profile>/
 CODE_PATHS = ("src", "conf", "dvc.yaml", "pyproject.toml")
 #: the pipeline's parameters as they ran (``dvc exp run -S`` edits params.yaml in place) and DVC's record
 #: of every stage's inputs, outputs and parameters: copied beside the results, their changes stamped
@@ -90,10 +91,11 @@ def params_changes(repo: Path, params: Path) -> dict[str, list[Any]]:
     return {k: [old.get(k), new.get(k)] for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)}
 
 
-def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: list[str]) -> list[str]:
+def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: list[str],
+             need_report: bool = True) -> list[str]:
     """Why the study cannot be published as a full run of the current code (empty: it can)."""
     out = []
-    if not (study / "report.md").is_file():
+    if need_report and not (study / "report.md").is_file():
         out.append(f"{study / 'report.md'} not found: run the pipeline first (dvc repro)")
     if eval_meta.get("partial") or eval_meta.get("missing_runs"):
         out.append(f"the study is partial ({len(eval_meta.get('missing_runs') or [])} runs missing)")
@@ -133,18 +135,27 @@ def _extra_runs(study: Path) -> int:
     return int(json.loads(meta.read_text()).get("n_runs", 0)) if meta.is_file() else 0
 
 
-def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: str) -> str:
-    """The README's results block: the link, the stamp line and Table I."""
+def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: str,
+                 sens_stamp: dict[str, Any] | None = None) -> str:
+    """The README's results block: the link, the stamp line, the readings study's line and Table I."""
     m = stamp["machine"]
-    return "\n".join([
+    studies = stamp["sensitivity_studies"]
+    lines = [
         BEGIN,
         f"**Results of the {profile} profile** ([report]({rel_dest}/report.md), [stamp]({rel_dest}/STAMP.md)): "
         f"{stamp['n_runs']} runs, backend {stamp['backend']}, code at commit `{(stamp['git_commit'] or '?')[:12]}`, "
         f"{m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}; readings studies: "
-        f"{', '.join(stamp['sensitivity_studies']) or 'none yet'}; extra training (§IV.A): "
-        f"{stamp.get('extra_training_runs') or 'not yet run'}"
+        f"{', '.join(studies) or ('published separately, below' if sens_stamp else 'none yet')}; "
+        f"extra training (§IV.A): {stamp.get('extra_training_runs') or 'not yet run'}"
         f"{' controllers' if stamp.get('extra_training_runs') else ''}. Table I, fraction of controllers trained, "
-        "ours (the paper's):", "", table_i, "", END])
+        "ours (the paper's):", "", table_i, ""]
+    if sens_stamp:
+        sm = sens_stamp["machine"]
+        lines += [f"**Readings measured** ([why our numbers differ]({rel_dest}/{SENSITIVITY_DIR}/why.md), "
+                  f"[stamp]({rel_dest}/{SENSITIVITY_DIR}/STAMP.md)): {', '.join(sens_stamp['studies'])}; "
+                  f"{sens_stamp['n_runs']} runs, code at commit `{(sens_stamp['git_commit'] or '?')[:12]}`, "
+                  f"{sm['cpu']} ({sm['cores']} cores), {sens_stamp['date'][:10]}.", ""]
+    return "\n".join([*lines, END])
 
 
 def replace_block(text: str, block: str) -> str:
@@ -166,7 +177,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--readme", default=None, help="README whose results block gets Table I (e.g. README.md)")
     ap.add_argument("--max-table-mb", type=float, default=2.0)
     ap.add_argument("--allow-dirty", action="store_true", help="publish despite uncommitted code changes (stamped)")
+    ap.add_argument("--sensitivity-only", action="store_true",
+                    help="publish only the readings study into <dest>/<profile>/sensitivity/, beside the main study "
+                         "already published there (which must come from runs of the same code)")
     a = ap.parse_args(argv)
+    if a.sensitivity_only:
+        return publish_sensitivity(a)
 
     import pandas as pd
     import yaml
@@ -213,6 +229,13 @@ def main(argv: list[str] | None = None) -> int:
         for st in index["studies"]:
             left += copy_tables(Path(st["study"]), tmp / "sensitivity" / st["name"], int(a.max_table_mb * 2**20))
             sens.append(st["name"])
+    kept = dest / SENSITIVITY_DIR / "stamp.json"
+    sens_stamp = json.loads(kept.read_text()) if not sens and kept.is_file() else None
+    if sens_stamp is not None and sens_stamp.get("code_fingerprint") == fp:
+        # a readings study published on its own (--sensitivity-only) of the same code stays beside the main study
+        shutil.copytree(dest / SENSITIVITY_DIR, tmp / SENSITIVITY_DIR)
+    else:
+        sens_stamp = None
     runs = normalize(pd.read_csv(study / "eval" / "runs.csv"))
     stamp = {"git_commit": (commit or "?") + ("-dirty" if dirty else ""), "profile": a.profile,
              "backend": a.backend, "n_runs": int(len(runs)), "code_fingerprint": fp,
@@ -240,9 +263,116 @@ def main(argv: list[str] | None = None) -> int:
     os.replace(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
-        block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(runs)))
+        block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(runs)), sens_stamp)
         readme.write_text(replace_block(readme.read_text(), block))
     print(f"publish: {study} -> {dest} ({stamp['n_runs']} runs, commit {stamp['git_commit'][:12]})")
+    return 0
+
+
+def sensitivity_problems(index: dict[str, Any] | None, index_path: Path, main_stamp: dict[str, Any] | None,
+                         main_dest: Path, fingerprint: str, dirty: list[str]) -> list[str]:
+    """Why the readings study cannot be published beside the published main study (empty: it can)."""
+    out = []
+    if main_stamp is None:
+        out.append(f"{main_dest / 'stamp.json'} not found: publish the main study first (make publish)")
+    elif main_stamp.get("runs_code_fingerprint") != fingerprint:
+        out.append(f"the published main study's runs are of code {main_stamp.get('runs_code_fingerprint')}, the "
+                   f"current code is {fingerprint}: its column would not be comparable")
+    if not index or not index.get("studies"):
+        out.append(f"{index_path} lists no studies: run the sensitivity stage first (sensitivity.n-seeds > 0)")
+        return out + (["uncommitted changes to code or configuration: " + ", ".join(dirty[:10])] if dirty else [])
+    for st in index["studies"]:
+        meta_path = Path(st["study"]) / "eval" / "meta.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        if not meta:
+            out.append(f"study {st['name']!r}: {meta_path} not found")
+            continue
+        out += [f"study {st['name']!r}: {p}" for p in problems(Path(st["study"]), meta, fingerprint, [], False)]
+    if dirty:
+        out.append("uncommitted changes to code or configuration: " + ", ".join(dirty[:10]))
+    return out
+
+
+def publish_sensitivity(a: argparse.Namespace) -> int:
+    """Publish the readings study alone into ``<dest>/<profile>/sensitivity/``: its tables, ``why.md`` (the
+    report's "Why our numbers differ", whose main-study column is read from the main study's published tables),
+    the run records and a stamp; the README block gets a line for it. Returns the exit status."""
+    import pandas as pd
+
+    from armrepro.report import inputs as I
+    from armrepro.report import results as R
+    from armrepro.report import tables as T
+    from armrepro.report import why
+    from armrepro.runs.identity import code_fingerprint, library_versions
+
+    main_dest = Path(a.dest) / a.profile
+    index_path = Path(a.sensitivity_root) / a.profile / a.backend / "index.json"
+    index = why.read_index(index_path)
+    stamp_path = main_dest / "stamp.json"
+    main_stamp = json.loads(stamp_path.read_text()) if stamp_path.is_file() else None
+    commit, dirty = git_state(Path.cwd())
+    fp = code_fingerprint()["id"]
+    why_not = sensitivity_problems(index, index_path, main_stamp, main_dest, fp, [] if a.allow_dirty else dirty)
+    if why_not:
+        print("publish: refused:\n  " + "\n  ".join(why_not), file=sys.stderr)
+        return 1
+    assert index is not None and main_stamp is not None
+    dest = main_dest / SENSITIVITY_DIR
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    shutil.copy2(index_path, tmp / "index.json")
+    left: list[str] = []
+    for st in index["studies"]:
+        left += copy_tables(Path(st["study"]), tmp / st["name"], int(a.max_table_mb * 2**20))
+    for f in RUN_RECORDS:
+        if Path(f).is_file():
+            shutil.copy2(f, tmp / f)
+    main_inp = I.load(main_dest)
+    names = [str(st["name"]) for st in index["studies"]]
+    stamp = {"git_commit": (commit or "?") + ("-dirty" if dirty else ""), "profile": a.profile,
+             "backend": a.backend, "studies": names, "code_fingerprint": fp,
+             "n_runs": int(sum(int(st.get("n_runs", 0)) for st in index["studies"])),
+             "trained_runs": index.get("trained_runs"), "train_wall_min": index.get("train_wall_min"),
+             "stage_wall_min": index.get("stage_wall_min"), "main_study_commit": main_stamp.get("git_commit"),
+             "machine": machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+             "versions": library_versions(), "left_out": left,
+             "params_changed": params_changes(Path.cwd(), Path("params.yaml")) if Path("params.yaml").is_file() else {},
+             "regenerate": f"cp {dest.as_posix()}/params.yaml params.yaml && dvc repro -s sensitivity && "
+                           f"python -m armrepro.publish --sensitivity-only --profile {a.profile} --backend "
+                           f"{a.backend} --readme README.md"}
+    m = stamp["machine"]
+    head = [f"# Why our numbers differ: the readings measured ({a.profile} profile, {a.backend} backend)", "",
+            f"Published on its own, beside the main study of `{main_dest.as_posix()}/` (commit "
+            f"`{str(main_stamp.get('git_commit'))[:12]}`): the column \"main study\" is read from that study's "
+            f"committed tables; every other column is a study of the sensitivity stage, trained and evaluated by the "
+            f"code at commit `{stamp['git_commit'][:12]}` (code fingerprint `{fp}`, the same as the main study's runs) "
+            f"on {m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}. Stage wall time "
+            f"{index.get('stage_wall_min')} min, of it training {index.get('train_wall_min')} min "
+            f"({index.get('trained_runs')} runs trained). Stamp: `STAMP.md`; each study's tables: `<study>/`.", ""]
+    body = why.section(main_inp, index)
+    (tmp / "why.md").write_text("\n".join(head + body[2:]) + "\n")
+    (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
+    changes = stamp["params_changed"]
+    (tmp / "STAMP.md").write_text("\n".join([
+        f"# Readings study: {a.profile} profile, {a.backend} backend", "",
+        f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
+        f"- studies: {', '.join(names)}; {stamp['n_runs']} runs ({stamp['trained_runs']} trained by this stage run)",
+        f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
+        f"- date: {stamp['date']}; stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
+        f"- main-study column of why.md: `{main_dest.as_posix()}/` (commit `{main_stamp.get('git_commit')}`)",
+        "- parameters as run: `params.yaml` here (`dvc.lock`: DVC's record); changed from the committed params.yaml: "
+        + (", ".join(f"`{k}` {v[0]!r} → {v[1]!r}" for k, v in changes.items()) or "nothing"),
+        f"- regenerate: `{stamp['regenerate']}`",
+        "- not copied (too large): " + (", ".join(left) or "nothing"), ""]))
+    shutil.rmtree(dest, ignore_errors=True)
+    os.replace(tmp, dest)
+    if a.readme:
+        readme = Path(a.readme)
+        runs = I.normalize(pd.read_csv(main_dest / "eval" / "runs.csv"))
+        block = readme_block(a.profile, main_dest.as_posix(), main_stamp, T.table_i_grid(R.table_i(runs)), stamp)
+        readme.write_text(replace_block(readme.read_text(), block))
+    print(f"publish: readings study ({', '.join(names)}) -> {dest} (commit {stamp['git_commit'][:12]})")
     return 0
 
 
