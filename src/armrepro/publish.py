@@ -135,6 +135,24 @@ def _extra_runs(study: Path) -> int:
     return int(json.loads(meta.read_text()).get("n_runs", 0)) if meta.is_file() else 0
 
 
+def provenance_lines(stamp: dict[str, Any], changes: dict[str, list[Any]], left: list[str]) -> list[str]:
+    """The stamp's lines on the machine, the date, the parameters as run, how to regenerate, what was left out."""
+    m = stamp["machine"]
+    return [f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
+            f"- date: {stamp['date']}",
+            "- parameters as run: `params.yaml` here (DVC's record of every stage: `dvc.lock`); changed from the "
+            "committed params.yaml: " + (", ".join(f"`{k}` {v[0]!r} → {v[1]!r}" for k, v in changes.items())
+                                         or "nothing"),
+            f"- regenerate: `{stamp['regenerate']}`",
+            "- not copied (too large; in the study's outputs): " + (", ".join(left) or "nothing")]
+
+
+def swap_in(tmp: Path, dest: Path) -> None:
+    """Replace ``dest`` by the finished ``tmp`` directory."""
+    shutil.rmtree(dest, ignore_errors=True)
+    os.replace(tmp, dest)
+
+
 def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: str,
                  sens_stamp: dict[str, Any] | None = None) -> str:
     """The README's results block: the link, the stamp line, the readings study's line and Table I."""
@@ -246,21 +264,14 @@ def main(argv: list[str] | None = None) -> int:
              "regenerate": f"cp {dest.as_posix()}/params.yaml params.yaml && dvc repro && python -m armrepro.publish "
                            f"--profile {a.profile} --backend {a.backend} --readme README.md"}
     (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
-    m = stamp["machine"]
     (tmp / "STAMP.md").write_text("\n".join([
         f"# Results: {a.profile} profile, {a.backend} backend", "",
         f"- produced by the code at commit `{stamp['git_commit']}` (runs' code fingerprint "
         f"`{stamp['runs_code_fingerprint']}`)",
         f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}; extra-training controllers: "
         f"{stamp['extra_training_runs']}",
-        f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
-        f"- date: {stamp['date']}",
-        "- parameters as run: `params.yaml` here (DVC's record of every stage: `dvc.lock`); changed from the "
-        "committed params.yaml: " + (", ".join(f"`{k}` {v[0]!r} → {v[1]!r}" for k, v in changes.items()) or "nothing"),
-        f"- regenerate: `{stamp['regenerate']}`",
-        "- not copied (too large; in the study's outputs): " + (", ".join(left) or "nothing"), ""]))
-    shutil.rmtree(dest, ignore_errors=True)
-    os.replace(tmp, dest)
+        *provenance_lines(stamp, changes, left), ""]))
+    swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
         block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(runs)), sens_stamp)
@@ -358,15 +369,10 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
         f"# Readings study: {a.profile} profile, {a.backend} backend", "",
         f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
         f"- studies: {', '.join(names)}; {stamp['n_runs']} runs ({stamp['trained_runs']} trained by this stage run)",
-        f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
-        f"- date: {stamp['date']}; stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
+        f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
         f"- main-study column of why.md: `{main_dest.as_posix()}/` (commit `{main_stamp.get('git_commit')}`)",
-        "- parameters as run: `params.yaml` here (`dvc.lock`: DVC's record); changed from the committed params.yaml: "
-        + (", ".join(f"`{k}` {v[0]!r} → {v[1]!r}" for k, v in changes.items()) or "nothing"),
-        f"- regenerate: `{stamp['regenerate']}`",
-        "- not copied (too large): " + (", ".join(left) or "nothing"), ""]))
-    shutil.rmtree(dest, ignore_errors=True)
-    os.replace(tmp, dest)
+        *provenance_lines(stamp, changes, left), ""]))
+    swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
         runs = I.normalize(pd.read_csv(main_dest / "eval" / "runs.csv"))
