@@ -147,6 +147,14 @@ def provenance_lines(stamp: dict[str, Any], changes: dict[str, list[Any]], left:
             "- not copied (too large; in the study's outputs): " + (", ".join(left) or "nothing")]
 
 
+def fresh_tmp(dest: Path) -> Path:
+    """An empty directory beside ``dest`` to build the results in (``swap_in`` then replaces ``dest`` by it)."""
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    return tmp
+
+
 def swap_in(tmp: Path, dest: Path) -> None:
     """Replace ``dest`` by the finished ``tmp`` directory."""
     shutil.rmtree(dest, ignore_errors=True)
@@ -171,7 +179,7 @@ def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: st
         sm = sens_stamp["machine"]
         lines += [f"**Readings measured** ([why our numbers differ]({rel_dest}/{SENSITIVITY_DIR}/why.md), "
                   f"[stamp]({rel_dest}/{SENSITIVITY_DIR}/STAMP.md)): {', '.join(sens_stamp['studies'])}; "
-                  f"{sens_stamp['n_runs']} runs, code at commit `{(sens_stamp['git_commit'] or '?')[:12]}`, "
+                  f"{sens_stamp['n_runs']} study runs (a run a reading shares with the baseline counts in each), code at commit `{(sens_stamp['git_commit'] or '?')[:12]}`, "
                   f"{sm['cpu']} ({sm['cores']} cores), {sens_stamp['date'][:10]}.", ""]
     return "\n".join([*lines, END])
 
@@ -228,9 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         print("publish: refused:\n  " + "\n  ".join(why), file=sys.stderr)
         return 1
     dest = Path(a.dest) / a.profile
-    tmp = dest.with_name(dest.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    tmp = fresh_tmp(dest)
     shutil.copy2(study / "report.md", tmp / "report.md")
     if (study / "figures").is_dir():
         shutil.copytree(study / "figures", tmp / "figures")
@@ -291,8 +297,7 @@ def sensitivity_problems(index: dict[str, Any] | None, index_path: Path, main_st
                    f"current code is {fingerprint}: its column would not be comparable")
     if not index or not index.get("studies"):
         out.append(f"{index_path} lists no studies: run the sensitivity stage first (sensitivity.n-seeds > 0)")
-        return out + (["uncommitted changes to code or configuration: " + ", ".join(dirty[:10])] if dirty else [])
-    for st in index["studies"]:
+    for st in (index or {}).get("studies") or []:
         meta_path = Path(st["study"]) / "eval" / "meta.json"
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
         if not meta:
@@ -329,9 +334,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
         return 1
     assert index is not None and main_stamp is not None
     dest = main_dest / SENSITIVITY_DIR
-    tmp = dest.with_name(dest.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    tmp = fresh_tmp(dest)
     shutil.copy2(index_path, tmp / "index.json")
     left: list[str] = []
     for st in index["studies"]:
@@ -368,7 +371,8 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     (tmp / "STAMP.md").write_text("\n".join([
         f"# Readings study: {a.profile} profile, {a.backend} backend", "",
         f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
-        f"- studies: {', '.join(names)}; {stamp['n_runs']} runs ({stamp['trained_runs']} trained by this stage run)",
+        f"- studies: {', '.join(names)}; {stamp['n_runs']} study runs (a run a reading shares with the baseline counts "
+        f"in each; {stamp['trained_runs']} trained by this stage run)",
         f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
         f"- main-study column of why.md: `{main_dest.as_posix()}/` (commit `{main_stamp.get('git_commit')}`)",
         *provenance_lines(stamp, changes, left), ""]))
