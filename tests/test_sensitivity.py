@@ -197,3 +197,55 @@ def test_combination_study_supersedes_its_single_reading_and_is_reported_beside_
     row = next(l for l in text.splitlines() if l.startswith("| 100 %") and "| TD3 " in l)  # the Table I row
     assert [c.strip()[:5] for c in row.strip("|").split("|")] == ["100 %", "TD3", "2/8 [", "6/8 [", "24/32"]
     assert "Not trained" in why.combination_lines(inputs(2), [main], None, None)[2]
+
+
+def test_studies_of_other_strengths_are_compared_like_with_like() -> None:
+    """A baseline that also covers 50 % (a larger budget for some reading) is ranked and compared with a
+    100 %-only reading on its 100 % runs, and the pooled rows (failure mode) are given per strength."""
+    from armrepro import behaviour, tables
+    from armrepro.report.inputs import ReportInputs
+
+    def inputs(rows: list[tuple[str, bool, float, int, float]]) -> ReportInputs:
+        runs = _eval_runs(rows)
+        runs = runs.reindex(columns=list(dict.fromkeys([*runs.columns, *tables.EVAL_RUN_COLUMNS])))
+        behav = runs[["algo", "her", "strength", "seed", "condition", "fraction_success"]].copy()
+        # every untrained controller parks at 100 %, none at 50 % (moving but missing there)
+        behav["label"] = [behaviour.PARKED if s == 1.0 else "moving but missing" for s in behav["strength"]]
+        empty = {n: pd.DataFrame(columns=c) for n, c in (("coact_hist", tables.COACT_HIST_COLUMNS),
+                                                         ("coact_extremes", tables.COACT_EXTREME_COLUMNS),
+                                                         ("coact_nactive", tables.COACT_NACTIVE_COLUMNS))}
+        return ReportInputs(outputs=Path("."), eval_runs=runs, eval_curves=pd.DataFrame(columns=tables.EVAL_CURVE_COLUMNS),
+                            shrink_runs=pd.DataFrame(columns=tables.SHRINK_RUN_COLUMNS),
+                            behav_runs=behav.reindex(columns=tables.BEHAV_RUN_COLUMNS), **empty)
+
+    # baseline: TD3 2/8 trained at 100 % (paper 24/32: differs), 8/8 at 50 % (paper 25/32: agrees)
+    base_rows = [("td3", False, 1.0, i, 0.05 if i < 2 else 0.0) for i in range(8)]
+    base_rows += [("td3", False, 0.5, i, 0.05) for i in range(8)]
+    # the reading: 100 % only, TD3 6/8 trained (agrees)
+    read_rows = [("td3", False, 1.0, i, 0.05 if i < 6 else 0.0) for i in range(8)]
+    base_inp, read_inp = inputs(base_rows), inputs(read_rows)
+
+    only = why.restrict(base_inp, [1.0])
+    assert set(only.eval_runs["strength"]) == {1.0} and set(only.behav_runs["strength"]) == {1.0}
+    assert len(only.eval_runs) == 8 and len(base_inp.eval_runs) == 16  # the original is left alone
+    assert why.strengths_of(base_inp) == [1.0, 0.5]
+
+    base_cells = why.study_cells(base_inp)
+    still = [k for k in base_cells if k.startswith("untrained controllers holding the hand still")]
+    assert sorted(still) == sorted(f"untrained controllers holding the hand still, {p} (paper: \"nearly motionless\")"
+                                   for p in ("100 %", "50 %"))
+    assert base_cells[still[0] if "100 %" in still[0] else still[1]].text.startswith("6/6")  # parked at 100 %
+
+    base = StudyResult("baseline", 16, base_cells, base_inp)
+    reading = StudyResult("joint-damping", 8, why.study_cells(read_inp), read_inp)
+    main = StudyResult("main study (16 runs)", 16, base_cells, base_inp)
+    assert why.common_strengths([main, base, reading]) == [1.0]
+    rank = why.ranking([main, base, reading]).set_index("study")
+    # both counted on the same rows (the 100 % ones), though the baseline has 50 % rows too
+    n = rank[["agrees", "differs", "n/a"]].sum(axis=1)
+    assert n["baseline"] == n["joint-damping"] == len(why.study_cells(only))
+    assert rank.loc["baseline", "runs"] == 16  # its runs column counts all its runs
+    lines = why.explanations([main, base, reading])
+    td3 = next(l for l in lines if "**Table I: TD3, 100 % (paper 24/32)**" in l)
+    assert "`joint-damping` (6/8" in td3
+    assert not any("50 %" in l.split("**")[1] for l in lines if l.startswith("- **Table I"))  # 50 %: baseline agrees

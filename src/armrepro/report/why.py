@@ -28,6 +28,7 @@ is the rows where the baseline agrees and the reading differs.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -103,6 +104,36 @@ def _coactivation_cells(extremes: pd.DataFrame, nactive: pd.DataFrame, window: s
     }
 
 
+def strengths_of(inp: ReportInputs) -> list[float]:
+    """The muscle strengths (fractions of F_max) of a study's evaluated runs, highest first."""
+    return sorted({round(float(s), 6) for s in inp.eval_runs["strength"]}, reverse=True)
+
+
+def restrict(inp: ReportInputs, strengths: Sequence[float]) -> ReportInputs:
+    """``inp`` with only its rows at ``strengths`` (fractions of F_max), in every table that has a strength column."""
+    keep = [round(float(s), 6) for s in strengths]
+    changes = {f.name: v[v["strength"].astype(float).round(6).isin(keep)]
+               for f in dataclasses.fields(inp)
+               if isinstance(v := getattr(inp, f.name), pd.DataFrame) and "strength" in v.columns}
+    return dataclasses.replace(inp, **changes)
+
+
+def _pooled_cells(inp: ReportInputs, where: str) -> dict[str, Cell]:
+    """The rows pooled over a study's runs (coactivation, failure mode), for the runs of ``inp``; ``where`` ends each label."""
+    out = _coactivation_cells(inp.coact_extremes, inp.coact_nactive, where)
+    if len(inp.coact_nactive_move):
+        out.update(_coactivation_cells(inp.coact_extremes_move, inp.coact_nactive_move, ", movement only" + where))
+    b = inp.behav_runs
+    if len(b):
+        failed = b[b["fraction_success"].astype(float) <= 0]
+        k, n = int(failed["label"].isin(STILL_LABELS).sum()), int(len(failed))
+        lo, hi = stats.wilson_interval(k, n)
+        out[f"untrained controllers holding the hand still{where} (paper: \"nearly motionless\")"] = (
+            Cell(f"{k}/{n} {interval(lo, hi)}", claims.verdict(k / n >= FAILED_STILL_MIN - 1e-12)) if n
+            else Cell("no untrained controller", claims.NA))
+    return out
+
+
 def study_cells(inp: ReportInputs) -> dict[str, Cell]:
     """Every row this module reports for one study, by row label (rows without runs are left out)."""
     out: dict[str, Cell] = {}
@@ -134,17 +165,8 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
         else:
             out[f"final success without HER: {where} (paper {no_her_paper})"] = _median_cell(
                 succ, claims.success_no_her_ok(r.success_median))
-    out.update(_coactivation_cells(inp.coact_extremes, inp.coact_nactive, ""))
-    if len(inp.coact_nactive_move):
-        out.update(_coactivation_cells(inp.coact_extremes_move, inp.coact_nactive_move, ", movement only"))
-    b = inp.behav_runs
-    if len(b):
-        failed = b[b["fraction_success"].astype(float) <= 0]
-        k, n = int(failed["label"].isin(STILL_LABELS).sum()), int(len(failed))
-        lo, hi = stats.wilson_interval(k, n)
-        out["untrained controllers holding the hand still (paper: \"nearly motionless\")"] = (
-            Cell(f"{k}/{n} {interval(lo, hi)}", claims.verdict(k / n >= FAILED_STILL_MIN - 1e-12)) if n
-            else Cell("no untrained controller", claims.NA))
+    for strength in strengths_of(inp):  # pooled rows per strength: studies with other strengths stay comparable
+        out.update(_pooled_cells(restrict(inp, [strength]), f", {pct(strength)}"))
     for c in claims.evaluate_claims(inp):
         if not c.claim.startswith(DETAILED_CLAIMS):
             out[f"claim: {c.claim} ({c.paper.removeprefix('paper: ')})"] = Cell(c.ours, c.verdict)
@@ -169,21 +191,39 @@ def compute(main: ReportInputs, index: dict[str, Any]) -> list[StudyResult]:
     return cols
 
 
+def _baseline_like(base: StudyResult, r: StudyResult, cache: dict[tuple[float, ...], dict[str, Cell]]) -> dict[str, Cell]:
+    """The baseline's cells over the strengths reading ``r`` has (all of them when they agree or are unknown)."""
+    if base.inputs is None or r.inputs is None:
+        return base.cells
+    ss = tuple(strengths_of(r.inputs))
+    if ss == tuple(strengths_of(base.inputs)):
+        return base.cells
+    if ss not in cache:
+        cache[ss] = study_cells(restrict(base.inputs, ss))
+    return cache[ss]
+
+
 def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> list[str]:
-    """For each row where the baseline differs: the readings that agree there, and what each costs elsewhere."""
+    """For each row where the baseline differs: the readings that agree there, and what each costs elsewhere.
+
+    A reading is compared with the baseline's runs at its own strengths (the baseline covers every budget).
+    """
     base = next((c for c in cols if c.name == baseline), None)
     if base is None:
         return []
     readings = [c for c in cols if c.name not in (baseline,) and not c.name.startswith("main study")]
+    cache: dict[tuple[float, ...], dict[str, Cell]] = {}
+    na = Cell("", claims.NA)
     lines = []
     for row, cell_ in base.cells.items():
         if cell_.verdict != claims.DIFFERS:
             continue
         fixes = []
         for r in readings:
-            if r.cells.get(row, Cell("", claims.NA)).verdict == claims.AGREES:
-                costs = [k for k, v in base.cells.items()
-                         if v.verdict == claims.AGREES and r.cells.get(k, Cell("", claims.NA)).verdict == claims.DIFFERS]
+            b = _baseline_like(base, r, cache)
+            if b.get(row, na).verdict == claims.DIFFERS and r.cells.get(row, na).verdict == claims.AGREES:
+                costs = [k for k, v in b.items()
+                         if v.verdict == claims.AGREES and r.cells.get(k, na).verdict == claims.DIFFERS]
                 fixes.append(f"`{r.name}` ({r.cells[row].text}" + (f"; but it breaks: {'; '.join(costs)}" if costs
                                                                     else "; no agreeing row lost") + ")")
         lines.append(f"- **{row}**: baseline {cell_.text}. "
@@ -192,13 +232,27 @@ def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> lis
     return lines
 
 
+def common_strengths(cols: Sequence[StudyResult]) -> list[float]:
+    """The strengths every sensitivity study (the main study left out) has runs at, highest first; [] if none known."""
+    sets = [set(strengths_of(c.inputs)) for c in cols if not c.name.startswith("main study") and c.inputs is not None]
+    return sorted(set.intersection(*sets), reverse=True) if sets else []
+
+
 def ranking(cols: Sequence[StudyResult]) -> pd.DataFrame:
-    """Agreeing / differing rows per sensitivity study (the main study left out), most agreements first."""
+    """Agreeing / differing rows per sensitivity study (the main study left out), most agreements first.
+
+    Like is compared with like: when the studies' strengths differ (a larger budget for some readings), every
+    study is counted on its runs at the strengths all of them have (:func:`common_strengths`).
+    """
+    common = common_strengths(cols)
     rows = []
     for c in cols:
         if c.name.startswith("main study"):
             continue
-        v = [x.verdict for x in c.cells.values()]
+        cells = c.cells
+        if c.inputs is not None and common and strengths_of(c.inputs) != common:
+            cells = study_cells(restrict(c.inputs, common))
+        v = [x.verdict for x in cells.values()]
         rows.append({"study": c.name, "agrees": v.count(claims.AGREES), "differs": v.count(claims.DIFFERS),
                      "n/a": v.count(claims.NA), "runs": c.n_runs})
     return pd.DataFrame(rows).sort_values(["agrees", "differs"], ascending=[False, True], kind="stable")
@@ -223,7 +277,9 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
             f"condition at {strengths}, beside a baseline of the same budget, and evaluated by the main study's "
             "stages. A cell is our value with its 95 % interval and the verdict against the paper (rules: the "
             "claims section; intervals: Wilson for counts, the distribution-free interval of the median for "
-            "medians). The main study's column holds all its runs.", ""]
+            "medians). The main study's column holds all its runs. Rows pooled over a study's runs (coactivation, "
+            "the failure mode) are given per strength, so that studies of other strengths stay comparable; the "
+            "\"claim:\" rows are the claims table's, over all of a study's runs.", ""]
     headers = ["row"] + [c.name for c in cols]
     body = []
     for row in rows:
@@ -234,7 +290,13 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
     lines = explanations(cols)
     out += (lines or ["The baseline of the sensitivity study differs from the paper on no row it measures."]) + [""]
     rank = ranking(cols)
-    out += ["### Readings ranked by rows in agreement", "",
+    common = common_strengths(cols)
+    out += ["### Readings ranked by rows in agreement", ""]
+    if any(strengths_of(c.inputs) != common for c in cols[1:] if c.inputs is not None):
+        out += [f"Counted on every study's runs at {', '.join(pct(s) for s in common)}, the strengths all studies "
+                "have (a study with a larger budget is counted on that part of it; its runs column counts them all).",
+                ""]
+    out += [
             markdown(["study", "agrees", "differs", "n/a", "runs"], rank.itertuples(index=False, name=None)), ""]
     entry = next((st for st in index.get("studies", []) if st.get("combination")), None)
     combo = next((c for c in cols if entry and c.name == entry["name"]), None)
@@ -272,5 +334,5 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
         "default\"); the old default stays one override away.", ""]
 
 
-__all__ = ["Cell", "StudyResult", "combination_lines", "compute", "explanations", "load_study", "ranking", "read_index", "section",
-           "study_cells"]
+__all__ = ["Cell", "StudyResult", "combination_lines", "common_strengths", "compute", "explanations", "load_study",
+           "ranking", "read_index", "restrict", "section", "strengths_of", "study_cells"]
