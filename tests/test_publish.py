@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import random
 import subprocess
 from pathlib import Path
 
@@ -39,7 +40,8 @@ def study(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
              + ("-HER" if h else ""), "trained": i % 2 == 0, "fraction_success": 0.5}
             for a in ("ddpg", "td3") for h in (False, True) for st in (0.5, 1.0) for i in range(4)]
     pd.DataFrame(rows).to_csv(s / "eval" / "runs.csv", index=False)
-    (s / "eval" / "reaches.csv").write_text("a\n" + "1\n" * 400_000)  # > 0.5 MB: left out below
+    # > 0.5 MB even gzipped (random hex): left out below
+    (s / "eval" / "reaches.csv").write_text("a\n" + random.Random(0).randbytes(600_000).hex() + "\n")
     (s / "eval" / "logs" / "r.mcap").write_bytes(b"\x89MCAP0\r\n")
     (s / "eval" / "meta.json").write_text(json.dumps({"partial": False, "missing_runs": [], "stale_runs": [],
                                                       "n_bad_inputs": 0,
@@ -69,6 +71,31 @@ def test_publish_copies_small_tables_and_figures_stamps_and_fills_the_readme(stu
     # what the published study does not hold yet is said in the block
     assert "readings studies: none yet; extra training (§IV.A): not yet run." in readme
     assert stamp["extra_training_runs"] == 0 and "extra-training controllers: 0" in (out / "STAMP.md").read_text()
+
+
+def test_large_tables_are_committed_gzipped_and_read_back_by_the_report(tmp_path: Path) -> None:
+    from armrepro import tables
+    from armrepro.report import inputs
+
+    src = tmp_path / "study"
+    (src / "eval").mkdir(parents=True)
+    reaches = pd.DataFrame([{**{c: 0 for c in tables.EVAL_REACH_COLUMNS}, "algo": "td3", "her": i % 2 == 0,
+                             "strength": 1.0, "seed": i % 32, "condition": "TD3", "reach": i} for i in range(20_000)])
+    reaches.to_csv(src / "eval" / "reaches.csv", index=False)
+    (src / "eval" / "runs.csv").write_text("algo,seed\ntd3,0\n")  # small: copied as it is
+    assert (src / "eval" / "reaches.csv").stat().st_size > publish.GZIP_ABOVE
+    assert publish.copy_tables(src, tmp_path / "a", 2**20) == []
+    packed = tmp_path / "a" / "eval" / "reaches.csv.gz"
+    assert packed.is_file() and not (tmp_path / "a" / "eval" / "reaches.csv").exists()
+    assert (tmp_path / "a" / "eval" / "runs.csv").read_text() == "algo,seed\ntd3,0\n"
+    publish.copy_tables(src, tmp_path / "b", 2**20)  # identical content, identical bytes: no churn in git
+    assert (tmp_path / "b" / "eval" / "reaches.csv.gz").read_bytes() == packed.read_bytes()
+    back = inputs.read_table(tmp_path / "a" / "eval" / "reaches.csv", tables.EVAL_REACH_COLUMNS, "evaluate")
+    assert len(back) == 20_000 and list(back["reach"][:3]) == [0, 1, 2] and back["her"].dtype == bool
+    packed.write_bytes(packed.read_bytes()[:100])  # truncated: a clear error, not a traceback from gzip
+    with pytest.raises(inputs.MissingInputError, match="unreadable"):
+        inputs.read_table(tmp_path / "a" / "eval" / "reaches.csv", tables.EVAL_REACH_COLUMNS, "evaluate")
+    assert publish.copy_tables(src, tmp_path / "c", 1000)[0].startswith("eval/reaches.csv (")  # too big even gzipped
 
 
 def test_publish_names_the_extra_training_it_holds(study: Path, tmp_path: Path) -> None:

@@ -2,8 +2,8 @@
 
     python -m armrepro.publish [--profile paper] [--backend batched] [--dest results] [--readme README.md]
 
-Copies the study's ``report.md``, its ``figures/`` and every small stage table (CSV and meta.json
-up to ``--max-table-mb``; no MCAP logs, runs or models) into ``<dest>/<profile>/`` in the same
+Copies the study's ``report.md``, its ``figures/`` and every stage table (CSV, gzipped above 256 KiB, and
+meta.json, each up to ``--max-table-mb``; no MCAP logs, runs or models) into ``<dest>/<profile>/`` in the same
 layout, so the report's links keep working; the sensitivity study's tables go to
 ``<dest>/<profile>/sensitivity/<study>/``. ``STAMP.md`` (and ``stamp.json``) records what produced
 them: git commit, profile, backend, the code fingerprint of the runs, machine and date. With
@@ -22,6 +22,7 @@ and the stamp lists every changed key.
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import os
 import platform
@@ -38,6 +39,7 @@ CODE_PATHS = ("src", "conf", "dvc.yaml", "pyproject.toml")
 #: the pipeline's parameters as they ran (``dvc exp run -S`` edits params.yaml in place) and DVC's record
 #: of every stage's inputs, outputs and parameters: copied beside the results, their changes stamped
 RUN_RECORDS = ("params.yaml", "dvc.lock")
+GZIP_ABOVE = 256 * 2**10  # bytes: larger CSV tables are committed gzipped (the report reads both)
 STAGE_DIRS = ("eval", "shrink_target", "coactivation", "behaviour", "extra_training", "robustness",
               "backend_compare")
 
@@ -111,8 +113,12 @@ def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: li
     return out
 
 
-def copy_tables(src: Path, dst: Path, max_bytes: int) -> list[str]:
-    """Copy the small CSV and JSON tables of the stage directories under ``src``; returns what was left out."""
+def copy_tables(src: Path, dst: Path, max_bytes: int, gzip_above: int = GZIP_ABOVE) -> list[str]:
+    """Copy the small CSV and JSON tables of the stage directories under ``src``; returns what was left out.
+
+    A CSV larger than ``gzip_above`` bytes is written gzipped (``<name>.csv.gz``, byte-identical for identical
+    content: no timestamp), which the report reads as the CSV; a table still above ``max_bytes`` is left out.
+    """
     left = []
     for d in STAGE_DIRS:
         if not (src / d).is_dir():
@@ -121,10 +127,17 @@ def copy_tables(src: Path, dst: Path, max_bytes: int) -> list[str]:
             if not f.is_file() or f.suffix not in (".csv", ".json") or "logs" in f.relative_to(src).parts:
                 continue
             rel = f.relative_to(src)
-            if f.stat().st_size > max_bytes:
-                left.append(f"{rel} ({f.stat().st_size / 2**20:.1f} MB)")
-                continue
             (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            size = f.stat().st_size
+            if f.suffix == ".csv" and size > gzip_above:
+                packed = gzip.compress(f.read_bytes(), compresslevel=9, mtime=0)
+                if len(packed) <= max_bytes:
+                    (dst / rel).with_name(f.name + ".gz").write_bytes(packed)
+                    continue
+                size = len(packed)
+            if size > max_bytes:
+                left.append(f"{rel} ({size / 2**20:.1f} MB{' gzipped' if f.suffix == '.csv' else ''})")
+                continue
             shutil.copy2(f, dst / rel)
     return left
 

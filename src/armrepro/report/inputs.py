@@ -74,16 +74,24 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def table_file(path: Path) -> Path | None:
+    """The file holding the table ``path``: itself, or its gzipped copy ``<path>.gz`` (published results); None if neither."""
+    packed = path.with_name(path.name + ".gz")
+    return path if path.is_file() else packed if packed.is_file() else None
+
+
 def read_table(path: Path, columns: list[str], stage: str) -> pd.DataFrame:
-    """Read one stage table; raise :class:`MissingInputError` if absent or lacking columns."""
-    if not path.is_file():
+    """Read one stage table (or its ``.gz`` copy); raise :class:`MissingInputError` if absent or lacking columns."""
+    found = table_file(path)
+    if found is None:
         raise MissingInputError(f"required table {path} not found: run the {stage} stage first "
                                 f"(python -m armrepro.stages.{stage}, or dvc repro)")
+    path = found
     try:
         df = pd.read_csv(path)
     except pd.errors.EmptyDataError:
         df = pd.DataFrame(columns=columns)
-    except (UnicodeDecodeError, pd.errors.ParserError) as exc:
+    except (UnicodeDecodeError, pd.errors.ParserError, EOFError, OSError) as exc:
         raise MissingInputError(f"table {path} is unreadable ({type(exc).__name__}: "
                                 f"{str(exc).strip()[:200]}); rerun the {stage} stage") from None
     absent = [c for c in columns if c not in df.columns]
@@ -152,7 +160,7 @@ def load(outputs: str | Path) -> ReportInputs:
         else:
             meta[stage] = m
     optional = {name: read_table(under(path, outputs), cols, stage)
-                for name, (path, cols, stage) in OPTIONAL_TABLES.items() if under(path, outputs).is_file()}
+                for name, (path, cols, stage) in OPTIONAL_TABLES.items() if table_file(under(path, outputs))}
     return ReportInputs(outputs=outputs, meta=meta, missing_meta=missing, **frames, **optional,
                         compare_meta=read_meta(under(tables.COMPARE_META, outputs)),
                         behav_meta=read_meta(under(tables.BEHAV_META, outputs)),
