@@ -58,7 +58,13 @@ sensitivity:             # the readings of the paper's open points, each trained
   - relabel-penalty
   - activation-50-66
   - das3-hill
-  more: []               # larger budgets for readings that move a number: READING=SEEDS[@S1,S2], e.g.
+  - euler-single-step
+  - activation-15-50
+  more:
+  - shared-hparams=8@0.5,1.0
+  - joint-damping=8@0.5,1.0
+  - reward-replace=8@0.5,1.0
+  #               # larger budgets for readings that move a number: READING=SEEDS[@S1,S2], e.g.
                          # joint-damping=16@0.5,1.0 (the baseline then covers every budget); [] = none
   combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, ~3 h on 2 cores projected), the
                          # candidate default, shown beside the main study; [] = none. Choose it from the readings study
