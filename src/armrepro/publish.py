@@ -128,15 +128,15 @@ def copy_tables(src: Path, dst: Path, max_bytes: int, gzip_above: int = GZIP_ABO
                 continue
             rel = f.relative_to(src)
             (dst / rel).parent.mkdir(parents=True, exist_ok=True)
-            size = f.stat().st_size
+            size, how = f.stat().st_size, ""
             if f.suffix == ".csv" and size > gzip_above:
                 packed = gzip.compress(f.read_bytes(), compresslevel=9, mtime=0)
                 if len(packed) <= max_bytes:
                     (dst / rel).with_name(f.name + ".gz").write_bytes(packed)
                     continue
-                size = len(packed)
+                size, how = len(packed), " gzipped"
             if size > max_bytes:
-                left.append(f"{rel} ({size / 2**20:.1f} MB{' gzipped' if f.suffix == '.csv' else ''})")
+                left.append(f"{rel} ({size / 2**20:.1f} MB{how})")
                 continue
             shutil.copy2(f, dst / rel)
     return left

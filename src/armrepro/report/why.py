@@ -191,16 +191,11 @@ def compute(main: ReportInputs, index: dict[str, Any]) -> list[StudyResult]:
     return cols
 
 
-def _baseline_like(base: StudyResult, r: StudyResult, cache: dict[tuple[float, ...], dict[str, Cell]]) -> dict[str, Cell]:
-    """The baseline's cells over the strengths reading ``r`` has (all of them when they agree or are unknown)."""
-    if base.inputs is None or r.inputs is None:
-        return base.cells
-    ss = tuple(strengths_of(r.inputs))
-    if ss == tuple(strengths_of(base.inputs)):
-        return base.cells
-    if ss not in cache:
-        cache[ss] = study_cells(restrict(base.inputs, ss))
-    return cache[ss]
+def _cells_at(c: StudyResult, strengths: Sequence[float]) -> dict[str, Cell]:
+    """A column's cells over its runs at ``strengths`` only (its own cells when it has just those, or no inputs)."""
+    if c.inputs is None or not strengths or strengths_of(c.inputs) == list(strengths):
+        return c.cells
+    return study_cells(restrict(c.inputs, strengths))
 
 
 def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> list[str]:
@@ -212,7 +207,13 @@ def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> lis
     if base is None:
         return []
     readings = [c for c in cols if c.name not in (baseline,) and not c.name.startswith("main study")]
-    cache: dict[tuple[float, ...], dict[str, Cell]] = {}
+    like: dict[tuple[float, ...], dict[str, Cell]] = {}  # the baseline's cells at each reading's strengths
+    base_for: dict[str, dict[str, Cell]] = {}
+    for r in readings:
+        ss = tuple(strengths_of(r.inputs)) if r.inputs is not None else ()
+        if ss not in like:
+            like[ss] = _cells_at(base, ss)
+        base_for[r.name] = like[ss]
     na = Cell("", claims.NA)
     lines = []
     for row, cell_ in base.cells.items():
@@ -220,7 +221,7 @@ def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> lis
             continue
         fixes = []
         for r in readings:
-            b = _baseline_like(base, r, cache)
+            b = base_for[r.name]
             if b.get(row, na).verdict == claims.DIFFERS and r.cells.get(row, na).verdict == claims.AGREES:
                 costs = [k for k, v in b.items()
                          if v.verdict == claims.AGREES and r.cells.get(k, na).verdict == claims.DIFFERS]
@@ -249,10 +250,7 @@ def ranking(cols: Sequence[StudyResult]) -> pd.DataFrame:
     for c in cols:
         if c.name.startswith("main study"):
             continue
-        cells = c.cells
-        if c.inputs is not None and common and strengths_of(c.inputs) != common:
-            cells = study_cells(restrict(c.inputs, common))
-        v = [x.verdict for x in cells.values()]
+        v = [x.verdict for x in _cells_at(c, common).values()]
         rows.append({"study": c.name, "agrees": v.count(claims.AGREES), "differs": v.count(claims.DIFFERS),
                      "n/a": v.count(claims.NA), "runs": c.n_runs})
     return pd.DataFrame(rows).sort_values(["agrees", "differs"], ascending=[False, True], kind="stable")
