@@ -203,3 +203,53 @@ def test_publish_sensitivity_only_refuses_without_comparable_main_study_or_with_
     assert publish.main(["--sensitivity-only"]) == 1
     assert "study 'baseline': the runs were evaluated with code older" in capsys.readouterr().err
     assert not (tmp_path / "results" / "paper" / "sensitivity" / "why.md").exists() and fake_section == []
+
+
+def test_publish_merge_adds_a_later_stage_run_to_the_published_readings_study(
+        study: Path, tmp_path: Path, fake_section: list, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    from armrepro.report import why
+
+    fp = code_fingerprint()["id"]
+    assert publish.main([]) == 0
+    root = _sensitivity(tmp_path, fp)
+    assert publish.main(["--sensitivity-only", "--merge"]) == 1  # nothing published yet to merge with
+    assert "no published readings study to merge with" in capsys.readouterr().err
+    assert publish.main(["--sensitivity-only"]) == 0  # stage run 1: baseline, joint-damping
+    out = tmp_path / "results" / "paper" / "sensitivity"
+    first_params = (out / "params.yaml").read_text()
+    # stage run 2 (the stage's own table directory is emptied by DVC first): the combination alone, whose
+    # directory is joint-damping's (a one-reading combination), so it supersedes that study
+    (root / "eval" / "runs.csv").unlink()
+    (root / "reading=joint-damping" / "eval" / "runs.csv").write_text("algo,seed\nddpg,0\nddpg,1\n")
+    (root / "index.json").write_text(json.dumps({
+        "profile": "paper", "backend": "batched", "n_seeds": 0, "strengths": [1.0], "trained_runs": 256,
+        "train_wall_min": 80.0, "stage_wall_min": 95.0,
+        "studies": [{"name": "combination joint-damping", "combination": True, "n_runs": 256,
+                     "study": "outputs/sensitivity/paper/batched/reading=joint-damping"}]}))
+    (tmp_path / "params.yaml").write_text("profile: paper\nsensitivity:\n  n-seeds: 0\n  combination: [joint-damping]\n")
+    seen: list = []
+    monkeypatch.setattr(why, "section", lambda main, index: seen.append(index) or ["## Why", "", "merged"])
+    assert publish.main(["--sensitivity-only", "--merge", "--readme", "README.md"]) == 0
+    index = json.loads((out / "index.json").read_text())
+    assert [s["name"] for s in index["studies"]] == ["baseline", "combination joint-damping"]
+    assert index["n_seeds"] == 8 and index["passes"] == 2 and index["trained_runs"] == 320
+    # the section reads every study from the published copies: the kept one from stage run 1's
+    assert [Path(s["study"]).name for s in seen[0]["studies"]] == ["baseline", "combination joint-damping"]
+    assert (out / "baseline" / "eval" / "runs.csv").read_text() == "algo,seed\nddpg,0\n"
+    assert (out / "combination joint-damping" / "eval" / "runs.csv").read_text().count("ddpg") == 2
+    assert not (out / "joint-damping").exists()
+    assert (out / "params.yaml").read_text() == first_params
+    assert "combination: [joint-damping]" in (out / "params.pass2.yaml").read_text()
+    stamp = json.loads((out / "stamp.json").read_text())
+    assert [p["pass"] for p in stamp["passes"]] == [1, 2] and stamp["n_runs"] == 288
+    assert stamp["passes"][0]["studies"] == ["baseline", "joint-damping"]
+    first, second = stamp["regenerate"].split(" && cp ")
+    assert "--merge" not in first and "params.pass2.yaml params.yaml" in second and "--sensitivity-only --merge" in second
+    text = (out / "STAMP.md").read_text()
+    assert "stage run 1: baseline, joint-damping" in text and "`params.pass2.yaml` here" in text
+    assert "in 2 stage runs" in (out / "why.md").read_text()
+    # a published study of other code is not merged with
+    stamp_path = out / "stamp.json"
+    stamp_path.write_text(json.dumps({**stamp, "code_fingerprint": "older"}))
+    assert publish.main(["--sensitivity-only", "--merge"]) == 1
+    assert "the published readings study is of code older" in capsys.readouterr().err

@@ -219,7 +219,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensitivity-only", action="store_true",
                     help="publish only the readings study into <dest>/<profile>/sensitivity/, beside the main study "
                          "already published there (which must come from runs of the same code)")
+    ap.add_argument("--merge", action="store_true",
+                    help="with --sensitivity-only: add this stage run's studies to the readings study already "
+                         "published (same code; a study of the same name or directory is replaced)")
     a = ap.parse_args(argv)
+    if a.merge and not a.sensitivity_only:
+        ap.error("--merge adds a readings study to a published one: it needs --sensitivity-only")
     if a.sensitivity_only:
         return publish_sensitivity(a)
 
@@ -322,10 +327,34 @@ def sensitivity_problems(index: dict[str, Any] | None, index_path: Path, main_st
     return out
 
 
+def merge_studies(committed: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The studies of a published readings study with those of a later stage run added: a new study replaces a
+    committed one of the same name or the same table directory (a one-reading combination supersedes that
+    reading's smaller study, as in one stage run); the committed order is kept, new studies go last."""
+    names = {st["name"] for st in new}
+    dirs = {st["study"] for st in new}
+    return [st for st in committed if st["name"] not in names and st["study"] not in dirs] + list(new)
+
+
+def _pass_files(k: int) -> tuple[str, str]:
+    """The names of stage run ``k``'s params.yaml and dvc.lock in the published directory (1: the plain names)."""
+    return ("params.yaml", "dvc.lock") if k == 1 else (f"params.pass{k}.yaml", f"dvc.pass{k}.lock")
+
+
+def _regenerate(dest: Path, k: int, profile: str, backend: str) -> str:
+    """The commands that regenerate stage run ``k`` and publish it (``--merge`` after the first)."""
+    params = _pass_files(k)[0]
+    return (f"cp {dest.as_posix()}/{params} params.yaml && dvc repro -s sensitivity && python -m armrepro.publish "
+            f"--sensitivity-only{' --merge' if k > 1 else ''} --profile {profile} --backend {backend} "
+            "--readme README.md")
+
+
 def publish_sensitivity(a: argparse.Namespace) -> int:
     """Publish the readings study alone into ``<dest>/<profile>/sensitivity/``: its tables, ``why.md`` (the
     report's "Why our numbers differ", whose main-study column is read from the main study's published tables),
-    the run records and a stamp; the README block gets a line for it. Returns the exit status."""
+    the run records and a stamp; the README block gets a line for it. With ``a.merge`` the studies of this stage
+    run are added to those already published there (same code fingerprint required), each stage run (*pass*)
+    stamped on its own. Returns the exit status."""
     import pandas as pd
 
     from armrepro.report import inputs as I
@@ -335,6 +364,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     from armrepro.runs.identity import code_fingerprint, library_versions
 
     main_dest = Path(a.dest) / a.profile
+    dest = main_dest / SENSITIVITY_DIR
     index_path = Path(a.sensitivity_root) / a.profile / a.backend / "index.json"
     index = why.read_index(index_path)
     stamp_path = main_dest / "stamp.json"
@@ -342,61 +372,132 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     commit, dirty = git_state(Path.cwd())
     fp = code_fingerprint()["id"]
     why_not = sensitivity_problems(index, index_path, main_stamp, main_dest, fp, [] if a.allow_dirty else dirty)
+    old_index, old_stamp = None, None
+    if a.merge:
+        old_index, old_stamp = why.read_index(dest / "index.json"), _read_json(dest / "stamp.json")
+    if a.merge:
+        if old_index is None or old_stamp is None:
+            why_not.append(f"{dest} holds no published readings study to merge with: publish without --merge")
+        elif old_stamp.get("code_fingerprint") != fp:
+            why_not.append(f"the published readings study is of code {old_stamp.get('code_fingerprint')}, the current "
+                           f"code is {fp}: rerun it (publish without --merge)")
     if why_not:
         print("publish: refused:\n  " + "\n  ".join(why_not), file=sys.stderr)
         return 1
     assert index is not None and main_stamp is not None
-    dest = main_dest / SENSITIVITY_DIR
     tmp = fresh_tmp(dest)
-    shutil.copy2(index_path, tmp / "index.json")
     left: list[str] = []
     for st in index["studies"]:
         left += copy_tables(Path(st["study"]), tmp / st["name"], int(a.max_table_mb * 2**20))
-    for f in RUN_RECORDS:
+    passes: list[dict[str, Any]] = []
+    studies = list(index["studies"])
+    if old_index is not None and old_stamp is not None:
+        passes = old_stamp.get("passes") or [_pass_record(old_stamp, 1)]
+        studies = merge_studies(old_index["studies"], index["studies"])
+        new_names = {st["name"] for st in index["studies"]}
+        for st in studies:
+            if st["name"] not in new_names:
+                shutil.copytree(dest / st["name"], tmp / st["name"])
+        for p in passes:
+            for f in _pass_files(int(p["pass"])):
+                if (dest / f).is_file():
+                    shutil.copy2(dest / f, tmp / f)
+    k = len(passes) + 1
+    for f, name in zip(RUN_RECORDS, _pass_files(k)):
         if Path(f).is_file():
-            shutil.copy2(f, tmp / f)
+            shutil.copy2(f, tmp / name)
+    this = {"pass": k, "git_commit": (commit or "?") + ("-dirty" if dirty else ""), "machine": machine(),
+            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "studies": [str(st["name"]) for st in index["studies"]], "trained_runs": index.get("trained_runs"),
+            "train_wall_min": index.get("train_wall_min"), "stage_wall_min": index.get("stage_wall_min"),
+            "params_changed": params_changes(Path.cwd(), Path("params.yaml")) if Path("params.yaml").is_file() else {},
+            "left_out": left, "regenerate": _regenerate(dest, k, a.profile, a.backend)}
+    passes.append(this)
+    # the studies' budgets (n_seeds, strengths, more) stay those of the first stage run, which the why.md text names
+    kept = ("n_seeds", "strengths", "more") if old_index is not None else ()
+    merged = {**(old_index or {}), **{key: v for key, v in index.items() if key not in kept}, "studies": studies}
+    if len(passes) > 1:
+        merged.update({"passes": len(passes), "trained_runs": sum(int(p.get("trained_runs") or 0) for p in passes),
+                       "train_wall_min": round(sum(float(p.get("train_wall_min") or 0) for p in passes), 1),
+                       "stage_wall_min": round(sum(float(p.get("stage_wall_min") or 0) for p in passes), 1)})
+    (tmp / "index.json").write_text(json.dumps(merged, indent=2))
     main_inp = I.load(main_dest)
-    names = [str(st["name"]) for st in index["studies"]]
-    stamp = {"git_commit": (commit or "?") + ("-dirty" if dirty else ""), "profile": a.profile,
-             "backend": a.backend, "studies": names, "code_fingerprint": fp,
-             "n_runs": int(sum(int(st.get("n_runs", 0)) for st in index["studies"])),
-             "trained_runs": index.get("trained_runs"), "train_wall_min": index.get("train_wall_min"),
-             "stage_wall_min": index.get("stage_wall_min"), "main_study_commit": main_stamp.get("git_commit"),
-             "machine": machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-             "versions": library_versions(), "left_out": left,
-             "params_changed": params_changes(Path.cwd(), Path("params.yaml")) if Path("params.yaml").is_file() else {},
-             "regenerate": f"cp {dest.as_posix()}/params.yaml params.yaml && dvc repro -s sensitivity && "
-                           f"python -m armrepro.publish --sensitivity-only --profile {a.profile} --backend "
-                           f"{a.backend} --readme README.md"}
+    names = [str(st["name"]) for st in studies]
+    stamp = {"git_commit": this["git_commit"], "profile": a.profile, "backend": a.backend, "studies": names,
+             "code_fingerprint": fp, "n_runs": int(sum(int(st.get("n_runs", 0)) for st in studies)),
+             "trained_runs": merged.get("trained_runs"), "train_wall_min": merged.get("train_wall_min"),
+             "stage_wall_min": merged.get("stage_wall_min"), "main_study_commit": main_stamp.get("git_commit"),
+             "machine": this["machine"], "date": this["date"], "versions": library_versions(),
+             "left_out": [x for p in passes for x in p.get("left_out", [])],
+             "params_changed": this["params_changed"],
+             "regenerate": " && ".join(str(p["regenerate"]) for p in passes)}
+    if len(passes) > 1:
+        stamp["passes"] = passes
     m = stamp["machine"]
+    runs_text = (f"at commit `{stamp['git_commit'][:12]}` on {m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}. "
+                 f"Stage wall time "
+                 f"{index.get('stage_wall_min')} min, of it training {index.get('train_wall_min')} min "
+                 f"({index.get('trained_runs')} runs trained)")
+    if len(passes) > 1:
+        runs_text = (f"in {len(passes)} stage runs (same code): " + "; ".join(
+            f"{', '.join(p['studies'])} at commit `{str(p['git_commit'])[:12]}` on {p['machine']['cpu']} "
+            f"({p['machine']['cores']} cores), {str(p['date'])[:10]}, {p.get('trained_runs')} runs trained in "
+            f"{p.get('train_wall_min')} min, stage wall {p.get('stage_wall_min')} min" for p in passes))
     head = [f"# Why our numbers differ: the readings measured ({a.profile} profile, {a.backend} backend)", "",
             f"Published on its own, beside the main study of `{main_dest.as_posix()}/` (commit "
             f"`{str(main_stamp.get('git_commit'))[:12]}`): the column \"main study\" is read from that study's "
             f"committed tables; every other column is a study of the sensitivity stage, trained and evaluated by the "
-            f"code at commit `{stamp['git_commit'][:12]}` (code fingerprint `{fp}`, the same as the main study's runs) "
-            f"on {m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}. Stage wall time "
-            f"{index.get('stage_wall_min')} min, of it training {index.get('train_wall_min')} min "
-            f"({index.get('trained_runs')} runs trained). Stamp: `STAMP.md`; each study's tables: `<study>/`.", ""]
-    body = why.section(main_inp, index)
+            f"code of fingerprint `{fp}` (the same as the main study's runs) {runs_text}. "
+            f"Stamp: `STAMP.md`; each study's tables: `<study>/`.", ""]
+    local = {**merged, "studies": [{**st, "study": str(tmp / st["name"])} for st in studies]}
+    body = why.section(main_inp, local if a.merge else index)
     (tmp / "why.md").write_text("\n".join(head + body[2:]) + "\n")
     (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
-    changes = stamp["params_changed"]
-    (tmp / "STAMP.md").write_text("\n".join([
-        f"# Readings study: {a.profile} profile, {a.backend} backend", "",
-        f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
-        f"- studies: {', '.join(names)}; {stamp['n_runs']} study runs (a run a reading shares with the baseline counts "
-        f"in each; {stamp['trained_runs']} trained by this stage run)",
-        f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
-        f"- main-study column of why.md: `{main_dest.as_posix()}/` (commit `{main_stamp.get('git_commit')}`)",
-        *provenance_lines(stamp, changes, left), ""]))
+    lines = [f"# Readings study: {a.profile} profile, {a.backend} backend", "",
+             f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
+             f"- studies: {', '.join(names)}; {stamp['n_runs']} study runs (a run a reading shares with the baseline "
+             f"counts in each; {stamp['trained_runs']} trained by "
+             f"{'these stage runs' if len(passes) > 1 else 'this stage run'})",
+             f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
+             f"- main-study column of why.md: `{main_dest.as_posix()}/` (commit `{main_stamp.get('git_commit')}`)"]
+    if len(passes) == 1:
+        lines += provenance_lines(stamp, this["params_changed"], left)
+    else:
+        lines += [f"- {len(passes)} stage runs of the same code, each published in turn (the later with `--merge`: "
+                  "its studies added, a study of the same name or directory replaced):"]
+        for p in passes:
+            files = _pass_files(int(p["pass"]))
+            lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}; commit `{p['git_commit']}`; "
+                      f"{p.get('trained_runs')} runs trained in {p.get('train_wall_min')} min, stage wall "
+                      f"{p.get('stage_wall_min')} min; "
+                      + "; ".join(provenance_lines(p, p.get("params_changed", {}), p.get("left_out", [])))[2:]
+                      .replace("`params.yaml` here", f"`{files[0]}` here").replace("`dvc.lock`)", f"`{files[1]}`)")]
+    (tmp / "STAMP.md").write_text("\n".join(lines + [""]))
     swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
         runs = I.normalize(pd.read_csv(main_dest / "eval" / "runs.csv"))
         block = readme_block(a.profile, main_dest.as_posix(), main_stamp, T.table_i_grid(R.table_i(runs)), stamp)
         readme.write_text(replace_block(readme.read_text(), block))
-    print(f"publish: readings study ({', '.join(names)}) -> {dest} (commit {stamp['git_commit'][:12]})")
+    print(f"publish: readings study ({', '.join(names)}) -> {dest} (commit {stamp['git_commit'][:12]}"
+          f"{f', {len(passes)} stage runs' if len(passes) > 1 else ''})")
     return 0
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    """A JSON object from ``path``, or None when absent or unreadable."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _pass_record(stamp: dict[str, Any], k: int) -> dict[str, Any]:
+    """Stage run ``k`` as recorded by the stamp of a readings study published from that run alone."""
+    keys = ("git_commit", "machine", "date", "studies", "trained_runs", "train_wall_min", "stage_wall_min",
+            "params_changed", "left_out", "regenerate")
+    return {"pass": k, **{key: stamp.get(key) for key in keys}}
 
 
 if __name__ == "__main__":
