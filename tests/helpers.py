@@ -249,9 +249,17 @@ def figure_links(text: str) -> list[str]:
 REPO = Path(__file__).resolve().parents[1]
 
 
+def committed_params() -> dict[str, Any]:
+    """The project's params.yaml as committed (HEAD), not as ``dvc exp run -S`` may have edited it in place;
+    the working file when there is no commit to read (a source tree outside git)."""
+    shown = subprocess.run(["git", "show", "HEAD:params.yaml"], cwd=REPO, capture_output=True, text=True)
+    return yaml.safe_load(shown.stdout if shown.returncode == 0 else (REPO / "params.yaml").read_text())
+
+
 def copy_project(dst: Path, params: dict[str, Any]) -> Path:
     """A copy of the tracked (and new, not ignored) files in ``dst``, ``params`` merged into its
-    ``params.yaml`` (one level deep), committed as its own git repository; returns ``dst``."""
+    ``params.yaml`` as committed (one level deep; a working copy edited for a study does not leak into the
+    tests), committed as its own git repository; returns ``dst``."""
     files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
                            capture_output=True, text=True, check=True).stdout.split()
     for f in files:
@@ -259,7 +267,7 @@ def copy_project(dst: Path, params: dict[str, Any]) -> Path:
             (dst / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / f, dst / f)
     (dst / "dvc.lock").unlink(missing_ok=True)
-    merged = yaml.safe_load((dst / "params.yaml").read_text())
+    merged = committed_params()
     for k, v in params.items():
         if isinstance(v, dict):
             merged[k].update(v)

@@ -52,10 +52,10 @@ def test_default_config_is_typed_td3_her_quick() -> None:
 
 
 def test_training_and_the_pipeline_default_to_the_same_profile() -> None:
-    """A bare `python -m armrepro` trains the profile a bare `dvc repro` uses (params.yaml)."""
-    import yaml
+    """A bare `python -m armrepro` trains the profile a bare `dvc repro` uses (params.yaml as committed)."""
+    from helpers import committed_params
 
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params = committed_params()
     assert compose_config([]).profile.name == params["profile"] == "quick"
 
 
