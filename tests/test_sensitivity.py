@@ -197,6 +197,13 @@ def test_combination_study_supersedes_its_single_reading_and_is_reported_beside_
     row = next(l for l in text.splitlines() if l.startswith("| 100 %") and "| TD3 " in l)  # the Table I row
     assert [c.strip()[:5] for c in row.strip("|").split("|")] == ["100 %", "TD3", "2/8 [", "6/8 [", "24/32"]
     assert "Not trained" in why.combination_lines(inputs(2), [main], None, None)[2]
+    assert "For scale" not in text  # no baseline column: no scale
+    # the scale: the sensitivity baseline (same code as the main study, fewer seeds) against the main study
+    base = StudyResult("baseline", 4, {"Table I": Cell("1/4", A), "ttt": Cell("0.14 s", D), "x": Cell("1", A),
+                                       "y": Cell("no data", claims.NA)})
+    scale = "\n".join(why.combination_lines(inputs(2), [main, base, comb], {"name": "combination a+b"}, inputs(6)))
+    assert ("`baseline` (4 runs, the same code and reading as the main study, fewer seeds) agrees on 2 of the 3 rows "
+            "both measure, the main study on 1; their verdicts differ on 1 rows") in scale
 
 
 def test_studies_of_other_strengths_are_compared_like_with_like() -> None:

@@ -302,8 +302,25 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
     return out
 
 
+def same_code_scale(main_col: StudyResult, base: StudyResult | None) -> list[str]:
+    """How far two studies of the same code and reading differ by their seeds alone: the sensitivity baseline
+    (fewer seeds) against the main study, in rows in agreement and verdicts that differ (a scale for the
+    combination's margin); no lines without a baseline column."""
+    if base is None:
+        return []
+    both = [k for k in base.cells if k in main_col.cells
+            and {base.cells[k].verdict, main_col.cells[k].verdict} <= {claims.AGREES, claims.DIFFERS}]
+    n_base = sum(base.cells[k].verdict == claims.AGREES for k in both)
+    n_main = sum(main_col.cells[k].verdict == claims.AGREES for k in both)
+    flips = sum(base.cells[k].verdict != main_col.cells[k].verdict for k in both)
+    return [f"For scale, seeds alone: the sensitivity study's `{base.name}` ({base.n_runs} runs, the same code and "
+            f"reading as the main study, fewer seeds) agrees on {n_base} of the {len(both)} rows both measure, the "
+            f"main study on {n_main}; their verdicts differ on {flips} rows. A combination's margin no larger than "
+            "this is not evidence that it reads the paper better.", ""]
+
+
 def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: dict[str, Any] | None,
-                      combo_inp: ReportInputs | None) -> list[str]:
+                      combo_inp: ReportInputs | None, baseline: str = "baseline") -> list[str]:
     """The combination study (index ``entry``, its tables ``combo_inp``) beside the main study (``cols[0]``)."""
     out = ["### The best combination, on the whole grid", ""]
     if entry is None or combo_inp is None:
@@ -316,6 +333,7 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
     n_combo = sum(combo.cells[k].verdict == claims.AGREES for k in both)
     gained = [k for k in both if combo.cells[k].verdict == claims.AGREES and main_col.cells[k].verdict == claims.DIFFERS]
     lost = [k for k in both if combo.cells[k].verdict == claims.DIFFERS and main_col.cells[k].verdict == claims.AGREES]
+    scale = same_code_scale(main_col, next((c for c in cols[1:] if c.name == baseline), None))
     t_main = results.table_i(main.eval_runs)
     t_combo = results.table_i(combo_inp.eval_runs)
     body = [[pct(a.strength), a.condition, f"{a.k}/{a.n} {interval(a.ci_lo, a.ci_hi)}",
@@ -326,6 +344,7 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
         f"studies measure; the main study (the current default) on {n_main}.", "",
         "- It brings into agreement: " + ("; ".join(gained) or "nothing") + ".",
         "- It loses: " + ("; ".join(lost) or "nothing") + ".", "",
+        *scale,
         "Table I, trained k/n with the Wilson 95 % interval:", "",
         markdown(["force", "condition", "main study (default)", entry["name"], "paper"], body), "",
         "Whether it becomes the default is a decision argued in docs/fidelity.md (\"Which reading is the "
@@ -333,4 +352,4 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
 
 
 __all__ = ["Cell", "StudyResult", "combination_lines", "common_strengths", "compute", "explanations", "load_study",
-           "ranking", "read_index", "restrict", "section", "strengths_of", "study_cells"]
+           "ranking", "read_index", "restrict", "same_code_scale", "section", "strengths_of", "study_cells"]
