@@ -248,6 +248,8 @@ def test_publish_merge_adds_a_later_stage_run_to_the_published_readings_study(
     text = (out / "STAMP.md").read_text()
     assert "stage run 1: baseline, joint-damping" in text and "`params.pass2.yaml` here" in text
     assert "in 2 stage runs" in (out / "why.md").read_text()
+    readme = (tmp_path / "README.md").read_text()  # the README names each stage run
+    assert "baseline, joint-damping: code at commit" in readme and "; combination joint-damping: code at commit" in readme
     # a published study of other code is not merged with
     stamp_path = out / "stamp.json"
     stamp_path.write_text(json.dumps({**stamp, "code_fingerprint": "older"}))

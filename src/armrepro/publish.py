@@ -192,8 +192,12 @@ def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: st
         sm = sens_stamp["machine"]
         lines += [f"**Readings measured** ([why our numbers differ]({rel_dest}/{SENSITIVITY_DIR}/why.md), "
                   f"[stamp]({rel_dest}/{SENSITIVITY_DIR}/STAMP.md)): {', '.join(sens_stamp['studies'])}; "
-                  f"{sens_stamp['n_runs']} study runs (a run a reading shares with the baseline counts in each), code at commit `{(sens_stamp['git_commit'] or '?')[:12]}`, "
-                  f"{sm['cpu']} ({sm['cores']} cores), {sens_stamp['date'][:10]}.", ""]
+                  f"{sens_stamp['n_runs']} study runs (a run a reading shares with the baseline counts in each), "
+                  + ("; ".join(f"{', '.join(p['studies'])}: code at commit `{str(p['git_commit'])[:12]}`, "
+                               f"{p['machine']['cpu']} ({p['machine']['cores']} cores), {str(p['date'])[:10]}"
+                               for p in sens_stamp["passes"]) if sens_stamp.get("passes") else
+                     f"code at commit `{(sens_stamp['git_commit'] or '?')[:12]}`, {sm['cpu']} ({sm['cores']} cores), "
+                     f"{sens_stamp['date'][:10]}") + ".", ""]
     return "\n".join([*lines, END])
 
 
