@@ -378,7 +378,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     why_not = sensitivity_problems(index, index_path, main_stamp, main_dest, fp, [] if a.allow_dirty else dirty)
     old_index, old_stamp = None, None
     if a.merge:
-        old_index, old_stamp = why.read_index(dest / "index.json"), _read_json(dest / "stamp.json")
+        old_index, old_stamp = why.read_index(dest / "index.json"), I.read_meta(dest / "stamp.json")
     if a.merge:
         if old_index is None or old_stamp is None:
             why_not.append(f"{dest} holds no published readings study to merge with: publish without --merge")
@@ -486,15 +486,6 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     print(f"publish: readings study ({', '.join(names)}) -> {dest} (commit {stamp['git_commit'][:12]}"
           f"{f', {len(passes)} stage runs' if len(passes) > 1 else ''})")
     return 0
-
-
-def _read_json(path: Path) -> dict[str, Any] | None:
-    """A JSON object from ``path``, or None when absent or unreadable."""
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return data if isinstance(data, dict) else None
 
 
 def _pass_record(stamp: dict[str, Any], k: int) -> dict[str, Any]:
