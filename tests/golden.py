@@ -18,13 +18,12 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
-
-import math
 from typing import Any
 
 import pandas as pd

@@ -148,12 +148,14 @@ def _extra_runs(study: Path) -> int:
     return int(json.loads(meta.read_text()).get("n_runs", 0)) if meta.is_file() else 0
 
 
-def provenance_lines(stamp: dict[str, Any], changes: dict[str, list[Any]], left: list[str]) -> list[str]:
-    """The stamp's lines on the machine, the date, the parameters as run, how to regenerate, what was left out."""
+def provenance_lines(stamp: dict[str, Any], changes: dict[str, list[Any]], left: list[str],
+                     records: tuple[str, str] = RUN_RECORDS) -> list[str]:
+    """The stamp's lines on the machine, the date, the parameters as run (``records``: the names of its
+    params.yaml and dvc.lock copies), how to regenerate, what was left out."""
     m = stamp["machine"]
     return [f"- machine: {m['cpu']}, {m['cores']} logical cores, {m['memory_gib']} GiB, {m['os']}",
             f"- date: {stamp['date']}",
-            "- parameters as run: `params.yaml` here (DVC's record of every stage: `dvc.lock`); changed from the "
+            f"- parameters as run: `{records[0]}` here (DVC's record of every stage: `{records[1]}`); changed from the "
             "committed params.yaml: " + (", ".join(f"`{k}` {v[0]!r} → {v[1]!r}" for k, v in changes.items())
                                          or "nothing"),
             f"- regenerate: `{stamp['regenerate']}`",
@@ -379,7 +381,6 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     old_index, old_stamp = None, None
     if a.merge:
         old_index, old_stamp = why.read_index(dest / "index.json"), I.read_meta(dest / "stamp.json")
-    if a.merge:
         if old_index is None or old_stamp is None:
             why_not.append(f"{dest} holds no published readings study to merge with: publish without --merge")
         elif old_stamp.get("code_fingerprint") != fp:
@@ -438,11 +439,11 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     if len(passes) > 1:
         stamp["passes"] = passes
     m = stamp["machine"]
-    runs_text = (f"at commit `{stamp['git_commit'][:12]}` on {m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}. "
-                 f"Stage wall time "
-                 f"{index.get('stage_wall_min')} min, of it training {index.get('train_wall_min')} min "
-                 f"({index.get('trained_runs')} runs trained)")
-    if len(passes) > 1:
+    if len(passes) == 1:
+        runs_text = (f"at commit `{stamp['git_commit'][:12]}` on {m['cpu']} ({m['cores']} cores), "
+                     f"{stamp['date'][:10]}. Stage wall time {index.get('stage_wall_min')} min, of it training "
+                     f"{index.get('train_wall_min')} min ({index.get('trained_runs')} runs trained)")
+    else:
         runs_text = (f"in {len(passes)} stage runs (same code): " + "; ".join(
             f"{', '.join(p['studies'])} at commit `{str(p['git_commit'])[:12]}` on {p['machine']['cpu']} "
             f"({p['machine']['cores']} cores), {str(p['date'])[:10]}, {p.get('trained_runs')} runs trained in "
@@ -470,12 +471,11 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
         lines += [f"- {len(passes)} stage runs of the same code, each published in turn (the later with `--merge`: "
                   "its studies added, a study of the same name or directory replaced):"]
         for p in passes:
-            files = _pass_files(int(p["pass"]))
             lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}; commit `{p['git_commit']}`; "
                       f"{p.get('trained_runs')} runs trained in {p.get('train_wall_min')} min, stage wall "
-                      f"{p.get('stage_wall_min')} min; "
-                      + "; ".join(provenance_lines(p, p.get("params_changed", {}), p.get("left_out", [])))[2:]
-                      .replace("`params.yaml` here", f"`{files[0]}` here").replace("`dvc.lock`)", f"`{files[1]}`)")]
+                      f"{p.get('stage_wall_min')} min"]
+            lines += ["  " + x for x in provenance_lines(p, p.get("params_changed", {}), p.get("left_out", []),
+                                                          _pass_files(int(p["pass"])))]
     (tmp / "STAMP.md").write_text("\n".join(lines + [""]))
     swap_in(tmp, dest)
     if a.readme:
