@@ -474,7 +474,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
             lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}; commit `{p['git_commit']}`; "
                       f"{p.get('trained_runs')} runs trained in {p.get('train_wall_min')} min, stage wall "
                       f"{p.get('stage_wall_min')} min"]
-            lines += ["  " + x for x in provenance_lines(p, p.get("params_changed", {}), p.get("left_out", []),
+            lines += ["    " + x for x in provenance_lines(p, p.get("params_changed", {}), p.get("left_out", []),
                                                           _pass_files(int(p["pass"])))]
     (tmp / "STAMP.md").write_text("\n".join(lines + [""]))
     swap_in(tmp, dest)
