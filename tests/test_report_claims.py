@@ -244,6 +244,47 @@ def test_extra_training_outcomes() -> None:
     assert [c.verdict for c in claims._extra_training_claims(inputs())] == [NA, NA]
 
 
+def test_extra_training_failed_claim_takes_the_controllers_that_did_not_move() -> None:
+    """§IV.A speaks of failed controllers "that did not produce movement": the behaviour label decides."""
+    coords = {"algo": ["td3"] * 3, "her": [False] * 3, "strength": [1.0] * 3, "seed": [0, 1, 2]}
+    ex = pd.DataFrame({**coords, "class": ["failed"] * 3, "fraction_success_before": [0.0] * 3,
+                       "fraction_success": [0.0, 0.01, 0.7]})
+    labels = [behaviour.PARKED, behaviour.MOTIONLESS, behaviour.MISSING]
+    beh = pd.DataFrame({**coords, "label": labels, "fraction_success": [0.0] * 3})
+    assert list(claims.still_before(ex, beh)) == [True, True, False]
+    with_beh = claims._extra_training_claims(inputs(extra_runs=ex, behav_runs=beh))[1]
+    assert with_beh.verdict == AGREES  # the moving seed 2 that improved to 0.7 is not "no movement"
+    assert "still (parked or motionless)" in with_beh.ours and "2 controllers" not in with_beh.ours
+    assert "failed but moving before: median gain 0.70 (1 controllers)" in with_beh.ours
+    # without the behaviour table every failed controller counts, and the median gain is 0.01
+    assert claims._extra_training_claims(inputs(extra_runs=ex))[1].verdict == AGREES
+    beh_all_moving = beh.assign(label=[behaviour.MISSING] * 3)
+    ex_up = ex.assign(fraction_success=[0.5, 0.6, 0.7])
+    assert claims._extra_training_claims(inputs(extra_runs=ex_up, behav_runs=beh_all_moving))[1].verdict == NA
+    assert claims._extra_training_claims(inputs(extra_runs=ex_up))[1].verdict == DIFFERS
+    # a run the behaviour table lacks: unknown, so the claim falls back to every failed controller
+    assert claims.still_before(ex, beh.iloc[:2]).isna().tolist() == [False, False, True]
+    assert claims._extra_training_claims(inputs(extra_runs=ex_up, behav_runs=beh.iloc[:2]))[1].verdict == DIFFERS
+
+
+def test_extra_training_section_counts_the_still_controllers() -> None:
+    from armrepro.report import document
+
+    coords = {"algo": ["td3"] * 3, "her": [False] * 3, "strength": [1.0] * 3, "seed": [0, 1, 2],
+              "condition": ["TD3"] * 3}
+    ex = pd.DataFrame({**coords, "class": ["failed"] * 3, "fraction_success_before": [0.0] * 3,
+                       "fraction_success": [0.0, 0.01, 0.95]})
+    beh = pd.DataFrame({**coords, "label": [behaviour.PARKED, behaviour.MISSING, behaviour.MOTIONLESS],
+                        "fraction_success": [0.0] * 3})
+    def row(lines: list[str]) -> list[str]:
+        found = next(x for x in "\n".join(lines).splitlines() if x.startswith("| TD3"))
+        return [c.strip() for c in found.strip("|").split("|")]
+
+    assert row(document._extra(inputs(extra_runs=ex, behav_runs=beh))) == [
+        "TD3", "100 %", "failed", "3", "2", "0.00", "0.01", "1", "2"]
+    assert row(document._extra(inputs(extra_runs=ex)))[4] == "n/a"
+
+
 def test_extra_training_table_is_read_when_present(tmp_path: Path) -> None:
     root = make_outputs(tmp_path / "o", logs=0)
     assert load(root).extra_runs.empty

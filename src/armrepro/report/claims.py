@@ -47,8 +47,10 @@ Verdicts: "agrees", "differs", or "n/a (not enough data)". Tolerances (absolute 
   per time step is < 0 in every HER condition x force with data (the paper gives no value; its
   12 % below 3 vs 38 % above 3 alone does not fix the sign);
 * extra training (§IV.A, the extra-training stage's table, n/a until it exists): borderline
-  controllers reach a median final success >= 0.90 ("nearly 100 %"); failed ("no movement")
-  controllers gain at most 0.10 in median success ("did not improve").
+  controllers reach a median final success >= 0.90 ("nearly 100 %"); failed controllers that
+  "did not produce movement" gain at most 0.10 in median success ("did not improve"). A failed
+  controller produced no movement when the behaviour stage labelled it parked on a joint stop or
+  motionless in the workspace; without the behaviour table, every failed (no target) controller counts.
 """
 
 from __future__ import annotations
@@ -526,6 +528,24 @@ def _behaviour_claims(inp: ReportInputs) -> list[Claim]:
     ]
 
 
+def still_before(extra: pd.DataFrame, behav_runs: pd.DataFrame) -> pd.Series:
+    """Per extra-training row: True if the behaviour stage found the controller still before (parked or motionless).
+
+    False when it moved; NA when the behaviour table lacks the run (or either table lacks its coordinates).
+    """
+    keys = ["algo", "her", "strength", "seed"]
+    out = pd.Series(pd.NA, index=extra.index, dtype=object)
+    if extra.empty or behav_runs.empty or any(k not in extra.columns or k not in behav_runs.columns for k in keys):
+        return out
+    label = {(str(a), bool(h), round(float(s), 4), int(sd)): str(lab)
+             for a, h, s, sd, lab in behav_runs[keys + ["label"]].itertuples(index=False)}
+    for i, (a, h, s, sd) in zip(extra.index, extra[keys].itertuples(index=False)):
+        lab = label.get((str(a), bool(h), round(float(s), 4), int(sd)))
+        if lab is not None:
+            out[i] = lab in (behaviour.PARKED, behaviour.MOTIONLESS)
+    return out
+
+
 def _extra_training_claims(inp: ReportInputs) -> list[Claim]:
     """Hook for the extra-training stage (§IV.A): n/a until ``extra_training/runs.csv`` exists."""
     extra = inp.extra_runs
@@ -535,8 +555,19 @@ def _extra_training_claims(inp: ReportInputs) -> list[Claim]:
     b = cls == "borderline"
     qb, q0 = stats.quartiles(after[b].to_numpy(float)), stats.quartiles(before[b].to_numpy(float))
     f = cls == "failed"
+    still = still_before(extra, inp.behav_runs)
+    known = bool(f.any()) and bool(still[f].notna().all())
+    moving = pd.Series(False, index=extra.index)
+    if known:  # the paper's "controllers that did not produce movement": failed and still before
+        moving = f & still.map(lambda v: v is False).astype(bool)
+        f = f & still.map(lambda v: v is True).astype(bool)
     gain = stats.quartiles((after[f] - before[f]).to_numpy(float))
     k_up = int((after[f] > before[f] + 1e-12).sum())
+    which = "failed and still (parked or motionless) before" if known else "failed (no target; behaviour unknown)"
+    moved = ""
+    if known and moving.any():
+        gm = stats.quartiles((after[moving] - before[moving]).to_numpy(float))
+        moved = f"; failed but moving before: median gain {num(gm[1])} ({gm[3]} controllers)"
     return [
         Claim("extra training: borderline controllers reach nearly 100 %", said(paper.EXTRA_TRAINING_BORDERLINE,
                                                                                 "{:.2f}"),
@@ -545,9 +576,10 @@ def _extra_training_claims(inp: ReportInputs) -> list[Claim]:
               f"median success after >= {SUCCESS_HER_MIN:.2f}",
               verdict(None if not qb[3] else qb[1] >= SUCCESS_HER_MIN - 1e-12)),
         Claim("extra training: failed controllers do not improve", said(paper.EXTRA_TRAINING_FAILED),
-              f"median gain {num(gain[1])} {interval(gain[0], gain[2])}; improved {_share(k_up, gain[3])}"
-              if gain[3] else "n/a (no extra-training table or no failed controller)",
-              f"median gain <= {FRACTION_TOL:.2f}",
+              f"{which}: median gain {num(gain[1])} {interval(gain[0], gain[2])}; improved "
+              f"{_share(k_up, gain[3])}{moved}"
+              if gain[3] else "n/a (no extra-training table or no failed controller without movement)",
+              f"median gain <= {FRACTION_TOL:.2f} (controllers that did not move)",
               verdict(None if not gain[3] else gain[1] <= FRACTION_TOL + 1e-12)),
     ]
 

@@ -473,17 +473,23 @@ def _extra(inp: ReportInputs) -> list[str]:
         return out + ["_The extra-training stage did not run (params.yaml `extra_training.max-per-class: 0`, the "
                       "quick default; `dvc exp run -S extra_training.max-per-class=3` runs it)._", ""]
     rows = []
+    ex = ex.assign(still=claims_mod.still_before(ex, inp.behav_runs))
     for (cond, s, cls), part in ex.groupby(["condition", "strength", "class"], sort=True):
         before, after = (part[c].astype(float) for c in ("fraction_success_before", "fraction_success"))
-        rows.append([cond, T.pct(float(s)), cls, len(part), T.num(before.median()), T.num(after.median()),
+        still = part["still"]
+        n_still = f"{int(still.map(lambda v: v is True).sum())}" if still.notna().all() else "n/a"
+        rows.append([cond, T.pct(float(s)), cls, len(part), n_still, T.num(before.median()), T.num(after.median()),
                      int((after >= 0.9).sum()), int((after > before).sum())])
     out += ["Failed (no target) and borderline (some targets, below 90 %) controllers of the main study, trained "
             "on for another budget from their own end state (`final_state/`: weights, optimizers, replay "
             "buffer), and evaluated on their own evaluation targets. Paper: borderline controllers \"were able "
             "to learn to acquire nearly 100% of targets\"; for those \"that did not produce movement\" extra "
             "training \"did not improve results\".", "",
-            T.markdown(["condition", "force", "class", "controllers", "median success before", "after",
-                        "after >= 0.90", "improved"], rows), ""]
+            T.markdown(["condition", "force", "class", "controllers", "still before (parked or motionless)",
+                        "median success before", "after", "after >= 0.90", "improved"], rows), "",
+            "_still before_: the behaviour stage's label of the controller before extra training (n/a without "
+            "that stage); the claim \"failed controllers do not improve\" is tested on the failed controllers "
+            "that were still, the paper's \"controllers that did not produce movement\"._", ""]
     return out
 
 
