@@ -51,6 +51,8 @@ sensitivity:             # the readings of the paper's open points, each trained
   combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, 108 min on 2 cores measured), the
                          # candidate default, shown beside the main study; [] = none. Choose it from the readings study
   root: outputs/sensitivity  # its runs (runs/<profile>/<backend>/...) and tables (<profile>/<backend>/...)
+  main-outputs: outputs    # the main study's outputs root: a run it has trained with the same config and code
+                           # (the baseline's seeds are its seeds 0 .. n-1) is copied, not trained again
 report:
   dpi: 110               # figure resolution (PNG dots per inch)
 reference:               # backend comparison (report: "Training backends compared")

@@ -63,6 +63,63 @@ def test_queue_trains_a_run_shared_by_studies_once_costliest_first(tmp_path: Pat
     assert sum(len(g) for g in again) == sum(len(g) for g in queue) - 1
 
 
+def test_the_baseline_adopts_the_main_studys_finished_runs_of_the_same_config_and_code(tmp_path: Path) -> None:
+    import json
+
+    from armrepro.stages.sensitivity import adopt_runs
+
+    main, sens = tmp_path / "outputs", tmp_path / "outputs" / "sensitivity"
+    plan = studies(["shared-hparams"], 2, [1.0])
+    runs = list({r.run_dir: r for st in plan for r in _grid(sens, st)}.values())
+    main_runs = {r.run_dir.relative_to(main / "runs"): r for st in plan[:1] for r in _grid(main, st)}
+    # the main study's own grid (the sweep's every seed) gives its seeds 0 .. n-1 the baseline's config hash
+    from armrepro.stages.common import grid_overrides
+    from armrepro.stages.grid import expand_grid
+
+    whole = {r.run_dir.relative_to(main / "runs"): r.config_hash
+             for r in expand_grid("smoke", grid_overrides(main, "smoke", "batched", []))}
+    assert len(whole) > len(main_runs) and all(whole[k] == r.config_hash for k, r in main_runs.items())
+
+    def finish(run: GridRun, chash: str, fp: str, marker: str) -> None:
+        run.run_dir.mkdir(parents=True, exist_ok=True)
+        (run.run_dir / "done.json").write_text(json.dumps({"config_hash": chash, "code_fingerprint": fp}))
+        (run.run_dir / "model.zip").write_text(marker)
+
+    fp = _fingerprint()
+    by_rel = {r.run_dir.relative_to(sens / "runs"): r for r in runs}
+    keys = sorted(main_runs)  # the baseline's 8 runs, as the main study has them
+    assert set(keys) < set(by_rel) and len(keys) == 8
+    ok, other_cfg, other_code, kept, crashed = keys[:5]
+    finish(main_runs[ok], main_runs[ok].config_hash, fp, "main")
+    finish(main_runs[other_cfg], "0" * 16, fp, "main")  # trained with another config: not the same run
+    finish(main_runs[other_code], main_runs[other_code].config_hash, "f" * 16, "main")  # other code: neither
+    finish(main_runs[kept], by_rel[kept].config_hash, fp, "main")
+    finish(by_rel[kept], by_rel[kept].config_hash, fp, "own")  # already finished here: kept
+    by_rel[crashed].run_dir.mkdir(parents=True)
+    (by_rel[crashed].run_dir / "checkpoint").write_text("crashed")  # unfinished here, finished in the main study
+    finish(main_runs[crashed], by_rel[crashed].config_hash, fp, "main")
+
+    adopted = adopt_runs(runs, sens, main, "smoke")
+    assert sorted(r.run_dir.relative_to(sens / "runs") for r in adopted) == [ok, crashed]
+    assert (by_rel[ok].run_dir / "model.zip").read_text() == "main"
+    assert not (by_rel[crashed].run_dir / "checkpoint").exists()
+    assert (by_rel[crashed].run_dir / "model.zip").read_text() == "main"
+    assert (by_rel[kept].run_dir / "model.zip").read_text() == "own"
+    assert not by_rel[other_cfg].run_dir.exists() and not by_rel[other_code].run_dir.exists()
+    assert not list((sens / "runs").rglob("*.adopting"))
+    # adopted runs are finished for the queue (only the others are trained), and a second call adopts nothing
+    queued = {r.run_dir for g in training_queue("smoke", "batched", sens, plan) for r in g}
+    assert not queued & {r.run_dir for r in adopted} and len(queued) == len(runs) - 3
+    assert adopt_runs(runs, sens, main, "smoke") == []
+    assert adopt_runs(runs, sens, tmp_path / "absent", "smoke") == []
+
+
+def _grid(root: Path, st) -> list[GridRun]:  # noqa: ANN001
+    from armrepro.stages.sensitivity import _study_grid
+
+    return _study_grid(root, "smoke", "batched", st)
+
+
 def _fingerprint() -> str:
     from armrepro.runs.identity import code_fingerprint
 

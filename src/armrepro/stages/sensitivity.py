@@ -17,7 +17,11 @@ A reading that changes nothing for a condition (``shared-hparams`` for TD3) uses
 runs of that condition (the run directory is named by the readings that change the run), so it
 is trained once. Training is one queue over ``--jobs`` processes, costliest condition first;
 finished runs are skipped and crashed ones resume (the run driver's checkpoints), so the stage
-can be stopped and rerun. ``index.json`` (last) lists the studies, their tables and the cost.
+can be stopped and rerun. A run the main study has already trained (under ``--main-outputs``,
+with the same config hash and code fingerprint: the baseline's seeds are the main study's seeds
+0 .. n-1) is copied instead of trained again (:func:`adopt_runs`): a seed's result does not depend
+on the seeds trained beside it (tests/test_batched.py::test_seed_independent_of_batch).
+``index.json`` (last) lists the studies, their tables and the cost.
 
 ``--combination a b`` adds one more study: the readings a and b together on the profile's whole
 grid (every seed and strength: 256 runs on the paper profile), the candidate for a new default,
@@ -137,6 +141,43 @@ def training_queue(profile: str, backend: str, outputs: str | Path, plan: Sequen
     return sorted(out, key=lambda g: (-training_cost(g[0].config) * len(g), str(g[0].run_dir)))
 
 
+def adopt_runs(runs: Sequence[GridRun], root: str | Path, main_root: str | Path, profile: str) -> list[GridRun]:
+    """Copy into ``root`` the runs of ``runs`` the main study under ``main_root`` has already trained; returns them.
+
+    A run is adopted when it is not finished under ``root`` and the main study's run at the same
+    path below the runs root (``runs/<profile>/<backend>/...``) is finished with the same config
+    hash and this code's fingerprint, the check the run driver itself makes before it skips a run.
+    The copy is written beside its place and renamed into it, so a crash leaves no half-copied run.
+    """
+    import json
+    import shutil
+
+    from armrepro.runs import layout
+    from armrepro.runs.identity import stale_reason
+
+    src_base, dst_base = runs_root(main_root, profile), runs_root(root, profile)
+    if src_base.resolve() == dst_base.resolve() or not src_base.is_dir():
+        return []
+    status = split_finished(list(runs))
+    adopted = []
+    for r in [r for r, _ in status.missing] + [r for r, _ in status.stale]:
+        src = src_base / r.run_dir.relative_to(dst_base)
+        try:
+            done = json.loads((src / layout.DONE_FILE).read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if stale_reason(done, r.config_hash) is not None:
+            continue
+        tmp = r.run_dir.with_name(r.run_dir.name + ".adopting")
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.copytree(src, tmp)
+        if r.run_dir.exists():
+            shutil.rmtree(r.run_dir)  # an unfinished or stale run of its own: the main study's finished one replaces it
+        tmp.rename(r.run_dir)
+        adopted.append(r)
+    return adopted
+
+
 def train_group(runs: Sequence[GridRun]) -> str:
     """Train (or resume) the runs of one condition with the run driver; returns the condition's directory."""
     from armrepro.runs.driver import train_runs
@@ -180,6 +221,8 @@ def main(argv: list[str] | None = None) -> None:
                  "covers them all)")
     ap.add_param("--combination", nargs="*", help="readings trained together on the profile's whole grid (none: off)")
     ap.add_param("--root", help="sensitivity outputs root (runs and tables below it)")
+    ap.add_param("--main-outputs", help="the main study's outputs root: its finished runs of the same config and "
+                 "code are copied instead of retrained")
     a = ap.parse_args(argv)
     if a.n_seeds < 0 or a.jobs < 1 or any(not 0 < s <= 1 for s in a.strengths):
         ap.error("--n-seeds must be >= 0, --jobs >= 1 and every strength in (0, 1]")
@@ -208,6 +251,11 @@ def main(argv: list[str] | None = None) -> None:
     if combo is not None:
         # a one-reading combination has that reading's study directory: its whole grid supersedes the subset
         plan = [st for st in plan if where[st] != where[combo]] + [combo]
+    unique = list({r.run_dir: r for st in plan for r in grids[st]}.values())
+    adopted = adopt_runs(unique, a.root, a.main_outputs, a.profile)
+    if adopted:
+        print(f"sensitivity: {len(adopted)} runs copied from the main study under {a.main_outputs} (same config "
+              "and code), not retrained", file=sys.stderr)
     queue = training_queue(a.profile, a.backend, a.root, plan)
     train_queue(queue, a.jobs)
     train_min = timer.seconds / 60
@@ -219,7 +267,8 @@ def main(argv: list[str] | None = None) -> None:
                         "study": where[st].as_posix(), "n_runs": len(grids[st])})
     write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
                             "strengths": list(a.strengths), "more": list(a.more), "studies": entries,
-                            "trained_runs": sum(len(g) for g in queue), "train_wall_min": round(train_min, 1),
+                            "trained_runs": sum(len(g) for g in queue), "adopted_runs": len(adopted),
+                            "train_wall_min": round(train_min, 1),
                             "stage_wall_min": round(timer.seconds / 60, 1)})
     print(f"sensitivity: {len(plan)} studies ({a.n_seeds} seeds x {len(a.strengths)} strengths) in "
           f"{timer.seconds / 60:.1f} min -> {index_path}")
