@@ -96,6 +96,10 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
     assert [(st["name"], st["n_runs"]) for st in combo] == [("combination shared-hparams", 16)]
     assert len(pd.read_csv(repo / combo[0]["study"] / "eval" / "runs.csv")) == 16  # relative to the repo
     assert "`combination shared-hparams` (16 runs) agrees with the paper on" in why
+    # runs the main study trained first (same config and code) are copied, not retrained: the baseline's 4
+    # (seed 0 at 100 %) and the combination's 8 TD3 runs (shared-hparams changes DDPG only), 2 of them shared
+    order = re.findall(r"Running stage '([^']+)'", out)
+    assert index["adopted_runs"] == (10 if order.index("train") < order.index("sensitivity") else 0)
     extra = pd.read_csv(study / "extra_training" / "runs.csv")
     assert len(extra) >= 1 and set(extra["class"]) <= {"failed", "borderline"}
     assert (extra["steps"] == 2 * extra["steps_before"]).all()  # +1 x the smoke budget
