@@ -177,10 +177,27 @@ def test_publish_sensitivity_only_beside_the_published_main_study(study: Path, t
     readme = (tmp_path / "README.md").read_text()
     assert "readings studies: published separately, below" in readme
     assert "[why our numbers differ](results/paper/sensitivity/why.md)" in readme and "baseline, joint-damping" in readme
-    # a later publish of the main study (same code) whose outputs hold no readings study keeps the published one
+    # a later publish of the main study (same code) whose outputs hold no readings study keeps the published one,
+    # and computes its why.md again against the new main study (here: of a later commit)
     (tmp_path / "outputs" / "sensitivity" / "paper" / "batched" / "index.json").unlink()
+    first_main = json.loads((tmp_path / "results" / "paper" / "stamp.json").read_text())["git_commit"]
+    assert stamp["main_study_commit"] == first_main == stamp["why_md"]["main_study_commit"]
+    (tmp_path / "notes.txt").write_text("a later commit")
+    _git(tmp_path, "add", "-A")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "commit", "-qm", "later")
+    later = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=tmp_path).stdout.strip()
+    fake_section.clear()
     assert publish.main(["--readme", "README.md"]) == 0
-    assert (out / "why.md").read_text() == text and "sensitivity/why.md" in (tmp_path / "README.md").read_text()
+    assert fake_section == [Path("results/paper.tmp")]  # the new main study, before its swap-in
+    again = (out / "why.md").read_text()
+    assert again == text.replace(f"commit `{first_main[:12]}`", f"commit `{later[:12]}`", 1) and again != text
+    kept = json.loads((out / "stamp.json").read_text())
+    assert kept["main_study_commit"] == later == kept["why_md"]["git_commit"]
+    assert {k: v for k, v in kept.items() if k not in ("main_study_commit", "why_md")} == {
+        k: v for k, v in stamp.items() if k not in ("main_study_commit", "why_md")}  # the readings' own stamp kept
+    assert f"its main-study column: `results/paper/` (commit `{later}`)" in (out / "STAMP.md").read_text()
+    assert (out / "joint-damping" / "eval" / "runs.csv").is_file()
+    assert "sensitivity/why.md" in (tmp_path / "README.md").read_text()
 
 
 def test_publish_sensitivity_only_refuses_without_comparable_main_study_or_with_unfinished_studies(

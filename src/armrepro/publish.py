@@ -301,6 +301,14 @@ def main(argv: list[str] | None = None) -> int:
         f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}; extra-training controllers: "
         f"{stamp['extra_training_runs']}",
         *provenance_lines(stamp, changes, left), ""]))
+    if sens_stamp is not None:
+        # the kept readings study's why.md is computed again, its main-study column from this main study
+        from armrepro.report import inputs as I
+
+        sdir = tmp / SENSITIVITY_DIR
+        sindex = json.loads((sdir / "index.json").read_text())
+        local = {**sindex, "studies": [{**st, "study": str(sdir / st["name"])} for st in sindex["studies"]]}
+        write_readings(sdir, sens_stamp, local, I.load(tmp), dest, stamp["git_commit"])
     swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
@@ -353,6 +361,66 @@ def _regenerate(dest: Path, k: int, profile: str, backend: str) -> str:
     return (f"cp {dest.as_posix()}/{params} params.yaml && dvc repro -s sensitivity && python -m armrepro.publish "
             f"--sensitivity-only{' --merge' if k > 1 else ''} --profile {profile} --backend {backend} "
             "--readme README.md")
+
+
+def write_readings(out: Path, stamp: dict[str, Any], why_index: dict[str, Any], main_inp: Any, main_dest: Path,
+                   main_commit: str) -> None:
+    """Write the readings study's ``why.md``, ``stamp.json`` and ``STAMP.md`` into ``out`` (its tables there already).
+
+    why.md is computed now, from the studies of ``why_index`` and, for its main-study column, from
+    ``main_inp``: the main study published at ``main_dest`` by the code at ``main_commit``. The stamp
+    records both commits (the readings' runs may be older than the main study they are shown beside).
+    """
+    from armrepro.report import why
+
+    commit, dirty = git_state(Path.cwd())
+    stamp = {**stamp, "main_study_commit": main_commit,
+             "why_md": {"git_commit": (commit or "?") + ("-dirty" if dirty else ""),
+                        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                        "main_study_commit": main_commit}}
+    passes = stamp.get("passes") or []
+    fp, profile, backend = stamp["code_fingerprint"], stamp["profile"], stamp["backend"]
+    m = stamp["machine"]
+    if len(passes) <= 1:
+        runs_text = (f"at commit `{stamp['git_commit'][:12]}` on {m['cpu']} ({m['cores']} cores), "
+                     f"{stamp['date'][:10]}. Stage wall time {stamp.get('stage_wall_min')} min, of it training "
+                     f"{stamp.get('train_wall_min')} min ({stamp.get('trained_runs')} runs trained)")
+    else:
+        runs_text = (f"in {len(passes)} stage runs (same code): " + "; ".join(
+            f"{', '.join(p['studies'])} at commit `{str(p['git_commit'])[:12]}` on {p['machine']['cpu']} "
+            f"({p['machine']['cores']} cores), {str(p['date'])[:10]}, {p.get('trained_runs')} runs trained in "
+            f"{p.get('train_wall_min')} min, stage wall {p.get('stage_wall_min')} min" for p in passes))
+    head = [f"# Why our numbers differ: the readings measured ({profile} profile, {backend} backend)", "",
+            f"Published on its own, beside the main study of `{main_dest.as_posix()}/` (commit "
+            f"`{main_commit[:12]}`): the column \"main study\" is read from that study's "
+            f"committed tables; every other column is a study of the sensitivity stage, trained and evaluated by the "
+            f"code of fingerprint `{fp}` (the same as the main study's runs) {runs_text}. "
+            f"Stamp: `STAMP.md`; each study's tables: `<study>/`.", ""]
+    body = why.section(main_inp, why_index)
+    (out / "why.md").write_text("\n".join(head + body[2:]) + "\n")
+    (out / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
+    names = list(stamp["studies"])
+    lines = [f"# Readings study: {profile} profile, {backend} backend", "",
+             f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
+             f"- studies: {', '.join(names)}; {stamp['n_runs']} study runs (a run a reading shares with the baseline "
+             f"counts in each; {stamp['trained_runs']} trained by "
+             f"{'these stage runs' if len(passes) > 1 else 'this stage run'})",
+             f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
+             f"- why.md computed by the code at commit `{stamp['why_md']['git_commit']}`, "
+             f"{stamp['why_md']['date'][:10]}; its main-study column: `{main_dest.as_posix()}/` (commit "
+             f"`{main_commit}`)"]
+    if len(passes) <= 1:
+        lines += provenance_lines(stamp, stamp.get("params_changed") or {}, stamp.get("left_out") or [])
+    else:
+        lines += [f"- {len(passes)} stage runs of the same code, each published in turn (the later with `--merge`: "
+                  "its studies added, a study of the same name or directory replaced):"]
+        for p in passes:
+            lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}; commit `{p['git_commit']}`; "
+                      f"{p.get('trained_runs')} runs trained in {p.get('train_wall_min')} min, stage wall "
+                      f"{p.get('stage_wall_min')} min"]
+            lines += ["    " + x for x in provenance_lines(p, p.get("params_changed", {}), p.get("left_out", []),
+                                                          _pass_files(int(p["pass"])))]
+    (out / "STAMP.md").write_text("\n".join(lines + [""]))
 
 
 def publish_sensitivity(a: argparse.Namespace) -> int:
@@ -431,52 +499,15 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     stamp = {"git_commit": this["git_commit"], "profile": a.profile, "backend": a.backend, "studies": names,
              "code_fingerprint": fp, "n_runs": int(sum(int(st.get("n_runs", 0)) for st in studies)),
              "trained_runs": merged.get("trained_runs"), "train_wall_min": merged.get("train_wall_min"),
-             "stage_wall_min": merged.get("stage_wall_min"), "main_study_commit": main_stamp.get("git_commit"),
+             "stage_wall_min": merged.get("stage_wall_min"),
              "machine": this["machine"], "date": this["date"], "versions": library_versions(),
              "left_out": [x for p in passes for x in p.get("left_out", [])],
              "params_changed": this["params_changed"],
              "regenerate": " && ".join(str(p["regenerate"]) for p in passes)}
     if len(passes) > 1:
         stamp["passes"] = passes
-    m = stamp["machine"]
-    if len(passes) == 1:
-        runs_text = (f"at commit `{stamp['git_commit'][:12]}` on {m['cpu']} ({m['cores']} cores), "
-                     f"{stamp['date'][:10]}. Stage wall time {index.get('stage_wall_min')} min, of it training "
-                     f"{index.get('train_wall_min')} min ({index.get('trained_runs')} runs trained)")
-    else:
-        runs_text = (f"in {len(passes)} stage runs (same code): " + "; ".join(
-            f"{', '.join(p['studies'])} at commit `{str(p['git_commit'])[:12]}` on {p['machine']['cpu']} "
-            f"({p['machine']['cores']} cores), {str(p['date'])[:10]}, {p.get('trained_runs')} runs trained in "
-            f"{p.get('train_wall_min')} min, stage wall {p.get('stage_wall_min')} min" for p in passes))
-    head = [f"# Why our numbers differ: the readings measured ({a.profile} profile, {a.backend} backend)", "",
-            f"Published on its own, beside the main study of `{main_dest.as_posix()}/` (commit "
-            f"`{str(main_stamp.get('git_commit'))[:12]}`): the column \"main study\" is read from that study's "
-            f"committed tables; every other column is a study of the sensitivity stage, trained and evaluated by the "
-            f"code of fingerprint `{fp}` (the same as the main study's runs) {runs_text}. "
-            f"Stamp: `STAMP.md`; each study's tables: `<study>/`.", ""]
     local = {**merged, "studies": [{**st, "study": str(tmp / st["name"])} for st in studies]}
-    body = why.section(main_inp, local if a.merge else index)
-    (tmp / "why.md").write_text("\n".join(head + body[2:]) + "\n")
-    (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
-    lines = [f"# Readings study: {a.profile} profile, {a.backend} backend", "",
-             f"- produced by the code at commit `{stamp['git_commit']}` (code fingerprint `{fp}`)",
-             f"- studies: {', '.join(names)}; {stamp['n_runs']} study runs (a run a reading shares with the baseline "
-             f"counts in each; {stamp['trained_runs']} trained by "
-             f"{'these stage runs' if len(passes) > 1 else 'this stage run'})",
-             f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
-             f"- main-study column of why.md: `{main_dest.as_posix()}/` (commit `{main_stamp.get('git_commit')}`)"]
-    if len(passes) == 1:
-        lines += provenance_lines(stamp, this["params_changed"], left)
-    else:
-        lines += [f"- {len(passes)} stage runs of the same code, each published in turn (the later with `--merge`: "
-                  "its studies added, a study of the same name or directory replaced):"]
-        for p in passes:
-            lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}; commit `{p['git_commit']}`; "
-                      f"{p.get('trained_runs')} runs trained in {p.get('train_wall_min')} min, stage wall "
-                      f"{p.get('stage_wall_min')} min"]
-            lines += ["    " + x for x in provenance_lines(p, p.get("params_changed", {}), p.get("left_out", []),
-                                                          _pass_files(int(p["pass"])))]
-    (tmp / "STAMP.md").write_text("\n".join(lines + [""]))
+    write_readings(tmp, stamp, local if a.merge else index, main_inp, main_dest, str(main_stamp.get("git_commit")))
     swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
