@@ -263,7 +263,9 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
         out += ["Not available: the sensitivity stage did not run (params.yaml `sensitivity.n-seeds: 0`, the quick "
                 "default). `dvc exp run -S profile=paper -S sensitivity.n-seeds=8` trains every reading of "
                 "`conf/reading/` beside a baseline of the same budget; this section then shows which reading moves "
-                "which number.", ""]
+                "which number. A readings study run on its own and published beside this report "
+                "(`python -m armrepro.publish --sensitivity-only`) is `sensitivity/why.md` in the directory of the "
+                "published report (`results/<profile>/`), with the same table and this study as its main column.", ""]
         return out
     cols = compute(main, index)
     rows = list(dict.fromkeys(k for c in cols for k in c.cells))
