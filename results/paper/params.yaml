@@ -21,12 +21,7 @@ evaluate:
   radius: 0.075          # m, paper §II.B
 shrink_target:
   n-reaches: 100
-  radii:                                         # m, paper §II.E
-  - 0.075
-  - 0.05
-  - 0.025
-  - 0.0125
-  - 0.00625
+  radii: [0.075, 0.05, 0.025, 0.0125, 0.00625]   # m, paper §II.E
 coactivation:
   min-success: 0.9       # paper §II.D: controllers with > 90 % final success
   active: 0.1            # a muscle is active above 10 % (paper §II.D)
@@ -40,37 +35,28 @@ robustness:              # how robust is "trained"? every final controller on in
   n-sequences: 10        # sequences per controller (seeds: armrepro.stages.robustness.sequence_seed)
   n-reaches: 100         # reaches per sequence, as the main evaluation (radius: evaluate.radius)
 extra_training:          # paper §IV.A: borderline and failed controllers of the main study trained on (stages/extra_training.py)
-  max-per-class: 0       # controllers per class (failed, borderline), condition and strength; 0 = off (quick default); paper: 3
+  max-per-class: 3       # controllers per class (failed, borderline), condition and strength; 0 = off (quick default); paper: 3
   extra-fraction: 1.0    # extra steps as a fraction of the profile's budget (paper profile: +100 000 steps)
   borderline-max: 0.9    # final success above 0 and below this is borderline ("some targets")
 sensitivity:             # the readings of the paper's open points, each trained beside a baseline of the same budget
                          # (stages/sensitivity.py; docs/fidelity.md). The budget: n-seeds x 4 conditions x strengths
                          # x (1 + readings) runs of the profile (a reading that changes nothing for a condition
-                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: 36 condition batches, ≈ 6 h on 2 cores (projected, not yet measured).
+                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: 36 condition batches, ≈ 2.8 h on 2 cores (projected from measured batches: README).
   n-seeds: 0             # seeds per condition and study; 0 = no sensitivity study (the quick default); paper study: 8
-  strengths:             # fractions of F_max
-  - 1.0
-  readings:
-  - shared-hparams
-  - action-noise
-  - reward-replace
-  - relabel-penalty
-  - euler-single-step
-  - activation-15-50
-  - activation-50-66
-  - das3-hill
-  - joint-damping
+  strengths: [1.0]       # fractions of F_max
+  readings: [shared-hparams, action-noise, reward-replace, relabel-penalty, euler-single-step, activation-15-50,
+             activation-50-66, das3-hill, joint-damping]
   more: []               # larger budgets for readings that move a number: READING=SEEDS[@S1,S2], e.g.
                          # joint-damping=16@0.5,1.0 (the baseline then covers every budget); [] = none
-  combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, ~3 h on 2 cores projected), the
+  combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, 108 min on 2 cores measured), the
                          # candidate default, shown beside the main study; [] = none. Choose it from the readings study
   root: outputs/sensitivity  # its runs (runs/<profile>/<backend>/...) and tables (<profile>/<backend>/...)
+  main-outputs: outputs    # the main study's outputs root: a run it has trained with the same config and code
+                           # (the baseline's seeds are its seeds 0 .. n-1) is copied, not trained again
 report:
   dpi: 110               # figure resolution (PNG dots per inch)
 reference:               # backend comparison (report: "Training backends compared")
   backend: sb3           # the backend the main study does NOT use (main study with backend=sb3: batched)
-  algos:                 # compared with HER
-  - ddpg
-  - td3
+  algos: [ddpg, td3]     # compared with HER
   strength: 1.0
   n-seeds: 0             # reference seeds per condition; 0 = no comparison (quick default); >= 16 for a test
