@@ -308,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         sdir = tmp / SENSITIVITY_DIR
         sindex = json.loads((sdir / "index.json").read_text())
         local = {**sindex, "studies": [{**st, "study": str(sdir / st["name"])} for st in sindex["studies"]]}
-        write_readings(sdir, sens_stamp, local, I.load(tmp), dest, stamp["git_commit"])
+        write_readings(sdir, sens_stamp, local, I.load(tmp), dest, stamp["git_commit"], stamp["git_commit"])
     swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
@@ -364,19 +364,18 @@ def _regenerate(dest: Path, k: int, profile: str, backend: str) -> str:
 
 
 def write_readings(out: Path, stamp: dict[str, Any], why_index: dict[str, Any], main_inp: Any, main_dest: Path,
-                   main_commit: str) -> None:
+                   main_commit: str, commit: str) -> None:
     """Write the readings study's ``why.md``, ``stamp.json`` and ``STAMP.md`` into ``out`` (its tables there already).
 
-    why.md is computed now, from the studies of ``why_index`` and, for its main-study column, from
-    ``main_inp``: the main study published at ``main_dest`` by the code at ``main_commit``. The stamp
-    records both commits (the readings' runs may be older than the main study they are shown beside).
+    why.md is computed now, by the code at ``commit``, from the studies of ``why_index`` and, for its
+    main-study column, from ``main_inp``: the main study published at ``main_dest`` by the code at
+    ``main_commit``. The stamp records both commits (the readings' runs may be older than the main
+    study they are shown beside).
     """
     from armrepro.report import why
 
-    commit, dirty = git_state(Path.cwd())
     stamp = {**stamp, "main_study_commit": main_commit,
-             "why_md": {"git_commit": (commit or "?") + ("-dirty" if dirty else ""),
-                        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+             "why_md": {"git_commit": commit, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                         "main_study_commit": main_commit}}
     passes = stamp.get("passes") or []
     fp, profile, backend = stamp["code_fingerprint"], stamp["profile"], stamp["backend"]
@@ -507,7 +506,8 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     if len(passes) > 1:
         stamp["passes"] = passes
     local = {**merged, "studies": [{**st, "study": str(tmp / st["name"])} for st in studies]}
-    write_readings(tmp, stamp, local if a.merge else index, main_inp, main_dest, str(main_stamp.get("git_commit")))
+    write_readings(tmp, stamp, local if a.merge else index, main_inp, main_dest, str(main_stamp.get("git_commit")),
+                   this["git_commit"])
     swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)

@@ -532,17 +532,17 @@ def still_before(extra: pd.DataFrame, behav_runs: pd.DataFrame) -> pd.Series:
     """Per extra-training row: True if the behaviour stage found the controller still before (parked or motionless).
 
     False when it moved; NA when the behaviour table lacks the run (or either table lacks its coordinates).
+    A nullable boolean Series on ``extra``'s index.
     """
     keys = ["algo", "her", "strength", "seed"]
-    out = pd.Series(pd.NA, index=extra.index, dtype=object)
+    out = pd.Series(pd.NA, index=extra.index, dtype="boolean")
     if extra.empty or behav_runs.empty or any(k not in extra.columns or k not in behav_runs.columns for k in keys):
         return out
-    label = {(str(a), bool(h), round(float(s), 4), int(sd)): str(lab)
-             for a, h, s, sd, lab in behav_runs[keys + ["label"]].itertuples(index=False)}
-    for i, (a, h, s, sd) in zip(extra.index, extra[keys].itertuples(index=False)):
-        lab = label.get((str(a), bool(h), round(float(s), 4), int(sd)))
-        if lab is not None:
-            out[i] = lab in (behaviour.PARKED, behaviour.MOTIONLESS)
+    # both tables come through inputs.normalize (her bool, strength to 4 dp): their keys match as they are
+    label = extra[keys].astype({"seed": int}).merge(
+        behav_runs[keys + ["label"]].astype({"seed": int}).drop_duplicates(keys), on=keys, how="left")["label"]
+    found = label.notna().to_numpy()
+    out[found] = label[found].isin([behaviour.PARKED, behaviour.MOTIONLESS]).to_numpy()
     return out
 
 
@@ -559,8 +559,8 @@ def _extra_training_claims(inp: ReportInputs) -> list[Claim]:
     known = bool(f.any()) and bool(still[f].notna().all())
     moving = pd.Series(False, index=extra.index)
     if known:  # the paper's "controllers that did not produce movement": failed and still before
-        moving = f & still.map(lambda v: v is False).astype(bool)
-        f = f & still.map(lambda v: v is True).astype(bool)
+        moving = f & ~still.fillna(True)
+        f = f & still.fillna(False)
     gain = stats.quartiles((after[f] - before[f]).to_numpy(float))
     k_up = int((after[f] > before[f] + 1e-12).sum())
     which = "failed and still (parked or motionless) before" if known else "failed (no target; behaviour unknown)"

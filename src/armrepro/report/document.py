@@ -477,7 +477,7 @@ def _extra(inp: ReportInputs) -> list[str]:
     for (cond, s, cls), part in ex.groupby(["condition", "strength", "class"], sort=True):
         before, after = (part[c].astype(float) for c in ("fraction_success_before", "fraction_success"))
         still = part["still"]
-        n_still = f"{int(still.map(lambda v: v is True).sum())}" if still.notna().all() else "n/a"
+        n_still = f"{int(still.sum())}" if still.notna().all() else "n/a"
         rows.append([cond, T.pct(float(s)), cls, len(part), n_still, T.num(before.median()), T.num(after.median()),
                      int((after >= 0.9).sum()), int((after > before).sum())])
     out += ["Failed (no target) and borderline (some targets, below 90 %) controllers of the main study, trained "

@@ -149,24 +149,21 @@ def adopt_runs(runs: Sequence[GridRun], root: str | Path, main_root: str | Path,
     hash and this code's fingerprint, the check the run driver itself makes before it skips a run.
     The copy is written beside its place and renamed into it, so a crash leaves no half-copied run.
     """
-    import json
+    import dataclasses
     import shutil
-
-    from armrepro.runs import layout
-    from armrepro.runs.identity import stale_reason
 
     src_base, dst_base = runs_root(main_root, profile), runs_root(root, profile)
     if src_base.resolve() == dst_base.resolve() or not src_base.is_dir():
         return []
     status = split_finished(list(runs))
+    todo = [r for r, _ in status.missing] + [r for r, _ in status.stale]
+    # the same runs where the main study keeps them: finished there by the run driver's own test
+    there = split_finished([dataclasses.replace(r, run_dir=src_base / r.run_dir.relative_to(dst_base)) for r in todo])
+    done_there = {m.run_dir for m in there.finished}
     adopted = []
-    for r in [r for r, _ in status.missing] + [r for r, _ in status.stale]:
+    for r in todo:
         src = src_base / r.run_dir.relative_to(dst_base)
-        try:
-            done = json.loads((src / layout.DONE_FILE).read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
-        if stale_reason(done, r.config_hash) is not None:
+        if src not in done_there:
             continue
         tmp = r.run_dir.with_name(r.run_dir.name + ".adopting")
         shutil.rmtree(tmp, ignore_errors=True)
