@@ -45,7 +45,7 @@ sensitivity:             # the readings of the paper's open points, each trained
   n-seeds: 0             # seeds per condition and study; 0 = no sensitivity study (the quick default); paper study: 8
   strengths: [1.0]       # fractions of F_max
   readings: [shared-hparams, action-noise, reward-replace, relabel-penalty, euler-single-step, activation-15-50,
-             activation-50-66, das3-hill, joint-damping]
+             activation-50-66, das3-hill, joint-damping]   # a+b: two readings studied together
   more: []               # larger budgets for readings that move a number: READING=SEEDS[@S1,S2], e.g.
                          # joint-damping=16@0.5,1.0 (the baseline then covers every budget); [] = none
   combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, 108 min on 2 cores measured), the

@@ -63,6 +63,29 @@ def test_queue_trains_a_run_shared_by_studies_once_costliest_first(tmp_path: Pat
     assert sum(len(g) for g in again) == sum(len(g) for g in queue) - 1
 
 
+def test_readings_studied_together_share_the_runs_each_changes_alone(tmp_path: Path) -> None:
+    """`a+b` is one study of both readings (relabel-penalty alone and with shared-hparams):
+    its runs are those of the readings active in each condition, so a condition one reading leaves
+    alone trains once, under the other reading's directory."""
+    from armrepro.stages.sensitivity import reading_parts
+
+    plan = studies(["relabel-penalty", "relabel-penalty+shared-hparams"], 2, [1.0])
+    assert plan[2].name == "relabel-penalty+shared-hparams"
+    assert plan[2].overrides[-1] == "reading=[relabel-penalty,shared-hparams]"
+    dirs = {st.name: {r.run_dir.parent.relative_to(tmp_path / "runs" / "smoke" / "batched").as_posix()
+                      for r in _grid(tmp_path, st)} for st in plan}
+    assert dirs["relabel-penalty+shared-hparams"] == {
+        "algo=td3/her=False/strength=1.0",  # neither reading changes TD3 without HER: the baseline's runs
+        "reading=relabel-penalty/algo=td3/her=True/strength=1.0",  # shared-hparams leaves TD3 alone
+        "reading=shared-hparams/algo=ddpg/her=False/strength=1.0",  # relabelling needs HER
+        "reading=relabel-penalty+shared-hparams/algo=ddpg/her=True/strength=1.0"}  # both change DDPG-HER
+    assert dirs["relabel-penalty"] & dirs["relabel-penalty+shared-hparams"] == {  # trained once for both studies
+        "algo=td3/her=False/strength=1.0", "reading=relabel-penalty/algo=td3/her=True/strength=1.0"}
+    for bad in ("relabel-penalty+", "+x", "das3-hill+das3-hill"):
+        with pytest.raises(ValueError, match="bad reading"):
+            reading_parts(bad)
+
+
 def test_the_baseline_adopts_the_main_studys_finished_runs_of_the_same_config_and_code(tmp_path: Path) -> None:
     import json
 
@@ -313,3 +336,16 @@ def test_studies_of_other_strengths_are_compared_like_with_like() -> None:
     td3 = next(l for l in lines if "**Table I: TD3, 100 % (paper 24/32)**" in l)
     assert "`joint-damping` (6/8" in td3
     assert not any("50 %" in l.split("**")[1] for l in lines if l.startswith("- **Table I"))  # 50 %: baseline agrees
+
+
+@pytest.mark.parametrize("readings, message", [
+    (["relabel-penalty+shared-hparmas"], "unknown reading 'shared-hparmas' (did you mean 'shared-hparams'?)"),
+    (["relabel-penalty+relabel-penalty"], "bad reading 'relabel-penalty+relabel-penalty'"),
+])
+def test_the_stage_names_a_bad_part_of_readings_studied_together(readings: list[str], message: str,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from armrepro.stages import sensitivity
+
+    with pytest.raises(SystemExit):
+        sensitivity.main(["--n-seeds", "0", "--readings", *readings])
+    assert message in capsys.readouterr().err

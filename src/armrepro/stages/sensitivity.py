@@ -15,7 +15,9 @@ Runs live under ``<sensitivity-root>/runs/<profile>/<backend>/[reading=<r>/]...`
 tables under ``<sensitivity-root>/<profile>/<backend>/[reading=<r>/]{eval,robustness,coactivation,behaviour}``.
 A reading that changes nothing for a condition (``shared-hparams`` for TD3) uses the baseline's
 runs of that condition (the run directory is named by the readings that change the run), so it
-is trained once. Training is one queue over ``--jobs`` processes, costliest condition first;
+is trained once. A reading ``a+b`` is one study of both readings together on the same budget (e.g.
+``relabel-penalty+shared-hparams``); its runs of a condition that only one of them changes are that
+reading's own. Training is one queue over ``--jobs`` processes, costliest condition first;
 finished runs are skipped and crashed ones resume (the run driver's checkpoints), so the stage
 can be stopped and rerun. A run the main study has already trained (under ``--main-outputs``,
 with the same config hash and code fingerprint: the baseline's seeds are the main study's seeds
@@ -109,7 +111,16 @@ def studies(readings: Sequence[str], n_seeds: int, strengths: Sequence[float],
     base_seeds = max([n_seeds, *(b[0] for b in budgets.values())])
     base_strengths = list(dict.fromkeys(float(x) for b in [(0, tuple(strengths)), *budgets.values()] for x in b[1]))
     return [Study(BASELINE, _grid(base_seeds, base_strengths))] + [
-        Study(r, (*_grid(*budgets[r]), f"reading=[{r}]")) for r in names]
+        Study(r, (*_grid(*budgets[r]), f"reading=[{','.join(reading_parts(r))}]")) for r in names]
+
+
+def reading_parts(name: str) -> list[str]:
+    """The readings of one study: ``"relabel-penalty+shared-hparams"`` -> both (readings studied together)."""
+    parts = [p.strip() for p in name.split("+")]
+    if any(not p for p in parts) or len(set(parts)) != len(parts):
+        raise ValueError(f"bad reading {name!r}: expected NAME or NAME+NAME (each once), e.g. "
+                         "relabel-penalty+shared-hparams")
+    return parts
 
 
 def combination_study(readings: Sequence[str]) -> Study | None:
@@ -285,8 +296,14 @@ def _check_readings(ap: StageParser, readings: Sequence[str]) -> None:
     import difflib
 
     known = group_names("reading")
-    for r in readings:
-        if r not in known:
+    for name in readings:
+        try:
+            parts = reading_parts(name)
+        except ValueError as exc:
+            ap.error(str(exc))
+        for r in parts:
+            if r in known:
+                continue
             near = difflib.get_close_matches(r, known, n=1)
             ap.error(f"unknown reading {r!r}" + (f" (did you mean {near[0]!r}?)" if near else "")
                      + f"; known: {', '.join(sorted(known))}")
