@@ -349,3 +349,10 @@ def test_the_stage_names_a_bad_part_of_readings_studied_together(readings: list[
     with pytest.raises(SystemExit):
         sensitivity.main(["--n-seeds", "0", "--readings", *readings])
     assert message in capsys.readouterr().err
+
+
+def test_each_studys_budget_is_read_from_its_own_overrides() -> None:
+    """why.md names every study's seeds and strengths (studies of later stage runs have their own budgets)."""
+    assert why.study_budget(["seed=range(0,16)", "strength=1.0,0.5"]) == "16 seeds at 50 %, 100 %"
+    assert why.study_budget(["seed=range(0,8)", "strength=1.0", "reading=[das3-hill]"]) == "8 seeds at 100 %"
+    assert why.study_budget(["reading=[reward-replace]"]) == "the profile's whole grid"

@@ -485,7 +485,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
             "params_changed": params_changes(Path.cwd(), Path("params.yaml")) if Path("params.yaml").is_file() else {},
             "left_out": left, "regenerate": _regenerate(dest, k, a.profile, a.backend)}
     passes.append(this)
-    # the studies' budgets (n_seeds, strengths, more) stay those of the first stage run, which the why.md text names
+    # the first stage run's request (n_seeds, strengths, more) stays; why.md reads each study's budget from its overrides
     kept = ("n_seeds", "strengths", "more") if old_index is not None else ()
     merged = {**(old_index or {}), **{key: v for key, v in index.items() if key not in kept}, "studies": studies}
     if len(passes) > 1:

@@ -173,6 +173,16 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
     return out
 
 
+def study_budget(overrides: Sequence[str]) -> str:
+    """A study's budget from its overrides: ``seed=range(0,16)``, ``strength=0.5,1.0`` -> "16 seeds at 50 %, 100 %"."""
+    seeds = next((o.split("range(0,", 1)[1].rstrip(")") for o in overrides if o.startswith("seed=range(0,")), None)
+    strengths = next((o.split("=", 1)[1] for o in overrides if o.startswith("strength=")), None)
+    if seeds is None and strengths is None:
+        return "the profile's whole grid"
+    where = ", ".join(pct(float(x)) for x in sorted(strengths.split(","), key=float)) if strengths else "every strength"
+    return f"{seeds + ' seeds' if seeds else 'every seed'} at {where}"
+
+
 def read_index(path: Path) -> dict[str, Any] | None:
     """The sensitivity stage's index.json, or None when absent or unreadable."""
     try:
@@ -269,13 +279,11 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
         return out
     cols = compute(main, index)
     rows = list(dict.fromkeys(k for c in cols for k in c.cells))
-    strengths = ", ".join(pct(s) for s in index.get("strengths", []))
-    if index.get("more"):
-        strengths += (" (larger budgets, seeds@strengths: " + ", ".join(f"`{m}`" for m in index["more"])
-                      + "; the baseline covers them all)")
-    out += [f"Each reading of `conf/reading/` (docs/fidelity.md) was trained with {index.get('n_seeds')} seeds per "
-            f"condition at {strengths}, beside a baseline of the same budget, and evaluated by the main study's "
-            "stages. A cell is our value with its 95 % interval and the verdict against the paper (rules: the "
+    budgets = "; ".join(f"{st.get('name')}: {study_budget(st.get('overrides') or [])}"
+                        for st in index.get("studies", []))
+    out += ["Each reading of `conf/reading/` (docs/fidelity.md) was trained beside a baseline that covers every "
+            f"reading's budget (seeds 0 … n−1 per condition, at the strengths given: {budgets}), and evaluated by "
+            "the main study's stages. A cell is our value with its 95 % interval and the verdict against the paper (rules: the "
             "claims section; intervals: Wilson for counts, the distribution-free interval of the median for "
             "medians). The main study's column holds all its runs. Rows pooled over a study's runs (coactivation, "
             "the failure mode) are given per strength, so that studies of other strengths stay comparable; the "
