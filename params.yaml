@@ -47,7 +47,7 @@ sensitivity:             # the readings of the paper's open points, each trained
   readings: [shared-hparams, action-noise, reward-replace, relabel-penalty, euler-single-step, activation-15-50,
              activation-50-66, das3-hill, joint-damping]   # a+b: two readings studied together
   more: []               # larger budgets for readings that move a number: READING=SEEDS[@S1,S2], e.g.
-                         # joint-damping=16@0.5,1.0 (the baseline then covers every budget); [] = none
+                         # "joint-damping=16@0.5,1.0" (quoted: a flow list splits at the comma; the baseline then covers every budget); [] = none
   combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, 108 min on 2 cores measured), the
                          # candidate default, shown beside the main study; [] = none. Choose it from the readings study
   root: outputs/sensitivity  # its runs (runs/<profile>/<backend>/...) and tables (<profile>/<backend>/...)

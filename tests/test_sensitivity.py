@@ -41,6 +41,11 @@ def test_a_larger_budget_for_one_reading_and_the_baseline_covers_it() -> None:
     for bad in ("joint-damping", "joint-damping=0", "joint-damping=16@1.5", "=16", "x=y"):
         with pytest.raises(ValueError, match="bad budget"):
             parse_more([bad])
+    # params.yaml `more: [joint-damping=16@0.5,1.0]` is a YAML flow list of two items: named, not a crash
+    import yaml
+    with pytest.raises(ValueError, match="quote the entry"):
+        parse_more(yaml.safe_load("more: [joint-damping=16@0.5,1.0]")["more"])
+    assert parse_more(yaml.safe_load('more: ["joint-damping=16@0.5,1.0"]')["more"]) == {"joint-damping": (16, (0.5, 1.0))}
     with pytest.raises(ValueError, match="not studied"):
         studies(["das3-hill"], 8, [1.0], {"joint-damping": (16, ())})
 

@@ -68,6 +68,10 @@ def parse_more(items: Sequence[str]) -> dict[str, Budget]:
     """``["joint-damping=16@0.5,1.0", "action-noise=16"]`` -> {reading: (seeds, strengths or ())}."""
     out: dict[str, Budget] = {}
     for item in items:
+        if not isinstance(item, str):
+            raise ValueError(f"bad budget {item!r} in {list(items)!r}: a YAML flow list splits READING=SEEDS@S1,S2 "
+                             "at its comma; quote the entry (more: [\"joint-damping=16@0.5,1.0\"]) or write one "
+                             "entry per line (- joint-damping=16@0.5,1.0)")
         name, sep, rest = item.partition("=")
         seeds, _, strengths = rest.partition("@")
         try:
