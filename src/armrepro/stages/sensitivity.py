@@ -171,13 +171,13 @@ def adopt_runs(runs: Sequence[GridRun], root: str | Path, main_root: str | Path,
     if src_base.resolve() == dst_base.resolve() or not src_base.is_dir():
         return []
     status = split_finished(list(runs))
-    todo = [r for r, _ in status.missing] + [r for r, _ in status.stale]
-    # the same runs where the main study keeps them: finished there by the run driver's own test
-    there = split_finished([dataclasses.replace(r, run_dir=src_base / r.run_dir.relative_to(dst_base)) for r in todo])
+    # each unfinished run and the same run where the main study keeps it
+    todo = [(r, src_base / r.run_dir.relative_to(dst_base)) for r, _ in [*status.missing, *status.stale]]
+    # finished there by the run driver's own test
+    there = split_finished([dataclasses.replace(r, run_dir=src) for r, src in todo])
     done_there = {m.run_dir for m in there.finished}
     adopted = []
-    for r in todo:
-        src = src_base / r.run_dir.relative_to(dst_base)
+    for r, src in todo:
         if src not in done_there:
             continue
         tmp = r.run_dir.with_name(r.run_dir.name + ".adopting")
