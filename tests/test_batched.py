@@ -165,8 +165,9 @@ def test_batched_update_equals_sb3_per_seed(algo: str) -> None:
 
 
 # --- environment --------------------------------------------------------------------------------
-def test_batched_env_equals_arm_reach_envs() -> None:
-    kw = {"config": EnvConf(terminate_on_success=False)}
+@pytest.mark.parametrize("mode", ["additive", "entry"])
+def test_batched_env_equals_arm_reach_envs(mode: str) -> None:
+    kw = {"config": EnvConf(terminate_on_success=False, reward_mode=mode)}
     seeds = [3, 11, 12]
     benv = BatchedArmEnv(len(seeds), kw)
     envs = [ArmReachEnv(**kw) for _ in seeds]

@@ -17,6 +17,7 @@ EXPECTED: dict[str, dict[str, object]] = {
     "baseline": {},
     "shared-hparams": {"algo.tau": 0.005},
     "reward-replace": {"env.reward_mode": "replace"},
+    "reward-entry": {"env.reward_mode": "entry"},
     "relabel-penalty": {"her.relabel_penalty": True},
     "euler-single-step": {"env.n_sub": 1},
     "activation-15-50": {"arm.t_act": 0.015, "arm.t_deact": 0.05},

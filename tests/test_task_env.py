@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from armrepro.arm import endpoint
+from armrepro.joint_controller import JointSpaceController
 from armrepro.task import ENV_ID, ArmReachEnv, EnvConf
 from armrepro.task.protocol import reach_outcome
 
@@ -94,6 +95,45 @@ def test_reward_terms_and_readings():
     env.reset(options={"state": state, "goal": q})
     assert env.step(np.full(6, 2.0, dtype=np.float32))[4]["activation_penalty"] == pytest.approx(
         -0.245 * math.sqrt(6))
+
+
+def test_entry_reading_pays_the_first_entry_of_a_reach_once():
+    env = ArmReachEnv(EnvConf(reward_mode="entry"))
+    # flags[0] is the start posture; each later flag is one step: the reward of step k sees flags[:k+1]
+    out_in = [False, False, True, True, False, True, True]
+    assert [env.step_base_reward(out_in[:k + 1]) for k in range(1, 7)] == pytest.approx(
+        [-0.1, 0.9, -0.1, -0.1, -0.1, -0.1])  # entered at step 2; re-entering at step 5 pays nothing
+    start_in = [True, True, False, True]
+    assert [env.step_base_reward(start_in[:k + 1]) for k in range(1, 4)] == pytest.approx(
+        [-0.1, -0.1, 0.9])  # starting inside is not an entry; leaving and coming back is
+    assert env.step_base_reward([False] * 51) == pytest.approx(-0.1)
+    # a goal pair cannot see the history: relabelling (compute_reward) gets the additive reward
+    assert env.base_reward(np.array([True, False])) == pytest.approx([0.9, -0.1])
+    for mode, inside in (("additive", 0.9), ("replace", 1.0)):  # the other readings reward the state
+        e = ArmReachEnv(EnvConf(reward_mode=mode))
+        assert [e.step_base_reward(out_in[:k + 1]) for k in range(1, 7)] == pytest.approx(
+            [-0.1, inside, inside, -0.1, inside, inside])
+
+
+def test_entry_reading_in_the_env_step():
+    env = ArmReachEnv(EnvConf(reward_mode="entry", activation_weight=0.0))
+    q = np.radians([55.0, 55.0])
+    near = np.radians([55.0, 52.0])  # hand about 2 cm from the target centre: inside
+    env.reset(seed=0, options={"state": np.concatenate([q, np.zeros(8)]), "goal": near})
+    assert env._flags[0]
+    rewards = [env.step(np.zeros(6, dtype=np.float32))[1] for _ in range(3)]
+    assert rewards == pytest.approx([-0.1] * 3)  # it started inside and stays: no entry
+    far = np.concatenate([np.radians([30.0, 30.0]), np.zeros(8)])
+    env.reset(options={"state": far, "goal": q})
+    reach = JointSpaceController(env)  # the fixed reach controller: it gets there
+    flags, rewards = [env._flags[0]], []
+    for _ in range(50):
+        obs, r, term, trunc, info = env.step(reach(None))
+        flags.append(info["in_target"])
+        rewards.append(r)
+    assert not flags[0] and info["is_success"]
+    first = next(k for k in range(1, 51) if flags[k])
+    assert rewards == pytest.approx([-0.1 + (1.0 if k == first else 0.0) for k in range(1, 51)])
 
 
 def test_compute_reward_matches_step_reward_on_batches():

@@ -2,7 +2,7 @@
 
 Per seed, the same task as :class:`armrepro.task.ArmReachEnv` (this class reuses an instance of it
 for parameters, geometry and reward): observation, excitations clipped to [0, 1], reward
-``step_reward (+ target_reward inside) - activation_weight ||u||``, ``in_target``, truncation after
+``step_reward (+ target_reward inside, or on the reach's first entry) - activation_weight ||u||``, ``in_target``, truncation after
 ``n_steps``, success / time to target by :func:`armrepro.task.protocol.reach_outcome`, optional
 termination on success, and reach continuity (a soft reset draws only a new target).
 
@@ -130,7 +130,7 @@ class BatchedArmEnv:
             self.flags[k].append(ins)
             pen = -task.activation_weight * math.sqrt(float(u[k] @ u[k]))
             penalty[k] = pen
-            reward[k] = float(task.base_reward(ins)) + pen
+            reward[k] = task.step_base_reward(self.flags[k]) + pen
             if task.terminate_on_success or truncated[k]:
                 ok, tt = reach_outcome(self.flags[k], self.dt, task.dwell, task.timeout)
                 terminated[k] = task.terminate_on_success and ok

@@ -52,11 +52,15 @@ class ArmReachEnv(gym.Env):
 
     Per step, after the action: ``step_reward`` (-0.1) every step, ``target_reward`` (+1) when the
     hand endpoint is inside the target, and ``-activation_weight * ||u||_2`` (0.245) of the
-    commanded excitations u. The paper's sentence admits two readings of the +1:
+    commanded excitations u. The paper's sentence admits three readings of the +1:
     ``reward_mode="additive"`` (default) gives -0.1 + 1 = 0.9 inside, ``"replace"`` gives +1 inside
-    instead of -0.1 (:meth:`base_reward`). The activation term travels in
-    ``info["activation_penalty"]``, so that :meth:`compute_reward` (used by HER relabelling)
-    reproduces the step reward exactly.
+    instead of -0.1 (:meth:`base_reward`), ``"entry"`` gives the +1 once per reach, on the step the
+    hand first enters the target from outside (:meth:`step_base_reward`). The activation term travels
+    in ``info["activation_penalty"]``, so that :meth:`compute_reward` (used by HER relabelling)
+    reproduces the step reward exactly, except under ``"entry"``: a reward that depends on the reach's
+    history cannot be computed from a goal pair, so there :meth:`compute_reward` gives what a goal pair
+    can (the additive reward, as stable-baselines 2.10.0's ``compute_reward(goal, achieved, None)``
+    would have had to).
 
     ## Success
 
@@ -152,12 +156,26 @@ class ArmReachEnv(gym.Env):
     def base_reward(self, inside: np.ndarray | bool) -> np.ndarray | float:
         """Step reward before the activation penalty [-], from in-target flag(s) (bool or (...,) bool).
 
-        ``step_reward`` (-0.1) plus ``target_reward`` (+1) inside (``reward_mode="additive"``), or
-        ``target_reward`` inside instead of ``step_reward`` (``"replace"``); float64.
+        ``step_reward`` (-0.1) plus ``target_reward`` (+1) inside (``reward_mode="additive"``, and
+        ``"entry"`` for a goal pair), or ``target_reward`` inside instead of ``step_reward``
+        (``"replace"``); float64.
         """
-        if self.reward_mode == "additive":
-            return self.step_reward + self.target_reward * np.asarray(inside, dtype=np.float64)
-        return np.where(inside, self.target_reward, self.step_reward)
+        if self.reward_mode == "replace":
+            return np.where(inside, self.target_reward, self.step_reward)
+        # "additive", and "entry" whose once-per-reach +1 a goal pair cannot see (step_base_reward)
+        return self.step_reward + self.target_reward * np.asarray(inside, dtype=np.float64)
+
+    def step_base_reward(self, flags: list[bool]) -> float:
+        """Reward before the penalty [-] of the step that appended ``flags[-1]`` (the reach's in-target flags).
+
+        :meth:`base_reward` of ``flags[-1]``, except under ``reward_mode="entry"``: ``step_reward``
+        plus ``target_reward`` only if this step is the reach's first from outside to inside.
+        """
+        if self.reward_mode != "entry":
+            return float(self.base_reward(flags[-1]))
+        entered = len(flags) >= 2 and flags[-1] and not flags[-2]
+        first = entered and not any(flags[k] and not flags[k - 1] for k in range(1, len(flags) - 1))
+        return self.step_reward + (self.target_reward if first else 0.0)
 
     # --- public state ---------------------------------------------------------------------
     @property
@@ -242,7 +260,7 @@ class ArmReachEnv(gym.Env):
         inside = self._inside(obs["achieved_goal"])
         self._flags.append(inside)
         penalty = -self.activation_weight * math.sqrt(float(u @ u))
-        reward = float(self.base_reward(inside)) + penalty
+        reward = self.step_base_reward(self._flags) + penalty
         info: dict[str, Any] = {PENALTY_KEY: penalty, "in_target": inside}
         terminated = False
         truncated = self._t >= self.n_steps

@@ -12,6 +12,7 @@ class RewardMode(StrEnum):
 
     additive = "additive"  # -0.1 + 1 = 0.9 inside the target
     replace = "replace"  # +1 instead of -0.1 inside the target
+    entry = "entry"  # -0.1 every step, plus +1 once per reach: the step the hand first enters the target
 
 
 @dataclass
