@@ -326,3 +326,97 @@ def test_damping_dissipates_b_times_the_squared_joint_speed():
 def test_damping_must_be_non_negative():
     with pytest.raises(ValueError, match="joint_damping"):
         ArmParams(joint_damping=-1.0)
+
+
+# --- soft joint limits (reading soft-joint-limits) --------------------------------------------------
+P_SOFT = ArmParams(limit_timeconst=0.02)  # MuJoCo's solref default; solimp (0.9, 0.95, 0.001, 0.5, 2)
+
+
+def test_soft_limit_impedance_follows_mujocos_sigmoid():
+    from armrepro.arm.dynamics import impedance
+
+    d = impedance(P_SOFT, np.array([0.0, 0.00025, 0.0005, 0.00075, 0.001, 0.5]))
+    # x = r / width; y = 2 x^2 below the midpoint 0.5, 1 - 2 (1 - x)^2 above; d = 0.9 + 0.05 y
+    np.testing.assert_allclose(d, [0.9, 0.90625, 0.925, 0.94375, 0.95, 0.95], rtol=1e-12)
+
+
+def test_one_violated_limit_gives_mujocos_one_dimensional_blend():
+    """Past one limit the joint's acceleration is (1 - d) a0 + d a_ref (MuJoCo's soft constraint), a_ref = -b v - k r."""
+    from armrepro.arm import mass_matrix
+
+    x = rest_state(np.radians([55.0, 0.0]))
+    x[1] = -0.01  # the elbow 0.01 rad past its lower stop (0), moving outward
+    x[3] = -0.5
+    free = derivatives(P, x, np.zeros(6))  # the stops act after a step, not on the derivative
+    soft = derivatives(P_SOFT, x, np.zeros(6))
+    d, tc = 0.95, 0.02  # |r| = 10 widths: d = d_max
+    a_ref = -2.0 / (d * tc) * x[3] - d / (d * d * tc * tc) * x[1]
+    assert soft[3] == pytest.approx((1 - d) * free[3] + d * a_ref, rel=1e-12)
+    # the shoulder feels the elbow's limit torque through the mass matrix: tau = (0, f)
+    f = np.linalg.solve(mass_matrix(P, x[1]), [0.0, 1.0])
+    scale = (soft[3] - free[3]) / f[1]
+    np.testing.assert_allclose(soft[2:4] - free[2:4], scale * f, rtol=1e-12)
+    np.testing.assert_array_equal(soft[:2], free[:2])
+    np.testing.assert_array_equal(soft[4:], free[4:])
+
+
+def test_a_soft_limit_only_pushes():
+    x = rest_state(np.radians([55.0, 0.0]))
+    x[1], x[3] = -0.001, 40.0  # past the stop, but leaving it fast: no force would be needed
+    np.testing.assert_array_equal(derivatives(P_SOFT, x, np.zeros(6)), derivatives(P, x, np.zeros(6)))
+    inside = rest_state(np.radians([55.0, 55.0]))
+    np.testing.assert_array_equal(derivatives(P_SOFT, inside, np.ones(6)), derivatives(P, inside, np.ones(6)))
+
+
+def test_two_violated_limits_solve_the_coupled_lcp():
+    from armrepro.arm import mass_matrix
+    from armrepro.arm.dynamics import soft_limit_torques
+
+    q, dq = np.array([-0.01, -0.01]), np.array([-1.0, -1.0])  # both joints past their lower stops, moving outward
+    m = mass_matrix(P_SOFT, q[1])
+    a0 = np.array([5.0, -5.0])  # and pushed outward
+    t = soft_limit_torques(P_SOFT, q, dq, a0, m, 0.001)
+    # at the upper shoulder stop with the elbow at its lower one, the coupling pushes the elbow back
+    # in: there the shoulder's force alone solves the LCP (w_2 = G_21 f_1 - e_2 >= 0), the elbow's is 0
+    t_one = soft_limit_torques(P_SOFT, np.array([2.46, -0.01]), np.array([1.0, -1.0]), a0, m, 0.001)
+    assert t_one[0] < 0 and t_one[1] == 0
+    s = np.array([1.0, 1.0])  # lower stops: the constraint coordinates are q - q_min
+    f = s * t
+    assert np.all(f > 0)
+    minv = np.linalg.inv(m)
+    r = q - np.array(P_SOFT.q_min)
+    from armrepro.arm.dynamics import impedance
+
+    d = impedance(P_SOFT, -r)
+    a_ref = -2.0 / (0.95 * 0.02) * (s * dq) - d / (0.95**2 * 0.02**2) * r
+    A = np.outer(s, s) * minv
+    G = A + np.diag((1 - d) / d * np.diag(A))
+    np.testing.assert_allclose(G @ f, a_ref - s * a0, rtol=1e-10)
+
+
+def test_soft_limits_kernel_matches_numpy_reference_and_hold_the_arm_near_the_stop():
+    rng = np.random.default_rng(5)
+    x, u = random_states(rng, 100), rng.uniform(0, 1, size=(100, 6))
+    x[:50, 0] = P.q_max[0] - rng.uniform(0.0, 0.02, 50)  # near or at the stops, so the limits act
+    x[50:, 1] = P.q_min[1] + rng.uniform(-0.005, 0.01, 50)
+    np.testing.assert_allclose(step(P_SOFT, x, u), step_reference(P_SOFT, x, u, 20), rtol=1e-9, atol=1e-9)
+    # one Euler step per control step: the time constant is held at 2 h = 40 ms (refsafe)
+    np.testing.assert_allclose(step(P_SOFT, x, u, n_sub=1), step_reference(P_SOFT, x, u, 1), rtol=1e-9, atol=1e-9)
+    # full shoulder flexion and elbow extension into both stops for 1 s: past them by a little, at rest
+    y = rest_state(np.radians([130.0, 10.0]))
+    push = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    for _ in range(50):
+        y = step(P_SOFT, y, push)
+    assert np.degrees(y[0]) - 140.0 == pytest.approx(0.14, abs=0.05)  # measured 0.137 deg past the stop
+    assert 0.0 < -np.degrees(y[1]) < 3.0 and np.all(np.abs(y[2:4]) < 1e-3)
+    hard = rest_state(np.radians([130.0, 10.0]))
+    for _ in range(50):
+        hard = step(P, hard, push)
+    np.testing.assert_allclose(np.degrees(hard[:2]), [140.0, 0.0])  # the default clamp: exactly on the stops
+
+
+def test_soft_limit_settings_are_checked():
+    with pytest.raises(ValueError, match="limit_timeconst"):
+        ArmParams(limit_timeconst=-0.01)
+    with pytest.raises(ValueError, match="limit_solimp"):
+        ArmParams(limit_solimp=(0.95, 0.9, 0.001, 0.5, 2.0))

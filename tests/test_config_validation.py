@@ -90,6 +90,9 @@ BAD: list[tuple[str, str, str]] = [
     ("arm", _rows("[5.0,0.0]"), "arm.moment_arms"),  # longer than the arm
     ("arm", "arm.dt=0.03", "arm.dt"),  # env.timeout 1 s is no whole number of 30 ms steps
     ("arm", "arm.fv_g_max=1.0", "arm.fv_g_max"),
+    ("arm", "arm.limit_timeconst=-0.02", "arm.limit_timeconst"),
+    ("arm", "arm.limit_solimp=[0.95,0.9,0.001,0.5,2]", "arm.limit_solimp"),  # d_min above d_max
+    ("arm", "arm.limit_solimp=[0.9,0.95,0.001]", "arm.limit_solimp"),
     # backend / algo / her combinations
     ("combination", "algo=ddpg algo.policy_delay=2", "algo.policy_delay"),
     ("combination", "algo=ddpg algo.n_critics=2", "algo.n_critics"),

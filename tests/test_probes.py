@@ -93,7 +93,7 @@ def test_arm_readings_are_those_that_change_the_arm() -> None:
     from armrepro.probes import arm_readings
 
     assert arm_readings() == ["baseline", "activation-15-50", "activation-50-66", "das3-hill", "euler-single-step",
-                              "joint-damping"]
+                              "joint-damping", "soft-joint-limits"]
 
 
 def test_readings_table_probes_each_reading_arm() -> None:

@@ -2,7 +2,7 @@
 
 Equations of ``docs/model.md`` (skeleton dynamics, joint limits, integration): M(q) ddq + c(q, dq) = R^T F, forward Euler
 with ``n_sub`` sub-steps per 20 ms control step, activations clipped to [0, 1] and inelastic joint
-stops after every sub-step. :func:`step_reference` is the vectorised numpy form used as the
+stops after every sub-step (or, with ``limit_timeconst`` > 0, MuJoCo-style soft limits instead). :func:`step_reference` is the vectorised numpy form used as the
 correctness and speed baseline; :func:`armrepro.arm.step` runs the compiled kernel.
 """
 
@@ -32,8 +32,55 @@ def coriolis(p: ArmParams, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     return np.stack([-h * (2.0 * dq1 * dq2 + dq2**2), h * dq1**2], axis=-1)
 
 
-def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """State derivative dx/dt for x (..., 10) and excitations u (..., 6) in [0, 1]."""
+def impedance(p: ArmParams, dist: np.ndarray) -> np.ndarray:
+    """MuJoCo's solimp impedance d [-] of the soft limits at a violation ``dist`` >= 0 [rad]."""
+    dmin, dmax, width, mid, power = p.limit_solimp
+    x = np.minimum(np.asarray(dist, dtype=np.float64) / width, 1.0)
+    y = np.where(x <= mid, x**power / mid ** (power - 1.0), 1.0 - (1.0 - x) ** power / (1.0 - mid) ** (power - 1.0))
+    return dmin + y * (dmax - dmin)
+
+
+def soft_limit_torques(p: ArmParams, q: np.ndarray, dq: np.ndarray, ddq0: np.ndarray, m: np.ndarray,
+                       h: float = 0.0) -> np.ndarray:
+    """Joint torques [N m] (..., 2) of MuJoCo-style soft joint limits, given the free accelerations ddq0.
+
+    Per violated limit: constraint coordinate s q (s = +1 at the lower stop, -1 at the upper),
+    violation r < 0, reference acceleration a_ref = -b v - k r (b = 2 / (d_max tc), k = d / (d_max^2
+    tc^2 zeta^2), tc at least 2 h); forces f >= 0 solve the LCP (A + R) f - (a_ref - a0) >= 0 with
+    A = J M^-1 J^T and R = diag((1 - d) / d A_jj). ``m``: mass matrices (..., 2, 2); ``h``: Euler step [s].
+    """
+    q, dq, ddq0 = (np.asarray(v, dtype=np.float64) for v in (q, dq, ddq0))
+    lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
+    s = np.where(q < lo, 1.0, np.where(q > hi, -1.0, 0.0))
+    r = np.where(s > 0, q - lo, np.where(s < 0, hi - q, 0.0))
+    on = s != 0.0
+    d = np.where(on, impedance(p, -r), 1.0)
+    tc = max(p.limit_timeconst, 2.0 * h)
+    dmax, zeta = p.limit_solimp[1], p.limit_dampratio
+    a_ref = -2.0 / (dmax * tc) * (s * dq) - d / (dmax**2 * tc**2 * zeta**2) * r
+    e = np.where(on, a_ref - s * ddq0, 0.0)
+    minv = np.linalg.inv(m)
+    g11, g22 = minv[..., 0, 0] / d[..., 0], minv[..., 1, 1] / d[..., 1]
+    g12 = s[..., 0] * s[..., 1] * minv[..., 0, 1]
+    e1, e2, on1, on2 = e[..., 0], e[..., 1], on[..., 0], on[..., 1]
+    f1, f2 = np.zeros_like(e1), np.zeros_like(e2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dg = g11 * g22 - g12 * g12
+        b1, b2 = (g22 * e1 - g12 * e2) / dg, (g11 * e2 - g12 * e1) / dg
+        both = on1 & on2 & (b1 >= 0) & (b2 >= 0)
+        a1 = ~both & on1 & (e1 > 0) & (~on2 | (g12 * (e1 / g11) - e2 >= 0))
+        a2 = ~both & ~a1 & on2 & (e2 > 0) & (~on1 | (g12 * (e2 / g22) - e1 >= 0))
+        f1 = np.where(both, b1, np.where(a1, e1 / g11, 0.0))
+        f2 = np.where(both, b2, np.where(a2, e2 / g22, 0.0))
+    return np.stack([s[..., 0] * f1, s[..., 1] * f2], axis=-1)
+
+
+def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray, h: float = 0.0) -> np.ndarray:
+    """State derivative dx/dt for x (..., 10) and excitations u (..., 6) in [0, 1].
+
+    With soft joint limits (``p.limit_timeconst`` > 0) their torques are included; ``h`` [s] is the
+    integration step the limits' time constant must not undercut (MuJoCo's refsafe).
+    """
     x = np.asarray(x, dtype=np.float64)
     q, dq, a = x[..., 0:2], x[..., 2:4], x[..., 4:]
     tau = joint_torques(p, q, dq, a) - coriolis(p, q, dq) - p.joint_damping * dq
@@ -41,6 +88,10 @@ def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] ** 2
     ddq1 = (m[..., 1, 1] * tau[..., 0] - m[..., 0, 1] * tau[..., 1]) / det
     ddq2 = (m[..., 0, 0] * tau[..., 1] - m[..., 0, 1] * tau[..., 0]) / det
+    if p.limit_timeconst > 0.0:
+        t_lim = soft_limit_torques(p, q, dq, np.stack([ddq1, ddq2], axis=-1), m, h)
+        ddq1 = ddq1 + (m[..., 1, 1] * t_lim[..., 0] - m[..., 0, 1] * t_lim[..., 1]) / det
+        ddq2 = ddq2 + (m[..., 0, 0] * t_lim[..., 1] - m[..., 0, 1] * t_lim[..., 0]) / det
     da = activation_rate(np.asarray(u, dtype=np.float64), a, p.t_act, p.t_deact)
     return np.concatenate([dq, ddq1[..., None], ddq2[..., None], da], axis=-1)
 
@@ -65,7 +116,8 @@ def step_reference(p: ArmParams, x: np.ndarray, u: np.ndarray, n_sub: int = 20) 
     u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
     h = p.dt / n_sub
     for _ in range(n_sub):
-        x = x + h * derivatives(p, x, u)
+        x = x + h * derivatives(p, x, u, h)
         x[..., 4:] = np.clip(x[..., 4:], 0.0, 1.0)
-        apply_joint_stops(p, x)
+        if p.limit_timeconst == 0.0:
+            apply_joint_stops(p, x)
     return x

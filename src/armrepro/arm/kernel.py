@@ -19,7 +19,8 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 SCALARS: tuple[str, ...] = (
     "mass_a", "mass_b", "mass_d", "t_act", "t_deact", "fl_width", "fv_a_hill", "fv_g_max",
     "pee_slack", "pee_stiffness", "pee_cap", "q_opt1", "q_opt2", "q_min1", "q_min2", "q_max1", "q_max2",
-    "joint_damping",
+    "joint_damping", "limit_timeconst", "limit_dampratio", "limit_dmin", "limit_dmax", "limit_width",
+    "limit_mid", "limit_power",
 )
 #: Columns of the per-muscle table ``mus`` (names of :meth:`ArmParams.kernel_muscle_columns`).
 MUSCLE_COLUMNS: tuple[str, ...] = ("f_max", "l_opt", "v_max", "r_shoulder", "r_elbow")
@@ -43,11 +44,68 @@ S_Q_MIN2 = SCALARS.index("q_min2")  # rad
 S_Q_MAX1 = SCALARS.index("q_max1")  # rad
 S_Q_MAX2 = SCALARS.index("q_max2")  # rad
 S_JOINT_DAMPING = SCALARS.index("joint_damping")  # N m s/rad
+S_LIMIT_TIMECONST = SCALARS.index("limit_timeconst")  # s; 0 = inelastic stops
+S_LIMIT_DAMPRATIO = SCALARS.index("limit_dampratio")
+S_LIMIT_DMIN = SCALARS.index("limit_dmin")
+S_LIMIT_DMAX = SCALARS.index("limit_dmax")
+S_LIMIT_WIDTH = SCALARS.index("limit_width")  # rad
+S_LIMIT_MID = SCALARS.index("limit_mid")
+S_LIMIT_POWER = SCALARS.index("limit_power")
 M_F_MAX = MUSCLE_COLUMNS.index("f_max")  # N, strength included
 M_L_OPT = MUSCLE_COLUMNS.index("l_opt")  # m
 M_V_MAX = MUSCLE_COLUMNS.index("v_max")  # m/s
 M_R_SHOULDER = MUSCLE_COLUMNS.index("r_shoulder")  # m
 M_R_ELBOW = MUSCLE_COLUMNS.index("r_elbow")  # m
+
+
+@nb.njit(**_JIT)
+def _impedance(dist, dmin, dmax, width, mid, power):  # pragma: no cover - compiled
+    """MuJoCo's solimp impedance d at a violation ``dist`` >= 0 (polynomial sigmoid from dmin to dmax)."""
+    x = dist / width
+    if x >= 1.0:
+        return dmax
+    if x <= mid:
+        y = x ** power / mid ** (power - 1.0)
+    else:
+        y = 1.0 - (1.0 - x) ** power / (1.0 - mid) ** (power - 1.0)
+    return dmin + y * (dmax - dmin)
+
+
+@nb.njit(**_JIT)
+def _limit_row(q, dq, ddq0, q_min, q_max, tc, zeta, dmin, dmax, width, mid, power):  # pragma: no cover
+    """One joint's soft limit: (sign s, impedance d, reference minus free acceleration) or s = 0 if inside.
+
+    The constraint coordinate is s * q (s = +1 at the lower stop, -1 at the upper), its violation
+    r < 0; MuJoCo's reference acceleration is a_ref = -b v - k r with b = 2 / (dmax tc) and
+    k = d / (dmax^2 tc^2 zeta^2).
+    """
+    if q < q_min:
+        s, r = 1.0, q - q_min
+    elif q > q_max:
+        s, r = -1.0, q_max - q
+    else:
+        return 0.0, 1.0, 0.0
+    d = _impedance(-r, dmin, dmax, width, mid, power)
+    b = 2.0 / (dmax * tc)
+    k = d / (dmax * dmax * tc * tc * zeta * zeta)
+    a_ref = -b * (s * dq) - k * r
+    return s, d, a_ref - s * ddq0
+
+
+@nb.njit(**_JIT)
+def _limit_forces(on1, on2, g11, g12, g22, e1, e2):  # pragma: no cover - compiled
+    """The LCP of two limits: f >= 0, w = G f - e >= 0, f w = 0 (G = A + R, positive definite); (f1, f2)."""
+    if on1 and on2:
+        dg = g11 * g22 - g12 * g12
+        f1 = (g22 * e1 - g12 * e2) / dg
+        f2 = (g11 * e2 - g12 * e1) / dg
+        if f1 >= 0.0 and f2 >= 0.0:
+            return f1, f2
+    if on1 and e1 > 0.0 and (not on2 or g12 * (e1 / g11) - e2 >= 0.0):
+        return e1 / g11, 0.0
+    if on2 and e2 > 0.0 and (not on1 or g12 * (e2 / g22) - e1 >= 0.0):
+        return 0.0, e2 / g22
+    return 0.0, 0.0
 
 
 @nb.njit(**_JIT)
@@ -63,6 +121,11 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
     q_opt1, q_opt2 = sc[S_Q_OPT1], sc[S_Q_OPT2]
     q_min1, q_min2, q_max1, q_max2 = sc[S_Q_MIN1], sc[S_Q_MIN2], sc[S_Q_MAX1], sc[S_Q_MAX2]
     damping = sc[S_JOINT_DAMPING]
+    soft = sc[S_LIMIT_TIMECONST] > 0.0
+    # MuJoCo's "refsafe": the time constant is never below two integration steps
+    tc = max(sc[S_LIMIT_TIMECONST], 2.0 * dt / n_sub)
+    zeta, dmin, dmax = sc[S_LIMIT_DAMPRATIO], sc[S_LIMIT_DMIN], sc[S_LIMIT_DMAX]
+    lim_width, lim_mid, lim_power = sc[S_LIMIT_WIDTH], sc[S_LIMIT_MID], sc[S_LIMIT_POWER]
     ecc = a_hill * (g_max - 1.0) / (a_hill + 1.0)  # eccentric constant c / V_max
     h = dt / n_sub
     q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
@@ -107,6 +170,21 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
         det = m11 * d_m - m12 * m12
         ddq1 = (d_m * tau1 - m12 * tau2) / det
         ddq2 = (m11 * tau2 - m12 * tau1) / det
+        if soft:
+            # soft joint limits, MuJoCo's constraint model: forces f >= 0 along the violated limits with
+            # (A + R) f = a_ref - a0, A = J M^-1 J^T, R = diag((1 - d) / d * A_jj) (docs/model.md)
+            i11, i12, i22 = d_m / det, -m12 / det, m11 / det
+            s1, d1, e1 = _limit_row(q1, dq1, ddq1, q_min1, q_max1, tc, zeta, dmin, dmax, lim_width, lim_mid,
+                                    lim_power)
+            s2, d2, e2 = _limit_row(q2, dq2, ddq2, q_min2, q_max2, tc, zeta, dmin, dmax, lim_width, lim_mid,
+                                    lim_power)
+            g11 = i11 / d1  # A_11 + R_11 = A_11 / d
+            g22 = i22 / d2
+            g12 = s1 * s2 * i12
+            f1, f2 = _limit_forces(s1 != 0.0, s2 != 0.0, g11, g12, g22, e1, e2)
+            tc1, tc2 = s1 * f1, s2 * f2  # joint torques of the limits
+            ddq1 += i11 * tc1 + i12 * tc2
+            ddq2 += i12 * tc1 + i22 * tc2
         # forward Euler: positions advance with the old velocities
         q1 += h * dq1
         q2 += h * dq2
@@ -118,6 +196,8 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
             ai = out[4 + i]
             ai = ai + h * ((ui - ai) * (ui * inv_t_act + (1.0 - ui) * inv_t_deact))
             out[4 + i] = 0.0 if ai < 0.0 else (1.0 if ai > 1.0 else ai)
+        if soft:
+            continue
         # inelastic joint stops (inclusive comparisons, docs/model.md#joint-limits)
         if q1 <= q_min1:
             q1 = q_min1

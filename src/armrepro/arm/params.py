@@ -92,6 +92,20 @@ def _default_moment_arms() -> tuple[tuple[float, float], ...]:
     )
 
 
+#: kernel scalars of ``ArmParams.limit_solimp``, in its order
+SOLIMP_SCALARS: tuple[str, ...] = ("limit_dmin", "limit_dmax", "limit_width", "limit_mid", "limit_power")
+
+
+def check_solimp(solimp: tuple[float, ...]) -> None:
+    """Raise ValueError unless ``solimp`` = (0 < d_min <= d_max < 1, width > 0 [rad], 0 < midpoint < 1, power >= 1)."""
+    if len(solimp) != 5 or not all(math.isfinite(v) for v in solimp):
+        raise ValueError(f"limit_solimp must be 5 finite numbers (d_min, d_max, width, midpoint, power), got {solimp!r}")
+    dmin, dmax, width, mid, power = solimp
+    if not (0.0 < dmin <= dmax < 1.0 and width > 0.0 and 0.0 < mid < 1.0 and power >= 1.0):
+        raise ValueError(f"limit_solimp needs 0 < d_min <= d_max < 1, width > 0, 0 < midpoint < 1, power >= 1; "
+                         f"got {solimp!r}")
+
+
 @dataclass(frozen=True)
 class ArmParams:
     """All constants of the arm model; SI units (m, kg, s, N, rad).
@@ -121,6 +135,12 @@ class ArmParams:
     q_max: tuple[float, float] = (140.0 * _DEG, 160.0 * _DEG)  # rad [chosen: MotorNet TwoDofArm]
     dt: float = 0.020  # s, control period [paper]
     joint_damping: float = 0.0  # N m s/rad, viscous damping per joint [paper: none; reading joint-damping: 1.0]
+    # joint stops: 0 = inelastic clamp [chosen: MotorNet]; > 0 = MuJoCo's soft limit with this solref time
+    # constant [s] (reading soft-joint-limits: 0.02, MuJoCo's default, as in its own 2-link 6-muscle arm26)
+    limit_timeconst: float = 0.0
+    limit_dampratio: float = 1.0  # solref damping ratio of the soft limits (MuJoCo default: 1, critical)
+    #: solimp of the soft limits: (d_min, d_max, width [rad], midpoint, power), MuJoCo's defaults
+    limit_solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
 
     def __post_init__(self) -> None:
         # Normalise sequences to tuples of floats so the dataclass stays hashable and frozen.
@@ -132,6 +152,7 @@ class ArmParams:
         object.__setattr__(self, "q_opt", tuple(float(v) for v in self.q_opt))
         object.__setattr__(self, "q_min", tuple(float(v) for v in self.q_min))
         object.__setattr__(self, "q_max", tuple(float(v) for v in self.q_max))
+        object.__setattr__(self, "limit_solimp", tuple(float(v) for v in self.limit_solimp))
         if not (self.strength > 0.0 and math.isfinite(self.strength)):
             raise ValueError(f"strength must be a positive finite number, got {self.strength!r}")
         for name in ("body_mass", "height", "endpoint_from_elbow", "t_act", "t_deact", "fl_width",
@@ -141,6 +162,11 @@ class ArmParams:
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not (self.joint_damping >= 0.0 and math.isfinite(self.joint_damping)):
             raise ValueError(f"joint_damping must be a non-negative finite number [N m s/rad], got {self.joint_damping!r}")
+        if not (self.limit_timeconst >= 0.0 and math.isfinite(self.limit_timeconst)):
+            raise ValueError(f"limit_timeconst must be >= 0 [s] (0: inelastic stops), got {self.limit_timeconst!r}")
+        if not (self.limit_dampratio > 0.0 and math.isfinite(self.limit_dampratio)):
+            raise ValueError(f"limit_dampratio must be a positive finite number, got {self.limit_dampratio!r}")
+        check_solimp(self.limit_solimp)
         if self.fv_g_max <= 1.0:
             raise ValueError(f"fv_g_max must exceed 1 (eccentric force > isometric), got {self.fv_g_max}")
         for name in ("f_max", "l_opt", "moment_arms"):
@@ -250,7 +276,8 @@ class ArmParams:
             "pee_slack": self.pee_slack, "pee_stiffness": self.pee_stiffness, "pee_cap": self.pee_cap,
             "q_opt1": self.q_opt[0], "q_opt2": self.q_opt[1], "q_min1": self.q_min[0],
             "q_min2": self.q_min[1], "q_max1": self.q_max[0], "q_max2": self.q_max[1],
-            "joint_damping": self.joint_damping,
+            "joint_damping": self.joint_damping, "limit_timeconst": self.limit_timeconst,
+            "limit_dampratio": self.limit_dampratio, **dict(zip(SOLIMP_SCALARS, self.limit_solimp)),
         }
 
     def kernel_muscle_columns(self) -> dict[str, np.ndarray]:
@@ -261,7 +288,7 @@ class ArmParams:
 
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (18,)), laid out by name."""
+        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (25,)), laid out by name."""
         from armrepro.arm.kernel import MUSCLE_COLUMNS, SCALARS  # the layout lives with the kernel
 
         cols, scalars = self.kernel_muscle_columns(), self.kernel_scalars()
