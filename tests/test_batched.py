@@ -466,3 +466,51 @@ def test_sb3_model_gets_normal_action_noise_only_when_set() -> None:
     assert model_kwargs(smoke("algo=ddpg"))["action_noise"] is None and action_noise(0.0) is None
     noise = model_kwargs(smoke("algo=ddpg", "algo.action_noise_std=0.2"))["action_noise"]
     assert type(noise) is NormalActionNoise and np.all(noise._sigma == 0.2) and np.all(noise._mu == 0.0)
+
+
+# --- reading eval-from-training -------------------------------------------------------------------
+def test_evaluation_from_a_given_start_keeps_the_seeded_targets() -> None:
+    from armrepro.joint_controller import JointSpaceController
+
+    env = ArmReachEnv()
+    seeded = run_reaches(JointSpaceController(env), env, 4, 7)
+    start = np.concatenate([np.radians([139.0, 2.0]), [0.5, -0.5], np.full(6, 0.2)])  # near the stops, moving
+    env2 = ArmReachEnv()
+    moved = run_reaches(JointSpaceController(env2), env2, 4, 7, start_state=start)
+    np.testing.assert_array_equal(moved[["start_q1", "start_q2"]].iloc[0], start[:2])
+    for c in ("target_q1", "target_q2"):  # the same target sequence as the seeded evaluation
+        np.testing.assert_array_equal(moved[c], seeded[c])
+    assert seeded["start_q1"].iloc[0] != moved["start_q1"].iloc[0]
+    # the batched path gives the same reaches, seed by seed
+    cfg = smoke("algo=td3")
+    models = sb3_models(cfg, [0, 1])
+    pol = stacked_from(cfg, models)
+
+    def policy(flat: np.ndarray) -> np.ndarray:
+        return unscale_action(pol.predict(flat[:, None, :], exact=True)[:, 0])
+
+    starts = np.stack([start, np.concatenate([np.radians([30.0, 150.0]), np.zeros(8)])])
+    seeds = [eval_seed(0), eval_seed(1)]
+    tables = run_reaches_batched(policy, env_kwargs(cfg), 3, seeds, None, starts)
+    for k, s in enumerate(seeds):
+        to_sb3(pol, k, models[k])
+        ref = run_reaches(lambda o, m=models[k]: m.predict(o, deterministic=True)[0], ArmReachEnv(**env_kwargs(cfg)),
+                          3, s, start_state=starts[k])
+        pd.testing.assert_frame_equal(tables[k], ref, check_exact=True)
+
+
+@pytest.mark.parametrize("backend", ["batched", "sb3"])
+def test_eval_from_training_starts_each_evaluation_at_the_training_arm(tmp_path: Path, backend: str) -> None:
+    from armrepro.stages.grid import GridRun
+    from armrepro.stages.inputs import start_state
+
+    cfg = smoke("algo=td3", "her=true", f"out_root={tmp_path}", f"backend={backend}", "reading=eval-from-training")
+    rd = layout.run_dir(tmp_path, run_key(cfg))
+    train_condition([cfg], [rd])
+    x_end = start_state(GridRun(run_key(cfg), cfg, config_hash(cfg), rd))  # the training arm at the end
+    log = read_reach_log(rd / layout.EVAL_LOG_FILE)
+    first = log.steps[(log.steps["reach"] == 0) & (log.steps["step"] == 0)].iloc[0]
+    np.testing.assert_allclose([first["q1"], first["q2"]], x_end[:2], rtol=0, atol=1e-6)  # logged as float32
+    # the seeded default starts elsewhere, on the same targets
+    seeded = run_reaches(lambda o: np.zeros(6), ArmReachEnv(**env_kwargs(cfg)), 1, eval_seed(cfg.seed))
+    assert abs(seeded["start_q1"].iloc[0] - x_end[0]) > 1e-6 or abs(seeded["start_q2"].iloc[0] - x_end[1]) > 1e-6

@@ -25,6 +25,7 @@ EXPECTED: dict[str, dict[str, object]] = {
     "das3-hill": {"arm.fl_width": 0.56, "arm.fv_g_max": 1.5},
     "joint-damping": {"arm.joint_damping": 1.0},
     "soft-joint-limits": {"arm.limit_timeconst": 0.02},
+    "eval-from-training": {"evaluation.start": "training"},
     "action-noise": {"algo.action_noise_std": 0.2},
 }
 

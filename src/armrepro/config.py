@@ -152,6 +152,20 @@ class ProfileConf:
     n_seeds: int = MISSING
 
 
+class EvalStart(StrEnum):
+    """Where the first reach of an evaluation starts (docs/fidelity.md, "Where an evaluation starts")."""
+
+    seeded = "seeded"  # a rest posture drawn with the evaluation's seed (the default)
+    training = "training"  # the training arm's state at that moment (reading eval-from-training)
+
+
+@dataclass
+class EvalConf:
+    """How a run's evaluations (every ``profile.eval_every`` steps, and the final one) are rolled out."""
+
+    start: EvalStart = EvalStart.seeded
+
+
 @dataclass
 class Config:
     """One training run (one Hydra job)."""
@@ -161,6 +175,7 @@ class Config:
     profile: ProfileConf = MISSING
     env: EnvConf = field(default_factory=EnvConf)
     arm: ArmConf = field(default_factory=ArmConf)
+    evaluation: EvalConf = field(default_factory=EvalConf)
     strength: float = 1.0  # muscle strength factor (paper: 1.0 and 0.5)
     seed: int = 0
     backend: Backend = Backend.sb3  # batched: the seed=0 job trains all profile.n_seeds seeds of its condition

@@ -96,6 +96,17 @@ class BatchedArmEnv:
         self.flags = [[self._inside(k, obs[k, 0:2])] for k in range(self.n_seeds)]
         return obs
 
+    def set_states(self, states: np.ndarray) -> np.ndarray:
+        """Put every arm in ``states`` (K, 10), targets kept (= ``ArmReachEnv.reset(options={"state", "goal"})``); obs."""
+        states = np.asarray(states, dtype=np.float64)
+        if states.shape != self.x.shape or not np.all(np.isfinite(states)):
+            raise ValueError(f"states must be {self.x.shape} finite numbers")
+        self.x[:] = states
+        self.t[:] = 0
+        obs = self.obs()
+        self.flags = [[self._inside(k, obs[k, 0:2])] for k in range(self.n_seeds)]
+        return obs
+
     def reset_seeds(self, which: np.ndarray) -> np.ndarray:
         """Soft reset (new target, arm kept) of the seeds where ``which`` is true; flat obs (K, 8)."""
         for k in np.flatnonzero(which):

@@ -29,14 +29,17 @@ def _log_step(log: Any, env: BatchedArmEnv, k: int, reach: int, step: int, u: np
 
 
 def run_reaches_batched(policy: BatchPolicy, env_kwargs: dict[str, Any], n_reaches: int, seeds: Sequence[int],
-                        logs: Sequence[Any | None] | None = None) -> list[pd.DataFrame]:
-    """One ``run_reaches`` table per seed (see the module docstring)."""
+                        logs: Sequence[Any | None] | None = None,
+                        start_states: np.ndarray | None = None) -> list[pd.DataFrame]:
+    """One ``run_reaches`` table per seed (see the module docstring); ``start_states`` (K, 10) as its ``start_state``."""
     if n_reaches < 1:
         raise ValueError(f"n_reaches must be >= 1, got {n_reaches}")
     K = len(seeds)
     logs = list(logs) if logs is not None else [None] * K
     env = BatchedArmEnv(K, env_kwargs)
     obs = env.reset(seeds)
+    if start_states is not None:
+        obs = env.set_states(start_states)
     radius = env.task.target_radius
     rows: list[list[dict[str, Any]]] = [[] for _ in range(K)]
     reach = np.zeros(K, dtype=np.int64)

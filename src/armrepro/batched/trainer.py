@@ -186,10 +186,16 @@ class BatchedTrainer:
         """The ``ArmParams`` of the trained arm."""
         return self.env.task.params
 
-    def evaluate(self, n_reaches: int, eval_seeds: Sequence[int],
-                 logs: Sequence[Any] | None = None) -> list[pd.DataFrame]:
-        """``run_reaches`` tables of every seed on its evaluation env (seeded with ``eval_seeds``)."""
-        return run_reaches_batched(self.eval_policy, self.env_kwargs, n_reaches, list(eval_seeds), logs)
+    @property
+    def arm_states(self) -> np.ndarray:
+        """The training arms' current states, (K, 10)."""
+        return self.env.x.copy()
+
+    def evaluate(self, n_reaches: int, eval_seeds: Sequence[int], logs: Sequence[Any] | None = None,
+                 start_states: np.ndarray | None = None) -> list[pd.DataFrame]:
+        """``run_reaches`` tables of every seed on its evaluation env (seeded with ``eval_seeds``; start: ``start_states``)."""
+        return run_reaches_batched(self.eval_policy, self.env_kwargs, n_reaches, list(eval_seeds), logs,
+                                   start_states)
 
     def sb3_model(self, k: int) -> Any:
         """Seed ``k`` as an SB3 model (``build_model`` for its config, weights copied in)."""

@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
+import numpy as np
 import pandas as pd
 
 from armrepro.config import Backend, Config, env_kwargs
@@ -33,8 +34,11 @@ class TrainingBackend(Protocol):
 
     def learn(self, target: int, on_step: Callable[[int], None] | None = None) -> None: ...
 
-    def evaluate(self, n_reaches: int, eval_seeds: Sequence[int],
-                 logs: Sequence[Any] | None = None) -> list[pd.DataFrame]: ...
+    @property
+    def arm_states(self) -> np.ndarray: ...  # (K, 10) training arms' current states
+
+    def evaluate(self, n_reaches: int, eval_seeds: Sequence[int], logs: Sequence[Any] | None = None,
+                 start_states: np.ndarray | None = None) -> list[pd.DataFrame]: ...
 
     def save_state(self, k: int, directory: Path) -> None: ...
 
@@ -81,14 +85,20 @@ class Sb3Backend:
             self.model.learn(target - self.num_timesteps, reset_num_timesteps=False, progress_bar=False,
                              callback=StepCallback(on_step) if on_step is not None else None)
 
-    def evaluate(self, n_reaches: int, eval_seeds: Sequence[int],
-                 logs: Sequence[Any] | None = None) -> list[pd.DataFrame]:
-        """The ``run_reaches`` table of the deterministic policy (one seed)."""
+    @property
+    def arm_states(self) -> np.ndarray:
+        """The training arm's current state, (1, 10)."""
+        return self.model.get_env().envs[0].unwrapped.state[None, :]
+
+    def evaluate(self, n_reaches: int, eval_seeds: Sequence[int], logs: Sequence[Any] | None = None,
+                 start_states: np.ndarray | None = None) -> list[pd.DataFrame]:
+        """The ``run_reaches`` table of the deterministic policy (one seed); ``start_states`` (1, 10) or None."""
         from armrepro.runs.evaluation import run_reaches
 
         policy = lambda obs: self.model.predict(obs, deterministic=True)[0]  # noqa: E731
         log = logs[0] if logs else None
-        return [run_reaches(policy, self.eval_env, n_reaches, int(eval_seeds[0]), log=log)]
+        start = None if start_states is None else np.asarray(start_states)[0]
+        return [run_reaches(policy, self.eval_env, n_reaches, int(eval_seeds[0]), log=log, start_state=start)]
 
     def save_state(self, k: int, directory: Path) -> None:
         """Weights, optimizers, replay buffer, env and RNG states into the existing ``directory`` (no pickles)."""
@@ -120,3 +130,9 @@ def make_backend(cfgs: Sequence[Config]) -> TrainingBackend:
 
 
 __all__ = ["Sb3Backend", "TrainingBackend", "make_backend"]
+
+
+def eval_start(cfg: Config, backend: TrainingBackend) -> np.ndarray | None:
+    """Where the evaluations of ``backend``'s runs start: its training arms' states (K, 10) under
+    ``evaluation.start=training``, else None (the seeded rest posture)."""
+    return backend.arm_states if str(cfg.evaluation.start) == "training" else None

@@ -60,6 +60,7 @@ from armrepro.runs.artifacts import (
     write_checkpoint,
     write_final_state,
 )
+from armrepro.runs.backends import eval_start
 from armrepro.runs.evaluation import summarize
 from armrepro.runs.identity import (
     claim_variant,
@@ -272,7 +273,7 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
                                               upper_arm_length=params.upper_arm_length,
                                               forearm_length=params.endpoint_from_elbow))
             try:
-                tables = backend.evaluate(prof.n_eval_reaches, seeds_eval, writers)
+                tables = backend.evaluate(prof.n_eval_reaches, seeds_eval, writers, eval_start(cfgs[0], backend))
             except BaseException:
                 for w in writers:
                     w.abort("evaluation failed")
@@ -280,7 +281,7 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
             for w in writers:
                 w.close()
         else:
-            tables = backend.evaluate(prof.n_eval_reaches, seeds_eval)
+            tables = backend.evaluate(prof.n_eval_reaches, seeds_eval, None, eval_start(cfgs[0], backend))
         wall, cpu = (time.perf_counter() - wall0) / K, (cpu_seconds() - cpu0) / K
         for k, (rd, key, st) in enumerate(zip(dirs, keys, states)):
             row = {"step": int(backend.num_timesteps), "sim_minutes": backend.num_timesteps * params.dt / 60,

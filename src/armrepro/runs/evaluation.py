@@ -25,8 +25,12 @@ def run_reaches(
     n_reaches: int,
     seed: int,
     log: Any | None = None,
+    start_state: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """Run ``n_reaches`` reaches; one row per reach (success, time to target [s], return, ...).
+
+    ``start_state`` (10,), if given, is where the first reach starts instead of the seeded rest
+    posture; the targets stay those of ``seed`` (the posture is still drawn, then replaced).
 
     ``log``, if given, is a :class:`armrepro.logs.ReachLogWriter` that receives every
     sample (step 0 = the start posture at t = 0, logged with excitation 0 since no command of
@@ -39,6 +43,8 @@ def run_reaches(
     for reach in range(n_reaches):
         # the first reach starts from a seeded rest posture, every later one where the last ended
         obs, info0 = env.reset(seed=seed, options={"hard": True}) if reach == 0 else env.reset()
+        if reach == 0 and start_state is not None:  # same targets, other start: no draw ("goal" given)
+            obs, info0 = env.reset(options={"state": start_state, "goal": env.goal.astype(np.float64)})
         start_q = env.state[:2]
         target_q, target_xy = env.goal.astype(np.float64), env.goal_position
         if log is not None:
@@ -102,11 +108,12 @@ def run_reaches_batch(
     envs: list[ArmReachEnv],
     n_reaches: int,
     seed: int,
+    start_state: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """:func:`run_reaches` for several envs in lockstep with one batched policy call per step.
 
     Every env is hard-reset with the same ``seed`` (so all see the same start posture and target
-    sequence, e.g. one env per target radius). ``policy`` maps stacked observations (B, ...) to
+    sequence, e.g. one env per target radius; ``start_state`` as in :func:`run_reaches`). ``policy`` maps stacked observations (B, ...) to
     actions (B, 6). Rows carry an ``env`` column with the index into ``envs``.
     """
     if n_reaches < 1 or not envs:
@@ -114,6 +121,8 @@ def run_reaches_batch(
     rows = []
     for reach in range(n_reaches):
         obs = [e.reset(seed=seed, options={"hard": True})[0] if reach == 0 else e.reset()[0] for e in envs]
+        if reach == 0 and start_state is not None:  # as in run_reaches
+            obs = [e.reset(options={"state": start_state, "goal": e.goal.astype(np.float64)})[0] for e in envs]
         start = [e.state[:2] for e in envs]
         totals = np.zeros(len(envs))
         steps = np.zeros(len(envs), dtype=int)

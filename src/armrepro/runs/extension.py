@@ -85,7 +85,7 @@ def extend_runs(cfgs: Sequence[Config], run_dirs: Sequence[Path], out_dirs: Sequ
     Writes each extension into ``out_dirs``; returns one done.json dict per run. Finished
     extensions are skipped (their done.json is returned).
     """
-    from armrepro.runs.backends import make_backend
+    from armrepro.runs.backends import eval_start, make_backend
 
     cfgs, run_dirs, out_dirs = list(cfgs), [Path(d) for d in run_dirs], [Path(d) for d in out_dirs]
     if not (len(cfgs) == len(run_dirs) == len(out_dirs)) or not cfgs:
@@ -113,7 +113,7 @@ def extend_runs(cfgs: Sequence[Config], run_dirs: Sequence[Path], out_dirs: Sequ
             write_atomic(d / layout.CONFIG_FILE, to_yaml(c))
         for target in extension_points(prof.total_timesteps, prof.eval_every, extra_steps):
             backend.learn(target)
-            tables = backend.evaluate(prof.n_eval_reaches, seeds_eval)
+            tables = backend.evaluate(prof.n_eval_reaches, seeds_eval, None, eval_start(sub[0], backend))
             wall, cpu = (time.perf_counter() - t0) / len(sub), (cpu_seconds() - c0) / len(sub)
             for k, curve in enumerate(curves):
                 curve.append({"step": int(backend.num_timesteps), "sim_minutes": backend.num_timesteps * dt / 60,

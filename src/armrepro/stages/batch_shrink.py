@@ -33,8 +33,11 @@ def _step_some(env: BatchedArmEnv, u: np.ndarray, running: np.ndarray) -> StepOu
 
 
 def run_reaches_radii(actors: ExactActors, env_kwargs: Sequence[dict[str, Any]], n_reaches: int,
-                      seeds: Sequence[int]) -> list[pd.DataFrame]:
-    """One ``run_reaches_batch`` table per seed (rows: reach, then radius; ``env`` = radius index)."""
+                      seeds: Sequence[int], start_states: np.ndarray | None = None) -> list[pd.DataFrame]:
+    """One ``run_reaches_batch`` table per seed (rows: reach, then radius; ``env`` = radius index).
+
+    ``start_states`` (K, 10): where each seed's first reach starts (None: the seeded rest posture).
+    """
     K, R = len(seeds), len(env_kwargs)
     if n_reaches < 1 or R == 0:
         raise ValueError("need n_reaches >= 1 and at least one env")
@@ -46,6 +49,8 @@ def run_reaches_radii(actors: ExactActors, env_kwargs: Sequence[dict[str, Any]],
     every = np.ones(K, dtype=bool)
     for reach in range(n_reaches):
         obs = [e.reset(seeds) if reach == 0 else e.reset_seeds(every) for e in envs]
+        if reach == 0 and start_states is not None:
+            obs = [e.set_states(start_states) for e in envs]
         start = [e.x[:, :2].copy() for e in envs]
         total = np.zeros((R, K))
         steps = np.zeros((R, K), dtype=np.int64)

@@ -27,7 +27,7 @@ from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_
                                     write_meta)
 from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import (BadInputError, check_final_log, load_checked_controller, map_checked,
-                                    read_curve, skipped)
+                                    read_curve, skipped, stacked_starts, start_state)
 from armrepro.stages.staging import staged
 
 
@@ -97,13 +97,14 @@ def evaluate_run(args: Item) -> dict[str, Any]:
     torch.set_num_threads(1)
     try:
         curve, model = _checked_inputs(run)
+        start = start_state(run)
     except BadInputError as exc:
         return skipped(exc, allow_bad)
     env = ArmReachEnv(**env_kwargs(run.config, target_radius=radius))
     writer, log_rel = _open_log(run, logs_dir, logs_rel, n_reaches, radius, env.params)
     with writer:
         reaches = run_reaches(lambda o: model.predict(o, deterministic=True)[0], env, n_reaches,
-                              eval_seed(run.config.seed), log=writer)
+                              eval_seed(run.config.seed), log=writer, start_state=start)
     return _result(run, curve, reaches, log_rel)
 
 
@@ -128,15 +129,17 @@ def evaluate_group(args: GroupItem) -> list[dict[str, Any]]:
     torch.set_num_threads(1)
     out: list[dict[str, Any] | None] = [None] * len(runs)
     used: list[tuple[int, Any]] = []
-    models = []
+    models, starts = [], []
     for i, run in enumerate(runs):
         try:
             curve, model = _checked_inputs(run)
+            start = start_state(run)
         except BadInputError as exc:
             out[i] = skipped(exc, allow_bad)
             continue
         used.append((i, curve))
         models.append(model)
+        starts.append(start)
     if used:
         cfg = runs[used[0][0]].config
         actors = ExactActors(models, cfg)
@@ -150,7 +153,7 @@ def evaluate_group(args: GroupItem) -> list[dict[str, Any]]:
                 w, rel = _open_log(runs[i], logs_dir, logs_rel, n_reaches, radius, params)
                 writers.append(stack.enter_context(w))
                 rels.append(rel)
-            reach_tables = run_reaches_batched(actors, kwargs, n_reaches, seeds, writers)
+            reach_tables = run_reaches_batched(actors, kwargs, n_reaches, seeds, writers, stacked_starts(starts))
         for (i, curve), rel, reaches in zip(used, rels, reach_tables, strict=True):
             out[i] = _result(runs[i], curve, reaches, rel)
     return [r for r in out if r is not None]

@@ -157,6 +157,41 @@ def load_checked_controller(run: GridRun) -> Any:
         _fail(run, path, f"the controller cannot be loaded ({type(exc).__name__}: {str(exc).strip()[:300]})")
 
 
+def start_state(run: GridRun) -> np.ndarray | None:
+    """Where the run's stage evaluations start: None (the seeded rest posture), or under
+    ``evaluation.start=training`` the training arm's state at the end of training (10,), read from
+    ``final_state/`` (weights-only / no-pickle loaders); BadInputError if it is missing or unreadable."""
+    if str(run.config.evaluation.start) != "training":
+        return None
+    from armrepro.batched.trainer import CHECKPOINT_FILE
+    from armrepro.plainstate import load_npz, load_torch
+    from armrepro.rl.checkpoint import TRAINING_STATE_FILE
+    from armrepro.runs.artifacts import CHECKPOINT_COMPLETE
+
+    state = run.run_dir / layout.FINAL_STATE_DIR
+    if not (state / CHECKPOINT_COMPLETE).is_file():
+        _fail(run, state, "no complete end-of-training state: the evaluation starts from it (evaluation.start=training)")
+    try:
+        if (state / CHECKPOINT_FILE).is_file():  # batched backend
+            x = np.asarray(load_torch(state / CHECKPOINT_FILE)["env"]["x"], dtype=np.float64)
+        else:  # sb3 backend: the Monitor-wrapped training env's arm
+            x = np.asarray(load_npz(state / TRAINING_STATE_FILE)["env"]["envs"][0]["arm"]["_x"], dtype=np.float64)[0]
+    except Exception as exc:
+        _fail(run, state, f"the end-of-training arm state cannot be read ({type(exc).__name__}: {str(exc)[:200]})")
+    if x.shape != (10,) or not np.all(np.isfinite(x)):
+        _fail(run, state, f"the end-of-training arm state is not 10 finite numbers: {x!r}")
+    return x
+
+
+def stacked_starts(starts: Sequence[np.ndarray | None]) -> np.ndarray | None:
+    """The :func:`start_state` of a group's runs as (K, 10), or None when they start seeded."""
+    if all(s is None for s in starts):
+        return None
+    if any(s is None for s in starts):
+        raise ValueError("a group mixes seeded and training-posture evaluation starts")
+    return np.stack(list(starts))
+
+
 def read_checked_log(run: GridRun | str, path: Path, n_reaches: int | None = None) -> Any:
     """A complete MCAP reach log of a run (``n_reaches`` reaches, if given); BadInputError if it is not."""
     from armrepro.logs.complete import IncompleteLogError, read_complete_log

@@ -37,7 +37,8 @@ from armrepro.runs import layout
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
 from armrepro.stages.grid import GridRun
-from armrepro.stages.inputs import BadInputError, load_checked_controller, read_curve, skipped
+from armrepro.stages.inputs import (BadInputError, load_checked_controller, read_curve, skipped, stacked_starts,
+                                    start_state)
 from armrepro.stages.staging import staged
 
 #: SeedSequence tag of the robustness sequences (``[seed, SEQUENCE_TAG, j]``); not 0xE7A1 (eval_seed)
@@ -118,15 +119,16 @@ def evaluate_group(args: GroupItem) -> list[dict[str, Any]]:
     torch.set_num_threads(1)
     out: list[dict[str, Any] | None] = [None] * len(runs)
     used: list[tuple[int, bool]] = []
-    models = []
+    models, starts = [], []
     for i, run in enumerate(runs):
         try:
-            curve = read_curve(run)
-            models.append(load_checked_controller(run))
+            curve, model, start = read_curve(run), load_checked_controller(run), start_state(run)
         except BadInputError as exc:
             out[i] = skipped(exc, allow_bad)
             continue
         used.append((i, _main_trained(curve)))
+        models.append(model)
+        starts.append(start)
     if used:
         cfg = runs[used[0][0]].config
         actors = ExactActors([m for m in models for _ in range(n_seq)], cfg)  # arm i*J + j: run i, sequence j
@@ -134,7 +136,9 @@ def evaluate_group(args: GroupItem) -> list[dict[str, Any]]:
         kwargs = env_kwargs(cfg, target_radius=radius)
         params = ArmReachEnv(**kwargs).params
         seeds = [sequence_seed(runs[i].config.seed, j) for i, _ in used for j in range(n_seq)]
-        tables_ = run_reaches_batched(actors, kwargs, n_reaches, seeds)  # no logs
+        begin = stacked_starts(starts)  # every sequence of a run starts where its training ended, or seeded
+        tables_ = run_reaches_batched(actors, kwargs, n_reaches, seeds, None,
+                                      None if begin is None else np.repeat(begin, n_seq, axis=0))  # no logs
         for u, (i, main) in enumerate(used):
             keys = key_columns(runs[i])
             rows = [{**keys, "sequence": j, "sequence_seed": seeds[u * n_seq + j],

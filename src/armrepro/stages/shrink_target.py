@@ -20,7 +20,8 @@ from armrepro.config import env_kwargs
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
 from armrepro.stages.grid import GridRun
-from armrepro.stages.inputs import BadInputError, load_checked_controller, map_checked, skipped
+from armrepro.stages.inputs import (BadInputError, load_checked_controller, map_checked, skipped, stacked_starts,
+                                    start_state)
 from armrepro.stages.staging import staged
 
 
@@ -62,7 +63,7 @@ def shrink_run(args: Item) -> dict[str, Any]:
         return skipped(exc, allow_bad)
     envs = [ArmReachEnv(**env_kwargs(run.config, target_radius=r)) for r in radii]
     df = run_reaches_batch(lambda o: model.predict(o, deterministic=True)[0], envs, n_reaches,
-                           eval_seed(run.config.seed))
+                           eval_seed(run.config.seed), start_state(run))
     return _rows(run, df)
 
 
@@ -81,20 +82,22 @@ def shrink_group(args: GroupItem) -> list[dict[str, Any]]:
     runs, n_reaches, radii, allow_bad = args
     torch.set_num_threads(1)
     out: list[dict[str, Any] | None] = [None] * len(runs)
-    used, models = [], []
+    used, models, starts = [], [], []
     for i, run in enumerate(runs):
         try:
-            models.append(load_checked_controller(run))
+            model, start = load_checked_controller(run), start_state(run)
         except BadInputError as exc:
             out[i] = skipped(exc, allow_bad)
             continue
         used.append(i)
+        models.append(model)
+        starts.append(start)
     if used:
         cfg = runs[used[0]].config
         actors = ExactActors(models, cfg)
         del models
         dfs = run_reaches_radii(actors, [env_kwargs(cfg, target_radius=r) for r in radii], n_reaches,
-                                [eval_seed(runs[i].config.seed) for i in used])
+                                [eval_seed(runs[i].config.seed) for i in used], stacked_starts(starts))
         for i, df in zip(used, dfs, strict=True):
             out[i] = _rows(runs[i], df)
     return [r for r in out if r is not None]
