@@ -259,7 +259,7 @@ def test_unknown_group_option_lists_the_options(group: str, bad: str, allowed: l
 
 
 @pytest.mark.parametrize("override, allowed", [
-    ("env.reward_mode=sum", "[additive, replace]"),
+    ("env.reward_mode=sum", "[additive, replace, entry]"),
     ("her.goal_selection_strategy=random", "[future, final, episode]"),
     ("algo.name=sac", "[ddpg, td3]"),
 ])
