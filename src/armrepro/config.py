@@ -153,7 +153,7 @@ class ProfileConf:
 
 
 class EvalStart(StrEnum):
-    """Where the first reach of an evaluation starts (docs/fidelity.md, "Where an evaluation starts")."""
+    """Where the first reach of an evaluation starts (docs/fidelity.md: the reading ``eval-from-training``)."""
 
     seeded = "seeded"  # a rest posture drawn with the evaluation's seed (the default)
     training = "training"  # the training arm's state at that moment (reading eval-from-training)

@@ -129,10 +129,10 @@ def make_backend(cfgs: Sequence[Config]) -> TrainingBackend:
     return BatchedTrainer(cfgs)
 
 
-__all__ = ["Sb3Backend", "TrainingBackend", "make_backend"]
-
-
 def eval_start(cfg: Config, backend: TrainingBackend) -> np.ndarray | None:
     """Where the evaluations of ``backend``'s runs start: its training arms' states (K, 10) under
     ``evaluation.start=training``, else None (the seeded rest posture)."""
     return backend.arm_states if str(cfg.evaluation.start) == "training" else None
+
+
+__all__ = ["Sb3Backend", "TrainingBackend", "eval_start", "make_backend"]
