@@ -18,6 +18,7 @@ from armrepro.arm import (
 
 P = ArmParams()
 P_HALF = ArmParams(strength=0.5)
+P_CLAMP = ArmParams(joint_stops="clamp")  # MotorNet's clamp (reading clamp-stops): the design notes' stop rule
 DEG = math.pi / 180
 AD, PD, BRA, TRISH, BIC, TRIL = range(6)
 
@@ -172,8 +173,9 @@ def test_regression_r3():
 
 
 def test_regression_r4():
-    x = run(P, (80, 30), excite(PD, TRIL), 5)
-    x = run(P, None, np.zeros(6), 5, x0=x)
+    """R4 ends on the elbow stop; its figures were computed with the clamp, the stop rule they were written for."""
+    x = run(P_CLAMP, (80, 30), excite(PD, TRIL), 5)
+    x = run(P_CLAMP, None, np.zeros(6), 5, x0=x)
     np.testing.assert_allclose(x[:2], [0.761672, 0.0], atol=1e-6)
     np.testing.assert_allclose(x[2:4], [-5.19144, 0.0], atol=1e-4)
     assert x[4 + PD] == pytest.approx(0.079515, abs=1e-6)
@@ -258,8 +260,11 @@ def test_relaxed_release_from_corner_is_bounded_by_passive_cap():
 
 @pytest.mark.parametrize("strength, expected, tol", [(1.0, -536.0, 30.0), (0.5, -268.0, 15.0)])
 def test_fastest_eigenvalue(strength, expected, tol):
-    """Numerical linearisation at a = u = 1 over the joint-limit box (docs/model.md#integration-and-sub-steps)."""
-    p = ArmParams(strength=strength)
+    """Numerical linearisation at a = u = 1 over the joint-limit box (docs/model.md#integration-and-sub-steps).
+
+    It is the free arm's: under the clamp the stops add nothing to the derivative, also on the box's edges.
+    """
+    p = ArmParams(strength=strength, joint_stops="clamp")
 
     def fastest(q):
         x0 = rest_state(q)
@@ -329,7 +334,7 @@ def test_damping_must_be_non_negative():
 
 
 # --- soft joint limits (reading soft-joint-limits) --------------------------------------------------
-P_SOFT = ArmParams(limit_timeconst=0.02)  # MuJoCo's solref default; solimp (0.9, 0.95, 0.001, 0.5, 2)
+P_SOFT = ArmParams(joint_stops="soft")  # MuJoCo's solref default 0.02 s; solimp (0.9, 0.95, 0.001, 0.5, 2)
 
 
 def test_soft_limit_impedance_follows_mujocos_sigmoid():
@@ -347,7 +352,7 @@ def test_one_violated_limit_gives_mujocos_one_dimensional_blend():
     x = rest_state(np.radians([55.0, 0.0]))
     x[1] = -0.01  # the elbow 0.01 rad past its lower stop (0), moving outward
     x[3] = -0.5
-    free = derivatives(P, x, np.zeros(6))  # the stops act after a step, not on the derivative
+    free = derivatives(P_CLAMP, x, np.zeros(6))  # the clamp acts after a step, not on the derivative
     soft = derivatives(P_SOFT, x, np.zeros(6))
     d, tc = 0.95, 0.02  # |r| = 10 widths: d = d_max
     a_ref = -2.0 / (d * tc) * x[3] - d / (d * d * tc * tc) * x[1]
@@ -363,9 +368,9 @@ def test_one_violated_limit_gives_mujocos_one_dimensional_blend():
 def test_a_soft_limit_only_pushes():
     x = rest_state(np.radians([55.0, 0.0]))
     x[1], x[3] = -0.001, 40.0  # past the stop, but leaving it fast: no force would be needed
-    np.testing.assert_array_equal(derivatives(P_SOFT, x, np.zeros(6)), derivatives(P, x, np.zeros(6)))
+    np.testing.assert_array_equal(derivatives(P_SOFT, x, np.zeros(6)), derivatives(P_CLAMP, x, np.zeros(6)))
     inside = rest_state(np.radians([55.0, 55.0]))
-    np.testing.assert_array_equal(derivatives(P_SOFT, inside, np.ones(6)), derivatives(P, inside, np.ones(6)))
+    np.testing.assert_array_equal(derivatives(P_SOFT, inside, np.ones(6)), derivatives(P_CLAMP, inside, np.ones(6)))
 
 
 def test_two_violated_limits_solve_the_coupled_lcp():
@@ -409,14 +414,151 @@ def test_soft_limits_kernel_matches_numpy_reference_and_hold_the_arm_near_the_st
         y = step(P_SOFT, y, push)
     assert np.degrees(y[0]) - 140.0 == pytest.approx(0.14, abs=0.05)  # measured 0.137 deg past the stop
     assert 0.0 < -np.degrees(y[1]) < 3.0 and np.all(np.abs(y[2:4]) < 1e-3)
-    hard = rest_state(np.radians([130.0, 10.0]))
-    for _ in range(50):
-        hard = step(P, hard, push)
-    np.testing.assert_allclose(np.degrees(hard[:2]), [140.0, 0.0])  # the default clamp: exactly on the stops
+    for hard_stops in (P, P_CLAMP):  # the rigid stops and the clamp: exactly on the stops
+        hard = rest_state(np.radians([130.0, 10.0]))
+        for _ in range(50):
+            hard = step(hard_stops, hard, push)
+        np.testing.assert_allclose(np.degrees(hard[:2]), [140.0, 0.0])
 
 
 def test_soft_limit_settings_are_checked():
-    with pytest.raises(ValueError, match="limit_timeconst"):
-        ArmParams(limit_timeconst=-0.01)
+    for bad in (-0.01, 0.0):
+        with pytest.raises(ValueError, match="limit_timeconst"):
+            ArmParams(limit_timeconst=bad)
+    with pytest.raises(ValueError, match="joint_stops must be one of rigid, clamp, soft"):
+        ArmParams(joint_stops="hard")
     with pytest.raises(ValueError, match="limit_solimp"):
         ArmParams(limit_solimp=(0.95, 0.9, 0.001, 0.5, 2.0))
+
+
+# --- rigid joint stops (the default; docs/model.md, "Joint limits") ---------------------------------
+def _kkt_lcp(g: np.ndarray, e: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """Independent LCP solve by trying every active set: f >= 0, g f - e >= 0, f (g f - e) = 0."""
+    idx = [j for j in range(2) if on[j]]
+    for act in ([0, 1], [0], [1], []):
+        if not set(act) <= set(idx):
+            continue
+        f = np.zeros(2)
+        if act:
+            f[act] = np.linalg.solve(g[np.ix_(act, act)], e[act])
+        w = g @ f - e
+        if np.all(f >= -1e-12) and all(w[j] >= -1e-9 for j in idx):
+            return f
+    raise AssertionError("no active set solves the LCP")
+
+
+def rigid_reference(p: ArmParams, x: np.ndarray, u: np.ndarray, n_sub: int = 20) -> np.ndarray:
+    """One control step with rigid stops, written independently of the package: free accelerations from the
+    clamp arm's derivative, contact forces and impact impulses by active-set enumeration."""
+    from armrepro.arm import mass_matrix
+
+    free_arm = ArmParams(joint_stops="clamp", strength=p.strength)
+    x = np.array(x, dtype=float)
+    lo, hi, h = np.array(p.q_min), np.array(p.q_max), p.dt / n_sub
+
+    def signs(q, dq):
+        return np.array([1.0 if (q[j] <= lo[j] and dq[j] <= 0) else (-1.0 if (q[j] >= hi[j] and dq[j] >= 0) else 0.0)
+                         for j in range(2)])
+
+    for _ in range(n_sub):
+        f = derivatives(free_arm, x, u)
+        s = signs(x[:2], x[2:4])
+        minv = np.linalg.inv(mass_matrix(p, x[1]))
+        lam = _kkt_lcp(np.outer(s, s) * minv, -s * f[2:4], s != 0)
+        ddq = f[2:4] + minv @ (s * lam)
+        ddq[lam > 0] = 0.0
+        x[:2] += h * x[2:4]
+        x[2:4] += h * ddq
+        x[4:] = np.clip(x[4:] + h * f[4:], 0.0, 1.0)
+        x[:2] = np.clip(x[:2], lo, hi)
+        s = signs(x[:2], x[2:4])
+        minv = np.linalg.inv(mass_matrix(p, x[1]))
+        imp = _kkt_lcp(np.outer(s, s) * minv, -s * x[2:4], s != 0)
+        x[2:4] += minv @ (s * imp)
+        x[2:4][imp > 0] = 0.0
+    return x
+
+
+def near_stops(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random states on, near or just past the stops, moving either way."""
+    x = random_states(rng, n)
+    lo, hi = np.array(P.q_min), np.array(P.q_max)
+    for j in range(2):
+        pick = rng.integers(0, 4, n)
+        x[pick == 0, j] = lo[j]
+        x[pick == 1, j] = hi[j]
+        x[pick == 2, j] = lo[j] + rng.uniform(-0.003, 0.02, (pick == 2).sum())
+    x[rng.uniform(size=n) < 0.3, 2] = 0.0
+    x[rng.uniform(size=n) < 0.3, 3] = 0.0
+    return x
+
+
+@pytest.mark.parametrize("n_sub", [1, 20])
+def test_rigid_stops_kernel_matches_numpy_reference_and_an_independent_solver(n_sub):
+    rng = np.random.default_rng(11)
+    x, u = near_stops(rng, 150), rng.uniform(0, 1, size=(150, 6))
+    got = step(P, x, u, n_sub=n_sub)
+    np.testing.assert_allclose(got, step_reference(P, x, u, n_sub), rtol=1e-9, atol=1e-9)
+    ref = np.array([rigid_reference(P, x[k], u[k], n_sub) for k in range(len(x))])
+    np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-8)
+    assert not np.allclose(got, step(P_CLAMP, x, u, n_sub=n_sub))  # the stops were met, and act otherwise
+
+
+def test_a_locked_elbow_passes_no_elbow_torque_to_the_shoulder():
+    """Elbow on its stop (q2 = 0) and pushed into it: M11 ddq1 = tau1 - c1 (c1 = 0 at q2 = 0), ddq2 = 0."""
+    x = rest_state(np.radians([55.0, 0.0]))
+    x[2] = 1.5
+    x[4 + AD], x[4 + TRISH] = 0.4, 1.0
+    tau = joint_torques(P, x[:2], x[2:4], x[4:])
+    assert tau[1] < 0  # TRIsh extends the elbow, into its stop
+    d = derivatives(P, x, np.zeros(6))
+    assert d[3] == 0.0
+    assert d[2] == pytest.approx(tau[0] / 0.546734, rel=1e-5)  # M11(0) = 0.342495 + 0.204239 (docs/model.md)
+    free = derivatives(P_CLAMP, x, np.zeros(6))
+    assert abs(free[2] - d[2]) > 10.0  # the clamp's shoulder acceleration is that of the free arm
+
+
+def test_a_joint_pulled_off_its_stop_leaves_it():
+    x = rest_state(np.radians([55.0, 0.0]))
+    x[4 + BRA] = 1.0  # flexes the elbow, away from its stop
+    np.testing.assert_array_equal(derivatives(P, x, np.zeros(6)), derivatives(P_CLAMP, x, np.zeros(6)))
+    y = step(P, x, excite(BRA))
+    assert y[1] > 0.0 and y[3] > 0.0
+
+
+def test_an_impact_on_the_elbow_stop_keeps_the_shoulders_momentum():
+    """Inelastic impact: row 1 of M dq is unchanged (no impulse at the shoulder), M11 dq1' = M11 dq1 + M12 dq2."""
+    from armrepro.arm.dynamics import apply_rigid_stops
+
+    x = rest_state(np.radians([55.0, 0.0]))
+    x[1], x[2], x[3] = -0.001, 1.5, -2.0
+    y = apply_rigid_stops(P, x.copy())
+    assert y[1] == 0.0 and y[3] == 0.0
+    assert y[2] == pytest.approx(1.5 + 0.182531 / 0.546734 * -2.0, rel=1e-5)  # M12(0) / M11(0), docs/model.md
+    ke0, ke1 = kinetic_energy(P, np.array([y[0], 0.0]), x[2:4]), kinetic_energy(P, y[:2], y[2:4])
+    assert ke1 < ke0  # inelastic: energy is lost
+    # both joints driven out at their lower stops: a complementary solution (P >= 0, s dq' >= 0, P s dq' = 0)
+    z = rest_state(np.array([-0.001, -0.001]))
+    z[2:4] = (-1.0, -0.2)
+    w = apply_rigid_stops(P, z.copy())
+    np.testing.assert_array_equal(w[:2], [0.0, 0.0])
+    from armrepro.arm import mass_matrix
+
+    impulse = mass_matrix(P, 0.0) @ (w[2:4] - z[2:4])
+    assert np.all(impulse >= -1e-12) and np.all(w[2:4] >= 0.0) and np.all(np.abs(impulse * w[2:4]) < 1e-12)
+
+
+def test_triceps_against_the_locked_elbow_leaves_the_shoulder_coasting():
+    """Full TRIsh from (55, 55): after the elbow meets its stop no torque acts on the shoulder (TRIsh is monoarticular,
+    the others are relaxed in the box), so the shoulder coasts at the speed the impact gave it."""
+    x = rest_state(np.radians([55.0, 55.0]))
+    states = []
+    for _ in range(15):
+        x = step(P, x, excite(TRISH))
+        states.append(x)
+    locked = [s for s in states if s[1] == 0.0]
+    assert len(locked) >= 5
+    speeds = [s[2] for s in locked]
+    np.testing.assert_allclose(speeds, speeds[0], rtol=1e-9)
+    assert all(s[3] == 0.0 for s in locked)
+    assert np.degrees(states[-1][0]) < 80.0  # the clamp sends the shoulder to its stop at 140 degrees

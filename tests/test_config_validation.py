@@ -91,6 +91,8 @@ BAD: list[tuple[str, str, str]] = [
     ("arm", "arm.dt=0.03", "arm.dt"),  # env.timeout 1 s is no whole number of 30 ms steps
     ("arm", "arm.fv_g_max=1.0", "arm.fv_g_max"),
     ("arm", "arm.limit_timeconst=-0.02", "arm.limit_timeconst"),
+    ("arm", "arm.limit_timeconst=0", "arm.limit_timeconst"),
+    ("arm", "arm.joint_stops=hard", "arm.joint_stops"),
     ("arm", "arm.limit_solimp=[0.95,0.9,0.001,0.5,2]", "arm.limit_solimp"),  # d_min above d_max
     ("arm", "arm.limit_solimp=[0.9,0.95,0.001]", "arm.limit_solimp"),
     # backend / algo / her combinations

@@ -177,6 +177,10 @@ def test_arm_command_follows_strength_and_overrides(capsys: pytest.CaptureFixtur
     assert float(tril[6]) == pytest.approx(0.2) and float(tril[7]) == pytest.approx(2.0)
     assert "strength s = 0.5" in out and "T_act = 0.02 s" in out
     assert "10 forward-Euler sub-steps of 2 ms" in out
+    assert "arm.joint_stops = rigid: rigid unilateral constraints" in out
+    assert arm_main(["reading=[clamp-stops,joint-damping]"]) == 0
+    out = capsys.readouterr().out
+    assert "arm.joint_stops = clamp: MotorNet's clamp" in out and "joint viscous damping 1 N m s/rad" in out
 
 
 @pytest.mark.parametrize("override, expect", [

@@ -24,7 +24,8 @@ EXPECTED: dict[str, dict[str, object]] = {
     "activation-50-66": {"arm.t_act": 0.05, "arm.t_deact": 0.066},
     "das3-hill": {"arm.fl_width": 0.56, "arm.fv_g_max": 1.5},
     "joint-damping": {"arm.joint_damping": 1.0},
-    "soft-joint-limits": {"arm.limit_timeconst": 0.02},
+    "soft-joint-limits": {"arm.joint_stops": "soft"},
+    "clamp-stops": {"arm.joint_stops": "clamp"},
     "eval-from-training": {"evaluation.start": "training"},
     "action-noise": {"algo.action_noise_std": 0.2},
 }

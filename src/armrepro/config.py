@@ -24,7 +24,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
 from armrepro.algorithms import ALGORITHMS, batched_names
 # armrepro.arm.params and armrepro.task.settings are light (numpy only): the kernel and the env load lazily.
-from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams, check_solimp
+from armrepro.arm.params import JOINT_STOPS, MUSCLE_CODES, N_MUSCLES, ArmParams, check_solimp
 from armrepro.task.settings import EnvConf, RewardMode
 
 CONFIG_MODULE = "armrepro.conf"
@@ -321,7 +321,9 @@ def _validate_arm(c: Config) -> ArmParams:
     _number("arm.fv_g_max", arm.fv_g_max, 1, lo_open=True, why="eccentric force above the isometric one")
     _number("arm.pee_cap", arm.pee_cap, 0, unit="F_max")
     _number("arm.joint_damping", arm.joint_damping, 0, unit="N m s/rad")
-    _number("arm.limit_timeconst", arm.limit_timeconst, 0, unit="s", why="0: inelastic joint stops")
+    _require(arm.joint_stops in JOINT_STOPS, "arm.joint_stops", "must be one of " + ", ".join(JOINT_STOPS)
+             + " (rigid constraint, MotorNet's clamp, MuJoCo's soft limits)", arm.joint_stops)
+    _number("arm.limit_timeconst", arm.limit_timeconst, 0, lo_open=True, unit="s", why="the soft limits' time constant")
     _number("arm.limit_dampratio", arm.limit_dampratio, 0, lo_open=True)
     solimp = _numbers("arm.limit_solimp", arm.limit_solimp, 5, "value of (d_min, d_max, width [rad], midpoint, power)")
     try:

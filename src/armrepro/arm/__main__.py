@@ -35,6 +35,16 @@ def _deg(rad: float) -> str:
     return f"{math.degrees(rad):.1f} deg"
 
 
+def stops_label(p: ArmParams) -> str:
+    """One line on the joint-stop model of ``p`` (``ArmParams.joint_stops``; docs/model.md, "Joint limits")."""
+    if p.joint_stops == "soft":
+        return (f"MuJoCo's soft limits, time constant {p.limit_timeconst:g} s, damping ratio {p.limit_dampratio:g}, "
+                f"solimp {list(p.limit_solimp)}")
+    if p.joint_stops == "clamp":
+        return "MotorNet's clamp; the other joint keeps the free arm's acceleration"
+    return "rigid unilateral constraints, inelastic impact"
+
+
 def format_params(p: ArmParams, n_sub: int) -> str:
     """The parameter tables of arm ``p`` (SI units) stepped with ``n_sub`` Euler sub-steps, as text."""
     lines = [f"strength s = {p.strength:g}  (scales every F_max and the passive force; paper: 1.0 and 0.5)", ""]
@@ -65,11 +75,12 @@ def format_params(p: ArmParams, n_sub: int) -> str:
         "  (COM measured from the proximal joint; forearm length is elbow to wrist)",
         f"  hand endpoint from the elbow L2e = {p.endpoint_from_elbow:g} m (hand length {p.hand_length:.5f} m)",
         "",
-        "Joint limits (inelastic stops)",
+        f"Joint limits (arm.joint_stops = {p.joint_stops}: {stops_label(p)})",
     ]
     for j, joint in enumerate(("shoulder q1", "elbow q2")):
         lines.append(f"  {joint:<12} [{p.q_min[j]:.4f}, {p.q_max[j]:.4f}] rad = "
                      f"[{_deg(p.q_min[j])}, {_deg(p.q_max[j])}]")
+    lines.append(f"  joint viscous damping {p.joint_damping:g} N m s/rad per joint")
     lines += ["", f"Integration: control step dt = {p.dt:g} s, {n_sub} forward-Euler sub-steps of "
                   f"{1e3 * p.dt / n_sub:g} ms (env.n_sub)"]
     return "\n".join(lines)

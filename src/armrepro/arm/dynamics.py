@@ -1,8 +1,9 @@
 """Rigid-body dynamics and the plain-numpy reference integrator of the arm.
 
 Equations of ``docs/model.md`` (skeleton dynamics, joint limits, integration): M(q) ddq + c(q, dq) = R^T F, forward Euler
-with ``n_sub`` sub-steps per 20 ms control step, activations clipped to [0, 1] and inelastic joint
-stops after every sub-step (or, with ``limit_timeconst`` > 0, MuJoCo-style soft limits instead). :func:`step_reference` is the vectorised numpy form used as the
+with ``n_sub`` sub-steps per 20 ms control step, activations clipped to [0, 1], and joint stops
+(``ArmParams.joint_stops``): rigid unilateral constraints with an inelastic impact after every
+sub-step (the default), MotorNet's clamp, or MuJoCo-style soft limits. :func:`step_reference` is the vectorised numpy form used as the
 correctness and speed baseline; :func:`armrepro.arm.step` runs the compiled kernel.
 """
 
@@ -40,6 +41,24 @@ def impedance(p: ArmParams, dist: np.ndarray) -> np.ndarray:
     return dmin + y * (dmax - dmin)
 
 
+def limit_lcp(on1: np.ndarray, on2: np.ndarray, g11: np.ndarray, g12: np.ndarray, g22: np.ndarray,
+              e1: np.ndarray, e2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forces (f1, f2) of the 2-constraint LCP f >= 0, w = G f - e >= 0, f w = 0 (G symmetric positive definite).
+
+    Only constraints with ``on`` set take part; the active set is found by enumeration (both, one, none).
+    """
+    e1, e2 = np.where(on1, e1, 0.0), np.where(on2, e2, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dg = g11 * g22 - g12 * g12
+        b1, b2 = (g22 * e1 - g12 * e2) / dg, (g11 * e2 - g12 * e1) / dg
+        both = on1 & on2 & (b1 >= 0) & (b2 >= 0)
+        a1 = ~both & on1 & (e1 > 0) & (~on2 | (g12 * (e1 / g11) - e2 >= 0))
+        a2 = ~both & ~a1 & on2 & (e2 > 0) & (~on1 | (g12 * (e2 / g22) - e1 >= 0))
+        f1 = np.where(both, b1, np.where(a1, e1 / g11, 0.0))
+        f2 = np.where(both, b2, np.where(a2, e2 / g22, 0.0))
+    return f1, f2
+
+
 def soft_limit_torques(p: ArmParams, q: np.ndarray, dq: np.ndarray, ddq0: np.ndarray, m: np.ndarray,
                        h: float = 0.0) -> np.ndarray:
     """Joint torques [N m] (..., 2) of MuJoCo-style soft joint limits, given the free accelerations ddq0.
@@ -62,24 +81,59 @@ def soft_limit_torques(p: ArmParams, q: np.ndarray, dq: np.ndarray, ddq0: np.nda
     minv = np.linalg.inv(m)
     g11, g22 = minv[..., 0, 0] / d[..., 0], minv[..., 1, 1] / d[..., 1]
     g12 = s[..., 0] * s[..., 1] * minv[..., 0, 1]
-    e1, e2, on1, on2 = e[..., 0], e[..., 1], on[..., 0], on[..., 1]
-    f1, f2 = np.zeros_like(e1), np.zeros_like(e2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dg = g11 * g22 - g12 * g12
-        b1, b2 = (g22 * e1 - g12 * e2) / dg, (g11 * e2 - g12 * e1) / dg
-        both = on1 & on2 & (b1 >= 0) & (b2 >= 0)
-        a1 = ~both & on1 & (e1 > 0) & (~on2 | (g12 * (e1 / g11) - e2 >= 0))
-        a2 = ~both & ~a1 & on2 & (e2 > 0) & (~on1 | (g12 * (e2 / g22) - e1 >= 0))
-        f1 = np.where(both, b1, np.where(a1, e1 / g11, 0.0))
-        f2 = np.where(both, b2, np.where(a2, e2 / g22, 0.0))
+    f1, f2 = limit_lcp(on[..., 0], on[..., 1], g11, g12, g22, e[..., 0], e[..., 1])
     return np.stack([s[..., 0] * f1, s[..., 1] * f2], axis=-1)
+
+
+def _stop_signs(p: ArmParams, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """Per joint +1 on (or past) its lower stop, -1 on its upper one, 0 inside or leaving (..., 2)."""
+    lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
+    return np.where((q <= lo) & (dq <= 0.0), 1.0, np.where((q >= hi) & (dq >= 0.0), -1.0, 0.0))
+
+
+def rigid_stop_torques(p: ArmParams, q: np.ndarray, dq: np.ndarray, ddq0: np.ndarray,
+                       m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Constraint torques [N m] (..., 2) of rigid joint stops, and which joints they hold (..., 2) bool.
+
+    A joint on its stop and not leaving it is a unilateral constraint s q >= s q_stop: the forces
+    lambda >= 0 make the constrained accelerations s ddq = s ddq0 + (S M^-1 S lambda) >= 0, zero
+    where lambda > 0 (the LCP with G = S M^-1 S and e = -s ddq0); ``ddq0``: the free accelerations.
+    """
+    q, dq, ddq0 = (np.asarray(v, dtype=np.float64) for v in (q, dq, ddq0))
+    s = _stop_signs(p, q, dq)
+    minv = np.linalg.inv(m)
+    f1, f2 = limit_lcp(s[..., 0] != 0, s[..., 1] != 0, minv[..., 0, 0], s[..., 0] * s[..., 1] * minv[..., 0, 1],
+                       minv[..., 1, 1], -s[..., 0] * ddq0[..., 0], -s[..., 1] * ddq0[..., 1])
+    return np.stack([s[..., 0] * f1, s[..., 1] * f2], axis=-1), np.stack([f1 > 0, f2 > 0], axis=-1)
+
+
+def apply_rigid_stops(p: ArmParams, x: np.ndarray) -> np.ndarray:
+    """Rigid stops after a sub-step, in place: clamp q to [q_min, q_max], then an inelastic impact (x (..., 10)).
+
+    The impulses P >= 0 at the joints on a stop remove their outward velocity through the mass
+    matrix: dq' = dq + M^-1 S P with s dq' >= 0, zero where P > 0 (the LCP with e = -s dq), so the
+    other joint keeps the momentum of its own equation of motion.
+    """
+    lo, hi = np.asarray(p.q_min), np.asarray(p.q_max)
+    x[..., 0:2] = np.clip(x[..., 0:2], lo, hi)
+    q, dq = x[..., 0:2], x[..., 2:4]
+    s = _stop_signs(p, q, dq)
+    minv = np.linalg.inv(mass_matrix(p, q[..., 1]))
+    f1, f2 = limit_lcp(s[..., 0] != 0, s[..., 1] != 0, minv[..., 0, 0], s[..., 0] * s[..., 1] * minv[..., 0, 1],
+                       minv[..., 1, 1], -s[..., 0] * dq[..., 0], -s[..., 1] * dq[..., 1])
+    imp = np.stack([s[..., 0] * f1, s[..., 1] * f2], axis=-1)
+    new = dq + np.einsum("...ij,...j->...i", minv, imp)
+    new = np.where(np.stack([f1 > 0, f2 > 0], axis=-1), 0.0, new)  # a stopped joint is exactly at rest
+    x[..., 2:4] = new
+    return x
 
 
 def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray, h: float = 0.0) -> np.ndarray:
     """State derivative dx/dt for x (..., 10) and excitations u (..., 6) in [0, 1].
 
-    With soft joint limits (``p.limit_timeconst`` > 0) their torques are included; ``h`` [s] is the
-    integration step the limits' time constant must not undercut (MuJoCo's refsafe).
+    The joint stops' constraint torques are included: rigid stops hold a joint on its stop (its
+    acceleration exactly 0); soft limits push past it, and ``h`` [s] is the integration step their
+    time constant must not undercut (MuJoCo's refsafe); the clamp acts only after a step.
     """
     x = np.asarray(x, dtype=np.float64)
     q, dq, a = x[..., 0:2], x[..., 2:4], x[..., 4:]
@@ -88,16 +142,23 @@ def derivatives(p: ArmParams, x: np.ndarray, u: np.ndarray, h: float = 0.0) -> n
     det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] ** 2
     ddq1 = (m[..., 1, 1] * tau[..., 0] - m[..., 0, 1] * tau[..., 1]) / det
     ddq2 = (m[..., 0, 0] * tau[..., 1] - m[..., 0, 1] * tau[..., 0]) / det
-    if p.limit_timeconst > 0.0:
+    if p.joint_stops == "soft":
         t_lim = soft_limit_torques(p, q, dq, np.stack([ddq1, ddq2], axis=-1), m, h)
         ddq1 = ddq1 + (m[..., 1, 1] * t_lim[..., 0] - m[..., 0, 1] * t_lim[..., 1]) / det
         ddq2 = ddq2 + (m[..., 0, 0] * t_lim[..., 1] - m[..., 0, 1] * t_lim[..., 0]) / det
+    elif p.joint_stops == "rigid":
+        t_lim, held = rigid_stop_torques(p, q, dq, np.stack([ddq1, ddq2], axis=-1), m)
+        ddq1 = np.where(held[..., 0], 0.0, ddq1 + (m[..., 1, 1] * t_lim[..., 0] - m[..., 0, 1] * t_lim[..., 1]) / det)
+        ddq2 = np.where(held[..., 1], 0.0, ddq2 + (m[..., 0, 0] * t_lim[..., 1] - m[..., 0, 1] * t_lim[..., 0]) / det)
     da = activation_rate(np.asarray(u, dtype=np.float64), a, p.t_act, p.t_deact)
     return np.concatenate([dq, ddq1[..., None], ddq2[..., None], da], axis=-1)
 
 
 def apply_joint_stops(p: ArmParams, x: np.ndarray) -> np.ndarray:
-    """Inelastic stops in place: clamp q to [q_min, q_max], drop the outward velocity (x (..., 10))."""
+    """MotorNet's clamp in place: clamp q to [q_min, q_max], drop the outward velocity (x (..., 10)).
+
+    The other joint's velocity and acceleration are left as they are: those of the free arm (reading clamp-stops).
+    """
     for j in range(2):
         low = x[..., j] <= p.q_min[j]
         x[..., j] = np.where(low, p.q_min[j], x[..., j])
@@ -118,6 +179,8 @@ def step_reference(p: ArmParams, x: np.ndarray, u: np.ndarray, n_sub: int = 20) 
     for _ in range(n_sub):
         x = x + h * derivatives(p, x, u, h)
         x[..., 4:] = np.clip(x[..., 4:], 0.0, 1.0)
-        if p.limit_timeconst == 0.0:
+        if p.joint_stops == "rigid":
+            apply_rigid_stops(p, x)
+        elif p.joint_stops == "clamp":
             apply_joint_stops(p, x)
     return x

@@ -19,7 +19,7 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 SCALARS: tuple[str, ...] = (
     "mass_a", "mass_b", "mass_d", "t_act", "t_deact", "fl_width", "fv_a_hill", "fv_g_max",
     "pee_slack", "pee_stiffness", "pee_cap", "q_opt1", "q_opt2", "q_min1", "q_min2", "q_max1", "q_max2",
-    "joint_damping", "limit_timeconst", "limit_dampratio", "limit_dmin", "limit_dmax", "limit_width",
+    "joint_damping", "stop_model", "limit_timeconst", "limit_dampratio", "limit_dmin", "limit_dmax", "limit_width",
     "limit_mid", "limit_power",
 )
 #: Columns of the per-muscle table ``mus`` (names of :meth:`ArmParams.kernel_muscle_columns`).
@@ -44,7 +44,8 @@ S_Q_MIN2 = SCALARS.index("q_min2")  # rad
 S_Q_MAX1 = SCALARS.index("q_max1")  # rad
 S_Q_MAX2 = SCALARS.index("q_max2")  # rad
 S_JOINT_DAMPING = SCALARS.index("joint_damping")  # N m s/rad
-S_LIMIT_TIMECONST = SCALARS.index("limit_timeconst")  # s; 0 = inelastic stops
+S_STOP_MODEL = SCALARS.index("stop_model")  # index in armrepro.arm.params.JOINT_STOPS: 0 rigid, 1 clamp, 2 soft
+S_LIMIT_TIMECONST = SCALARS.index("limit_timeconst")  # s, soft limits only
 S_LIMIT_DAMPRATIO = SCALARS.index("limit_dampratio")
 S_LIMIT_DMIN = SCALARS.index("limit_dmin")
 S_LIMIT_DMAX = SCALARS.index("limit_dmax")
@@ -109,6 +110,16 @@ def _limit_forces(on1, on2, g11, g12, g22, e1, e2):  # pragma: no cover - compil
 
 
 @nb.njit(**_JIT)
+def _stop_sign(q, dq, q_min, q_max):  # pragma: no cover - compiled
+    """+1 on (or past) the lower stop, -1 on the upper one, 0 inside the range or leaving the stop."""
+    if q <= q_min and dq <= 0.0:
+        return 1.0
+    if q >= q_max and dq >= 0.0:
+        return -1.0
+    return 0.0
+
+
+@nb.njit(**_JIT)
 def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
     """Advance one arm state x (10,) by dt with n_sub Euler sub-steps; result into out (10,).
 
@@ -121,7 +132,8 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
     q_opt1, q_opt2 = sc[S_Q_OPT1], sc[S_Q_OPT2]
     q_min1, q_min2, q_max1, q_max2 = sc[S_Q_MIN1], sc[S_Q_MIN2], sc[S_Q_MAX1], sc[S_Q_MAX2]
     damping = sc[S_JOINT_DAMPING]
-    soft = sc[S_LIMIT_TIMECONST] > 0.0
+    rigid = sc[S_STOP_MODEL] == 0.0
+    soft = sc[S_STOP_MODEL] == 2.0
     # MuJoCo's "refsafe": the time constant is never below two integration steps
     tc = max(sc[S_LIMIT_TIMECONST], 2.0 * dt / n_sub)
     zeta, dmin, dmax = sc[S_LIMIT_DAMPRATIO], sc[S_LIMIT_DMIN], sc[S_LIMIT_DMAX]
@@ -185,6 +197,21 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
             tc1, tc2 = s1 * f1, s2 * f2  # joint torques of the limits
             ddq1 += i11 * tc1 + i12 * tc2
             ddq2 += i12 * tc1 + i22 * tc2
+        elif rigid:
+            # rigid stops: a joint on its stop and not leaving it is held by a force lambda >= 0; the
+            # constrained accelerations solve the LCP with G = S M^-1 S, e = -s ddq0 (docs/model.md)
+            if q1 <= q_min1 or q1 >= q_max1 or q2 <= q_min2 or q2 >= q_max2:
+                s1 = _stop_sign(q1, dq1, q_min1, q_max1)
+                s2 = _stop_sign(q2, dq2, q_min2, q_max2)
+                i11, i12, i22 = d_m / det, -m12 / det, m11 / det
+                f1, f2 = _limit_forces(s1 != 0.0, s2 != 0.0, i11, s1 * s2 * i12, i22, -s1 * ddq1, -s2 * ddq2)
+                tc1, tc2 = s1 * f1, s2 * f2
+                ddq1 += i11 * tc1 + i12 * tc2
+                ddq2 += i12 * tc1 + i22 * tc2
+                if f1 > 0.0:
+                    ddq1 = 0.0  # a held joint does not move (exactly, not to rounding)
+                if f2 > 0.0:
+                    ddq2 = 0.0
         # forward Euler: positions advance with the old velocities
         q1 += h * dq1
         q2 += h * dq2
@@ -198,7 +225,29 @@ def _step_one(x, u_cmd, mus, sc, dt, n_sub, out):  # pragma: no cover - compiled
             out[4 + i] = 0.0 if ai < 0.0 else (1.0 if ai > 1.0 else ai)
         if soft:
             continue
-        # inelastic joint stops (inclusive comparisons, docs/model.md#joint-limits)
+        if rigid:
+            # inelastic impact on the rigid stops: clamp q, then impulses P >= 0 through M remove the
+            # outward velocities (the LCP with e = -s dq at the new posture)
+            if q1 <= q_min1 or q1 >= q_max1 or q2 <= q_min2 or q2 >= q_max2:
+                q1 = q_min1 if q1 < q_min1 else (q_max1 if q1 > q_max1 else q1)
+                q2 = q_min2 if q2 < q_min2 else (q_max2 if q2 > q_max2 else q2)
+                s1 = _stop_sign(q1, dq1, q_min1, q_max1)
+                s2 = _stop_sign(q2, dq2, q_min2, q_max2)
+                c2 = math.cos(q2)
+                m11 = a_m + 2.0 * b_m * c2
+                m12 = d_m + b_m * c2
+                det = m11 * d_m - m12 * m12
+                i11, i12, i22 = d_m / det, -m12 / det, m11 / det
+                p1, p2 = _limit_forces(s1 != 0.0, s2 != 0.0, i11, s1 * s2 * i12, i22, -s1 * dq1, -s2 * dq2)
+                t1, t2 = s1 * p1, s2 * p2
+                dq1 += i11 * t1 + i12 * t2
+                dq2 += i12 * t1 + i22 * t2
+                if p1 > 0.0:
+                    dq1 = 0.0
+                if p2 > 0.0:
+                    dq2 = 0.0
+            continue
+        # MotorNet's clamp (reading clamp-stops; inclusive comparisons, docs/model.md#joint-limits)
         if q1 <= q_min1:
             q1 = q_min1
             if dq1 < 0.0:

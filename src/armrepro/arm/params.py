@@ -92,6 +92,8 @@ def _default_moment_arms() -> tuple[tuple[float, float], ...]:
     )
 
 
+#: The joint-stop models of ``ArmParams.joint_stops``; the kernel receives the index as ``stop_model``.
+JOINT_STOPS: tuple[str, ...] = ("rigid", "clamp", "soft")
 #: kernel scalars of ``ArmParams.limit_solimp``, in its order
 SOLIMP_SCALARS: tuple[str, ...] = ("limit_dmin", "limit_dmax", "limit_width", "limit_mid", "limit_power")
 
@@ -135,9 +137,12 @@ class ArmParams:
     q_max: tuple[float, float] = (140.0 * _DEG, 160.0 * _DEG)  # rad [chosen: MotorNet TwoDofArm]
     dt: float = 0.020  # s, control period [paper]
     joint_damping: float = 0.0  # N m s/rad, viscous damping per joint [paper: none; reading joint-damping: 1.0]
-    # joint stops: 0 = inelastic clamp [chosen: MotorNet]; > 0 = MuJoCo's soft limit with this solref time
-    # constant [s] (reading soft-joint-limits: 0.02, MuJoCo's default, as in its own 2-link 6-muscle arm26)
-    limit_timeconst: float = 0.0
+    # joint stops (docs/model.md, "Joint limits"): "rigid" = a rigid unilateral constraint with inelastic impact
+    # [chosen: Newton's equations with a contact constraint]; "clamp" = MotorNet's inelastic clamp, which leaves
+    # the other joint the free arm's acceleration (reading clamp-stops); "soft" = MuJoCo's soft limits
+    # (reading soft-joint-limits, as in MuJoCo's own 2-link 6-muscle arm26)
+    joint_stops: str = "rigid"
+    limit_timeconst: float = 0.02  # s, solref time constant of the soft limits (MuJoCo default; "soft" only)
     limit_dampratio: float = 1.0  # solref damping ratio of the soft limits (MuJoCo default: 1, critical)
     #: solimp of the soft limits: (d_min, d_max, width [rad], midpoint, power), MuJoCo's defaults
     limit_solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
@@ -162,8 +167,10 @@ class ArmParams:
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not (self.joint_damping >= 0.0 and math.isfinite(self.joint_damping)):
             raise ValueError(f"joint_damping must be a non-negative finite number [N m s/rad], got {self.joint_damping!r}")
-        if not (self.limit_timeconst >= 0.0 and math.isfinite(self.limit_timeconst)):
-            raise ValueError(f"limit_timeconst must be >= 0 [s] (0: inelastic stops), got {self.limit_timeconst!r}")
+        if self.joint_stops not in JOINT_STOPS:
+            raise ValueError(f"joint_stops must be one of {', '.join(JOINT_STOPS)}, got {self.joint_stops!r}")
+        if not (self.limit_timeconst > 0.0 and math.isfinite(self.limit_timeconst)):
+            raise ValueError(f"limit_timeconst must be a positive finite number [s], got {self.limit_timeconst!r}")
         if not (self.limit_dampratio > 0.0 and math.isfinite(self.limit_dampratio)):
             raise ValueError(f"limit_dampratio must be a positive finite number, got {self.limit_dampratio!r}")
         check_solimp(self.limit_solimp)
@@ -276,7 +283,8 @@ class ArmParams:
             "pee_slack": self.pee_slack, "pee_stiffness": self.pee_stiffness, "pee_cap": self.pee_cap,
             "q_opt1": self.q_opt[0], "q_opt2": self.q_opt[1], "q_min1": self.q_min[0],
             "q_min2": self.q_min[1], "q_max1": self.q_max[0], "q_max2": self.q_max[1],
-            "joint_damping": self.joint_damping, "limit_timeconst": self.limit_timeconst,
+            "joint_damping": self.joint_damping, "stop_model": float(JOINT_STOPS.index(self.joint_stops)),
+            "limit_timeconst": self.limit_timeconst,
             "limit_dampratio": self.limit_dampratio, **dict(zip(SOLIMP_SCALARS, self.limit_solimp)),
         }
 
@@ -288,7 +296,7 @@ class ArmParams:
 
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (25,)), laid out by name."""
+        """Flat arrays for the compiled kernel: (muscle table (6, 5), scalars (26,)), laid out by name."""
         from armrepro.arm.kernel import MUSCLE_COLUMNS, SCALARS  # the layout lives with the kernel
 
         cols, scalars = self.kernel_muscle_columns(), self.kernel_scalars()

@@ -135,4 +135,21 @@ def eval_start(cfg: Config, backend: TrainingBackend) -> np.ndarray | None:
     return backend.arm_states if str(cfg.evaluation.start) == "training" else None
 
 
-__all__ = ["Sb3Backend", "TrainingBackend", "eval_start", "make_backend"]
+def saved_arm_state(directory: Path) -> np.ndarray:
+    """The training arm's state (10,) [rad, rad/s, -] saved in a :meth:`TrainingBackend.save_state` directory of
+    either backend, read with the weights-only / no-pickle loaders; ValueError if it is not 10 finite numbers."""
+    from armrepro.batched.trainer import CHECKPOINT_FILE
+    from armrepro.plainstate import load_npz, load_torch
+    from armrepro.rl.checkpoint import TRAINING_STATE_FILE
+
+    directory = Path(directory)
+    if (directory / CHECKPOINT_FILE).is_file():  # batched backend
+        x = np.asarray(load_torch(directory / CHECKPOINT_FILE)["env"]["x"], dtype=np.float64)
+    else:  # sb3 backend: the Monitor-wrapped training env's arm
+        x = np.asarray(load_npz(directory / TRAINING_STATE_FILE)["env"]["envs"][0]["arm"]["_x"], dtype=np.float64)[0]
+    if x.shape != (10,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"the saved arm state is not 10 finite numbers: {x!r}")
+    return x
+
+
+__all__ = ["Sb3Backend", "TrainingBackend", "eval_start", "make_backend", "saved_arm_state"]

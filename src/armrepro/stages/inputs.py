@@ -163,24 +163,16 @@ def start_state(run: GridRun) -> np.ndarray | None:
     ``final_state/`` (weights-only / no-pickle loaders); BadInputError if it is missing or unreadable."""
     if str(run.config.evaluation.start) != "training":
         return None
-    from armrepro.batched.trainer import CHECKPOINT_FILE
-    from armrepro.plainstate import load_npz, load_torch
-    from armrepro.rl.checkpoint import TRAINING_STATE_FILE
     from armrepro.runs.artifacts import CHECKPOINT_COMPLETE
+    from armrepro.runs.backends import saved_arm_state
 
     state = run.run_dir / layout.FINAL_STATE_DIR
     if not (state / CHECKPOINT_COMPLETE).is_file():
         _fail(run, state, "no complete end-of-training state: the evaluation starts from it (evaluation.start=training)")
     try:
-        if (state / CHECKPOINT_FILE).is_file():  # batched backend
-            x = np.asarray(load_torch(state / CHECKPOINT_FILE)["env"]["x"], dtype=np.float64)
-        else:  # sb3 backend: the Monitor-wrapped training env's arm
-            x = np.asarray(load_npz(state / TRAINING_STATE_FILE)["env"]["envs"][0]["arm"]["_x"], dtype=np.float64)[0]
+        return saved_arm_state(state)
     except Exception as exc:
         _fail(run, state, f"the end-of-training arm state cannot be read ({type(exc).__name__}: {str(exc)[:200]})")
-    if x.shape != (10,) or not np.all(np.isfinite(x)):
-        _fail(run, state, f"the end-of-training arm state is not 10 finite numbers: {x!r}")
-    return x
 
 
 def stacked_starts(starts: Sequence[np.ndarray | None]) -> np.ndarray | None:
