@@ -158,7 +158,8 @@ def _fig1(figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
             f"({q1:.0f}°, {q2:.0f}°), the muscles' optimal-length posture `q_opt`. Each muscle is a line offset "
             "from the bones by its constant moment arm at each joint it crosses (+ = the counter-clockwise side = "
             "flexor; solid = flexor, dashed = extensor); where the lines begin and end is for drawing only. "
-            f"Forces at strength 1.0 (the study's {T.pct(0.5)} condition halves them).", "",
+            f"Forces at strength 1.0 (the study's {T.pct(0.5)} condition halves them). Joint stops: "
+            f"`{arm.joint_stops}` (`arm.joint_stops`; docs/model.md, \"Joint limits\").", "",
             T.markdown(model_figure.MUSCLE_HEADERS[1:], [r[1:] for r in model_figure.muscle_rows(arm)]), ""]
 
 
