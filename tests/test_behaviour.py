@@ -92,7 +92,23 @@ def test_half_the_steps_on_a_stop_is_parked_less_is_motionless() -> None:
     assert summarise(steps, reaches, Q_MIN, Q_MAX, BehaviourRule(stop_share=0.6))["label"] == MOTIONLESS
 
 
+def test_saturated_share_counts_commands_beyond_the_paper_cut() -> None:
+    # a constant bang-bang command (the actor at the bounds of its output) against a graded one
+    for exc, share in ((0.98, 1.0), (0.01, 1.0), (0.5, 0.0), (0.95, 0.0), (0.05, 0.0)):
+        steps, reaches = evaluation([still((60.0, 60.0))] * 2, [False, False], exc=exc)
+        assert summarise(steps, reaches, Q_MIN, Q_MAX)["saturated_share"] == share, exc
+    # brachialis and biceps at 0.98, the other four graded at 0.3: 2 of 6 commands saturated
+    steps, reaches = evaluation([still((60.0, 160.0))] * 2, [False, False], exc=0.3)
+    steps["exc_brachialis"] = steps["exc_biceps"] = 0.98
+    s = summarise(steps, reaches, Q_MIN, Q_MAX)
+    assert s["saturated_share"] == pytest.approx(2 / 6) and s["label"] == PARKED
+    # the cut is an argument
+    assert summarise(steps, reaches, Q_MIN, Q_MAX, BehaviourRule(saturated_low=0.35))["saturated_share"] == 1.0
+
+
 def test_bad_rules_and_empty_evaluations_are_refused() -> None:
+    with pytest.raises(ValueError, match="saturated_low"):
+        BehaviourRule(saturated_low=0.9, saturated_high=0.5)
     with pytest.raises(ValueError, match="reaching_min"):
         BehaviourRule(reaching_min=1.5)
     with pytest.raises(ValueError, match="no steps"):
@@ -156,6 +172,8 @@ def test_behaviour_stage_labels_every_run_and_counts_them(crafted_study: tuple[P
     got = {(r.algo, bool(r.her)): r.label for r in runs.itertuples()}
     assert got == {("td3", True): REACHING, ("td3", False): PARKED, ("ddpg", False): MOTIONLESS,
                    ("ddpg", True): MISSING}
+    sat = {(r.algo, bool(r.her)): r.saturated_share for r in runs.itertuples()}
+    assert sat == {("td3", True): 0.0, ("td3", False): 1.0, ("ddpg", False): 1.0, ("ddpg", True): 0.0}
     counts = pd.read_csv(study / "behaviour" / "counts.csv")
     assert len(counts) == 4 * 4 and counts.groupby("condition")["n_runs"].sum().eq(1).all()
     meta = json.loads((study / "behaviour" / "meta.json").read_text())
@@ -187,6 +205,7 @@ def test_report_section_shows_the_counts_beside_the_paper(crafted_study: tuple[P
     text = re.sub(r" +", " ", "\n".join(_behaviour(inp)))  # markdown tables are padded
     assert "| TD3 | 100 % | 1 | 0 | 1 | 0 | 0 |" in text
     # the one run with no success is the parked TD3: 1.00 still, 1.00 on a stop, excitation 0.02
-    assert "| controllers that acquired no target | 1 | 1.00 still (1.00 on a joint stop); median mean excitation 0.02" in text
+    assert ("| controllers that acquired no target | 1 | 1.00 still (1.00 on a joint stop); median mean excitation 0.02; "
+            "median share of saturated commands 1.00 (below 5% or above 95%)") in text
     assert "nearly motionless near the limits of motion" in text
     assert "(140°, 0°): 1" in text

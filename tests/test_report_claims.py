@@ -226,6 +226,15 @@ def test_failure_modes() -> None:
     assert [c.verdict for c in found] == [DIFFERS, DIFFERS, DIFFERS]  # half is not "tended to"
     assert [c.verdict for c in claims._behaviour_claims(behaviours([(1.0, behaviour.REACHING, 0.4)]))] == [NA] * 3
     assert [c.verdict for c in claims._behaviour_claims(inputs())] == [NA] * 3  # stage not run
+    assert "saturated" not in found[1].ours  # behaviour tables without the column: the share is not invented
+
+
+def test_failed_controllers_report_their_share_of_saturated_commands() -> None:
+    inp = behaviours([(0.0, behaviour.PARKED, 0.49)] * 3 + [(0.5, behaviour.MISSING, 0.3)])
+    inp.behav_runs["saturated_share"] = [0.98, 0.97, 0.99, 0.1]  # the last one acquired targets: not counted
+    close_to_0 = claims._behaviour_claims(inp)[1]
+    assert close_to_0.verdict == DIFFERS  # saturated at 0 and 1, not "close to 0"
+    assert "saturated commands (below 5% or above 95%): median share 0.98" in close_to_0.ours
 
 
 # --- extra training (the hook) --------------------------------------------------------------------------

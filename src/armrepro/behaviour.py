@@ -12,6 +12,10 @@ targets; failed ones "tended to remain nearly motionless near the limits of moti
 * ``moving but missing``: the hand moves but acquires fewer targets (the paper's borderline
   controllers are here, with success > 0).
 
+Beside the label, the share of *saturated* commands (below ``saturated_low`` or above
+``saturated_high``, the paper's own 5 % / 95 % cut of §III.D) tells a controller whose actor has run
+into the bounds of its output (a constant bang-bang command) from one that grades its commands.
+
 The thresholds are definitions of this analysis, not fitted to anything; they are arguments.
 """
 
@@ -40,8 +44,13 @@ class BehaviourRule:
     still_path: float = 0.02  # m: median hand path per reach below this is "motionless"
     stop_share: float = 0.5  # share of steps with a joint on its limit that counts as "parked"
     stop_tol: float = 1e-6  # rad: a joint this close to a limit is on it
+    saturated_low: float = 0.05  # a command below this is saturated low (paper §III.D: "below 5 %")
+    saturated_high: float = 0.95  # a command above this is saturated high ("above 95 %")
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.saturated_low < self.saturated_high <= 1.0:
+            raise ValueError("need 0 <= saturated_low < saturated_high <= 1, got "
+                             f"{self.saturated_low!r}, {self.saturated_high!r}")
         for name in ("reaching_min", "stop_share"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
@@ -70,7 +79,8 @@ def summarise(steps: pd.DataFrame, reaches: pd.DataFrame, q_min: Sequence[float]
 
     ``steps`` and ``reaches`` are a reach log's tables (:class:`armrepro.logs.ReachLog`); ``q_min``,
     ``q_max`` the arm's joint limits [rad]. Returns success, median hand path per reach [m], share of
-    steps on a joint stop, mean excitation, median final posture [deg] and ``label``.
+    steps on a joint stop, mean excitation, share of saturated commands, median final posture [deg] and
+    ``label``.
     """
     if steps.empty or reaches.empty:
         raise ValueError("an evaluation with no steps or no reaches cannot be classified")
@@ -94,6 +104,7 @@ def summarise(steps: pd.DataFrame, reaches: pd.DataFrame, q_min: Sequence[float]
         "path_per_reach": path,
         "stop_share": stop_share,
         "mean_excitation": float(exc.mean()),
+        "saturated_share": float(((exc < rule.saturated_low) | (exc > rule.saturated_high)).mean()),
         "final_q1_deg": float(np.degrees(last["q1"].median())),
         "final_q2_deg": float(np.degrees(last["q2"].median())),
     }

@@ -88,8 +88,8 @@ BEHAV_DIR = OUTPUTS / "behaviour"
 #: one row per run: what its final evaluation does (armrepro.behaviour: label and measures)
 BEHAV_RUNS = BEHAV_DIR / "runs.csv"
 BEHAV_RUN_COLUMNS = RUN_COLUMNS + [
-    "fraction_success", "label", "path_per_reach", "stop_share", "mean_excitation", "final_q1_deg",
-    "final_q2_deg",
+    "fraction_success", "label", "path_per_reach", "stop_share", "mean_excitation", "saturated_share",
+    "final_q1_deg", "final_q2_deg",
 ]
 #: one row per condition x strength x label: how many runs behave so
 BEHAV_COUNTS = BEHAV_DIR / "counts.csv"

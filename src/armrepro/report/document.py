@@ -453,7 +453,8 @@ def _behaviour(inp: ReportInputs) -> list[str]:
     cmp = [["controllers that acquired no target", f"{len(failed)}",
             f"{T.num(still.mean()) if len(failed) else T.NA} still "
             f"({T.num(parked.mean()) if len(failed) else T.NA} on a joint stop); median mean excitation "
-            f"{T.num(failed['mean_excitation'].median()) if len(failed) else T.NA}",
+            f"{T.num(failed['mean_excitation'].median()) if len(failed) else T.NA}; median share of saturated "
+            f"commands {_saturated(failed)}",
             f"paper ({paper.FAILED_BEHAVIOUR.source}): {paper.FAILED_BEHAVIOUR.text()}"],
            ["controllers that acquired some targets (not reaching)", f"{len(some)}",
             f"{T.num((some['label'] == behaviour.MISSING).mean()) if len(some) else T.NA} moving but missing; "
@@ -465,6 +466,14 @@ def _behaviour(inp: ReportInputs) -> list[str]:
         where = "; ".join(f"({a:.0f}°, {b:.0f}°): {n}" for (a, b), n in q.items())
         out += [f"Most common final postures of the controllers that acquired no target (shoulder, elbow): {where}.", ""]
     return out
+
+
+def _saturated(runs: pd.DataFrame) -> str:
+    """Median share of saturated commands of ``runs`` and its cut, or n/a (behaviour tables before the column)."""
+    if runs.empty or "saturated_share" not in runs or runs["saturated_share"].isna().all():
+        return T.NA
+    return (f"{T.num(runs['saturated_share'].median())} (below {paper.EXTREME_LOW.value:.0%} or above "
+            f"{paper.EXTREME_HIGH.value:.0%})")
 
 
 def _extra(inp: ReportInputs) -> list[str]:

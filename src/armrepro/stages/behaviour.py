@@ -5,7 +5,7 @@
 From each run's final-evaluation MCAP log (the one the evaluate stage lists), one label per
 controller (:mod:`armrepro.behaviour`): reaching; parked on a joint stop; motionless in the
 workspace; moving but missing; with the measures behind it (median hand path per reach, share of
-steps on a joint stop, mean excitation, median final posture). The paper: failed controllers
+steps on a joint stop, mean excitation, share of saturated commands, median final posture). The paper: failed controllers
 "tended to remain nearly motionless near the limits of motion" with outputs "close to 0". Writes
 ``outputs/<profile>/<backend>/behaviour/{runs,counts}.csv`` and ``meta.json``, replaced together
 only when the stage succeeds. A truncated or damaged log stops the stage, naming it, unless
@@ -85,7 +85,8 @@ def main(argv: list[str] | None = None) -> None:
         write_csv(counts(runs), inside(out, tables.BEHAV_COUNTS, tables.BEHAV_DIR))
         write_meta(inside(out, tables.BEHAV_META, tables.BEHAV_DIR), {
             "reaching_min": rule.reaching_min, "still_path_m": rule.still_path, "stop_share": rule.stop_share,
-            "stop_tol_rad": rule.stop_tol, "q_min": list(arm.q_min), "q_max": list(arm.q_max),
+            "stop_tol_rad": rule.stop_tol, "saturated_low": rule.saturated_low,
+            "saturated_high": rule.saturated_high, "q_min": list(arm.q_min), "q_max": list(arm.q_max),
             "n_runs": int(len(runs)), "bad_inputs": bad, "n_bad_inputs": len(bad),
             "stage_wall_s": round(timer.seconds, 1)})
     summary = ", ".join(f"{lab}: {int((runs['label'] == lab).sum())}" for lab in LABELS)
