@@ -41,13 +41,14 @@ extra_training:          # paper §IV.A: borderline and failed controllers of th
 sensitivity:             # the readings of the paper's open points, each trained beside a baseline of the same budget
                          # (stages/sensitivity.py; docs/fidelity.md). The budget: n-seeds x 4 conditions x strengths
                          # x (1 + readings) runs of the profile (a reading that changes nothing for a condition
-                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: 36 condition batches, ≈ 2.8 h on 2 cores (projected from measured batches: README).
+                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: 52 condition batches, ≈ 4.0 h on 2 cores (projected from measured batches: README).
   n-seeds: 0             # seeds per condition and study; 0 = no sensitivity study (the quick default); paper study: 8
   strengths: [1.0]       # fractions of F_max
-  readings: [shared-hparams, action-noise, reward-replace, relabel-penalty, euler-single-step, activation-15-50,
-             activation-50-66, das3-hill, joint-damping]
+  readings: [shared-hparams, action-noise, reward-replace, reward-entry, relabel-penalty, euler-single-step,
+             activation-15-50, activation-50-66, das3-hill, joint-damping, soft-joint-limits,
+             clamp-stops, eval-from-training]   # a+b: two readings studied together
   more: []               # larger budgets for readings that move a number: READING=SEEDS[@S1,S2], e.g.
-                         # joint-damping=16@0.5,1.0 (the baseline then covers every budget); [] = none
+                         # "joint-damping=16@0.5,1.0" (quoted: a flow list splits at the comma; the baseline then covers every budget); [] = none
   combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, 108 min on 2 cores measured), the
                          # candidate default, shown beside the main study; [] = none. Choose it from the readings study
   root: outputs/sensitivity  # its runs (runs/<profile>/<backend>/...) and tables (<profile>/<backend>/...)
