@@ -233,6 +233,28 @@ def write_meta(path: Path, meta: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+#: seconds between a pool worker's checks that the stage process that started it is still alive
+PARENT_POLL_S = 1.0
+
+
+def _exit_with_parent(parent_pid: int, poll_s: float) -> None:
+    """Pool-worker initializer: end this worker as soon as ``parent_pid`` (the stage) has ended.
+
+    A worker outlives a stage killed by a signal (SIGTERM, SIGKILL, the end of a session) and would
+    go on with the tasks already queued to it, writing runs nobody waits for while a restarted stage
+    trains the same ones. The runs resume from their checkpoints, so ending the worker loses only
+    the steps since the last one.
+    """
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def map_runs(fn: Callable[[T], R], items: Iterable[T], jobs: int, desc: str) -> list[R]:
     """``[fn(x) for x in items]`` over ``jobs`` processes, in order, with a progress bar on a TTY."""
     from tqdm import tqdm
@@ -246,7 +268,8 @@ def map_runs(fn: Callable[[T], R], items: Iterable[T], jobs: int, desc: str) -> 
                 out.append(fn(x))
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_exit_with_parent,
+                                     initargs=(os.getpid(), PARENT_POLL_S)) as pool:
                 for r in pool.map(fn, items):
                     out.append(r)
                     bar.update(1)
@@ -271,7 +294,8 @@ def spawn_map(fn: Callable[[T], R], items: Iterable[T], jobs: int, name: str,
             out[i] = fn(x)
             say(i + 1, out[i])
         return out
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_exit_with_parent,
+                             initargs=(os.getpid(), PARENT_POLL_S)) as pool:
         futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
         for n, f in enumerate(as_completed(futures), 1):
             out[futures[f]] = f.result()
