@@ -510,6 +510,7 @@ def _behaviour_claims(inp: ReportInputs) -> list[Claim]:
     k_parked, n_failed = int((failed["label"] == behaviour.PARKED).sum()), len(failed)
     k_moving, n_some = int((some["label"] == behaviour.MISSING).sum()), len(some)
     q = stats.quartiles(failed["mean_excitation"].to_numpy(float))
+    sat = results.saturation(failed, meta)
     return [
         Claim("failed controllers stay nearly motionless near the limits of motion", said(paper.FAILED_BEHAVIOUR),
               f"parked on a joint stop: {_share(k_parked, n_failed)}" if n_failed else "no failed controller",
@@ -517,9 +518,8 @@ def _behaviour_claims(inp: ReportInputs) -> list[Claim]:
               verdict(None if not n_failed else k_parked > MAJORITY * n_failed)),
         Claim("failed controllers output stimulation close to 0", said(paper.FAILED_BEHAVIOUR),
               f"mean excitation {num(q[1], 3)} {interval(q[0], q[2], 3)} (median [IQR] of {q[3]})"
-              + (f"; saturated commands (below {paper.EXTREME_LOW.value:.0%} or above {paper.EXTREME_HIGH.value:.0%}): "
-                 f"median share {num(float(failed['saturated_share'].median()))}"
-                 if "saturated_share" in failed and failed["saturated_share"].notna().any() else "")
+              + (f"; saturated commands (below {sat.low:.0%} or above {sat.high:.0%}): median share {num(sat.median)}"
+                 if sat is not None else "")
               if q[3] else "no failed controller",
               f"median <= {FAILED_EXCITATION_MAX:.2f}",
               verdict(None if not q[3] else q[1] <= FAILED_EXCITATION_MAX + 1e-12)),

@@ -454,7 +454,7 @@ def _behaviour(inp: ReportInputs) -> list[str]:
             f"{T.num(still.mean()) if len(failed) else T.NA} still "
             f"({T.num(parked.mean()) if len(failed) else T.NA} on a joint stop); median mean excitation "
             f"{T.num(failed['mean_excitation'].median()) if len(failed) else T.NA}; median share of saturated "
-            f"commands {_saturated(failed)}",
+            f"commands {_saturated(results.saturation(failed, meta))}",
             f"paper ({paper.FAILED_BEHAVIOUR.source}): {paper.FAILED_BEHAVIOUR.text()}"],
            ["controllers that acquired some targets (not reaching)", f"{len(some)}",
             f"{T.num((some['label'] == behaviour.MISSING).mean()) if len(some) else T.NA} moving but missing; "
@@ -468,12 +468,9 @@ def _behaviour(inp: ReportInputs) -> list[str]:
     return out
 
 
-def _saturated(runs: pd.DataFrame) -> str:
-    """Median share of saturated commands of ``runs`` and its cut, or n/a (behaviour tables before the column)."""
-    if runs.empty or "saturated_share" not in runs or runs["saturated_share"].isna().all():
-        return T.NA
-    return (f"{T.num(runs['saturated_share'].median())} (below {paper.EXTREME_LOW.value:.0%} or above "
-            f"{paper.EXTREME_HIGH.value:.0%})")
+def _saturated(sat: results.Saturation | None) -> str:
+    """A median share of saturated commands with its cut, or n/a (behaviour tables before the column)."""
+    return T.NA if sat is None else f"{T.num(sat.median)} (below {sat.low:.0%} or above {sat.high:.0%})"
 
 
 def _extra(inp: ReportInputs) -> list[str]:

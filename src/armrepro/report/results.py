@@ -10,16 +10,36 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from armrepro.behaviour import BehaviourRule
 from armrepro.report import paper, stats
 
 ALGOS: tuple[str, ...] = ("DDPG", "TD3")
 HER_CONDITIONS: tuple[str, ...] = ("DDPG-HER", "TD3-HER")
 NO_HER_CONDITIONS: tuple[str, ...] = ("DDPG", "TD3")
 FIGURE_STRENGTHS: tuple[float, ...] = (1.0, 0.5)  # Fig 3 = 100 %, Fig 4 = 50 % (same for 6, 7)
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """Median share of saturated commands over some controllers, and the cut the behaviour stage used."""
+
+    median: float
+    low: float  # a command below this is saturated (fraction of full excitation)
+    high: float  # a command above this is saturated
+
+
+def saturation(runs: pd.DataFrame, meta: dict[str, Any] | None) -> Saturation | None:
+    """The median ``saturated_share`` of behaviour rows ``runs`` with the stage's cut; None without values."""
+    if runs.empty or "saturated_share" not in runs or runs["saturated_share"].isna().all():
+        return None
+    rule, meta = BehaviourRule(), meta or {}
+    return Saturation(float(runs["saturated_share"].median()), float(meta.get("saturated_low", rule.saturated_low)),
+                      float(meta.get("saturated_high", rule.saturated_high)))
 
 
 def cell(df: pd.DataFrame, condition: str, strength: float) -> pd.DataFrame:
