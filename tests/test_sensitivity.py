@@ -203,17 +203,32 @@ def test_table_i_cell_and_no_her_success_verdicts() -> None:
     assert trained.text.startswith("3/8") and trained.verdict == claims.AGREES  # paper 67/128 = 0.52 inside [0.14, 0.69]
 
 
+@pytest.mark.parametrize("row, short", [
+    ("claim: controllers successfully trained without HER (both strengths) (0.52 (§III.A))",
+     "claim: controllers successfully trained without HER (both strengths)"),
+    ('claim: failed controllers stay still (still (§IV.A, Fig 5C): "remain nearly motionless (Figure 5c).")',
+     "claim: failed controllers stay still"),
+    ("Table I: TD3, 100 % (paper 24/32)", "Table I: TD3, 100 %"),
+    ("mode of coactive muscles", "mode of coactive muscles"),  # no paper part: unchanged
+    ("(only a parenthesis)", "(only a parenthesis)"),  # nothing before it: unchanged
+    ("unbalanced x)", "unbalanced x)"),
+])
+def test_short_row_drops_only_the_final_paper_part(row: str, short: str) -> None:
+    assert why.short_row(row) == short
+
+
 def test_explanations_name_the_fix_and_its_cost() -> None:
     A, D = claims.AGREES, claims.DIFFERS
-    base = StudyResult("baseline", 32, {"ttt": Cell("0.15 s", D), "table": Cell("30/32", A), "coact": Cell("4", D)})
-    fast = StudyResult("joint-damping", 32, {"ttt": Cell("0.28 s", A), "table": Cell("10/32", D), "coact": Cell("4", D)})
-    noise = StudyResult("action-noise", 32, {"ttt": Cell("0.31 s", A), "table": Cell("31/32", A), "coact": Cell("3", A)})
+    base = StudyResult("baseline", 32, {"ttt": Cell("0.15 s", D), "table (paper 31/32)": Cell("30/32", A), "coact": Cell("4", D)})
+    fast = StudyResult("joint-damping", 32, {"ttt": Cell("0.28 s", A), "table (paper 31/32)": Cell("10/32", D), "coact": Cell("4", D)})
+    noise = StudyResult("action-noise", 32, {"ttt": Cell("0.31 s", A), "table (paper 31/32)": Cell("31/32", A), "coact": Cell("3", A)})
     lines = why.explanations([StudyResult("main study (256 runs)", 256, {}), base, fast, noise])
     ttt = next(l for l in lines if "**ttt**" in l)
+    # the lost row by its short label (the table gives its paper value)
     assert "`joint-damping` (0.28 s; but it breaks: table)" in ttt and "`action-noise` (0.31 s; no agreeing row lost)" in ttt
     coact = next(l for l in lines if "**coact**" in l)
     assert "joint-damping" not in coact and "action-noise" in coact
-    assert not any("**table**" in l for l in lines)  # the baseline agrees there
+    assert not any("**table" in l for l in lines)  # the baseline agrees there
     rank = why.ranking([base, fast, noise])
     assert list(rank["study"]) == ["action-noise", "baseline", "joint-damping"]
     assert why.section(None, None)[2].startswith("Not available: the sensitivity stage did not run")  # type: ignore[arg-type]

@@ -208,8 +208,21 @@ def _cells_at(c: StudyResult, strengths: Sequence[float]) -> dict[str, Cell]:
     return study_cells(restrict(c.inputs, strengths))
 
 
+def short_row(row: str) -> str:
+    """A row's label without its final parenthesised paper value and quote: "claim: X (0.52 (§III.A))" -> "claim: X"."""
+    if not row.endswith(")"):
+        return row
+    depth = 0
+    for i in range(len(row) - 1, -1, -1):
+        depth += {")": 1, "(": -1}.get(row[i], 0)
+        if depth == 0:
+            return row[:i].rstrip() or row
+    return row  # unbalanced: keep it whole
+
+
 def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> list[str]:
-    """For each row where the baseline differs: the readings that agree there, and what each costs elsewhere.
+    """For each row where the baseline differs: the readings that agree there, and what each costs elsewhere
+    (the rows a reading loses, by their short label: the table above gives the paper's value and quote).
 
     A reading is compared with the baseline's runs at its own strengths (the baseline covers every budget).
     """
@@ -233,7 +246,7 @@ def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> lis
         for r in readings:
             b = base_for[r.name]
             if b.get(row, na).verdict == claims.DIFFERS and r.cells.get(row, na).verdict == claims.AGREES:
-                costs = [k for k, v in b.items()
+                costs = [short_row(k) for k, v in b.items()
                          if v.verdict == claims.AGREES and r.cells.get(k, na).verdict == claims.DIFFERS]
                 fixes.append(f"`{r.name}` ({r.cells[row].text}" + (f"; but it breaks: {'; '.join(costs)}" if costs
                                                                     else "; no agreeing row lost") + ")")
