@@ -126,17 +126,23 @@ def test_publish_refuses_partial_stale_or_uncommitted(study: Path, tmp_path: Pat
     assert json.loads((tmp_path / "results" / "paper" / "stamp.json").read_text())["git_commit"].endswith("-dirty")
 
 
-def _sensitivity(tmp_path: Path, fingerprint: str, partial: bool = False) -> Path:
-    """A finished (fake) readings study under outputs/sensitivity/paper/batched: index.json and two studies."""
+def _sensitivity(tmp_path: Path, fingerprint: str, partial: bool = False, strength: float | None = None) -> Path:
+    """A finished (fake) readings study under outputs/sensitivity/paper/batched: index.json and two studies
+    (of 8 seeds at ``strength`` when given: overrides and a strength column, as the stage writes them)."""
     root = tmp_path / "outputs" / "sensitivity" / "paper" / "batched"
     entries = []
     for name, sub in (("baseline", ""), ("joint-damping", "reading=joint-damping")):
         st = root / sub if sub else root
         (st / "eval").mkdir(parents=True, exist_ok=True)
-        (st / "eval" / "runs.csv").write_text("algo,seed\nddpg,0\n")
+        (st / "eval" / "runs.csv").write_text("algo,seed\nddpg,0\n" if strength is None
+                                              else f"algo,strength,seed\nddpg,{strength},0\n")
         (st / "eval" / "meta.json").write_text(json.dumps({"partial": partial, "missing_runs": ["x"] if partial else [],
-                                                          "stale_runs": [], "code_fingerprint": fingerprint}))
+                                                          "stale_runs": [], "code_fingerprint": fingerprint,
+                                                          "expected_runs": 32}))
         entries.append({"name": name, "study": st.relative_to(tmp_path).as_posix(), "n_runs": 32})
+        if strength is not None:
+            entries[-1]["overrides"] = ["seed=range(0,8)", f"strength={strength}",
+                                        *([f"reading=[{name}]"] if sub else [])]
     (root / "index.json").write_text(json.dumps({"profile": "paper", "backend": "batched", "n_seeds": 8,
                                                  "strengths": [1.0], "studies": entries, "trained_runs": 64,
                                                  "train_wall_min": 90.0, "stage_wall_min": 100.0}))
@@ -272,3 +278,43 @@ def test_publish_merge_adds_a_later_stage_run_to_the_published_readings_study(
     stamp_path.write_text(json.dumps({**stamp, "code_fingerprint": "older"}))
     assert publish.main(["--sensitivity-only", "--merge"]) == 1
     assert "the published readings study is of code older" in capsys.readouterr().err
+
+
+def test_publish_merge_joins_a_later_stage_run_at_other_strengths(
+        study: Path, tmp_path: Path, fake_section: list, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    """A stage run of the same readings and seeds at 50 % force, merged into the published 100 % study: each
+    study then holds both stage runs' rows (none dropped), in its published place, and the stamp says so."""
+    from armrepro.report import why
+
+    fp = code_fingerprint()["id"]
+    assert publish.main([]) == 0
+    root = _sensitivity(tmp_path, fp, strength=1.0)
+    assert publish.main(["--sensitivity-only"]) == 0
+    out = tmp_path / "results" / "paper" / "sensitivity"
+    _sensitivity(tmp_path, fp, strength=0.5)
+    (root / "index.json").write_text(json.dumps({**json.loads((root / "index.json").read_text()), "strengths": [0.5],
+                                                 "trained_runs": 64}))
+    seen: list = []
+    monkeypatch.setattr(why, "section", lambda main, index: seen.append(index) or ["## Why", "", "joined"])
+    assert publish.main(["--sensitivity-only", "--merge"]) == 0
+    index = json.loads((out / "index.json").read_text())
+    assert [s["name"] for s in index["studies"]] == ["baseline", "joint-damping"]
+    assert index["studies"][1]["overrides"] == ["seed=range(0,8)", "strength=0.5,1.0", "reading=[joint-damping]"]
+    assert index["studies"][1]["n_runs"] == 64 and index["strengths"] == [1.0]  # the first run's request kept
+    for name in ("baseline", "joint-damping"):
+        runs = pd.read_csv(out / name / "eval" / "runs.csv")
+        assert runs["strength"].tolist() == [1.0, 0.5]
+        assert json.loads((out / name / "eval" / "meta.json").read_text())["expected_runs"] == 64
+    stamp = json.loads((out / "stamp.json").read_text())
+    assert stamp["passes"][1]["joined"] == ["baseline", "joint-damping"] and stamp["n_runs"] == 128
+    assert "(joined row by row with the published baseline, joint-damping at other strengths)" in (
+        out / "STAMP.md").read_text()
+    # a stage run that would drop published runs (fewer seeds at a published strength) is refused, nothing written
+    before = (out / "index.json").read_text()
+    _sensitivity(tmp_path, fp, strength=1.0)
+    entries = json.loads((root / "index.json").read_text())
+    entries["studies"][1]["overrides"][0] = "seed=range(0,4)"
+    (root / "index.json").write_text(json.dumps(entries))
+    assert publish.main(["--sensitivity-only", "--merge"]) == 1
+    assert "drop published runs" in capsys.readouterr().err
+    assert (out / "index.json").read_text() == before and not (out.parent / "sensitivity.tmp").exists()

@@ -376,3 +376,8 @@ def test_each_studys_budget_is_read_from_its_own_overrides() -> None:
     assert why.study_budget(["seed=range(0,16)", "strength=1.0,0.5"]) == "16 seeds at 50 %, 100 %"
     assert why.study_budget(["seed=range(0,8)", "strength=1.0", "reading=[das3-hill]"]) == "8 seeds at 100 %"
     assert why.study_budget(["reading=[reward-replace]"]) == "the profile's whole grid"
+    joined = [{"overrides": ["seed=range(0,8)", "strength=0.5"]}, {"overrides": ["seed=range(0,16)", "strength=1.0"]}]
+    assert why.study_budget(["strength=0.5,1.0"], joined) == "8 seeds at 50 % and 16 seeds at 100 %"
+    assert why.study_budget(["seed=range(0,8)", "strength=0.5,1.0"], [  # same seeds: one grid
+        {"overrides": ["seed=range(0,8)", "strength=1.0"]}, {"overrides": ["seed=range(0,8)", "strength=0.5"]}]
+    ) == "8 seeds at 50 %, 100 %"

@@ -341,13 +341,32 @@ def sensitivity_problems(index: dict[str, Any] | None, index_path: Path, main_st
     return out
 
 
-def merge_studies(committed: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The studies of a published readings study with those of a later stage run added: a new study replaces a
-    committed one of the same name or the same table directory (a one-reading combination supersedes that
-    reading's smaller study, as in one stage run); the committed order is kept, new studies go last."""
-    names = {st["name"] for st in new}
-    dirs = {st["study"] for st in new}
-    return [st for st in committed if st["name"] not in names and st["study"] not in dirs] + list(new)
+def merge_studies(committed: list[dict[str, Any]], new: list[dict[str, Any]]
+                  ) -> tuple[list[dict[str, Any]], dict[str, tuple[list[bool], frozenset[float]]]]:
+    """The studies of a published readings study with those of a later stage run added, and for each study joined
+    the parts of the published one it keeps and the strengths the new one supersedes.
+
+    A new study of the same name or table directory as a committed one replaces it when it covers every seed
+    and strength of it (a one-reading combination supersedes that reading's smaller study, as in one stage
+    run), and is joined with it when it is the same reading at other strengths, or supersedes only some of the
+    stage runs it was joined from (:mod:`armrepro.study_join`: the tables are then joined row by row, in the
+    committed place); anything else would drop published runs and raises ValueError. The committed order is
+    kept, new studies go last."""
+    from armrepro.study_join import budget, join_entries, kept_parts
+
+    out: list[dict[str, Any]] = []
+    joins: dict[str, tuple[list[bool], frozenset[float]]] = {}
+    for st in committed:
+        match = [n for n in new if n["name"] == st["name"] or n["study"] == st["study"]]
+        if not match:
+            out.append(st)
+            continue
+        for n in match:
+            keep = kept_parts(st, n)
+            if any(keep):
+                joins[n["name"]] = (keep, budget(n.get("overrides"))[1] or frozenset())
+                out.append(join_entries(st, n))
+    return out + [n for n in new if n["name"] not in joins], joins
 
 
 def _pass_files(k: int) -> tuple[str, str]:
@@ -414,7 +433,9 @@ def write_readings(out: Path, stamp: dict[str, Any], why_index: dict[str, Any], 
         lines += [f"- {len(passes)} stage runs of the same code, each published in turn (the later with `--merge`: "
                   "its studies added, a study of the same name or directory replaced):"]
         for p in passes:
-            lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}; commit `{p['git_commit']}`; "
+            joined = (f" (joined row by row with the published {', '.join(p['joined'])} at other strengths)"
+                      if p.get("joined") else "")
+            lines += [f"  - stage run {p['pass']}: {', '.join(p['studies'])}{joined}; commit `{p['git_commit']}`; "
                       f"{p.get('trained_runs')} runs trained in {p.get('train_wall_min')} min, stage wall "
                       f"{p.get('stage_wall_min')} min"]
             lines += ["    " + x for x in provenance_lines(p, p.get("params_changed", {}), p.get("left_out", []),
@@ -435,6 +456,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     from armrepro.report import tables as T
     from armrepro.report import why
     from armrepro.runs.identity import code_fingerprint, library_versions
+    from armrepro.study_join import join_tables
 
     main_dest = Path(a.dest) / a.profile
     dest = main_dest / SENSITIVITY_DIR
@@ -462,14 +484,24 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     for st in index["studies"]:
         left += copy_tables(Path(st["study"]), tmp / st["name"], int(a.max_table_mb * 2**20))
     passes: list[dict[str, Any]] = []
-    studies = list(index["studies"])
+    studies, joins = list(index["studies"]), {}
     if old_index is not None and old_stamp is not None:
         passes = old_stamp.get("passes") or [_pass_record(old_stamp, 1)]
-        studies = merge_studies(old_index["studies"], index["studies"])
+        try:
+            studies, joins = merge_studies(old_index["studies"], index["studies"])
+        except ValueError as exc:
+            print(f"publish: refused: {exc}", file=sys.stderr)
+            shutil.rmtree(tmp, ignore_errors=True)
+            return 1
         new_names = {st["name"] for st in index["studies"]}
         for st in studies:
             if st["name"] not in new_names:
                 shutil.copytree(dest / st["name"], tmp / st["name"])
+            elif st["name"] in joins:
+                # the same reading at other strengths: the published tables and this stage run's, row by row
+                keep, drop = joins[st["name"]]
+                left += join_tables(dest / st["name"], tmp / st["name"], tmp / st["name"], st["overrides"], keep,
+                                    drop, GZIP_ABOVE, int(a.max_table_mb * 2**20))
         for p in passes:
             for f in _pass_files(int(p["pass"])):
                 if (dest / f).is_file():
@@ -480,7 +512,8 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
             shutil.copy2(f, tmp / name)
     this = {"pass": k, "git_commit": (commit or "?") + ("-dirty" if dirty else ""), "machine": machine(),
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "studies": [str(st["name"]) for st in index["studies"]], "trained_runs": index.get("trained_runs"),
+            "studies": [str(st["name"]) for st in index["studies"]],
+            **({"joined": list(joins)} if joins else {}), "trained_runs": index.get("trained_runs"),
             "train_wall_min": index.get("train_wall_min"), "stage_wall_min": index.get("stage_wall_min"),
             "params_changed": params_changes(Path.cwd(), Path("params.yaml")) if Path("params.yaml").is_file() else {},
             "left_out": left, "regenerate": _regenerate(dest, k, a.profile, a.backend)}

@@ -173,8 +173,12 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
     return out
 
 
-def study_budget(overrides: Sequence[str]) -> str:
-    """A study's budget from its overrides: ``seed=range(0,16)``, ``strength=0.5,1.0`` -> "16 seeds at 50 %, 100 %"."""
+def study_budget(overrides: Sequence[str], parts: Sequence[dict[str, Any]] | None = None) -> str:
+    """A study's budget from its overrides: ``seed=range(0,16)``, ``strength=0.5,1.0`` -> "16 seeds at 50 %, 100 %";
+    a study joined from stage runs of other seeds (``parts``, armrepro.study_join) names each: "16 seeds at 100 %
+    and 8 seeds at 50 %"."""
+    if parts and len({study_budget(p.get("overrides") or []).split(" at ")[0] for p in parts}) > 1:
+        return " and ".join(study_budget(p.get("overrides") or []) for p in parts)
     seeds = next((o.split("range(0,", 1)[1].rstrip(")") for o in overrides if o.startswith("seed=range(0,")), None)
     strengths = next((o.split("=", 1)[1] for o in overrides if o.startswith("strength=")), None)
     if seeds is None and strengths is None:
@@ -292,7 +296,7 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
         return out
     cols = compute(main, index)
     rows = list(dict.fromkeys(k for c in cols for k in c.cells))
-    budgets = "; ".join(f"{st.get('name')}: {study_budget(st.get('overrides') or [])}"
+    budgets = "; ".join(f"{st.get('name')}: {study_budget(st.get('overrides') or [], st.get('parts'))}"
                         for st in index.get("studies", []))
     out += ["Each reading of `conf/reading/` (docs/fidelity.md) was trained beside a baseline that covers every "
             f"reading's budget (seeds 0 … n−1 per condition, at the strengths given: {budgets}), and evaluated by "
