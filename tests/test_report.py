@@ -246,3 +246,18 @@ def test_missing_table_exits_nonzero(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert stage.main(["--study", str(root)]) == stage.EXIT_MISSING_TABLE
     err = capsys.readouterr().err
     assert "shrink_target/runs.csv" in err and "shrink_target stage" in err
+
+
+def test_compact_markdown_is_the_same_table_unpadded() -> None:
+    """The wide why.md table is written unpadded: the same header, cells and escaped '|' as the padded table."""
+    from armrepro.report.tables import markdown
+
+    rows = [["a long cell " * 5, "x|y"], ["b", "z"]]
+
+    def cells(text: str) -> list[list[str]]:
+        return [[c.strip() for c in line.strip().strip("|").split(" | ")] for line in text.splitlines()
+                if not line.startswith("|:")]
+
+    compact, padded = markdown(["row", "col"], rows, compact=True), markdown(["row", "col"], rows)
+    assert cells(compact) == cells(padded) and len(compact) < len(padded)
+    assert compact.splitlines()[1] == "|:---|:---|" and "x\\|y" in compact

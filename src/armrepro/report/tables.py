@@ -45,9 +45,16 @@ def pct(strength: float) -> str:
     return f"{100 * float(strength):g} %"
 
 
-def markdown(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """A GitHub pipe table of strings (no number re-parsing; '|' inside a cell is escaped)."""
+def markdown(headers: Sequence[str], rows: Sequence[Sequence[Any]], compact: bool = False) -> str:
+    """A GitHub pipe table of strings (no number re-parsing; '|' inside a cell is escaped).
+
+    ``compact``: cells are not padded to their column's width (the same table when rendered; a wide table of
+    long cells stays a fraction of the size)."""
     body = [[str(c).replace("|", "\\|") for c in r] for r in rows]
+    if compact:
+        head = [str(h).replace("|", "\\|") for h in headers]
+        lines = ["| " + " | ".join(head) + " |", "|" + "|".join(":---" for _ in head) + "|"]
+        return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in body])
     return tabulate(body, headers=list(headers), tablefmt="pipe", disable_numparse=True, stralign="left")
 
 

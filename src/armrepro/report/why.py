@@ -310,7 +310,7 @@ def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
     for row in rows:
         body.append([row] + [f"{c.cells[row].text} — {c.cells[row].verdict}" if row in c.cells else "—"
                              for c in cols])
-    out += [markdown(headers, body), ""]
+    out += [markdown(headers, body, compact=True), ""]  # wide: 16+ columns of long cells
     out += ["### What each reading explains, and what it costs", ""]
     lines = explanations(cols)
     out += (lines or ["The baseline of the sensitivity study differs from the paper on no row it measures."]) + [""]
