@@ -13,7 +13,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.task",),
     ("armrepro.config", "armrepro.algorithms", "armrepro.overrides"),
     ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
-     "armrepro.behaviour"),  # behaviour: pure analysis of evaluation tables
+     "armrepro.behaviour",  # behaviour: pure analysis of evaluation tables
+     "armrepro.study_join"),  # study_join: published study tables of several stage runs as one
     ("armrepro.rl",),
     ("armrepro.batched",),
     ("armrepro.runs",),
