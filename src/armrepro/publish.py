@@ -431,7 +431,8 @@ def write_readings(out: Path, stamp: dict[str, Any], why_index: dict[str, Any], 
         lines += provenance_lines(stamp, stamp.get("params_changed") or {}, stamp.get("left_out") or [])
     else:
         lines += [f"- {len(passes)} stage runs of the same code, each published in turn (the later with `--merge`: "
-                  "its studies added, a study of the same name or directory replaced):"]
+                  "its studies added; a study of the same name or directory replaced when the later one covers its seeds "
+                  "and strengths, joined with it row by row at other strengths):"]
         for p in passes:
             joined = (f" (joined row by row with the published {', '.join(p['joined'])} at other strengths)"
                       if p.get("joined") else "")
