@@ -10,8 +10,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from armrepro.study_join import (JOIN, REPLACE, budget, join_entries, join_meta, join_tables, joined_meta, kept_parts,
-                                 merge_action)
+from armrepro.study_join import budget, join_entries, join_meta, join_tables, joined_meta, kept_parts
+
+JOIN, REPLACE = [True], [False]  # a one-part study's part kept beside the later one, or superseded by it
 
 
 def _entry(name: str, *overrides: str, n_runs: int = 32) -> dict:
@@ -38,8 +39,8 @@ def test_budget_reads_seeds_strengths_and_the_rest() -> None:
     # other strengths on more seeds: joined, each part with its own seeds
     (("seed=range(0,8)", "strength=1.0"), ("seed=range(0,16)", "strength=0.5"), JOIN),
 ])
-def test_merge_action_joins_or_replaces(old: tuple, new: tuple, action: str) -> None:
-    assert merge_action(_entry("x", *old), _entry("x", *new)) == action
+def test_kept_parts_joins_or_replaces(old: tuple, new: tuple, action: list) -> None:
+    assert kept_parts(_entry("x", *old), _entry("x", *new)) == action
 
 
 @pytest.mark.parametrize(("old", "new"), [
@@ -50,15 +51,15 @@ def test_merge_action_joins_or_replaces(old: tuple, new: tuple, action: str) -> 
     # overlapping strengths, neither covering the other
     (("seed=range(0,8)", "strength=0.5,1.0"), ("seed=range(0,8)", "strength=0.75,1.0")),
 ])
-def test_merge_action_refuses_what_would_drop_published_runs(old: tuple, new: tuple) -> None:
+def test_kept_parts_refuses_what_would_drop_published_runs(old: tuple, new: tuple) -> None:
     with pytest.raises(ValueError, match="drop published runs"):
-        merge_action(_entry("x", *old), _entry("x", *new))
+        kept_parts(_entry("x", *old), _entry("x", *new))
 
 
 def test_join_entries_unions_strengths_and_counts_runs() -> None:
     old = _entry("joint-damping", "seed=range(0,8)", "strength=1.0", "reading=[joint-damping]")
     new = _entry("joint-damping", "seed=range(0,8)", "strength=0.5", "reading=[joint-damping]")
-    e = join_entries(old, new)
+    e = join_entries(old, new, kept_parts(old, new))
     assert e["overrides"] == ["seed=range(0,8)", "strength=0.5,1.0", "reading=[joint-damping]"]
     assert e["n_runs"] == 64 and [p["overrides"] for p in e["parts"]] == [old["overrides"], new["overrides"]]
     assert budget(e["overrides"])[1] == frozenset({0.5, 1.0})
@@ -69,13 +70,13 @@ def test_a_later_stage_run_supersedes_only_the_parts_it_covers() -> None:
     first = _entry("x", "seed=range(0,8)", "strength=1.0", "reading=[x]")
     second = _entry("x", "seed=range(0,8)", "strength=0.5", "reading=[x]")
     third = _entry("x", "seed=range(0,16)", "strength=1.0", "reading=[x]", n_runs=64)
-    both = join_entries(first, second)
-    assert kept_parts(both, third) == [False, True] and merge_action(both, third) == JOIN
-    e = join_entries(both, third)
+    both = join_entries(first, second, kept_parts(first, second))
+    assert kept_parts(both, third) == [False, True]
+    e = join_entries(both, third, kept_parts(both, third))
     assert [p["overrides"] for p in e["parts"]] == [second["overrides"], third["overrides"]]
     assert e["n_runs"] == 96 and e["overrides"] == ["strength=0.5,1.0", "reading=[x]"]  # seeds differ by part
     # a study covering both parts replaces the joined one
-    assert merge_action(both, _entry("x", "seed=range(0,8)", "strength=0.5,1.0", "reading=[x]")) == REPLACE
+    assert kept_parts(both, _entry("x", "seed=range(0,8)", "strength=0.5,1.0", "reading=[x]")) == [False, False]
     # fewer seeds than a published part at its strength: refused
     with pytest.raises(ValueError, match="drop published runs"):
         kept_parts(e, _entry("x", "seed=range(0,8)", "strength=1.0", "reading=[x]"))

@@ -22,7 +22,6 @@ and the stamp lists every changed key.
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 import os
 import platform
@@ -32,6 +31,8 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
+
+from armrepro import tables
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 SENSITIVITY_DIR = "sensitivity"  # the readings study's tables, under results/<profile>/
@@ -127,18 +128,9 @@ def copy_tables(src: Path, dst: Path, max_bytes: int, gzip_above: int = GZIP_ABO
             if not f.is_file() or f.suffix not in (".csv", ".json") or "logs" in f.relative_to(src).parts:
                 continue
             rel = f.relative_to(src)
-            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
-            size, how = f.stat().st_size, ""
-            if f.suffix == ".csv" and size > gzip_above:
-                packed = gzip.compress(f.read_bytes(), compresslevel=9, mtime=0)
-                if len(packed) <= max_bytes:
-                    (dst / rel).with_name(f.name + ".gz").write_bytes(packed)
-                    continue
-                size, how = len(packed), " gzipped"
-            if size > max_bytes:
-                left.append(f"{rel} ({size / 2**20:.1f} MB{how})")
-                continue
-            shutil.copy2(f, dst / rel)
+            why = tables.write_published(dst / rel, f.read_bytes(), gzip_above, max_bytes)
+            if why:
+                left.append(f"{rel} ({why})")
     return left
 
 
@@ -365,7 +357,7 @@ def merge_studies(committed: list[dict[str, Any]], new: list[dict[str, Any]]
             keep = kept_parts(st, n)
             if any(keep):
                 joins[n["name"]] = (keep, budget(n.get("overrides"))[1] or frozenset())
-                out.append(join_entries(st, n))
+                out.append(join_entries(st, n, keep))
     return out + [n for n in new if n["name"] not in joins], joins
 
 

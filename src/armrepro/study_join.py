@@ -4,7 +4,7 @@ The sensitivity stage may train a reading in several stage runs of the same code
 in a later one, 16 seeds at 100 % in a third. Every table a study publishes (``eval/``, ``shrink_target/``,
 ``robustness/``, ``coactivation/``, ``behaviour/``) has a ``strength`` column, and each of its rows belongs to
 one strength, so a study is the row-wise union of its stage runs' tables (its *parts*), each part at strengths
-of its own. A later stage run's study :func:`kept_parts` decides against each published part: it supersedes
+of its own. :func:`kept_parts` decides, for a later stage run's study and each published part: it supersedes
 the part when it covers the part's seeds and strengths (the part's rows go), it stands beside it when it is the
 same reading at other strengths (the rows stay), and anything else would drop published runs (an error). In
 ``meta.json`` the parts' counts add up and lists are concatenated; each part's own meta is kept under ``parts``.
@@ -19,7 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-JOIN, REPLACE = "join", "replace"
+from armrepro.tables import write_published
+
 # meta.json numbers that count runs, steps or seconds: they add up when two stage runs' tables are joined
 COUNT_KEYS = frozenset({"n_runs", "evaluated_runs", "finished_runs", "expected_runs", "n_time_steps",
                         "n_time_steps_movement", "n_bad_inputs", "stage_wall_s"})
@@ -78,22 +79,12 @@ def kept_parts(old: dict[str, Any], new: dict[str, Any]) -> list[bool]:
     return out
 
 
-def merge_action(old: dict[str, Any], new: dict[str, Any]) -> str:
-    """How the later index entry ``new`` merges with the published ``old`` of the same name or directory.
-
-    ``replace`` when ``new`` supersedes every stage run ``old`` is made of (it covers their seeds and
-    strengths, or is the profile's whole grid); ``join`` when some stay: the same reading at other strengths
-    (:func:`kept_parts`); ValueError when ``new`` would drop published runs.
-    """
-    return JOIN if any(kept_parts(old, new)) else REPLACE
-
-
-def join_entries(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
-    """The index entry of a joined study: ``new``'s, with the kept parts of ``old`` and ``new`` as its parts.
+def join_entries(old: dict[str, Any], new: dict[str, Any], keep: Sequence[bool]) -> dict[str, Any]:
+    """The index entry of a joined study: ``new``'s, with the parts of ``old`` that ``keep`` keeps
+    (:func:`kept_parts`) and ``new`` as its parts.
 
     Its ``overrides`` give the union of the parts' strengths, and their seeds when all parts have the same.
     """
-    keep = kept_parts(old, new)
     ps = [p for p, k in zip(parts(old), keep) if k] + parts(new)
     budgets = [budget(p["overrides"]) for p in ps]
     strengths = sorted(set().union(*(b[1] or () for b in budgets)))
@@ -210,25 +201,15 @@ def join_tables(old: Path, new: Path, out: Path, overrides: Sequence[str] | None
             texts[rel] = _csv_text(_read_text(a[rel]), "", drop) if drop else _read_text(a[rel])
     tmp = out.with_name(out.name + ".joining")
     shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
     left = []
     for rel, text in texts.items():
-        dst = tmp / rel
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        data = text.encode()
-        if rel.endswith(".csv") and len(data) > gzip_above:
-            packed = gzip.compress(data, compresslevel=9, mtime=0)
-            if len(packed) > max_bytes:
-                left.append(f"{rel} ({len(packed) / 2**20:.1f} MB gzipped)")
-                continue
-            dst.with_name(dst.name + ".gz").write_bytes(packed)
-        elif len(data) > max_bytes:
-            left.append(f"{rel} ({len(data) / 2**20:.1f} MB)")
-        else:
-            dst.write_bytes(data)
+        why = write_published(tmp / rel, text.encode(), gzip_above, max_bytes)
+        if why:
+            left.append(f"{rel} ({why})")
     shutil.rmtree(out, ignore_errors=True)
     tmp.rename(out)
     return left
 
 
-__all__ = ["JOIN", "REPLACE", "budget", "join_entries", "join_meta", "join_tables", "joined_meta", "kept_parts",
-           "merge_action", "parts"]
+__all__ = ["budget", "join_entries", "join_meta", "join_tables", "joined_meta", "kept_parts", "parts"]

@@ -8,6 +8,7 @@ Units: seconds, metres, radians; fractions in [0, 1].
 
 from __future__ import annotations
 
+import gzip
 from pathlib import Path
 
 RUN_COLUMNS = ["algo", "her", "strength", "seed", "condition"]
@@ -145,3 +146,19 @@ COMPARE_META = COMPARE_DIR / "meta.json"
 # --- report ---------------------------------------------------------------------------------
 REPORT = OUTPUTS / "report.md"
 FIGURES = OUTPUTS / "figures"
+
+
+def write_published(dst: Path, data: bytes, gzip_above: int, max_bytes: int) -> str | None:
+    """Write a table's bytes to ``dst`` as results are committed; None, or why it was left out (its size in MB).
+
+    A CSV larger than ``gzip_above`` bytes is written gzipped (``<name>.csv.gz``, byte-identical for identical
+    content: no timestamp), which the report reads as the CSV; a table still above ``max_bytes`` is not written.
+    """
+    how = ""
+    if dst.suffix == ".csv" and len(data) > gzip_above:
+        data, how, dst = gzip.compress(data, compresslevel=9, mtime=0), " gzipped", dst.with_name(dst.name + ".gz")
+    if len(data) > max_bytes:
+        return f"{len(data) / 2**20:.1f} MB{how}"
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.write_bytes(data)
+    return None

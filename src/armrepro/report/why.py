@@ -177,14 +177,15 @@ def study_budget(overrides: Sequence[str], parts: Sequence[dict[str, Any]] | Non
     """A study's budget from its overrides: ``seed=range(0,16)``, ``strength=0.5,1.0`` -> "16 seeds at 50 %, 100 %";
     a study joined from stage runs of other seeds (``parts``, armrepro.study_join) names each: "16 seeds at 100 %
     and 8 seeds at 50 %"."""
-    if parts and len({study_budget(p.get("overrides") or []).split(" at ")[0] for p in parts}) > 1:
+    from armrepro.study_join import budget
+
+    if parts and len({budget(p.get("overrides"))[0] for p in parts}) > 1:
         return " and ".join(study_budget(p.get("overrides") or []) for p in parts)
-    seeds = next((o.split("range(0,", 1)[1].rstrip(")") for o in overrides if o.startswith("seed=range(0,")), None)
-    strengths = next((o.split("=", 1)[1] for o in overrides if o.startswith("strength=")), None)
+    seeds, strengths, _ = budget(overrides)
     if seeds is None and strengths is None:
         return "the profile's whole grid"
-    where = ", ".join(pct(float(x)) for x in sorted(strengths.split(","), key=float)) if strengths else "every strength"
-    return f"{seeds + ' seeds' if seeds else 'every seed'} at {where}"
+    where = ", ".join(pct(x) for x in sorted(strengths)) if strengths else "every strength"
+    return f"{f'{seeds} seeds' if seeds else 'every seed'} at {where}"
 
 
 def read_index(path: Path) -> dict[str, Any] | None:
