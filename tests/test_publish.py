@@ -157,7 +157,8 @@ def fake_section(monkeypatch: pytest.MonkeyPatch) -> list:
 
     seen: list = []
     monkeypatch.setattr(inputs, "load", lambda path: seen.append(Path(path)) or "main-inputs")
-    monkeypatch.setattr(why, "section", lambda main, index: ["## Why", "", f"rows of {len(index['studies'])} studies",
+    monkeypatch.setattr(publish, "findings_lines", lambda inp: ["- **holds**: (the findings of the main study)."])
+    monkeypatch.setattr(why, "section", lambda main, index, *args, **kwargs: ["## Why", "", f"rows of {len(index['studies'])} studies",
                                                              f"main: {main}"])
     return seen
 
@@ -196,7 +197,7 @@ def test_publish_sensitivity_only_beside_the_published_main_study(study: Path, t
     assert publish.main(["--readme", "README.md"]) == 0
     assert fake_section == [Path("results/paper.tmp")]  # the new main study, before its swap-in
     again = (out / "why.md").read_text()
-    assert again == text.replace(f"commit `{first_main[:12]}`", f"commit `{later[:12]}`", 1) and again != text
+    assert again == text  # the same tables give the same why.md; which main study it was set against: STAMP.md
     kept = json.loads((out / "stamp.json").read_text())
     assert kept["main_study_commit"] == later == kept["why_md"]["git_commit"]
     assert {k: v for k, v in kept.items() if k not in ("main_study_commit", "why_md")} == {
@@ -251,7 +252,7 @@ def test_publish_merge_adds_a_later_stage_run_to_the_published_readings_study(
                      "study": "outputs/sensitivity/paper/batched/reading=joint-damping"}]}))
     (tmp_path / "params.yaml").write_text("profile: paper\nsensitivity:\n  n-seeds: 0\n  combination: [joint-damping]\n")
     seen: list = []
-    monkeypatch.setattr(why, "section", lambda main, index: seen.append(index) or ["## Why", "", "merged"])
+    monkeypatch.setattr(why, "section", lambda main, index, *a, **k: seen.append(index) or ["## Why", "", "merged"])
     assert publish.main(["--sensitivity-only", "--merge", "--readme", "README.md"]) == 0
     index = json.loads((out / "index.json").read_text())
     assert [s["name"] for s in index["studies"]] == ["baseline", "combination joint-damping"]
@@ -270,7 +271,7 @@ def test_publish_merge_adds_a_later_stage_run_to_the_published_readings_study(
     assert "--merge" not in first and "params.pass2.yaml params.yaml" in second and "--sensitivity-only --merge" in second
     text = (out / "STAMP.md").read_text()
     assert "stage run 1: baseline, joint-damping" in text and "`params.pass2.yaml` here" in text
-    assert "in 2 stage runs" in (out / "why.md").read_text()
+    assert "in 2 stage runs" in (out / "STAMP.md").read_text()  # why.md opens with its findings, not provenance
     readme = (tmp_path / "README.md").read_text()  # the README names each stage run
     assert "baseline, joint-damping: code at commit" in readme and "; combination joint-damping: code at commit" in readme
     # a published study of other code is not merged with
@@ -295,7 +296,7 @@ def test_publish_merge_joins_a_later_stage_run_at_other_strengths(
     (root / "index.json").write_text(json.dumps({**json.loads((root / "index.json").read_text()), "strengths": [0.5],
                                                  "trained_runs": 64}))
     seen: list = []
-    monkeypatch.setattr(why, "section", lambda main, index: seen.append(index) or ["## Why", "", "joined"])
+    monkeypatch.setattr(why, "section", lambda main, index, *a, **k: seen.append(index) or ["## Why", "", "joined"])
     assert publish.main(["--sensitivity-only", "--merge"]) == 0
     index = json.loads((out / "index.json").read_text())
     assert [s["name"] for s in index["studies"]] == ["baseline", "joint-damping"]
@@ -318,3 +319,63 @@ def test_publish_merge_joins_a_later_stage_run_at_other_strengths(
     assert publish.main(["--sensitivity-only", "--merge"]) == 1
     assert "drop published runs" in capsys.readouterr().err
     assert (out / "index.json").read_text() == before and not (out.parent / "sensitivity.tmp").exists()
+
+
+# --- --rerender: the published report computed again from its committed tables ---------------------------------
+@pytest.fixture()
+def published(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A git repo with committed code and a published (synthetic) paper study whose runs recorded a dirty tree."""
+    from helpers import build, make_outputs
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "src" / "armrepro" / "arm").mkdir(parents=True)
+    (tmp_path / "src" / "armrepro" / "arm" / "model.py").write_text("K = 1\n")
+    (tmp_path / "README.md").write_text(f"# x\n\n{publish.BEGIN}\nold\n{publish.END}\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "add", "-A")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "commit", "-qm", "code")
+    study = make_outputs(tmp_path / "outputs" / "paper" / "batched")
+    build(study)
+    dest = tmp_path / "results" / "paper"
+    dest.parent.mkdir()
+    import shutil
+
+    shutil.copytree(study, dest)
+    shutil.rmtree(dest / "eval" / "logs")  # MCAP logs are never committed
+    fp, _ = publish.commit_fingerprint(tmp_path, "HEAD")
+    (dest / "stamp.json").write_text(json.dumps({
+        "git_commit": "1234567-dirty", "profile": "paper", "backend": "batched", "n_runs": 40,
+        "code_fingerprint": fp, "runs_code_fingerprint": fp, "machine": publish.machine(), "date": "2026-12-24",
+        "sensitivity_studies": [], "left_out": [], "params_changed": {}, "extra_training_runs": 0,
+        "regenerate": "dvc repro"}))
+    return dest
+
+
+def test_rerender_names_the_clean_commit_whose_code_gives_the_runs_fingerprint(published: Path,
+                                                                              tmp_path: Path) -> None:
+    assert publish.main(["--rerender", "--readme", "README.md"]) == 0
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=tmp_path).stdout.strip()
+    stamp = json.loads((published / "stamp.json").read_text())
+    assert stamp["git_commit"] == head and stamp["runs_git_commit"] == "abc1234"
+    text = (published / "report.md").read_text()
+    assert text.splitlines()[2] == "## What this reproduction finds"
+    assert f"`{head}` (code fingerprint" in text and "-dirty" not in (published / "STAMP.md").read_text()
+    assert "kept from the rendering of 2026-12-24" in text  # Fig 5 needs the MCAP logs, which are not committed
+    readme = (tmp_path / "README.md").read_text()
+    assert "**What the paper profile finds**" in readme and "- **" in readme
+
+
+def test_rerender_refuses_a_fingerprint_that_no_clean_commit_gives(published: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    stamp = json.loads((published / "stamp.json").read_text())
+    (published / "stamp.json").write_text(json.dumps({**stamp, "runs_code_fingerprint": "0123456789abcdef"}))
+    before = (published / "report.md").read_text()
+    assert publish.main(["--rerender"]) == 1
+    assert "is not that of commit" in capsys.readouterr().err
+    assert (published / "report.md").read_text() == before
+
+
+def test_rerender_refuses_uncommitted_code(published: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "src" / "armrepro" / "arm" / "model.py").write_text("K = 2\n")
+    assert publish.main(["--rerender"]) == 1
+    assert "uncommitted changes" in capsys.readouterr().err

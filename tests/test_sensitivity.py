@@ -217,17 +217,29 @@ def test_short_row_drops_only_the_final_paper_part(row: str, short: str) -> None
     assert why.short_row(row) == short
 
 
+def _block(lines: list[str], key: str) -> list[str]:
+    """The explanation of one row: its line and the sub-bullets of the readings that agree there."""
+    i = next(i for i, line in enumerate(lines) if key in line)
+    out = [lines[i]]
+    for line in lines[i + 1:]:
+        if not line.startswith("  - "):
+            break
+        out.append(line)
+    return out
+
+
 def test_explanations_name_the_fix_and_its_cost() -> None:
     A, D = claims.AGREES, claims.DIFFERS
     base = StudyResult("baseline", 32, {"ttt": Cell("0.15 s", D), "table (paper 31/32)": Cell("30/32", A), "coact": Cell("4", D)})
     fast = StudyResult("joint-damping", 32, {"ttt": Cell("0.28 s", A), "table (paper 31/32)": Cell("10/32", D), "coact": Cell("4", D)})
     noise = StudyResult("action-noise", 32, {"ttt": Cell("0.31 s", A), "table (paper 31/32)": Cell("31/32", A), "coact": Cell("3", A)})
     lines = why.explanations([StudyResult("main study (256 runs)", 256, {}), base, fast, noise])
-    ttt = next(l for l in lines if "**ttt**" in l)
-    # the lost row by its short label (the table gives its paper value)
-    assert "`joint-damping` (0.28 s; but it breaks: table)" in ttt and "`action-noise` (0.31 s; no agreeing row lost)" in ttt
-    coact = next(l for l in lines if "**coact**" in l)
-    assert "joint-damping" not in coact and "action-noise" in coact
+    ttt = _block(lines, "**ttt**")
+    # the lost row by its short label (the table gives its paper value); one sub-bullet per reading
+    assert "  - `joint-damping`: 0.28 s; but it breaks: table" in ttt
+    assert "  - `action-noise`: 0.31 s; no agreeing row lost" in ttt
+    coact = _block(lines, "**coact**")
+    assert "joint-damping" not in "\n".join(coact) and "action-noise" in "\n".join(coact)
     assert not any("**table" in l for l in lines)  # the baseline agrees there
     rank = why.ranking([base, fast, noise])
     assert list(rank["study"]) == ["action-noise", "baseline", "joint-damping"]
@@ -353,8 +365,8 @@ def test_studies_of_other_strengths_are_compared_like_with_like() -> None:
     assert n["baseline"] == n["joint-damping"] == len(why.study_cells(only))
     assert rank.loc["baseline", "runs"] == 16  # its runs column counts all its runs
     lines = why.explanations([main, base, reading])
-    td3 = next(l for l in lines if "**Table I: TD3, 100 % (paper 24/32)**" in l)
-    assert "`joint-damping` (6/8" in td3
+    td3 = "\n".join(_block(lines, "**Table I: TD3, 100 %**"))
+    assert "`joint-damping`: 6/8" in td3
     assert not any("50 %" in l.split("**")[1] for l in lines if l.startswith("- **Table I"))  # 50 %: baseline agrees
 
 

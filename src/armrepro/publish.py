@@ -22,6 +22,7 @@ and the stamp lists every changed key.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -169,12 +170,15 @@ def swap_in(tmp: Path, dest: Path) -> None:
 
 
 def readme_block(profile: str, rel_dest: str, stamp: dict[str, Any], table_i: str,
-                 sens_stamp: dict[str, Any] | None = None) -> str:
-    """The README's results block: the link, the stamp line, the readings study's line and Table I."""
+                 sens_stamp: dict[str, Any] | None = None, verdicts: list[str] | None = None) -> str:
+    """The README's results block: the verdicts (the report's findings), the stamp line, Table I, the readings."""
     m = stamp["machine"]
     studies = stamp["sensitivity_studies"]
-    lines = [
-        BEGIN,
+    lines = [BEGIN]
+    if verdicts:
+        lines += [f"**What the {profile} profile finds** (the report's first section, where each verdict's test is "
+                  "given):", "", *verdicts, ""]
+    lines += [
         f"**Results of the {profile} profile** ([report]({rel_dest}/report.md), [stamp]({rel_dest}/STAMP.md)): "
         f"{stamp['n_runs']} runs, backend {stamp['backend']}, code at commit `{(stamp['git_commit'] or '?')[:12]}`, "
         f"{m['cpu']} ({m['cores']} cores), {stamp['date'][:10]}; readings studies: "
@@ -220,7 +224,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--merge", action="store_true",
                     help="with --sensitivity-only: add this stage run's studies to the readings study already "
                          "published (same code; a study of the same name or directory is replaced)")
+    ap.add_argument("--rerender", action="store_true",
+                    help="render report.md and sensitivity/why.md of the published results again from their committed "
+                         "tables with the current report code (no runs needed), after checking that the runs' code "
+                         "fingerprint is that of the clean commit --code-commit")
+    ap.add_argument("--code-commit", default="HEAD",
+                    help="with --rerender: the clean commit whose source must give the runs' code fingerprint "
+                         "(default: HEAD)")
     a = ap.parse_args(argv)
+    if a.rerender:
+        return rerender(a)
     if a.merge and not a.sensitivity_only:
         ap.error("--merge adds a readings study to a published one: it needs --sensitivity-only")
     if a.sensitivity_only:
@@ -304,7 +317,8 @@ def main(argv: list[str] | None = None) -> int:
     swap_in(tmp, dest)
     if a.readme:
         readme = Path(a.readme)
-        block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(runs)), sens_stamp)
+        block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(runs)), sens_stamp,
+                             findings_lines(dest))
         readme.write_text(replace_block(readme.read_text(), block))
     print(f"publish: {study} -> {dest} ({stamp['n_runs']} runs, commit {stamp['git_commit'][:12]})")
     return 0
@@ -401,12 +415,10 @@ def write_readings(out: Path, stamp: dict[str, Any], why_index: dict[str, Any], 
             f"({p['machine']['cores']} cores), {str(p['date'])[:10]}, {p.get('trained_runs')} runs trained in "
             f"{p.get('train_wall_min')} min, stage wall {p.get('stage_wall_min')} min" for p in passes))
     head = [f"# Why our numbers differ: the readings measured ({profile} profile, {backend} backend)", "",
-            f"Published on its own, beside the main study of `{main_dest.as_posix()}/` (commit "
-            f"`{main_commit[:12]}`): the column \"main study\" is read from that study's "
-            f"committed tables; every other column is a study of the sensitivity stage, trained and evaluated by the "
-            f"code of fingerprint `{fp}` (the same as the main study's runs) {runs_text}. "
-            f"Stamp: `STAMP.md`; each study's tables: `<study>/`.", ""]
-    body = why.section(main_inp, why_index)
+            f"Each reading of the paper's open points set against the main study (`{main_dest.as_posix()}/`, the "
+            "current default): first what it moves, then what it is, then the detail. Who trained what, where and "
+            "when: `STAMP.md`; each study's tables: `<study>/`.", ""]
+    body = why.section(main_inp, why_index, out / "figures", out)
     (out / "why.md").write_text("\n".join(head + body[2:]) + "\n")
     (out / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
     names = list(stamp["studies"])
@@ -416,6 +428,7 @@ def write_readings(out: Path, stamp: dict[str, Any], why_index: dict[str, Any], 
              f"counts in each; {stamp['trained_runs']} trained by "
              f"{'these stage runs' if len(passes) > 1 else 'this stage run'})",
              f"- stage wall {stamp['stage_wall_min']} min (training {stamp['train_wall_min']} min)",
+             f"- trained and evaluated by the code of fingerprint `{fp}` (the main study's) {runs_text}",
              f"- why.md computed by the code at commit `{stamp['why_md']['git_commit']}`, "
              f"{stamp['why_md']['date'][:10]}; its main-study column: `{main_dest.as_posix()}/` (commit "
              f"`{main_commit}`)"]
@@ -518,6 +531,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
         merged.update({"passes": len(passes), "trained_runs": sum(int(p.get("trained_runs") or 0) for p in passes),
                        "train_wall_min": round(sum(float(p.get("train_wall_min") or 0) for p in passes), 1),
                        "stage_wall_min": round(sum(float(p.get("stage_wall_min") or 0) for p in passes), 1)})
+    merged.pop(why.INDEX_DIR_KEY, None)  # where this process read it from: not part of the record
     (tmp / "index.json").write_text(json.dumps(merged, indent=2))
     main_inp = I.load(main_dest)
     names = [str(st["name"]) for st in studies]
@@ -538,11 +552,155 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     if a.readme:
         readme = Path(a.readme)
         runs = I.normalize(pd.read_csv(main_dest / "eval" / "runs.csv"))
-        block = readme_block(a.profile, main_dest.as_posix(), main_stamp, T.table_i_grid(R.table_i(runs)), stamp)
+        block = readme_block(a.profile, main_dest.as_posix(), main_stamp, T.table_i_grid(R.table_i(runs)), stamp,
+                             findings_lines(main_inp))
         readme.write_text(replace_block(readme.read_text(), block))
     print(f"publish: readings study ({', '.join(names)}) -> {dest} (commit {stamp['git_commit'][:12]}"
           f"{f', {len(passes)} stage runs' if len(passes) > 1 else ''})")
     return 0
+
+
+def commit_fingerprint(repo: Path, commit: str) -> tuple[str | None, str]:
+    """(code fingerprint of the source at ``commit`` with this environment's libraries, the full commit id).
+
+    The source is read from git (``git archive``), not from the working tree; (None, reason) when the commit
+    cannot be read.
+    """
+    import tarfile
+    import tempfile
+
+    from armrepro.runs.identity import numeric_versions, sources_digest
+
+    full = subprocess.run(["git", "-C", str(repo), "rev-parse", "--verify", f"{commit}^{{commit}}"],
+                          capture_output=True, text=True, timeout=10, check=False)
+    if full.returncode != 0:
+        return None, f"{commit!r} is not a commit of {repo}"
+    sha = full.stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        tar = Path(tmp) / "src.tar"
+        done = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", "-o", str(tar), sha, "src/armrepro"],
+                              capture_output=True, text=True, timeout=60, check=False)
+        if done.returncode != 0:
+            return None, f"git archive {sha[:12]} failed: {done.stderr.strip()}"
+        with tarfile.open(tar) as tf:
+            tf.extractall(Path(tmp) / "tree", filter="data")
+        sources = sources_digest(Path(tmp) / "tree" / "src" / "armrepro")
+    ident = hashlib.sha256(json.dumps({"sources": sources, "libraries": numeric_versions()}, sort_keys=True).encode())
+    return ident.hexdigest()[:16], sha
+
+
+def _section(text: str, heading: str) -> str | None:
+    """The markdown section of ``text`` that starts with ``heading`` (up to the next '## '), or None."""
+    start = text.find(heading)
+    if start < 0:
+        return None
+    end = text.find("\n## ", start + len(heading))
+    return text[start:] if end < 0 else text[start:end + 1]
+
+
+FIG5_HEADING = "## Fig 5"
+FIG5_FILE = "fig5_example_reaches.png"
+
+
+def rerender(a: argparse.Namespace) -> int:
+    """``--rerender``: the published report and why.md computed again from the committed tables, provenance checked.
+
+    Refuses when the working tree has uncommitted code changes (the report code must be a commit's), when the
+    results carry no stamp, or when the runs' code fingerprint differs from that recomputed from the source of
+    ``--code-commit``. Fig 5 needs the example reaches' MCAP logs, which are not committed: its figure and section
+    are kept from the previous rendering, and say so. Returns the exit status.
+    """
+    from armrepro.report import inputs as I
+    from armrepro.report import results as R
+    from armrepro.report import tables as T
+    from armrepro.report import why
+    from armrepro.report.document import write_report
+
+    repo = Path.cwd()
+    dest = Path(a.dest) / a.profile
+    stamp = I.read_meta(dest / "stamp.json")
+    commit, dirty = git_state(repo)
+    why_not = []
+    if stamp is None:
+        why_not.append(f"{dest / 'stamp.json'} not found: publish the study first")
+    if dirty and not a.allow_dirty:
+        why_not.append("uncommitted changes to code or configuration: " + ", ".join(dirty[:10]))
+    fp, sha = commit_fingerprint(repo, a.code_commit)
+    runs_fp = (stamp or {}).get("runs_code_fingerprint")
+    if fp is None:
+        why_not.append(sha)
+    elif stamp is not None and fp != runs_fp:
+        why_not.append(f"the runs' code fingerprint {runs_fp} is not that of commit {sha[:12]} ({fp}): name the clean "
+                       "commit whose code trained them with --code-commit")
+    if why_not:
+        print("publish: refused:\n  " + "\n  ".join(why_not), file=sys.stderr)
+        return 1
+    assert stamp is not None
+    tmp = fresh_tmp(dest)
+    shutil.rmtree(tmp)
+    shutil.copytree(dest, tmp)
+    recorded = stamp.get("runs_git_commit") or (I.read_meta(dest / "eval" / "meta.json") or {}).get("git_commit") or "?"
+    how = f"code fingerprint `{fp}` recomputed from commit {sha[:12]}'s source and the installed libraries"
+    provenance = {"commit": sha, "recorded_commit": recorded, "fingerprint": fp, "how": how}
+    inp = I.load(tmp)
+    inp.provenance = provenance
+    inp.sensitivity_index = why.read_index(tmp / SENSITIVITY_DIR / "index.json")
+    old_report = (dest / "report.md").read_text() if (dest / "report.md").is_file() else ""
+    old_fig5 = dest / "figures" / FIG5_FILE
+    write_report(inp, tmp / "report.md", tmp / "figures")
+    text = (tmp / "report.md").read_text()
+    kept, new = _section(old_report, FIG5_HEADING), _section(text, FIG5_HEADING)
+    if kept and new and old_fig5.is_file():
+        shutil.copy2(old_fig5, tmp / "figures" / FIG5_FILE)
+        note = (f"\n_Fig 5 and this table are kept from the rendering of {str(stamp.get('date', '?'))[:10]}: they are "
+                "drawn from the example reaches' MCAP logs, which are not committed._\n\n")
+        head, _, rest = kept.partition("\n\n")
+        text = text.replace(new, head + "\n\n" + note.lstrip("\n") + rest)
+        (tmp / "report.md").write_text(text)
+    now = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    stamp = {**stamp, "git_commit": sha, "runs_git_commit": recorded, "code_commit_matched": how,
+             "rendered": {"git_commit": commit, "date": now}}
+    (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
+    sens = stamp.get("sensitivity_studies") or []
+    (tmp / "STAMP.md").write_text("\n".join([
+        f"# Results: {a.profile} profile, {stamp['backend']} backend", "",
+        f"- code: commit `{sha}` (clean). The runs recorded `{recorded}` when they were trained; their code "
+        f"fingerprint `{runs_fp}` equals the {how}",
+        f"- report.md rendered again from these tables by the code at commit `{commit}` on {now[:10]} "
+        "(`python -m armrepro.publish --rerender`)",
+        f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'published separately (sensitivity/)'}; "
+        f"extra-training controllers: {stamp.get('extra_training_runs')}",
+        *provenance_lines(stamp, stamp.get("params_changed") or {}, stamp.get("left_out") or []), ""]))
+    sdir = tmp / SENSITIVITY_DIR
+    sens_stamp = I.read_meta(sdir / "stamp.json")
+    if sens_stamp is not None and inp.sensitivity_index:
+        local = {**inp.sensitivity_index,
+                 "studies": [{**st, "study": str(sdir / st["name"])} for st in inp.sensitivity_index["studies"]]}
+        write_readings(sdir, sens_stamp, local, inp, dest, sha, str(commit))
+    swap_in(tmp, dest)
+    if a.readme:
+        readme = Path(a.readme)
+        block = readme_block(a.profile, dest.as_posix(), stamp, T.table_i_grid(R.table_i(inp.eval_runs)), sens_stamp,
+                             findings_lines(inp))
+        readme.write_text(replace_block(readme.read_text(), block))
+    print(f"publish: {dest} rendered again (code commit {sha[:12]}, report code {str(commit)[:12]})")
+    return 0
+
+
+def findings_lines(inp: Any) -> list[str]:
+    """The README's verdict lines: the report's "What this reproduction finds", grouped by verdict.
+
+    ``inp``: the study's report inputs, or the directory to load them from; [] when its tables cannot be read
+    (a study published without the report's tables has no verdicts to show).
+    """
+    from armrepro.report import findings
+    from armrepro.report import inputs as I
+
+    try:
+        loaded = I.load(inp) if isinstance(inp, (str, Path)) else inp
+        return findings.brief(findings.compute(loaded))
+    except (I.MissingInputError, KeyError, ValueError):
+        return []
 
 
 def _pass_record(stamp: dict[str, Any], k: int) -> dict[str, Any]:

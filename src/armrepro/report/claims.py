@@ -46,6 +46,10 @@ Verdicts: "agrees", "differs", or "n/a (not enough data)". Tolerances (absolute 
 * coactivation distribution "left-skewed": the sample skewness of the number of active muscles
   per time step is < 0 in every HER condition x force with data (the paper gives no value; its
   12 % below 3 vs 38 % above 3 alone does not fix the sign);
+* HER against no HER (§III.A-C, §V), per algorithm x strength, on the fraction trained, the final success
+  and the plateau time (armrepro.report.comparisons: Fisher, Mann-Whitney, bootstrap; Holm across the 12
+  comparisons): agrees when the difference has the paper's sign (HER higher; HER's plateau earlier) with
+  Holm p < 0.05; differs when it is not significant or has the other sign;
 * extra training (§IV.A, the extra-training stage's table, n/a until it exists): borderline
   controllers reach a median final success >= 0.90 ("nearly 100 %"); failed controllers that
   "did not produce movement" gain at most 0.10 in median success ("did not improve"). A failed
@@ -63,7 +67,7 @@ import pandas as pd
 
 from armrepro import behaviour
 from armrepro.behaviour import BehaviourRule
-from armrepro.report import paper, results, stats
+from armrepro.report import comparisons, paper, results, stats
 from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import interval, num, pct
 
@@ -587,9 +591,29 @@ def _extra_training_claims(inp: ReportInputs) -> list[Claim]:
     ]
 
 
+_COMPARISON_LABEL = {"trained": "fraction of controllers trained", "final success": "final success",
+                     "plateau": "plateau time"}
+_COMPARISON_PAPER = {"trained": ("HER higher", "Table I, §III.A"), "final success": ("HER higher", "§III.B-C, Figs 3A/4A"),
+                     "plateau": ("HER earlier", "§III.B-C")}
+
+
+def _comparison_claims(inp: ReportInputs) -> list[Claim]:
+    """HER against no HER per algorithm x strength, as the paper's comparisons (armrepro.report.comparisons)."""
+    out = []
+    for c in comparisons.compare(inp.eval_runs, inp.eval_curves):
+        ok = None if c.verdict == comparisons.NA else c.verdict == comparisons.HOLDS
+        out.append(Claim(f"HER vs no HER: {_COMPARISON_LABEL[c.metric]} ({c.where})",
+                         f"paper: {_COMPARISON_PAPER[c.metric][0]}, {c.paper_her} vs {c.paper_no_her} "
+                         f"({_COMPARISON_PAPER[c.metric][1]})",
+                         f"{c.her} vs {c.no_her}; HER − no HER {c.effect_text()}; {c.verdict}",
+                         f"{comparisons.TESTS[c.metric]}; agrees when Holm p < {comparisons.ALPHA:g} with the "
+                         "paper's sign", verdict(ok)))
+    return out
+
+
 def evaluate_claims(inp: ReportInputs) -> list[Claim]:
     """Every textual claim of the paper with our value, the agreement rule and the verdict."""
-    return (_trained_claims(inp) + _final_claims(inp) + _curve_claims(inp) + _coactivation_claims(inp)
+    return (_trained_claims(inp) + _comparison_claims(inp) + _final_claims(inp) + _curve_claims(inp) + _coactivation_claims(inp)
             + _similar_claims(inp) + _shrink_claims(inp) + _behaviour_claims(inp) + _extra_training_claims(inp)
             + _cost_claims(inp))
 

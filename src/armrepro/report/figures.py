@@ -332,3 +332,41 @@ def backend_curves(main_bands: tuple[pd.DataFrame, pd.DataFrame], ref_bands: tup
     fig.suptitle("Training backends compared: median over seeds, band = 25th-75th percentile", fontsize=10)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
     return save(fig, path, dpi)
+
+
+@styled
+def readings_heatmap(rows: list[str], readings: list[str], moves: np.ndarray, agree: np.ndarray, path: Path,
+                     dpi: int = DPI) -> Path:
+    """Rows x readings: what each reading moves against its baseline (colour) and whether it agrees (mark).
+
+    ``moves``: +1 moved toward the paper (Holm p < 0.05), -1 away, 0 not moved, nan not measured;
+    ``agree``: 1 the reading's value agrees with the paper, 0 it differs, nan n/a.
+    """
+    from matplotlib.colors import ListedColormap
+
+    h = max(3.0, 0.28 * len(rows) + 2.4)
+    w = max(5.0, 0.42 * len(readings) + 3.6)
+    fig, ax = plt.subplots(figsize=(w, h))
+    cmap = ListedColormap(["#d6604d", "#f0f0f0", "#4daf4a"])  # away, not moved, toward
+    shown = np.ma.masked_invalid(moves)
+    cmap.set_bad("white")
+    ax.imshow(shown, cmap=cmap, vmin=-1.5, vmax=1.5, aspect="auto")
+    for i in range(len(rows)):
+        for j in range(len(readings)):
+            if np.isnan(moves[i, j]):
+                ax.text(j, i, "·", ha="center", va="center", fontsize=7, color="0.6")
+            elif not np.isnan(agree[i, j]):
+                ax.text(j, i, "✓" if agree[i, j] else "✗", ha="center", va="center", fontsize=8,
+                        color="black" if agree[i, j] else "0.35")
+    ax.set_xticks(range(len(readings)), readings, rotation=60, ha="right", fontsize=7.5)
+    ax.set_yticks(range(len(rows)), rows, fontsize=7.5)
+    ax.set_xticks(np.arange(-0.5, len(readings)), minor=True)
+    ax.set_yticks(np.arange(-0.5, len(rows)), minor=True)
+    ax.grid(which="minor", color="white", linewidth=1.2)
+    ax.grid(which="major", visible=False)
+    ax.tick_params(which="minor", length=0)
+    ax.set_title("Readings against the baseline of the same seeds: green = moved toward the paper, red = away "
+                 "(Holm p < 0.05),\ngrey = not moved, · = not measured; ✓ / ✗ = the reading's value agrees / "
+                 "differs with the paper", fontsize=8)
+    fig.tight_layout()
+    return save(fig, path, dpi)

@@ -137,6 +137,9 @@ class ReportInputs:
     robust_meta: dict[str, Any] | None = None  # meta.json of the robustness stage, None if not run
     compare_meta: dict[str, Any] | None = None  # meta.json of the backend-compare stage, None if not run
     sensitivity_index: dict[str, Any] | None = None  # index.json of the sensitivity stage, None if not run
+    #: set by ``publish --rerender``: the clean commit whose code the runs' fingerprint was matched to
+    #: ({"commit", "recorded_commit", "fingerprint", "how"}); None: the runs' recorded commit stands
+    provenance: dict[str, Any] | None = None
     #: unreadable inputs the report itself met (example-reach logs): {"stage", "run", "file", "reason"}
     bad_inputs_found: list[dict[str, str]] = field(default_factory=list)
 

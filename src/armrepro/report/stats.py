@@ -240,3 +240,65 @@ def plateau_shift_interval(minutes: Sequence[float], early: np.ndarray, late: np
         return (math.nan, math.nan)
     lo, hi = np.percentile(d, [50 * (1 - confidence), 50 * (1 + confidence)])
     return (float(lo), float(hi))
+
+
+def proportion_difference_interval(k1: int, n1: int, k2: int, n2: int,
+                                   confidence: float = 0.95) -> tuple[float, float]:
+    """Newcombe's hybrid score interval (his method 10) of k1/n1 - k2/n2, from the two Wilson intervals.
+
+    (nan, nan) when either group is empty. Unlike the Wald interval it stays inside [-1, 1] and is not
+    degenerate at 0/n or n/n, where Table I's cells often sit.
+    """
+    if n1 <= 0 or n2 <= 0:
+        return (math.nan, math.nan)
+    p1, p2 = k1 / n1, k2 / n2
+    l1, u1 = wilson_interval(k1, n1, confidence)
+    l2, u2 = wilson_interval(k2, n2, confidence)
+    d = p1 - p2
+    return (d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
+
+
+def bootstrap_p(draws: Sequence[float]) -> float:
+    """Two-sided bootstrap p of "the effect is 0" from bootstrap draws of the effect (NaNs dropped).
+
+    2 x the smaller of the shares of draws at or below 0 and at or above 0, each with the +1 correction
+    (so never 0); ties at 0 count on both sides; nan without a finite draw.
+    """
+    d = _finite(draws)
+    if d.size == 0:
+        return math.nan
+    below = (np.count_nonzero(d <= 0) + 1) / (d.size + 1)
+    above = (np.count_nonzero(d >= 0) + 1) / (d.size + 1)
+    return float(min(1.0, 2.0 * min(below, above)))
+
+
+def plateau_difference(minutes: Sequence[float], a: np.ndarray, b: np.ndarray, censor_at: float,
+                       fraction: float = 0.95, n_boot: int = 2000,
+                       seed: int = 0) -> tuple[float, float, float, float]:
+    """Plateau(a) - plateau(b) [min] of the median success curves of two run groups: (estimate, lo, hi, p).
+
+    ``a`` and ``b`` are (runs x checkpoints) success matrices on ``minutes``. A median curve that ends at 0
+    has no plateau (:func:`plateau_time`); it is censored at ``censor_at`` (a time after the training's
+    end: "not plateaued by the end"). The 95 % interval is the percentile bootstrap over runs (each group
+    resampled on its own), p the two-sided bootstrap p (:func:`bootstrap_p`). All nan when a group is empty.
+    """
+    t = np.asarray(minutes, dtype=float)
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.ndim != 2 or y.ndim != 2 or x.shape[0] == 0 or y.shape[0] == 0:
+        return (math.nan, math.nan, math.nan, math.nan)
+    order = np.argsort(t, kind="stable")
+    t, x, y = t[order], x[:, order], y[:, order]
+
+    def plateaus(curves: np.ndarray) -> np.ndarray:
+        out = _plateau_rows(t, curves, fraction)
+        return np.where(np.isfinite(out), out, censor_at)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN checkpoints
+        est = float(plateaus(np.nanmedian(x, axis=0)[None, :])[0] - plateaus(np.nanmedian(y, axis=0)[None, :])[0])
+        rng = np.random.default_rng(seed)
+        mx = np.nanmedian(x[rng.integers(0, x.shape[0], (n_boot, x.shape[0]))], axis=1)
+        my = np.nanmedian(y[rng.integers(0, y.shape[0], (n_boot, y.shape[0]))], axis=1)
+    d = plateaus(mx) - plateaus(my)
+    lo, hi = np.percentile(d, [2.5, 97.5])
+    return (est, float(lo), float(hi), bootstrap_p(d))

@@ -29,7 +29,9 @@ is the rows where the baseline agrees and the reading differs.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +47,7 @@ from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import interval, markdown, num, pct
 
 INDEX_FILE = "index.json"
+INDEX_DIR_KEY = "_read_from"  # set by read_index: the directory the index file was read from
 #: claims of the claims table that this section reports in detail, with intervals (rows above); every
 #: other claim gets a row of its own, the claims table's value and verdict
 DETAILED_CLAIMS = ("final success with HER", "final success without HER", "final time to target with HER",
@@ -72,9 +75,26 @@ class StudyResult:
     inputs: ReportInputs | None = None  # the study's tables (None for hand-made columns)
 
 
+@functools.lru_cache(maxsize=64)
+def _load_cached(study: str) -> ReportInputs:
+    return inputs.load(Path(study))
+
+
 def load_study(study: Path) -> ReportInputs:
-    """The tables of one sensitivity study (the main study's stages: :func:`armrepro.report.inputs.load`)."""
-    return inputs.load(study)
+    """The tables of one sensitivity study (the main study's stages: :func:`armrepro.report.inputs.load`).
+
+    Cached by path within a process: the report, its findings and the readings' effects read each study once.
+    """
+    return _load_cached(str(Path(study).resolve()))
+
+
+def study_dir(st: dict[str, Any], index: dict[str, Any]) -> Path:
+    """Where one study of ``index`` lives: its recorded directory (the stage's outputs), else the directory
+    named after it beside the index file (the published layout, ``results/<profile>/sensitivity/<name>/``)."""
+    recorded = Path(st["study"])
+    if (recorded / "eval").is_dir() or not index.get(INDEX_DIR_KEY):
+        return recorded
+    return Path(index[INDEX_DIR_KEY]) / str(st["name"])
 
 
 def _median_cell(values: np.ndarray, ok: bool | None, digits: int = 2, unit: str = "") -> Cell:
@@ -194,14 +214,17 @@ def read_index(path: Path) -> dict[str, Any] | None:
         data = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    return data if isinstance(data, dict) else None
+    if not isinstance(data, dict):
+        return None
+    data[INDEX_DIR_KEY] = str(Path(path).parent)
+    return data
 
 
 def compute(main: ReportInputs, index: dict[str, Any]) -> list[StudyResult]:
     """The main study's column, then one per study of the index (baseline first)."""
     cols = [StudyResult(f"main study ({len(main.eval_runs)} runs)", len(main.eval_runs), study_cells(main), main)]
     for st in index.get("studies", []):
-        inp = load_study(Path(st["study"]))
+        inp = load_study(study_dir(st, index))
         cols.append(StudyResult(str(st["name"]), len(inp.eval_runs), study_cells(inp), inp))
     return cols
 
@@ -253,11 +276,11 @@ def explanations(cols: Sequence[StudyResult], baseline: str = "baseline") -> lis
             if b.get(row, na).verdict == claims.DIFFERS and r.cells.get(row, na).verdict == claims.AGREES:
                 costs = [short_row(k) for k, v in b.items()
                          if v.verdict == claims.AGREES and r.cells.get(k, na).verdict == claims.DIFFERS]
-                fixes.append(f"`{r.name}` ({r.cells[row].text}" + (f"; but it breaks: {'; '.join(costs)}" if costs
-                                                                    else "; no agreeing row lost") + ")")
-        lines.append(f"- **{row}**: baseline {cell_.text}. "
-                     + ("Brought into agreement by " + ", ".join(fixes) + "." if fixes
-                        else "No measured reading brings it into agreement."))
+                fixes.append(f"  - `{r.name}`: {r.cells[row].text}" + (f"; but it breaks: {'; '.join(costs)}" if costs
+                                                                         else "; no agreeing row lost"))
+        lines.append(f"- **{short_row(row)}**: baseline {cell_.text}. "
+                     + ("Brought into agreement by:" if fixes else "No measured reading brings it into agreement."))
+        lines += fixes
     return lines
 
 
@@ -284,50 +307,157 @@ def ranking(cols: Sequence[StudyResult]) -> pd.DataFrame:
     return pd.DataFrame(rows).sort_values(["agrees", "differs"], ascending=[False, True], kind="stable")
 
 
-def section(main: ReportInputs, index: dict[str, Any] | None) -> list[str]:
-    """The markdown lines of the section (a note when the sensitivity stage did not run)."""
-    out = ["## Why our numbers differ: the readings measured", ""]
+NOT_AVAILABLE = ("Not available: the sensitivity stage did not run (params.yaml `sensitivity.n-seeds: 0`, the quick "
+                 "default). `dvc exp run -S profile=paper -S sensitivity.n-seeds=8` trains every reading of "
+                 "`conf/reading/` beside a baseline of the same budget; this section then shows which reading moves "
+                 "which number. A readings study run on its own and published beside this report "
+                 "(`python -m armrepro.publish --sensitivity-only`) is `sensitivity/why.md` in the directory of the "
+                 "published report (`results/<profile>/`), with the same table and this study as its main column.")
+HEATMAP = "readings_effects.png"
+MAX_STUDY_COLUMNS = 8  # values tables are split so that no table is wider than 1 + this many columns
+
+
+def reading_legend(name: str) -> str:
+    """One line on what a reading changes and the sentence of the paper it reads, from its config's header.
+
+    A combination (``a+b``, or the stage's ``combination a+b``) names its parts.
+    """
+    from importlib import resources
+
+    core = name.removeprefix("combination ").strip()
+    if "+" in core:
+        return "together: " + " + ".join(f"`{p}`" for p in core.split("+"))
+    try:
+        text = (resources.files("armrepro.conf") / "reading" / f"{core}.yaml").read_text()
+    except (FileNotFoundError, OSError):
+        return "(no config found)"
+    words = " ".join(ln.lstrip("#").strip() for ln in text.splitlines()
+                     if ln.startswith("#") and "@package" not in ln)
+    for lead in (f'Reading "{core}":', f'Reading "{core}".', f'Reading "{core}"'):
+        words = words.removeprefix(lead).strip()
+    cut = words.find(". ", 200)
+    return words if cut < 0 or len(words) <= 320 else words[:cut + 1]
+
+
+def baseline_check(main: ReportInputs, base: StudyResult | None) -> str:
+    """Whether the readings study's baseline runs equal the main study's of the same seeds (final evaluation)."""
+    if base is None or base.inputs is None:
+        return "The readings study has no baseline of its own: every reading is set against the main study's runs."
+    from armrepro.report import effects
+
+    b = base.inputs.eval_runs
+    m = effects.restrict_runs(main.eval_runs, effects.keys_of(base.inputs))
+    keys = ["condition", "strength", "seed"]
+    j = b.merge(m, on=keys, suffixes=("_b", "_m"))
+    same = ((j["fraction_success_b"].astype(float) == j["fraction_success_m"].astype(float))
+            & ((j["ttt_median_b"].astype(float) == j["ttt_median_m"].astype(float))
+               | (j["ttt_median_b"].isna() & j["ttt_median_m"].isna())))
+    return (f"The readings study's `baseline` ({len(b)} runs) and the main study agree run for run on all {len(j)} "
+            "runs they share (final success and time to target), so each reading is set against the main study's "
+            "runs of its own seeds and strengths." if len(j) == len(b) and bool(same.all()) else
+            f"The readings study's `baseline` differs from the main study on {int((~same).sum())} of the {len(j)} "
+            "runs they share: each reading is still set against the main study's runs of its own seeds.")
+
+
+def _readings(cols: Sequence[StudyResult]) -> list[StudyResult]:
+    return [c for c in cols if not c.name.startswith("main study") and c.name != "baseline" and c.inputs is not None]
+
+
+def section(main: ReportInputs, index: dict[str, Any] | None, figures_dir: Path | None = None,
+            doc_dir: Path | None = None, dpi: int = 110, detail: bool = True,
+            heading: str = "## Why our numbers differ: the readings measured") -> list[str]:
+    """The markdown lines of the section (a note when the sensitivity stage did not run).
+
+    Opens with the heatmap of what each reading moves (written into ``figures_dir``, linked from ``doc_dir``;
+    left out without them), then one line per reading, the verdicts, and with ``detail`` every row of every
+    reading (tables of at most 1 + MAX_STUDY_COLUMNS columns).
+    """
+    from armrepro.report import effects, figures, findings
+
+    out = [heading, ""]
     if not index or not index.get("studies"):
-        out += ["Not available: the sensitivity stage did not run (params.yaml `sensitivity.n-seeds: 0`, the quick "
-                "default). `dvc exp run -S profile=paper -S sensitivity.n-seeds=8` trains every reading of "
-                "`conf/reading/` beside a baseline of the same budget; this section then shows which reading moves "
-                "which number. A readings study run on its own and published beside this report "
-                "(`python -m armrepro.publish --sensitivity-only`) is `sensitivity/why.md` in the directory of the "
-                "published report (`results/<profile>/`), with the same table and this study as its main column.", ""]
-        return out
+        return out + [NOT_AVAILABLE, ""]
     cols = compute(main, index)
-    rows = list(dict.fromkeys(k for c in cols for k in c.cells))
-    budgets = "; ".join(f"{st.get('name')}: {study_budget(st.get('overrides') or [], st.get('parts'))}"
-                        for st in index.get("studies", []))
-    out += ["Each reading of `conf/reading/` (docs/fidelity.md) was trained beside a baseline that covers every "
-            f"reading's budget (seeds 0 … n−1 per condition, at the strengths given: {budgets}), and evaluated by "
-            "the main study's stages. A cell is our value with its 95 % interval and the verdict against the paper (rules: the "
-            "claims section; intervals: Wilson for counts, the distribution-free interval of the median for "
-            "medians). The main study's column holds all its runs. Rows pooled over a study's runs (coactivation, "
-            "the failure mode) are given per strength, so that studies of other strengths stay comparable; the "
-            "\"claim:\" rows are the claims table's, over all of a study's runs.", ""]
-    headers = ["row"] + [c.name for c in cols]
-    body = []
-    for row in rows:
-        body.append([row] + [f"{c.cells[row].text} — {c.cells[row].verdict}" if row in c.cells else "—"
-                             for c in cols])
-    out += [markdown(headers, body, compact=True), ""]  # wide: 16+ columns of long cells
-    out += ["### What each reading explains, and what it costs", ""]
-    lines = explanations(cols)
-    out += (lines or ["The baseline of the sensitivity study differs from the paper on no row it measures."]) + [""]
-    rank = ranking(cols)
-    common = common_strengths(cols)
-    out += ["### Readings ranked by rows in agreement", ""]
-    if any(strengths_of(c.inputs) != common for c in cols[1:] if c.inputs is not None):
-        out += [f"Counted on every study's runs at {', '.join(pct(s) for s in common)}, the strengths all studies "
-                "have (a study with a larger budget is counted on that part of it; its runs column counts them all).",
-                ""]
-    out += [
-            markdown(["study", "agrees", "differs", "n/a", "runs"], rank.itertuples(index=False, name=None)), ""]
+    base = next((c for c in cols if c.name == "baseline"), None)
+    readings = _readings(cols)
+    per = {c.name: effects.reading_effects(main, c.inputs) for c in readings if c.inputs is not None}
+    budgets = {str(st.get("name")): study_budget(st.get("overrides") or [], st.get("parts"))
+               for st in index.get("studies", [])}
+    rows, names, moves, agree = effects.matrix(per)
+    if figures_dir is not None and doc_dir is not None and rows:
+        path = figures.readings_heatmap(rows, names, moves, agree, Path(figures_dir) / HEATMAP, dpi)
+        rel = Path(os.path.relpath(path, doc_dir)).as_posix()
+        out += [f"![What each reading moves]({rel})", ""]
+    out += [f"Each reading of `conf/reading/` (docs/fidelity.md) was trained on the budget named below and evaluated "
+            "by the main study's stages. " + baseline_check(main, base) + " A reading **moves** a row when the "
+            f"difference is significant (Holm p < {effects.ALPHA:g} within the reading; tests: Fisher for Table I, Mann-Whitney U with the Hodges-Lehmann shift for medians), toward the paper "
+            "when its value lies nearer the paper's than the baseline's does. Rows pooled over time steps "
+            "(coactivation, the failure mode) have no test and are shown in the detail only.", ""]
+    out += ["### The readings", ""]
+    out += [f"- `{c.name}` ({budgets.get(c.name, '?')}): {reading_legend(c.name)}" for c in readings]
+    out += [""]
+    out += ["### What each reading moves", ""]
+    rank = effects.ranking(per)
+    out += [markdown(["reading", "toward the paper", "away", "rows tested", "moved toward", "moved away"],
+                     rank.itertuples(index=False, name=None)), ""]
+    out += _findings_by_study(cols)
     entry = next((st for st in index.get("studies", []) if st.get("combination")), None)
     combo = next((c for c in cols if entry and c.name == entry["name"]), None)
-    out += combination_lines(main, cols, entry, combo.inputs if combo else None)
+    out += combination_lines(main, cols, entry, combo.inputs if combo else None, per.get(entry["name"]) if entry else None)
+    if not detail:
+        return out
+    out += ["### Detail: each reading against the baseline of its seeds", ""]
+    for c in readings:
+        out += [f"#### `{c.name}` ({budgets.get(c.name, '?')})", "",
+                markdown(["row", "baseline", "reading", "reading − baseline [95 % CI], Holm p", "moves", "vs paper"],
+                         effects.detail_rows(per.get(c.name, []))), ""]
+    out += ["### Detail: every row of every study", "",
+            "A cell is the study's value with its 95 % interval and the verdict against the paper (rules: the "
+            "claims section; intervals: Wilson for counts, the distribution-free interval of the median for "
+            "medians). The main study's column holds all its runs. Rows pooled over a study's runs (coactivation, "
+            "the failure mode) are given per strength; the \"claim:\" rows are the claims table's, over all of "
+            "a study's runs.", ""]
+    all_rows = list(dict.fromkeys(k for c in cols for k in c.cells))
+    valued = [r for r in all_rows if not r.startswith("claim: ")]
+    claimed = [r for r in all_rows if r.startswith("claim: ")]
+    for i in range(0, len(cols), MAX_STUDY_COLUMNS):
+        chunk = cols[i:i + MAX_STUDY_COLUMNS]
+        body = [[row] + [f"{c.cells[row].text} — {c.cells[row].verdict}" if row in c.cells else "—"
+                         for c in chunk] for row in valued]
+        out += [f"Values, studies {i + 1}-{i + len(chunk)} of {len(cols)}:", "",
+                markdown(["row"] + [c.name for c in chunk], body, compact=True), ""]
+    if claimed:
+        out += ["The other claims of the claims table, verdict only (each study's values: its own report's claims "
+                "table, computed from `<study>/`):", ""]
+        for i in range(0, len(cols), MAX_STUDY_COLUMNS):
+            chunk = cols[i:i + MAX_STUDY_COLUMNS]
+            body = [[short_row(row).removeprefix("claim: ")] + [c.cells[row].verdict.split(" (")[0] if row in c.cells
+                                                                 else "—" for c in chunk] for row in claimed]
+            out += [f"Claims, studies {i + 1}-{i + len(chunk)} of {len(cols)}:", "",
+                    markdown(["claim"] + [c.name for c in chunk], body, compact=True), ""]
+    out += ["### Where the baseline differs: the readings that agree there, and what they cost", ""]
+    lines = explanations(cols)
+    out += (lines or ["The baseline of the sensitivity study differs from the paper on no row it measures."]) + [""]
     return out
+
+
+def _findings_by_study(cols: Sequence[StudyResult]) -> list[str]:
+    """The headline findings' verdicts per study (rows: studies; columns: the eight findings)."""
+    from armrepro.report import findings
+
+    studies = [c for c in cols if c.inputs is not None]
+    if not studies:
+        return []
+    keys = [k for k, *_ in findings.SPECS]
+    body = []
+    for c in studies:
+        fs = {f.key: f.verdict for f in findings.compute(c.inputs)}
+        body.append([f"`{c.name}`"] + [fs.get(k, "n/a") for k in keys])
+    legend = "; ".join(f"**{k}** = {claim}" for k, claim, *_ in findings.SPECS)
+    return ["### The headline findings under each reading", "",
+            "The verdicts of \"What this reproduction finds\" computed on each study's own runs (a study of "
+            f"fewer seeds or one strength is judged on the cells it has; its tests have less power). {legend}.", "",
+            markdown(["study"] + keys, body), ""]
 
 
 def same_code_scale(main_col: StudyResult, base: StudyResult | None) -> list[str]:
@@ -348,7 +478,8 @@ def same_code_scale(main_col: StudyResult, base: StudyResult | None) -> list[str
 
 
 def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: dict[str, Any] | None,
-                      combo_inp: ReportInputs | None, baseline: str = "baseline") -> list[str]:
+                      combo_inp: ReportInputs | None, effs: Sequence[Any] | None = None,
+                      baseline: str = "baseline") -> list[str]:
     """The combination study (index ``entry``, its tables ``combo_inp``) beside the main study (``cols[0]``)."""
     out = ["### The best combination, on the whole grid", ""]
     if entry is None or combo_inp is None:
@@ -367,11 +498,20 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
     body = [[pct(a.strength), a.condition, f"{a.k}/{a.n} {interval(a.ci_lo, a.ci_hi)}",
              f"{b.k}/{b.n} {interval(b.ci_lo, b.ci_hi)}", f"{a.paper_k}/{a.paper_n}"]
             for a, b in zip(t_main.itertuples(index=False), t_combo.itertuples(index=False))]
+    from armrepro.report import effects
+
+    effs = list(effs or [])
+    toward = [e.row for e in effs if e.move == effects.TOWARD]
+    away = [e.row for e in effs if e.move == effects.AWAY]
+    verdict = (f"Against the main study's runs of the same seeds it moves {len(toward)} of {len(effs)} tested rows "
+               f"toward the paper ({'; '.join(toward) or 'none'}) and {len(away)} away ({'; '.join(away) or 'none'})."
+               if effs else "")
     return out + [
-        f"`{entry['name']}` ({combo.n_runs} runs) agrees with the paper on {n_combo} of the {len(both)} rows both "
-        f"studies measure; the main study (the current default) on {n_main}.", "",
-        "- It brings into agreement: " + ("; ".join(gained) or "nothing") + ".",
-        "- It loses: " + ("; ".join(lost) or "nothing") + ".", "",
+        *([verdict, ""] if verdict else []),
+        f"By verdicts alone, `{entry['name']}` ({combo.n_runs} runs) agrees with the paper on {n_combo} of the "
+        f"{len(both)} rows both studies measure; the main study (the current default) on {n_main}.", "",
+        "- It brings into agreement: " + ("; ".join(short_row(k) for k in gained) or "nothing") + ".",
+        "- It loses: " + ("; ".join(short_row(k) for k in lost) or "nothing") + ".", "",
         *scale,
         "Table I, trained k/n with the Wilson 95 % interval:", "",
         markdown(["force", "condition", "main study (default)", entry["name"], "paper"], body), "",
@@ -379,5 +519,6 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
         "default\"); the old default stays one override away.", ""]
 
 
-__all__ = ["Cell", "StudyResult", "combination_lines", "common_strengths", "compute", "explanations", "load_study",
-           "ranking", "read_index", "restrict", "same_code_scale", "section", "strengths_of", "study_cells"]
+__all__ = ["Cell", "INDEX_DIR_KEY", "StudyResult", "baseline_check", "combination_lines", "common_strengths", "compute",
+           "explanations", "load_study", "ranking", "read_index", "reading_legend", "restrict", "same_code_scale",
+           "section", "strengths_of", "study_cells", "study_dir"]
