@@ -186,7 +186,11 @@ def test_published_report_and_why_md_agree_with_the_committed_tables() -> None:
     for f in findings.compute(load(PUBLISHED)):
         row = next(line for line in sec.splitlines() if line.startswith(f"| {f.claim} "))
         assert f"**{f.verdict}**" in row, f.key
-    assert "-dirty" not in text and "Not available: the sensitivity stage did not run" not in text
+    row = next(line for line in section(text, "## Run set").splitlines() if line.startswith("| git commit"))
+    commit = re.search(r"`([0-9a-f]{40})`", row)
+    assert commit and "clean" in row  # the code is a clean commit's; a dirty tree is only quoted as the runs' record
+    assert text.count("-dirty") == row.count("-dirty") <= 1 and "the runs recorded" in row
+    assert "Not available: the sensitivity stage did not run" not in text
     why_md = (PUBLISHED / "sensitivity" / "why.md").read_text()
     first_block = why_md.split("\n\n")[2]
     assert first_block.startswith("![What each reading moves]")

@@ -142,8 +142,9 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
         out += ["_Metadata files not found (fields shown as n/a): "
                 + ", ".join(f"`{_rel(Path(p), report_dir)}`" for p in inp.missing_meta) + "._", ""]
     if versions:
+        shown = {k: v for k, v in versions.items() if not (inp.provenance and k == "git_commit")}  # in the row above
         out += ["Library versions (evaluate stage):", "",
-                T.markdown(["library", "version"], [[k, str(versions[k])] for k in sorted(versions)]), ""]
+                T.markdown(["library", "version"], [[k, str(shown[k])] for k in sorted(shown)]), ""]
     return out
 
 
