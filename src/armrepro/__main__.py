@@ -9,6 +9,9 @@
 Each job trains into ``outputs/runs/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``
 (see ``armrepro.runs.layout``); a finished job with the same config and code is skipped, a crashed
 one resumes from its last checkpoint, a stale one (other code) is retrained unless keep_stale=true.
+Each run is locked while a job trains it (``armrepro.runs.locked``): a run another process holds is
+skipped and said so, and the command exits with status 3 (:data:`HELD_ELSEWHERE`) when such a run is
+still unfinished at its end.
 An unknown key or choice, or a value outside its range, ends with one ``error: ...`` line and exit
 status 1 before anything is written (:func:`precheck`).
 """
@@ -21,6 +24,7 @@ import os
 import sys
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -28,6 +32,9 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from armrepro.config import CONFIG_NAME, Backend, normalize_overrides, to_config
+
+#: exit status of a command that left runs to another process which had not finished them at its end
+HELD_ELSEWHERE = 3
 
 
 @hydra.main(version_base="1.3", config_path="pkg://armrepro.conf", config_name=CONFIG_NAME)
@@ -38,9 +45,12 @@ def main(cfg: DictConfig) -> float:
     ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1); a
     single run has been checked by :func:`precheck` already, a sweep's jobs are checked here.
     With ``backend=batched`` the seed=0 job trains the condition's seeds and the others only say so
-    (a seed >= profile.n_seeds is a ConfigError); they write nothing.
+    (a seed >= profile.n_seeds is a ConfigError); they write nothing. Runs another process holds
+    are skipped (``armrepro.runs.locked``); NaN when nothing was trained or skipped as done.
     """
-    from armrepro.runs.driver import condition_configs, train_runs
+    from armrepro.runs.driver import condition_configs
+    from armrepro.runs.locked import train_locked
+    from armrepro.runs.progress import note_elsewhere
 
     c = to_config(cfg)
     multirun = HydraConfig.get().mode == RunMode.MULTIRUN
@@ -53,7 +63,10 @@ def main(cfg: DictConfig) -> float:
         cfgs = condition_configs(c)
     else:
         cfgs = [c]
-    results = train_runs(cfgs, progress=progress)
+    results, elsewhere = train_locked(cfgs, progress=progress)
+    note_elsewhere(elsewhere)
+    if not results:
+        return float("nan")
     return float(sum(r["fraction_success"] for r in results) / len(results))
 
 
@@ -105,8 +118,10 @@ def cli(argv: Sequence[str] | None = None) -> None:
     """``python -m armrepro [overrides]``: run the Hydra app on ``argv`` (default ``sys.argv[1:]``).
 
     A user error found before the run (see :func:`precheck`) ends with one ``error: ...`` line on
-    stderr and exit status 1.
+    stderr and exit status 1; runs left to another process and unfinished at the end, with status 3.
     """
+    from armrepro.runs.progress import reset_elsewhere, unfinished_elsewhere
+
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
     args = normalize_overrides(sys.argv[1:] if argv is None else argv)
@@ -116,10 +131,19 @@ def cli(argv: Sequence[str] | None = None) -> None:
         sys.exit(1)
     sys.argv = [sys.argv[0], *args]
     _show_schema_warning_once()
+    reset_elsewhere()
     try:
         main()
     except BrokenPipeError:  # `python -m armrepro --help | head`: the reader left, not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    held = unfinished_elsewhere()
+    if held:
+        seeds = ", ".join(f"{Path(d['run_dir']).relative_to(Path(d['run_dir']).parents[3])} ({d['holder']})"
+                          for d in held[:20])
+        print(f"[armrepro] {len(held)} run(s) were being trained by another process and are still unfinished: "
+              f"{seeds}{' ...' if len(held) > 20 else ''}; rerun this command once they end (finished runs "
+              f"are skipped)", file=sys.stderr)
+        sys.exit(HELD_ELSEWHERE)
 
 
 def _show_schema_warning_once() -> None:

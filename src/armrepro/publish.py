@@ -10,7 +10,8 @@ them: git commit, profile, backend, the code fingerprint of the runs, machine an
 ``--readme`` the block between ``<!-- results:begin -->`` and ``<!-- results:end -->`` of that
 file gets the headline Table I and the link.
 
-It refuses (exit 1, saying why) when the study is partial or holds stale runs, when the runs were
+It refuses (exit 1, saying why) when the study is partial or holds stale runs, when a run of the study is
+being trained now (its run lock is held: ``armrepro.runs.lock``), when the runs were
 trained by other code than the current one, when the working tree has uncommitted changes to
 the code or configuration (the stamp's commit would then not be the code that ran), or when
 params.yaml names another profile: the published results are always those of a full run of the
@@ -203,6 +204,18 @@ def replace_block(text: str, block: str) -> str:
     return text.rstrip() + "\n\n" + block + "\n"
 
 
+def runs_being_written(trees: list[Path]) -> list[str]:
+    """The problem (one entry, or none) of runs under ``trees`` that a process is training now, naming them."""
+    from armrepro.runs.lock import describe_held, locked_runs
+
+    held = [(rd, h) for t in trees for rd, h in locked_runs(t)]
+    if not held:
+        return []
+    lines = [describe_held(rd.as_posix(), h) for rd, h in held[:10]] + (["..."] if len(held) > 10 else [])
+    return [f"{len(held)} run(s) are being trained now, so the tables may not hold their final results: wait for "
+            "the training to end and rerun the pipeline:\n    " + "\n    ".join(lines)]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     ap = argparse.ArgumentParser(prog="python -m armrepro.publish", description=__doc__.split("\n\n")[0])
@@ -240,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     commit, dirty = git_state(Path.cwd())
     fp = code_fingerprint()["id"]
     why = problems(study, eval_meta, fp, [] if a.allow_dirty else dirty)
+    why += runs_being_written([Path(a.outputs) / "runs" / a.profile / a.backend,
+                               Path(a.sensitivity_root) / a.profile / a.backend])
     params = Path("params.yaml")
     changes = params_changes(Path.cwd(), params) if params.is_file() else {}
     ran = (yaml.safe_load(params.read_text()) or {}).get("profile") if params.is_file() else a.profile
@@ -460,6 +475,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     commit, dirty = git_state(Path.cwd())
     fp = code_fingerprint()["id"]
     why_not = sensitivity_problems(index, index_path, main_stamp, main_dest, fp, [] if a.allow_dirty else dirty)
+    why_not += runs_being_written([Path(a.sensitivity_root) / a.profile / a.backend])
     old_index, old_stamp = None, None
     if a.merge:
         old_index, old_stamp = why.read_index(dest / "index.json"), I.read_meta(dest / "stamp.json")

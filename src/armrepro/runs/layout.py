@@ -26,6 +26,7 @@ TRAIN_LOG_FILE = "train.log"
 CHECKPOINT_DIR = "checkpoints"
 FINAL_STATE_DIR = "final_state"  # the training state at the end (extra training resumes from it)
 VARIANT_FILE = "variant.json"
+LOCK_FILE = "run.lock"  # held while a process trains the run (armrepro.runs.lock); removed when it ends
 
 _RUN_RE = re.compile(r"algo=(?P<algo>[^/]+)/her=(?P<her>True|False)/strength=(?P<strength>[^/]+)/seed=(?P<seed>\d+)$")
 

@@ -12,6 +12,10 @@ What the parent reads, never writes: each run's ``done.json`` (finished) and the
 ``learning_curve.csv`` (env steps reached at the last evaluation). Nothing here is part of a
 run's identity, and no stage reads the markers.
 
+A job that skips runs another process holds (:mod:`armrepro.runs.locked`) lists them in
+``job_<n>.elsewhere``; the summary counts them as "running elsewhere", and the command exits with
+status 3 when any is still unfinished at the sweep's end (:func:`unfinished_elsewhere`).
+
 The numbers are plain functions (:func:`eta_seconds`, :func:`format_duration`,
 :func:`status_line`): the ETA is the cost-weighted work left (``armrepro.runs.schedule.job_cost``)
 divided by the cost-weighted rate measured so far in this sweep.
@@ -20,6 +24,7 @@ divided by the cost-weighted rate measured so far in this sweep.
 from __future__ import annotations
 
 import atexit
+import json
 import os
 import shutil
 import sys
@@ -80,11 +85,13 @@ def format_rate(steps_per_s: float) -> str:
 
 
 def status_line(runs_done: int, runs_total: int, skipped: int, failed: int, running: Sequence[str],
-                steps_per_s: float | None, elapsed_s: float, eta_s: float | None) -> str:
-    """The one progress line: runs done of total, failures, what runs, speed, elapsed and ETA."""
+                steps_per_s: float | None, elapsed_s: float, eta_s: float | None, elsewhere: int = 0) -> str:
+    """The one progress line: runs done of total, failures, runs held by other processes, what runs, speed, ETA."""
     parts = [f"sweep: {runs_done}/{runs_total} runs done" + (f" ({skipped} skipped)" if skipped else "")]
     if failed:
         parts[0] += f", {failed} job(s) failed"
+    if elsewhere:
+        parts[0] += f", {elsewhere} running elsewhere"
     if running:
         parts.append("running " + ", ".join(running))
     if steps_per_s is not None:
@@ -201,6 +208,8 @@ class Snapshot:
     steps_gained: int
     eta_s: float | None
     finished_labels: list[str]
+    elsewhere: int = 0  # unfinished runs this sweep skipped because another process holds them
+    by_other: int = 0  # runs this sweep skipped as held elsewhere that the other process has finished
 
 
 class _ClearLineStream:
@@ -296,8 +305,9 @@ class SweepProgress(Callback):
                     ended[int(mp.stem.split("_")[1])] = mp.read_text().strip()
                 except (OSError, ValueError):
                     continue
+        held = {d["run_dir"] for d in elsewhere_in(markers)} if markers else set()
         costs, fr, fr0, running, finished_labels = [], [], [], [], []
-        done = total = skipped = failed_runs = gained = 0
+        done = total = skipped = failed_runs = gained = elsewhere = by_other = 0
         for p in plans:
             job_fr, job_fr0, job_cost, pending_runs = [], [], 0.0, 0
             cost_per_run = p.cost / max(1, len(p.run_dirs))
@@ -306,6 +316,13 @@ class SweepProgress(Callback):
                 if sk:
                     done += 1
                     skipped += 1
+                    continue
+                if str(rd) in held:  # another process trains it: neither this sweep's work nor a failure
+                    if run_finished(rd, h):
+                        done += 1
+                        by_other += 1
+                    else:
+                        elsewhere += 1
                     continue
                 pending_runs += 1
                 job_cost += cost_per_run
@@ -336,7 +353,8 @@ class SweepProgress(Callback):
         elapsed = time.perf_counter() - st["t0"]
         failed_jobs = sum(1 for s in ended.values() if s != "COMPLETED")
         eta = eta_seconds(costs, fr, fr0, elapsed, st["n_parallel"]) if costs else 0.0
-        return Snapshot(done, total, skipped, failed_jobs, failed_runs, running, gained, eta, finished_labels)
+        return Snapshot(done, total, skipped, failed_jobs, failed_runs, running, gained, eta, finished_labels,
+                        elsewhere, by_other)
 
     def _line(self, snap: Snapshot) -> str:
         st = self._parent_state
@@ -344,7 +362,7 @@ class SweepProgress(Callback):
         elapsed = time.perf_counter() - st["t0"]
         rate = snap.steps_gained / elapsed if elapsed > 0 and snap.steps_gained > 0 else None
         return status_line(snap.runs_done, snap.runs_total, snap.skipped, snap.failed_jobs, snap.running,
-                           rate, elapsed, snap.eta_s)
+                           rate, elapsed, snap.eta_s, snap.elsewhere)
 
     def _poll_loop(self) -> None:
         st = self._parent_state
@@ -383,12 +401,16 @@ class SweepProgress(Callback):
             snap = None
         if self.live:
             stream.write("\r\x1b[K")
+        if self.markers:  # the runs other processes held, for the command's exit status (unfinished_elsewhere)
+            _elsewhere.extend(elsewhere_in(Path(self.markers)))
         if snap is not None:
-            trained = snap.runs_done - snap.skipped
+            trained = snap.runs_done - snap.skipped - snap.by_other
             failed = (f"{_n(snap.failed_runs, 'run')} failed ({_n(snap.failed_jobs, 'job')}: see the errors above)"
                       if snap.failed_jobs else "none failed")
+            other = f", {snap.by_other} trained by another process" if snap.by_other else ""
+            held = f", {snap.elsewhere} running elsewhere" if snap.elsewhere else ""
             msg = (f"sweep {how}: {snap.runs_done}/{snap.runs_total} runs done ({trained} trained, "
-                   f"{snap.skipped} finished earlier), {failed}, wall time {format_duration(elapsed)}")
+                   f"{snap.skipped} finished earlier{other}){held}, {failed}, wall time {format_duration(elapsed)}")
         else:
             msg = f"sweep {how}, wall time {format_duration(elapsed)}"
         stream.write(f"[armrepro] {msg}\n")
@@ -405,6 +427,8 @@ class SweepProgress(Callback):
         if num is None:
             return
         _touch(Path(self.markers) / f"job_{int(num)}.start", str(os.getpid()))
+        global _job
+        _job = (Path(self.markers), int(num))
         if self.clear_job_lines and not isinstance(sys.stderr, _ClearLineStream):
             sys.stderr = _ClearLineStream(sys.stderr)  # type: ignore[assignment]
 
@@ -417,6 +441,60 @@ class SweepProgress(Callback):
             return
         status = getattr(getattr(job_return, "status", None), "name", "COMPLETED")
         _touch(Path(self.markers) / f"job_{int(num)}.end", str(status))
+        global _job
+        _job = None
+
+
+# --- runs held by other processes (armrepro.runs.locked) -----------------------------------------
+_job: tuple[Path, int] | None = None  # this process's sweep job: (marker directory, job number)
+_elsewhere: list[dict[str, Any]] = []  # runs skipped as held elsewhere: a single run's, or a sweep's at its end
+
+
+def note_elsewhere(runs: Sequence[Any]) -> None:
+    """Record the runs (``locked.Elsewhere``) this process skipped because another process holds them.
+
+    In a sweep's job they go to the job's marker (``job_<n>.elsewhere``) for the parent's summary;
+    in a single run, to this process's list (:func:`unfinished_elsewhere`).
+    """
+    items = [r.as_dict() for r in runs]
+    if not items:
+        return
+    if _job is None:
+        _elsewhere.extend(items)
+        return
+    markers, num = _job
+    path = markers / f"job_{num}.elsewhere"
+    _touch(path, json.dumps(_read_list(path) + items))
+
+
+def elsewhere_in(markers: Path) -> list[dict[str, Any]]:
+    """Every run the jobs of a sweep (marker directory ``markers``) found held by another process."""
+    return [d for p in sorted(markers.glob("job_*.elsewhere")) for d in _read_list(p)]
+
+
+def unfinished_elsewhere() -> list[dict[str, Any]]:
+    """The runs this command skipped as held by another process that are still unfinished (once each)."""
+    seen: dict[str, dict[str, Any]] = {}
+    for d in _elsewhere:
+        if d["run_dir"] not in seen and not run_finished(Path(d["run_dir"]), d["config_hash"]):
+            seen[d["run_dir"]] = d
+    return list(seen.values())
+
+
+def reset_elsewhere() -> None:
+    """Forget the runs recorded as held elsewhere (a new command in this process)."""
+    global _job
+    _job = None
+    _elsewhere.clear()
+
+
+def _read_list(path: Path) -> list[dict[str, Any]]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    return [d for d in data if isinstance(d, dict) and "run_dir" in d and "config_hash" in d] \
+        if isinstance(data, list) else []
 
 
 def _n(n: int, word: str) -> str:
@@ -438,12 +516,15 @@ __all__ = [
     "Snapshot",
     "SweepProgress",
     "curve_step",
+    "elsewhere_in",
     "eta_seconds",
     "format_duration",
     "format_rate",
+    "note_elsewhere",
     "plan_jobs",
     "run_finished",
     "status_line",
     "submitit_log_hint",
     "sweep_job_overrides",
+    "unfinished_elsewhere",
 ]

@@ -15,6 +15,8 @@ Inputs are checked and outputs replaced as in the evaluate stage (``--allow-bad-
 
 from __future__ import annotations
 
+import sys
+
 from armrepro import tables
 from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_runs
@@ -42,7 +44,9 @@ def main(argv: list[str] | None = None) -> None:
                                        f"backend={a.backend}", f"out_root={root.as_posix()}", *a.override])
     st = split_finished(grid)
     finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
-    missing = st.missing + ([] if a.keep_stale else st.stale)
+    missing = st.missing + st.locked + ([] if a.keep_stale else st.stale)
+    for r, why in st.locked:  # being trained now: never read, left out like a missing run
+        print(f"backend-compare: {r.key.relpath}: {why}; left out", file=sys.stderr)
     study = study_of(a)
     with staged(at(tables.COMPARE_DIR, study)) as (out,):
         results, bad = evaluate_runs("backend-compare", finished, out, tables.COMPARE_DIR,

@@ -152,7 +152,8 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
                 overrides: list[str] | None = None, keep_stale: bool = False) -> "Selection":
     """The runs a stage uses: the finished runs of the study's grid (stale ones only with ``keep_stale``).
 
-    Exits naming the runs when some are missing (unless ``allow_partial``) or stale (unless
+    Exits naming the runs when some are being trained now (their directories are locked; with
+    ``allow_partial`` they are left out), missing (unless ``allow_partial``) or stale (unless
     ``keep_stale``), and with one line when the study's runs directory does not exist at all.
     """
     grid = expand_grid(profile, grid_overrides(outputs, profile, backend, list(overrides or [])))
@@ -162,9 +163,14 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
         sys.exit(f"{stage}: no runs of profile '{profile}' (backend {backend}) under {root}: that directory does "
                  f"not exist.\nTrain them first (python -m armrepro -m profile={profile} backend={backend}, or "
                  "dvc repro), or pass --outputs for another outputs root.")
+    locked = [f"{r.key.relpath}: {why}" for r, why in st.locked]
     missing = [f"{r.key.relpath}: {why}" for r, why in st.missing]
     stale = [f"{r.key.relpath}: {why}" for r, why in st.stale]
     head = f"{stage}: <n> of {len(grid)} runs of profile '{profile}' under {root}"
+    _refuse_or_go_on(head + " are being trained now (a process holds their run lock)", locked, allow_partial,
+                     "Wait for that training to end (or stop it), then rerun this stage; --allow-partial leaves "
+                     "them out.", "--allow-partial: continuing without them")
+    missing += locked
     _refuse_or_go_on(head + " are stale (the code changed since they were trained)", stale, keep_stale,
                      f"Retrain them (python -m armrepro -m profile={profile}, or dvc repro) or pass --keep-stale "
                      "(pipeline.keep-stale) to use them, labelled stale.", "--keep-stale: using them, labelled stale")

@@ -4,18 +4,19 @@ The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/grid.yam
 internal sweeper API; hydra-core is pinned < 1.4), so a stage reports on exactly the runs the
 profile trains, in the directories the run driver puts them in (backend and variant included).
 A finished run whose config hash or code fingerprint differs from what the current code gives is
-*stale*: stages refuse it unless told to accept it.
+*stale*: stages refuse it unless told to accept it. A run whose directory is locked
+(``armrepro.runs.lock``: a process is training it now) is *locked*: no stage reads it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from armrepro.config import CONFIG_MODULE, VERSION_BASE, Config, normalize_overrides, to_config
-from armrepro.runs import layout
+from armrepro.runs import layout, lock
 from armrepro.runs.identity import config_hash, run_dir_of, run_key, stale_reason
 
 
@@ -74,17 +75,22 @@ def expand_grid(profile: str, overrides: list[str] | None = None) -> list[GridRu
 
 @dataclass
 class GridStatus:
-    """The runs of a grid sorted by state: finished, stale (other code or config), missing."""
+    """The runs of a grid sorted by state: finished, stale (other code or config), missing, locked (being trained)."""
 
     finished: list[GridRun]
     stale: list[tuple[GridRun, str]]
     missing: list[tuple[GridRun, str]]
+    locked: list[tuple[GridRun, str]] = field(default_factory=list)
 
 
 def split_finished(runs: list[GridRun]) -> GridStatus:
-    """Sort ``runs`` by the state of their directories (``done.json`` against config and code)."""
+    """Sort ``runs`` by the state of their directories (``done.json`` against config and code; a live lock first)."""
     st = GridStatus([], [], [])
     for r in runs:
+        held = lock.holder(r.run_dir)
+        if held is not None:
+            st.locked.append((r, lock.describe_held(r.key.relpath, held).split(": ", 1)[1]))
+            continue
         path = r.run_dir / layout.DONE_FILE
         if not path.exists():
             st.missing.append((r, "not started" if not r.run_dir.exists() else "unfinished"))

@@ -147,7 +147,8 @@ def training_queue(profile: str, backend: str, outputs: str | Path, plan: Sequen
         for r in expand_grid(profile, grid_overrides(outputs, profile, backend, list(st.overrides))):
             by_dir.setdefault(r.run_dir, r)
     status = split_finished(list(by_dir.values()))
-    todo = [r for r, _ in status.missing] + [r for r, _ in status.stale]
+    # a locked run is being trained by another process: queued, the driver's lock then skips it, saying so
+    todo = [r for r, _ in status.missing] + [r for r, _ in status.stale] + [r for r, _ in status.locked]
     groups: dict[Path, list[GridRun]] = {}
     for r in todo:
         # the seeds of one condition train together (batched) when they share everything but the seed
@@ -191,10 +192,11 @@ def adopt_runs(runs: Sequence[GridRun], root: str | Path, main_root: str | Path,
 
 
 def train_group(runs: Sequence[GridRun]) -> str:
-    """Train (or resume) the runs of one condition with the run driver; returns the condition's directory."""
-    from armrepro.runs.driver import train_runs
+    """Train (or resume) the runs of one condition with the run driver, under their run locks
+    (``armrepro.runs.locked``: a run another process holds is skipped); returns the condition's directory."""
+    from armrepro.runs.locked import train_locked
 
-    train_runs([r.config for r in runs], [r.run_dir for r in runs])
+    train_locked([r.config for r in runs], [r.run_dir for r in runs])
     return str(runs[0].run_dir.parent)
 
 
