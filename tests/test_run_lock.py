@@ -262,10 +262,11 @@ def test_a_run_whose_trainer_was_killed_is_taken_over_by_the_next_sweep(tmp_path
     assert (rd / layout.DONE_FILE).is_file() and not lock.lock_path(rd).exists()
 
 
+@pytest.mark.slow
 def test_overlapping_sweeps_train_every_run_once_as_one_sweep_would(tmp_path: Path) -> None:
     """Sweeps over seeds 0,1,2 and 2,1,0 at once: each run is trained by exactly one of them,
     bit-identical to the runs of one sweep alone (here: the driver in this process); each sweep
-    names what it did not train (already done, or held by the other)."""
+    names what it did not train (already done, or held by the other). 31-54 s on 2 busy cores: slow."""
     sweep = ["-m", "hydra/launcher=basic", *SMOKE_RUN]
     a = armrepro(tmp_path, *sweep, "seed=0,1,2", f"out_root={tmp_path / 'runs'}")
     b = armrepro(tmp_path, *sweep, "seed=2,1,0", f"out_root={tmp_path / 'runs'}")
@@ -286,3 +287,26 @@ def test_overlapping_sweeps_train_every_run_once_as_one_sweep_would(tmp_path: Pa
     assert_same(results_of(dirs), results_of(ref_dirs))
     assert config_hash(smoke(*SMOKE_RUN[1:], "seed=0")) == json.loads((dirs[0] / layout.DONE_FILE).read_text())[
         "config_hash"]
+
+
+def test_a_batched_condition_locks_every_seed_and_a_single_seed_job_of_it_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The seed=0 job of a batched condition holds both seeds; training seed 1 alone meanwhile is refused."""
+    from armrepro.runs.driver import condition_configs
+    from armrepro.runs.locked import train_locked
+
+    args = ["profile=smoke", "algo=td3", "her=true", "strength=1.0", "backend=batched",
+            f"out_root={tmp_path / 'runs'}", "profile.total_timesteps=2000"]
+    cfgs = condition_configs(smoke(*args[1:]))
+    dirs = [run_dir_of(c) for c in cfgs]
+    a = armrepro(tmp_path, *args, "seed=0")
+    for rd in dirs:
+        wait_for(lock.lock_path(rd), a)
+    results, held = train_locked([cfgs[1]])
+    assert results == [] and [(e.seed, e.holder.pid) for e in held] == [(1, a.pid)]  # type: ignore[union-attr]
+    assert f"seed 1 is being trained by another process (pid {a.pid}," in capsys.readouterr().err
+    err = a.communicate(timeout=300)[1]
+    assert a.returncode == 0, err
+    assert "seeds 0, 1 (batched, 2 seeds together" in err
+    results, held = train_locked(cfgs)  # finished now: skipped under the lock, nothing held
+    assert len(results) == 2 and held == [] and not any(lock.lock_path(rd).exists() for rd in dirs)

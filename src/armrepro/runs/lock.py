@@ -272,11 +272,16 @@ def locked_runs(tree: str | Path) -> list[tuple[Path, Holder]]:
     return found
 
 
-def describe_held(run: str, h: Holder) -> str:
-    """``algo=…/seed=4: being trained by pid 123, host node7, since 2026-…Z (its run directory is locked)``."""
+def held_reason(h: Holder) -> str:
+    """``being trained by pid 123, host node7, since 2026-…Z (its run directory is locked)``."""
     since = f", since {h.started}" if h.started else ""
-    return f"{run}: being trained by {h.describe()}{since} (its run directory is locked)"
+    return f"being trained by {h.describe()}{since} (its run directory is locked)"
 
 
-__all__ = ["Holder", "RunLock", "RunLocked", "acquire", "boot_id", "describe_held", "holder", "lock_path", "locked_runs", "me", "pid_alive",
+def describe_held(run: str, h: Holder) -> str:
+    """``<run>: being trained by pid 123, host node7, since … (its run directory is locked)``."""
+    return f"{run}: {held_reason(h)}"
+
+
+__all__ = ["Holder", "RunLock", "RunLocked", "acquire", "boot_id", "describe_held", "held_reason", "holder", "lock_path", "locked_runs", "me", "pid_alive",
            "read_record"]

@@ -427,8 +427,7 @@ class SweepProgress(Callback):
         if num is None:
             return
         _touch(Path(self.markers) / f"job_{int(num)}.start", str(os.getpid()))
-        global _job
-        _job = (Path(self.markers), int(num))
+        _set_job((Path(self.markers), int(num)))  # where note_elsewhere writes this job's runs held elsewhere
         if self.clear_job_lines and not isinstance(sys.stderr, _ClearLineStream):
             sys.stderr = _ClearLineStream(sys.stderr)  # type: ignore[assignment]
 
@@ -441,8 +440,7 @@ class SweepProgress(Callback):
             return
         status = getattr(getattr(job_return, "status", None), "name", "COMPLETED")
         _touch(Path(self.markers) / f"job_{int(num)}.end", str(status))
-        global _job
-        _job = None
+        _set_job(None)
 
 
 # --- runs held by other processes (armrepro.runs.locked) -----------------------------------------
@@ -483,9 +481,13 @@ def unfinished_elsewhere() -> list[dict[str, Any]]:
 
 def reset_elsewhere() -> None:
     """Forget the runs recorded as held elsewhere (a new command in this process)."""
-    global _job
-    _job = None
+    _set_job(None)
     _elsewhere.clear()
+
+
+def _set_job(job: tuple[Path, int] | None) -> None:
+    global _job
+    _job = job
 
 
 def _read_list(path: Path) -> list[dict[str, Any]]:

@@ -89,7 +89,7 @@ def split_finished(runs: list[GridRun]) -> GridStatus:
     for r in runs:
         held = lock.holder(r.run_dir)
         if held is not None:
-            st.locked.append((r, lock.describe_held(r.key.relpath, held).split(": ", 1)[1]))
+            st.locked.append((r, lock.held_reason(held)))
             continue
         path = r.run_dir / layout.DONE_FILE
         if not path.exists():
