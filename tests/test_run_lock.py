@@ -163,7 +163,7 @@ def test_the_sweep_summary_counts_runs_held_elsewhere(tmp_path: Path) -> None:
 
     markers = tmp_path / "markers"
     markers.mkdir()
-    r0, r1, r2 = (tmp_path / f"r{i}" for i in range(3))
+    r0, r1, r2 = (tmp_path.resolve() / f"r{i}" for i in range(3))
     (r2).mkdir()
     (r2 / layout.DONE_FILE).write_text("{}")  # not finished for hash h2 (no fingerprint): unfinished
     progress.reset_elsewhere()

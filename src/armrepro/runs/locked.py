@@ -34,7 +34,7 @@ class Elsewhere:
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form (the sweep's job markers)."""
         who = self.holder.describe() if self.holder else "unknown process"
-        return {"run_dir": str(self.run_dir), "config_hash": self.config_hash, "seed": self.seed, "holder": who}
+        return {"run_dir": str(self.run_dir.resolve()), "config_hash": self.config_hash, "seed": self.seed, "holder": who}
 
 
 def _say(msg: str) -> None:

@@ -317,7 +317,7 @@ class SweepProgress(Callback):
                     done += 1
                     skipped += 1
                     continue
-                if str(rd) in held:  # another process trains it: neither this sweep's work nor a failure
+                if held and str(rd.resolve()) in held:  # another process trains it: neither this sweep's work nor a failure
                     if run_finished(rd, h):
                         done += 1
                         by_other += 1
