@@ -379,3 +379,33 @@ def test_rerender_refuses_uncommitted_code(published: Path, tmp_path: Path, caps
     (tmp_path / "src" / "armrepro" / "arm" / "model.py").write_text("K = 2\n")
     assert publish.main(["--rerender"]) == 1
     assert "uncommitted changes" in capsys.readouterr().err
+
+
+def test_publish_refuses_runs_of_a_dirty_tree_unless_a_clean_commit_gives_their_fingerprint(
+        study: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    meta = json.loads((study / "eval" / "meta.json").read_text())
+    (study / "eval" / "meta.json").write_text(json.dumps({**meta, "git_commit": "abc1234-dirty",
+                                                          "code_fingerprint": "0123456789abcdef"}))
+    assert publish.main([]) == 1
+    assert "trained from an uncommitted tree (abc1234-dirty)" in capsys.readouterr().err
+    assert not (tmp_path / "results" / "paper").exists()
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=tmp_path).stdout.strip()
+    # the fingerprint the runs recorded is the one the current code has (publish checks that too)
+    (study / "eval" / "meta.json").write_text(json.dumps({**meta, "git_commit": "abc1234-dirty"}))
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(publish, "commit_fingerprint", lambda repo, commit: (meta["code_fingerprint"], head))
+    try:
+        assert publish.main([]) == 0
+    finally:
+        monkey.undo()
+    stamp = json.loads((tmp_path / "results" / "paper" / "stamp.json").read_text())
+    assert stamp["git_commit"] == head and stamp["runs_git_commit"] == "abc1234-dirty"
+    assert "matched by the code fingerprint" in (tmp_path / "results" / "paper" / "STAMP.md").read_text()
+
+
+def test_publish_with_allow_dirty_says_so_first(study: Path, tmp_path: Path) -> None:
+    meta = json.loads((study / "eval" / "meta.json").read_text())
+    (study / "eval" / "meta.json").write_text(json.dumps({**meta, "git_commit": "abc1234-dirty"}))
+    assert publish.main(["--allow-dirty"]) == 0
+    lines = (tmp_path / "results" / "paper" / "STAMP.md").read_text().splitlines()
+    assert lines[2].startswith("- **published with --allow-dirty")

@@ -14,8 +14,11 @@ It refuses (exit 1, saying why) when the study is partial or holds stale runs, w
 being trained now (its run lock is held: ``armrepro.runs.lock``), when the runs were
 trained by other code than the current one, when the working tree has uncommitted changes to
 the code or configuration (the stamp's commit would then not be the code that ran), or when
-params.yaml names another profile: the published results are always those of a full run of the
-code at the stamped commit. The parameters may differ from the committed params.yaml (``dvc exp
+params.yaml names another profile, or when the runs recorded an uncommitted tree (``<commit>-dirty``) and
+their code fingerprint is not that of the clean commit ``--code-commit`` (default HEAD; when it is, the stamp
+names that commit and says how it was matched): the published results are always those of a full run of the
+code at the stamped commit. ``--allow-dirty`` overrides the last two, and the stamp then says so first.
+``--rerender`` renders the published report again from its committed tables (no runs needed). The parameters may differ from the committed params.yaml (``dvc exp
 run -S profile=paper`` edits it in place): params.yaml and dvc.lock are copied beside the results
 and the stamp lists every changed key.
 """
@@ -242,8 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                          "tables with the current report code (no runs needed), after checking that the runs' code "
                          "fingerprint is that of the clean commit --code-commit")
     ap.add_argument("--code-commit", default="HEAD",
-                    help="with --rerender: the clean commit whose source must give the runs' code fingerprint "
-                         "(default: HEAD)")
+                    help="the clean commit whose source must give the runs' code fingerprint, for --rerender and for "
+                         "runs that recorded an uncommitted tree (default: HEAD)")
     a = ap.parse_args(argv)
     if a.rerender:
         return rerender(a)
@@ -268,6 +271,17 @@ def main(argv: list[str] | None = None) -> int:
     why = problems(study, eval_meta, fp, [] if a.allow_dirty else dirty)
     why += runs_being_written([Path(a.outputs) / "runs" / a.profile / a.backend,
                                Path(a.sensitivity_root) / a.profile / a.backend])
+    matched = None  # how the code of runs trained from an uncommitted tree was matched to a clean commit
+    recorded = str(eval_meta.get("git_commit") or "")
+    if recorded.endswith("-dirty") and not a.allow_dirty:
+        cfp, sha = commit_fingerprint(Path.cwd(), a.code_commit)
+        if cfp is not None and cfp == eval_meta.get("code_fingerprint"):
+            matched = (sha, f"code fingerprint `{cfp}` recomputed from commit {sha[:12]}'s source and the installed "
+                            "libraries")
+        else:
+            why.append(f"the runs were trained from an uncommitted tree ({recorded}), and their code fingerprint "
+                       f"{eval_meta.get('code_fingerprint')} is not that of commit {a.code_commit} ({cfp or sha}): name "
+                       "the clean commit that holds their code with --code-commit, or pass --allow-dirty (stamped)")
     params = Path("params.yaml")
     changes = params_changes(Path.cwd(), params) if params.is_file() else {}
     ran = (yaml.safe_load(params.read_text()) or {}).get("profile") if params.is_file() else a.profile
@@ -305,7 +319,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         sens_stamp = None
     runs = normalize(pd.read_csv(study / "eval" / "runs.csv"))
-    stamp = {"git_commit": (commit or "?") + ("-dirty" if dirty else ""), "profile": a.profile,
+    stamp = {"git_commit": matched[0] if matched else (commit or "?") + ("-dirty" if dirty else ""),
+             **({"runs_git_commit": recorded, "code_commit_matched": matched[1]} if matched else {}),
+             **({"allow_dirty": True} if a.allow_dirty and (dirty or recorded.endswith("-dirty")) else {}),
+             "profile": a.profile,
              "backend": a.backend, "n_runs": int(len(runs)), "code_fingerprint": fp,
              "runs_code_fingerprint": eval_meta.get("code_fingerprint"),
              "machine": machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -316,8 +333,11 @@ def main(argv: list[str] | None = None) -> int:
     (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
     (tmp / "STAMP.md").write_text("\n".join([
         f"# Results: {a.profile} profile, {a.backend} backend", "",
+        *(["- **published with --allow-dirty: the code that produced these results is not a commit's**"]
+          if stamp.get("allow_dirty") else []),
         f"- produced by the code at commit `{stamp['git_commit']}` (runs' code fingerprint "
-        f"`{stamp['runs_code_fingerprint']}`)",
+        f"`{stamp['runs_code_fingerprint']}`)"
+        + (f"; the runs recorded `{recorded}`, matched by the {matched[1]}" if matched else ""),
         f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'none'}; extra-training controllers: "
         f"{stamp['extra_training_runs']}",
         *provenance_lines(stamp, changes, left), ""]))
