@@ -409,3 +409,22 @@ def test_publish_with_allow_dirty_says_so_first(study: Path, tmp_path: Path) -> 
     assert publish.main(["--allow-dirty"]) == 0
     lines = (tmp_path / "results" / "paper" / "STAMP.md").read_text().splitlines()
     assert lines[2].startswith("- **published with --allow-dirty")
+
+
+def test_training_records_a_digest_of_an_uncommitted_diff(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from armrepro.runs import identity
+
+    pkg = tmp_path / "src" / "armrepro"
+    pkg.mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "add", "-A")
+    _git(tmp_path, "-c", "user.email=a@b", "-c", "user.name=a", "commit", "-qm", "c")
+    monkeypatch.setattr(identity, "_package_root", lambda: pkg)
+    clean = identity.library_versions()
+    assert not clean["git_commit"].endswith("-dirty") and "git_diff_sha256" not in clean
+    (pkg / "a.py").write_text("x = 2\n")
+    one = identity.library_versions()
+    (pkg / "a.py").write_text("x = 3\n")
+    other = identity.library_versions()
+    assert one["git_commit"].endswith("-dirty") and one["git_diff_sha256"] != other["git_diff_sha256"]

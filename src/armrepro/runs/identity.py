@@ -130,6 +130,10 @@ def library_versions() -> dict[str, str]:
                                capture_output=True, text=True, timeout=5, check=False).stdout.strip()
         if commit:
             v["git_commit"] = commit + ("-dirty" if dirty else "")
+        if commit and dirty:  # which uncommitted change: a digest of the diff against HEAD (tracked files)
+            diff = subprocess.run(["git", "-C", str(root), "diff", "HEAD", "--binary"], capture_output=True,
+                                  timeout=10, check=False).stdout
+            v["git_diff_sha256"] = hashlib.sha256(diff).hexdigest()[:16]
     except (OSError, subprocess.SubprocessError):
         pass
     return v
