@@ -428,3 +428,37 @@ def test_training_records_a_digest_of_an_uncommitted_diff(tmp_path: Path, monkey
     (pkg / "a.py").write_text("x = 3\n")
     other = identity.library_versions()
     assert one["git_commit"].endswith("-dirty") and one["git_diff_sha256"] != other["git_diff_sha256"]
+
+
+def _compare_tables(study: Path, fingerprint: str) -> None:
+    """A backend-compare stage's tables in ``study``: the study's own runs relabelled as reference runs."""
+    out = study / "backend_compare"
+    out.mkdir(exist_ok=True)
+    runs = pd.read_csv(study / "eval" / "runs.csv")
+    runs = runs[runs["her"].astype(str) == "True"].assign(backend="sb3")
+    runs.to_csv(out / "runs.csv", index=False)
+    curves = pd.read_csv(study / "eval" / "curves.csv")
+    curves[curves["her"].astype(str) == "True"].to_csv(out / "curves.csv", index=False)
+    (out / "meta.json").write_text(json.dumps({"strength": 1.0, "reference_root": "outputs/runs/paper-reference",
+                                               "evaluated_runs": len(runs), "code_fingerprint": fingerprint,
+                                               "git_commit": "abc"}))
+
+
+def test_rerender_takes_a_later_stage_of_the_same_code(published: Path, tmp_path: Path) -> None:
+    stamp = json.loads((published / "stamp.json").read_text())
+    study = tmp_path / "outputs" / "paper" / "batched"
+    _compare_tables(study, stamp["runs_code_fingerprint"])
+    assert "Not available" in publish._section((published / "report.md").read_text(), "## Training backends")
+    assert publish.main(["--rerender", "--stage-from", str(study), "--stage", "backend_compare"]) == 0
+    sec = publish._section((published / "report.md").read_text(), "## Training backends")
+    assert "Not available" not in sec and "reference (sb3)" in sec
+    assert "`backend_compare/` added on" in (published / "STAMP.md").read_text()
+    assert (published / "backend_compare" / "runs.csv").is_file()
+
+
+def test_rerender_refuses_a_later_stage_of_other_code(published: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    study = tmp_path / "outputs" / "paper" / "batched"
+    _compare_tables(study, "0123456789abcdef")
+    assert publish.main(["--rerender", "--stage-from", str(study), "--stage", "backend_compare"]) == 1
+    assert "the backend_compare stage's runs are of code" in capsys.readouterr().err

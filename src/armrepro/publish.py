@@ -119,14 +119,15 @@ def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: li
     return out
 
 
-def copy_tables(src: Path, dst: Path, max_bytes: int, gzip_above: int = GZIP_ABOVE) -> list[str]:
+def copy_tables(src: Path, dst: Path, max_bytes: int, gzip_above: int = GZIP_ABOVE,
+                only: tuple[str, ...] = STAGE_DIRS) -> list[str]:
     """Copy the small CSV and JSON tables of the stage directories under ``src``; returns what was left out.
 
     A CSV larger than ``gzip_above`` bytes is written gzipped (``<name>.csv.gz``, byte-identical for identical
     content: no timestamp), which the report reads as the CSV; a table still above ``max_bytes`` is left out.
     """
     left = []
-    for d in STAGE_DIRS:
+    for d in only:
         if not (src / d).is_dir():
             continue
         for f in sorted((src / d).rglob("*")):
@@ -244,6 +245,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="render report.md and sensitivity/why.md of the published results again from their committed "
                          "tables with the current report code (no runs needed), after checking that the runs' code "
                          "fingerprint is that of the clean commit --code-commit")
+    ap.add_argument("--stage-from", default=None, metavar="STUDY",
+                    help="with --rerender: take the tables of the stages --stage (e.g. backend_compare) from this "
+                         "study's outputs (e.g. outputs/paper/batched) before rendering; the stamp records it")
+    ap.add_argument("--stage", action="append", default=[], choices=STAGE_DIRS,
+                    help="with --stage-from: a stage whose tables are taken (repeatable)")
     ap.add_argument("--code-commit", default="HEAD",
                     help="the clean commit whose source must give the runs' code fingerprint, for --rerender and for "
                          "runs that recorded an uncommitted tree (default: HEAD)")
@@ -668,6 +674,20 @@ def rerender(a: argparse.Namespace) -> int:
     elif stamp is not None and fp != runs_fp:
         why_not.append(f"the runs' code fingerprint {runs_fp} is not that of commit {sha[:12]} ({fp}): name the clean "
                        "commit whose code trained them with --code-commit")
+    if bool(a.stage_from) != bool(a.stage):
+        why_not.append("--stage-from and --stage go together: the study to take tables from and which stages")
+    taken: dict[str, Any] = {}
+    for st in a.stage if a.stage_from else []:
+        meta = I.read_meta(Path(a.stage_from) / st / "meta.json")
+        if meta is None:
+            why_not.append(f"{Path(a.stage_from) / st / 'meta.json'} not found: run the {st} stage first")
+            continue
+        fps = {meta.get("code_fingerprint")} | set(meta.get("code_fingerprints") or [])
+        fps.discard(None)
+        if fps and fps != {runs_fp}:
+            why_not.append(f"the {st} stage's runs are of code {sorted(fps)}, the published runs of {runs_fp}")
+        taken[st] = {"from": Path(a.stage_from).as_posix(), "git_commit": meta.get("git_commit"),
+                     "runs": meta.get("evaluated_runs"), "fingerprints": sorted(fps)}
     if why_not:
         print("publish: refused:\n  " + "\n  ".join(why_not), file=sys.stderr)
         return 1
@@ -675,6 +695,11 @@ def rerender(a: argparse.Namespace) -> int:
     tmp = fresh_tmp(dest)
     shutil.rmtree(tmp)
     shutil.copytree(dest, tmp)
+    for st in taken:
+        shutil.rmtree(tmp / st, ignore_errors=True)
+        left = copy_tables(Path(a.stage_from), tmp, int(a.max_table_mb * 2**20), only=(st,))
+        if left:
+            print(f"publish: left out of {st} (too large): {', '.join(left)}", file=sys.stderr)
     recorded = stamp.get("runs_git_commit") or (I.read_meta(dest / "eval" / "meta.json") or {}).get("git_commit") or "?"
     how = f"code fingerprint `{fp}` recomputed from commit {sha[:12]}'s source and the installed libraries"
     provenance = {"commit": sha, "recorded_commit": recorded, "fingerprint": fp, "how": how}
@@ -695,7 +720,8 @@ def rerender(a: argparse.Namespace) -> int:
         (tmp / "report.md").write_text(text)
     now = datetime.now(timezone.utc).isoformat(timespec="seconds")
     stamp = {**stamp, "git_commit": sha, "runs_git_commit": recorded, "code_commit_matched": how,
-             "rendered": {"git_commit": commit, "date": now}}
+             "rendered": {"git_commit": commit, "date": now},
+             "stages_added": {**(stamp.get("stages_added") or {}), **{k: {**v, "date": now} for k, v in taken.items()}}}
     (tmp / "stamp.json").write_text(json.dumps(stamp, indent=2, sort_keys=True))
     sens = stamp.get("sensitivity_studies") or []
     (tmp / "STAMP.md").write_text("\n".join([
@@ -704,6 +730,9 @@ def rerender(a: argparse.Namespace) -> int:
         f"fingerprint `{runs_fp}` equals the {how}",
         f"- report.md rendered again from these tables by the code at commit `{commit}` on {now[:10]} "
         "(`python -m armrepro.publish --rerender`)",
+        *[f"- `{k}/` added on {str(v.get('date'))[:10]}: evaluated from `{v.get('from')}` by the code at commit "
+          f"`{v.get('git_commit')}` ({v.get('runs')} runs of code {', '.join(v.get('fingerprints') or ['?'])})"
+          for k, v in (stamp.get("stages_added") or {}).items()],
         f"- {stamp['n_runs']} runs; sensitivity studies: {', '.join(sens) or 'published separately (sensitivity/)'}; "
         f"extra-training controllers: {stamp.get('extra_training_runs')}",
         *provenance_lines(stamp, stamp.get("params_changed") or {}, stamp.get("left_out") or []), ""]))

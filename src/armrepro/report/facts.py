@@ -17,7 +17,9 @@ README.md docs/fidelity.md`` after a publish). Keys:
 * ``study.<name>.table_i.<condition>.<force>``, ``study.<name>.success.<condition>.<force>``,
   ``study.<name>.ttt.<condition>.<force>`` — the same for a readings study (``results/<profile>/sensitivity/``);
 * ``moves.<name>.toward`` / ``.away`` / ``.tested`` — rows a reading moves toward / away from the paper
-  (:mod:`armrepro.report.effects`).
+  (:mod:`armrepro.report.effects`);
+* ``backend.<condition>.trained`` / ``.trained_p`` / ``.success_p`` / ``.n_ref`` — the backend comparison
+  (:mod:`armrepro.report.backends`).
 """
 
 from __future__ import annotations
@@ -54,9 +56,31 @@ def study_facts(prefix: str, inp: ReportInputs) -> dict[str, str]:
     return out
 
 
+def backend_facts(inp: ReportInputs) -> dict[str, str]:
+    """The backend comparison: ``backend.<condition>.trained`` ("k/n main, k/n reference"), ``.trained_p``
+    (Fisher), ``.success_p`` (Mann-Whitney on final success), ``.n_ref``; {} without reference runs."""
+    from armrepro.report import backends
+    from armrepro.report.tables import pval
+
+    if inp.compare_runs.empty:
+        return {}
+    s = float((inp.compare_meta or {}).get("strength", 1.0))
+    cmp = backends.comparison(inp.eval_runs, inp.eval_curves, inp.compare_runs, inp.compare_curves, s)
+    out = {}
+    for r in cmp.itertuples(index=False):
+        key = f"backend.{r.condition}"
+        if r.metric.startswith("trained"):
+            out[f"{key}.trained"] = f"{int(r.main_k)}/{int(r.main_n)}, {int(r.ref_k)}/{int(r.ref_n)}"
+            out[f"{key}.trained_p"] = pval(r.p)
+            out[f"{key}.n_ref"] = str(int(r.ref_n))
+        elif r.metric == "final fraction success":
+            out[f"{key}.success_p"] = pval(r.p)
+    return out
+
+
 def main_facts(inp: ReportInputs) -> dict[str, str]:
-    """Every ``main.*``, ``finding.*`` and ``compare.*`` fact of the main study."""
-    out = study_facts("main", inp)
+    """Every ``main.*``, ``finding.*``, ``compare.*`` and ``backend.*`` fact of the main study."""
+    out = study_facts("main", inp) | backend_facts(inp)
     counts = claims.summary_counts(claims.evaluate_claims(inp))
     out |= {"main.claims.agree": str(int(counts[claims.AGREES])), "main.claims.differ": str(int(counts[claims.DIFFERS])),
             "main.claims.na": str(int(counts[claims.NA]))}
@@ -148,4 +172,4 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["MARKER", "check", "compute", "fill", "force_key", "main_facts", "markers", "study_facts"]
+__all__ = ["MARKER", "backend_facts", "check", "compute", "fill", "force_key", "main_facts", "markers", "study_facts"]

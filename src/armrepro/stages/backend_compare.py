@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 
 from armrepro import tables
+from armrepro.runs.identity import code_fingerprint, library_versions
 from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_runs
 from armrepro.stages.grid import expand_grid, split_finished
@@ -63,7 +64,9 @@ def main(argv: list[str] | None = None) -> None:
             "expected_runs": len(grid), "finished_runs": len(finished), "evaluated_runs": len(results),
             "missing_runs": [f"{r.key.relpath}: {why}" for r, why in missing],
             "stale_runs": [f"{r.key.relpath}: {why}" for r, why in st.stale] if a.keep_stale else [],
-            "bad_inputs": bad, "n_bad_inputs": len(bad), "stage_wall_s": round(timer.seconds, 1)})
+            "bad_inputs": bad, "n_bad_inputs": len(bad), "stage_wall_s": round(timer.seconds, 1),
+            # the runs evaluated are of this code (stale ones only with --keep-stale, listed above)
+            "code_fingerprint": code_fingerprint()["id"], "git_commit": library_versions().get("git_commit")})
     if backends and backends != [a.backend]:
         print(f"backend-compare: warning: reference runs were trained with {backends}, not {a.backend}")
     print(f"backend-compare: {len(results)} of {len(grid)} reference runs evaluated in {timer.seconds:.0f} s")
