@@ -30,13 +30,9 @@ def _remove(path: Path) -> None:
 def _alive(pid: int) -> bool:
     if pid == os.getpid():
         return False  # ours from an earlier block of this process: stale too
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    from armrepro.runs.lock import pid_alive
+
+    return pid_alive(pid)
 
 
 def clear_leftovers(final: Path) -> None:
