@@ -151,7 +151,8 @@ def test_bad_override_is_rejected_before_any_file(group: str, overrides: str, ke
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as exit_:
-        cli(["profile=smoke", f"out_root={tmp_path / 'runs'}", *overrides.split()])
+        root = [] if "out_root=" in overrides else [f"out_root={tmp_path / 'runs'}"]  # a key given twice is refused
+        cli(["profile=smoke", *root, *overrides.split()])
     err = capsys.readouterr().err
     assert exit_.value.code == 1, err
     assert key in err and "Traceback" not in err, err
@@ -334,11 +335,24 @@ def test_cli_rejects_without_traceback_or_files(override: str, key: str, tmp_pat
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
-def test_sweep_of_bad_values_writes_only_hydras_multirun_yaml(tmp_path: Path) -> None:
-    """-m: Hydra's sweeper writes multirun.yaml into out_root first; no job writes a file of its own."""
+def test_sweep_of_bad_values_writes_nothing(tmp_path: Path) -> None:
+    """-m: a swept value that a job would refuse is refused before Hydra's sweeper writes multirun.yaml."""
     root = tmp_path / "runs"
     res = _armrepro(tmp_path, "-m", "hydra/launcher=basic", "profile=smoke", f"out_root={root}", "algo=ddpg",
                     'her="false"', "strength=1.0", "seed=0", "env.step_reward=nan,-inf")
     assert res.returncode == 1 and "config key 'env.step_reward'" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr
+    assert list(tmp_path.rglob("*")) == []
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_sweep_whose_jobs_refuse_their_config_writes_only_hydras_multirun_yaml(tmp_path: Path) -> None:
+    """-m: a config that only the job composes (here ddpg with TD3's policy delay) fails in the job; Hydra's
+    sweeper has written multirun.yaml into out_root first, and no job writes a file of its own."""
+    root = tmp_path / "runs"
+    res = _armrepro(tmp_path, "-m", "hydra/launcher=basic", "profile=smoke", f"out_root={root}", "algo=ddpg",
+                    'her="false"', "strength=1.0", "seed=0", "algo.policy_delay=2")
+    assert res.returncode == 1 and "config key 'algo.policy_delay'" in res.stderr, res.stderr
     assert "Traceback" not in res.stderr
     assert [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")] == ["runs", "runs/multirun.yaml"]

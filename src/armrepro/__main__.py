@@ -28,13 +28,15 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from armrepro.config import CONFIG_NAME, Backend, normalize_overrides, to_config
+from armrepro.validation import check_bounds
 
 
 @hydra.main(version_base="1.3", config_path="pkg://armrepro.conf", config_name=CONFIG_NAME)
 def main(cfg: DictConfig) -> float:
     """Hydra entry point: one training job; returns the mean final fraction of successful reaches.
 
-    The config is validated (``to_config``) before anything is written; a rejected value raises
+    The config is validated (``to_config``, then the upper bounds of ``armrepro.validation``) before
+    anything is written; a rejected value raises
     ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1); a
     single run has been checked by :func:`precheck` already, a sweep's jobs are checked here.
     With ``backend=batched`` the seed=0 job trains the condition's seeds and the others only say so
@@ -42,7 +44,7 @@ def main(cfg: DictConfig) -> float:
     """
     from armrepro.runs.driver import condition_configs, train_runs
 
-    c = to_config(cfg)
+    c = check_bounds(to_config(cfg))
     multirun = HydraConfig.get().mode == RunMode.MULTIRUN
     progress = c.progress_bar if c.progress_bar is not None else (sys.stderr.isatty() and not multirun)
     if c.backend == Backend.batched:
@@ -57,18 +59,29 @@ def main(cfg: DictConfig) -> float:
     return float(sum(r["fraction_success"] for r in results) / len(results))
 
 
+def check_command_line(overrides: Sequence[str]) -> None:
+    """Raise ConfigError for a key given twice or readings that conflict (``armrepro.validation``)."""
+    from armrepro.validation import check_duplicate_keys, check_readings
+
+    check_duplicate_keys(overrides)
+    check_readings(overrides)
+
+
 def precheck(args: Sequence[str]) -> str | None:
     """The one-line error for ``args`` (Hydra flags and overrides) that would fail, or None.
 
     Before Hydra runs (so nothing is written): an unknown key or group choice gets the closest
-    valid one (``armrepro.overrides.check_overrides``), in a sweep (``-m``) too; a single run is
-    also composed and validated (``armrepro.config.compose_config``). Flags that are not a
+    valid one (``armrepro.overrides.check_overrides``), in a sweep (``-m``) too, as do a key given
+    twice and readings that conflict; a sweep is counted (no run, or too many: ``armrepro.validation.
+    sweep``); a single run is also composed and validated (``armrepro.config.compose_config`` and
+    ``armrepro.validation.check_bounds``). Flags that are not a
     training run (``--help``, ``--cfg``, ``--info``, another config) are left to Hydra.
     """
     from hydra._internal.utils import get_args_parser
 
     from armrepro.config import ConfigError, compose_config
     from armrepro.overrides import check_overrides, check_sweep_seeds
+    from armrepro.validation.sweep import check_sweep, check_sweep_values
 
     try:
         with contextlib.redirect_stderr(io.StringIO()):
@@ -82,13 +95,17 @@ def precheck(args: Sequence[str]) -> str | None:
     if a.multirun or a.cfg is not None or a.info is not None:
         try:  # a sweep cannot be composed as one config: check its keys, group choices and seeds
             check_overrides(a.overrides)
+            check_command_line(a.overrides)
             if a.multirun:
+                check_sweep(a.overrides)  # its size first: the seeds below are listed
                 check_sweep_seeds(a.overrides)
+                check_sweep_values(a.overrides)
         except ConfigError as err:
             return str(err)
         return None
     try:
-        compose_config(a.overrides)
+        check_command_line(a.overrides)
+        check_bounds(compose_config(a.overrides))
         return None  # composes and validates: nothing to say
     except ConfigError as err:
         problem: str | None = str(err)
