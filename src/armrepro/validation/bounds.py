@@ -111,6 +111,8 @@ CROSS_FIELD: dict[str, str] = {
     "env.target_reward": "bounded with env.step_reward and env.activation_weight (:func:`reward_bound`)",
     "env.activation_weight": "bounded with env.step_reward and env.target_reward (:func:`reward_bound`)",
     "arm.endpoint_from_elbow": "bounded by the fingertip, (0.146 + 0.108) x arm.height (Winter)",
+    "arm.dt": "<= 1 s here, but validate checks env.timeout (one control step .. the whole run) first, and "
+              "a huge control period fails there, naming env.timeout",
 }
 
 
