@@ -113,7 +113,7 @@ def test_reference_sweep_command() -> None:
     from pathlib import Path
     cmd = sweep_command("paper", "sb3", ["ddpg", "td3"], 1.0, 16, Path("outputs/runs/paper-reference"), 2)
     assert cmd[1:] == ["-m", "armrepro", "-m", "profile=paper", "backend=sb3", "algo=ddpg,td3", "her=true",
-                       "strength=1.0", "seed=range(0,16)", "out_root=outputs/runs/paper-reference",
+                       "strength=1.0", "seed=range(0,16)", "out_root='outputs/runs/paper-reference'",
                        "hydra.launcher.n_jobs=2"]
     # the batched backend trains a condition's seeds in its seed=0 job
     assert "seed=0" in sweep_command("paper", "batched", ["td3"], 0.5, 16, Path("r"), 1)

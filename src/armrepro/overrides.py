@@ -13,6 +13,7 @@ Keys under ``hydra.`` and overrides with a ``@package`` are left to Hydra. Light
 from __future__ import annotations
 
 import difflib
+import re
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -186,4 +187,26 @@ def check_sweep_seeds(overrides: Sequence[str]) -> None:
             validate(replace(base, seed=v))
 
 
-__all__ = ["check_overrides", "check_sweep_seeds"]
+#: Backslashes Hydra's quoted strings read as escapes: before a quote, an interpolation or the closing quote.
+_ESCAPED_BACKSLASHES = re.compile(r"(\\+)(?='|\$\{|$)")
+
+
+def quote_value(text: str) -> str:
+    """``text`` as one quoted value of Hydra's override grammar: ``out_root=`` + this reads back ``text``.
+
+    Any character may be in ``text`` (``,``, ``=``, ``'``, spaces, non-ASCII): it is single-quoted,
+    a quote is escaped, ``${`` is escaped so it is no interpolation, and the backslashes before either
+    (or at the end) are doubled.
+    """
+    out = _ESCAPED_BACKSLASHES.sub(lambda m: m.group(1) * 2, text)
+    return "'" + out.replace("'", "\\'").replace("${", "\\${") + "'"
+
+
+def path_override(key: str, path: object) -> str:
+    """The override ``key='<path>'`` for a filesystem path (POSIX separators), quoted by :func:`quote_value`."""
+    from pathlib import Path
+
+    return f"{key}={quote_value(Path(str(path)).as_posix())}"
+
+
+__all__ = ["check_overrides", "check_sweep_seeds", "path_override", "quote_value"]

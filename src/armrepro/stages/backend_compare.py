@@ -16,6 +16,7 @@ Inputs are checked and outputs replaced as in the evaluate stage (``--allow-bad-
 from __future__ import annotations
 
 from armrepro import tables
+from armrepro.overrides import path_override
 from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_runs
 from armrepro.stages.grid import expand_grid, split_finished
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_seeds > 0:
         grid = expand_grid(a.profile, [f"algo={','.join(sorted(a.algos))}", "her=true",
                                        f"strength={a.strength}", f"seed=range(0,{a.n_seeds})",
-                                       f"backend={a.backend}", f"out_root={root.as_posix()}", *a.override])
+                                       f"backend={a.backend}", path_override("out_root", root), *a.override])
     st = split_finished(grid)
     finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
     missing = st.missing + ([] if a.keep_stale else st.stale)

@@ -145,7 +145,10 @@ def runs_root(outputs: str | Path, profile: str) -> Path:
 
 def grid_overrides(outputs: str | Path, profile: str, backend: str, overrides: list[str]) -> list[str]:
     """The training overrides that describe a study's runs under an outputs root."""
-    return [f"backend={backend}", f"out_root={runs_root(outputs, profile).as_posix()}", *overrides]
+    from armrepro.overrides import path_override
+
+    # quoted: a path may hold ',', '=', quotes or non-ASCII characters, which Hydra's grammar would parse
+    return [f"backend={backend}", path_override("out_root", runs_root(outputs, profile)), *overrides]
 
 
 def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str, backend: str = "sb3",

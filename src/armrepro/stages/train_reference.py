@@ -24,6 +24,7 @@ from pathlib import Path
 from armrepro import tables
 from armrepro.algorithms import ALGORITHMS
 from armrepro.config import Backend
+from armrepro.overrides import path_override
 from armrepro.stages.common import parser, runs_root, write_meta
 from armrepro.stages.defaults import StageParser
 
@@ -41,7 +42,7 @@ def sweep_command(profile: str, backend: str, algos: list[str], strength: float,
     seeds = "0" if backend == Backend.batched.value else f"range(0,{n_seeds})"
     return [sys.executable, "-m", "armrepro", "-m", f"profile={profile}", f"backend={backend}",
             f"algo={','.join(algos)}", "her=true", f"strength={strength}", f"seed={seeds}",
-            f"out_root={out_root.as_posix()}", f"hydra.launcher.n_jobs={jobs}"]
+            path_override("out_root", out_root), f"hydra.launcher.n_jobs={jobs}"]
 
 
 def add_reference_args(ap: StageParser) -> None:
