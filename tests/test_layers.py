@@ -23,6 +23,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.stages",),
     ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
      "armrepro.demo", "armrepro.joint_controller", "armrepro.probes", "armrepro.publish",
+     "armrepro.output_guard",  # where export and replay may write (no symlinks, no overwrite without --force)
      "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),
 )

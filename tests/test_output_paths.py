@@ -3,6 +3,7 @@ through a symlink or over a file they did not write (items 6 and 7)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -45,3 +46,122 @@ def test_a_stage_on_such_outputs_says_its_runs_are_missing(name: str, tmp_path: 
     assert msg.startswith(f"evaluate: no runs of profile 'smoke' (backend batched) under {outputs}/runs/smoke"), msg
     assert list(tmp_path.rglob("*")) == []
 
+
+
+# --- export and replay: no overwrite without --force, no symlinks, no foreign sidecar ------------------
+@pytest.fixture()
+def copied_run(smoke_her_runs: dict[str, Path], tmp_path: Path) -> Path:
+    """The session's DDPG-HER smoke run, copied into an ``outputs/runs`` tree of this test's own."""
+    import shutil
+
+    src = smoke_her_runs["ddpg"]
+    dst = tmp_path / "outputs" / src.relative_to(src.parents[6])
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _refused(main, argv: list[str], capsys: pytest.CaptureFixture[str], *words: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 1, err
+    assert err.count("\n") == 1 and "error: " in err and "Traceback" not in err, err
+    for w in words:
+        assert w in err, (w, err)
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.timeout(300)
+def test_export_refuses_to_overwrite_and_never_reads_a_foreign_sidecar(copied_run: Path, tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("onnxruntime")
+    from armrepro.export import main, sidecar_path
+
+    out = tmp_path / "deploy" / "x.onnx"
+    out.parent.mkdir()
+    out.write_bytes(b"someone's file")
+    _refused(main, [str(copied_run), "--out", str(out)], capsys, str(out), "--force")
+    assert out.read_bytes() == b"someone's file"
+    out.unlink()
+    sidecar_path(out).write_text('{"my": "data"}')  # a sidecar export did not write: refused, then replaced
+    _refused(main, [str(copied_run), "--out", str(out)], capsys, "x.json", "--force")
+    assert not out.exists()
+    main([str(copied_run), "--out", str(out), "--force"])
+    assert "wrote" in capsys.readouterr().out
+    assert json.loads(sidecar_path(out).read_text())["onnx_file"] == "x.onnx"
+    sidecar_path(out).write_text("not json {")
+    main([str(copied_run), "--out", str(out), "--force"])  # nothing of the old sidecar is read
+    assert json.loads(sidecar_path(out).read_text())["format"] == "armrepro.actor/1"
+    capsys.readouterr()
+
+
+@pytest.mark.timeout(300)
+def test_export_and_replay_never_write_through_a_symlinked_directory(copied_run: Path, tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    from armrepro.export import main as export_main
+    from armrepro.replay import main as replay_main
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "replay.gif").write_bytes(b"precious")
+    (elsewhere / "actor.onnx").write_bytes(b"precious")
+    outputs = copied_run.parents[6]
+    rel = copied_run.relative_to(outputs / "runs")
+    for kind, main, argv in (("replays", replay_main, ["--reaches", "1"]), ("exports", export_main, [])):
+        link = outputs / kind / rel
+        link.parent.mkdir(parents=True)
+        link.symlink_to(elsewhere, target_is_directory=True)
+        _refused(main, [str(copied_run), *argv], capsys, str(link), "symlink")
+        _refused(main, [str(copied_run), *argv, "--force"], capsys, "symlink")  # --force does not follow it
+        link.unlink()
+        (outputs / kind / rel.parts[0]).rename(outputs / kind / "real")
+        (outputs / kind / rel.parts[0]).symlink_to(outputs / kind / "real", target_is_directory=True)
+        _refused(main, [str(copied_run), *argv], capsys, "symlink")  # a link higher up the tree, too
+    named = tmp_path / "named"
+    named.symlink_to(elsewhere, target_is_directory=True)  # an --out that is a link: refused as well
+    _refused(replay_main, [str(copied_run), "--reaches", "1", "--out", str(named)], capsys, "symlink")
+    assert _tree(elsewhere) == {"replay.gif": b"precious", "actor.onnx": b"precious"}
+
+
+@pytest.mark.timeout(300)
+def test_replay_refuses_to_overwrite_and_an_out_that_is_a_file(copied_run: Path, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from armrepro.replay import main
+
+    out = tmp_path / "r"
+    main([str(copied_run), "--reaches", "1", "--no-gif", "--out", str(out)])
+    capsys.readouterr()
+    before = _tree(out)
+    assert list(before) == ["replay.mcap"]
+    _refused(main, [str(copied_run), "--reaches", "1", "--no-gif", "--out", str(out)], capsys, "replay.mcap exists",
+             "--force")
+    assert _tree(out) == before
+    main([str(copied_run), "--reaches", "2", "--no-gif", "--out", str(out), "--force"])
+    capsys.readouterr()
+    assert sorted(_tree(out)) == ["replay.mcap"]  # replaced in place, no .part left
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    _refused(main, [str(copied_run), "--reaches", "1", "--out", str(a_file)], capsys, str(a_file), "not a directory")
+    _refused(main, [str(copied_run), "--reaches", "1", "--out", str(a_file / "sub")], capsys, "not a directory")
+    assert a_file.read_text() == "x"
+
+
+@pytest.mark.timeout(300)
+def test_a_foreign_sidecar_is_one_line_naming_it(copied_run: Path, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("onnxruntime")
+    from armrepro.export import export_actor, sidecar_path
+    from armrepro.replay import main
+
+    onnx = export_actor(copied_run, tmp_path / "a.onnx", check=4).onnx_path
+    for text in ('{"my": "data"}', "not json {", '{"format": "armrepro.actor/1", "input": {"segments": [{}]}}'):
+        sidecar_path(onnx).write_text(text)
+        with pytest.raises(SystemExit) as exc:
+            main([str(copied_run), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "r"), "--onnx", str(onnx)])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and err.count("\n") == 1 and str(sidecar_path(onnx)) in err, err
+        assert "not an exported actor's sidecar" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()

@@ -1,12 +1,13 @@
 """Export a trained controller's deterministic actor to ONNX, for a 50 Hz embedded controller.
 
-    python -m armrepro.export RUN_DIR [--out deploy/actor.onnx]
+    python -m armrepro.export RUN_DIR [--out deploy/actor.onnx] [--force]
     python -m armrepro.export --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
 The run is named by its directory or by its fields, spelled as training overrides
 (:mod:`armrepro.named_run`). The default output is ``outputs/exports/<profile>/<backend>[/<variant>]/
 algo=…/her=…/strength=…/seed=…/actor.onnx``: the run's path under ``outputs/runs`` mirrored, never
-inside the run tree (which DVC tracks).
+inside the run tree (which DVC tracks). An existing ONNX file or sidecar is replaced only with
+``--force``, and nothing is written through a symlinked directory (``armrepro.output_guard``).
 
 Only the actor is needed at run time (paper §IV.D). The ONNX graph contains everything between the
 environment's observation and the muscle command, so a runtime only has to fill one float buffer:
@@ -273,17 +274,41 @@ def _build_sidecar(model: Any, cfg: Any, run_dir: Path, onnx_name: str) -> dict[
     }
 
 
+def _checked_sidecar(text: str, source: str) -> dict[str, Any]:
+    """The sidecar JSON ``text`` read from ``source``; ValueError naming ``source`` unless it is one of ours."""
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{source}: not an exported actor's sidecar (not JSON: {err})") from None
+    segments = data.get("input", {}).get("segments") if isinstance(data, dict) and isinstance(data.get("input"), dict) \
+        else None
+    if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT or not isinstance(segments, list) or not all(
+            isinstance(s, dict) and isinstance(s.get("key"), str) and all(
+                isinstance(s.get(k), int) and not isinstance(s.get(k), bool) and s[k] >= 0 for k in ("offset", "size"))
+            for s in segments):
+        raise ValueError(f"{source}: not an exported actor's sidecar (expected format {SIDECAR_FORMAT!r} with "
+                         f"input.segments of key, offset and size; python -m armrepro.export writes it)")
+    return data
+
+
 def load_sidecar(onnx_path: str | Path) -> dict[str, Any]:
-    """The sidecar of an exported actor: ``<name>.json`` next to it, else the ONNX metadata copy."""
+    """The sidecar of an exported actor: ``<name>.json`` next to it, else the ONNX metadata copy.
+
+    ValueError naming the file for a sidecar that is not JSON or not of :data:`SIDECAR_FORMAT`.
+    """
     path = sidecar_path(onnx_path)
     if path.exists():
-        return json.loads(path.read_text())
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path}: not an exported actor's sidecar (not UTF-8 text: {err})") from None
+        return _checked_sidecar(text, str(path))
     import onnx
 
     props = {p.key: p.value for p in onnx.load(str(onnx_path), load_external_data=False).metadata_props}
     if METADATA_KEY not in props:
         raise FileNotFoundError(f"{path} not found and {onnx_path} has no {METADATA_KEY!r} metadata")
-    return json.loads(props[METADATA_KEY])
+    return _checked_sidecar(props[METADATA_KEY], f"{onnx_path} (metadata {METADATA_KEY!r})")
 
 
 # --- onnxruntime side ----------------------------------------------------------------------
@@ -349,11 +374,17 @@ def _check(module: Any, model: Any, onnx_path: Path, n: int, seed: int) -> float
         return None
     import torch as th
 
+    import onnxruntime as ort
+
     obs = random_observations(model.observation_space, n, np.random.default_rng(seed))
     flat = flatten_observation(obs, input_layout(model))
     with th.no_grad():
         ref = module(th.as_tensor(flat)).numpy()
-    got = OnnxActor(onnx_path).run_flat(flat)
+    # the file just written, without a sidecar: an existing <name>.json is not ours to read
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads, opts.inter_op_num_threads = 1, 1
+    session = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
+    got = session.run(None, {INPUT_NAME: flat.astype(np.float32)})[0]
     return float(np.max(np.abs(got - ref)))
 
 
@@ -363,8 +394,14 @@ def default_onnx_path(run_dir: str | Path) -> Path:
     return layout.derived_dir(run_dir, EXPORTS_DIR) / DEFAULT_ONNX_FILE
 
 
-def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int = 256) -> ExportResult:
-    """Export the run's actor to ``out`` (default :func:`default_onnx_path`) + sidecar; check ``check`` rows."""
+def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int = 256,
+                 force: bool = False) -> ExportResult:
+    """Export the run's actor to ``out`` (default :func:`default_onnx_path`) + sidecar; check ``check`` rows.
+
+    ``armrepro.output_guard.OutputRefused`` (before any work) when the ONNX file or its sidecar exists
+    (unless ``force``) or would be written through a symlink (never).
+    """
+    from armrepro.output_guard import check_outputs
     from armrepro.runs import load_controller, load_run_config
 
     run_dir = Path(run_dir)
@@ -376,6 +413,9 @@ def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int 
     onnx_path = Path(out) if out is not None else default_onnx_path(run_dir)
     if onnx_path.suffix != ".onnx":
         raise ValueError(f"--out must name a .onnx file, got {onnx_path}")
+    # a default path: no symlink from <outputs>/exports down; a path the user named: its own directory
+    root = layout.runs_tree_of(run_dir).parent / EXPORTS_DIR if out is None else None  # type: ignore[union-attr]
+    check_outputs([onnx_path, sidecar_path(onnx_path)], force, root, "exported actor")
     cfg = load_run_config(run_dir)
     model = load_controller(run_dir)
     onnx_path.parent.mkdir(parents=True, exist_ok=True)
@@ -406,9 +446,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=None,
                     help=f"ONNX file to write (default: outputs/exports/<the run's path under outputs/runs>/"
                          f"{DEFAULT_ONNX_FILE}); the sidecar gets .json")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing ONNX file and its sidecar (never written through a symlink)")
     args = ap.parse_args(argv)
+    from armrepro.output_guard import OutputRefused
+
     try:
-        res = export_actor(run_from_args(args), args.out)
+        res = export_actor(run_from_args(args), args.out, force=args.force)
+    except OutputRefused as err:  # the outputs are in the way: refused, exit status 1
+        ap.exit(1, f"{ap.prog}: error: {err}\n")
     except (FileNotFoundError, ValueError, TypeError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     s = res.sidecar

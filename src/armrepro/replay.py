@@ -1,6 +1,6 @@
 """Replay a trained controller on N reaches: MCAP log, animated GIF and a table of the outcomes.
 
-    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K]
+    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K] [--force]
     python -m armrepro.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
 The run is named by its directory or by its fields, spelled as training overrides
@@ -16,7 +16,9 @@ Writes into ``--out`` (default ``outputs/replays/<profile>/<backend>[/<variant>]
 the run's path under ``outputs/runs`` mirrored: never inside the run tree, which DVC tracks):
 ``replay.mcap`` (the channels of the evaluation logs, :mod:`armrepro.logs`; open it in Foxglove) and
 ``replay.gif`` (the arm from above, :mod:`armrepro.animation`), and prints one row per reach:
-success, time to target, start and closest distance to the target.
+success, time to target, start and closest distance to the target. An existing ``replay.mcap`` or
+``replay.gif`` is replaced only with ``--force``, and nothing is written through a symlinked
+directory (``armrepro.output_guard``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,11 +125,16 @@ def replay(
     dpi: int = 100,
     gif: bool = True,
     onnx_path: str | Path | None = None,
+    force: bool = False,
 ) -> ReplayResult:
     """Run the controller of ``run_dir`` on ``n_reaches`` reaches; write MCAP (+ GIF); radius in m.
 
     ``out_dir`` defaults to :func:`default_out_dir` (ValueError for a run outside an ``outputs/runs`` tree).
+    ``armrepro.output_guard.OutputRefused`` (before any work) when ``replay.mcap`` or ``replay.gif``
+    exists there (unless ``force``), or the directory is (or lies under) a symlink or is a file.
     """
+    from armrepro.output_guard import check_outputs
+
     _check_args(n_reaches, radius, strength, every, dpi)
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -137,6 +145,9 @@ def replay(
     if onnx_path is not None and not Path(onnx_path).is_file():
         raise FileNotFoundError(f"{onnx_path}: no such ONNX file")
     out = Path(out_dir) if out_dir is not None else default_out_dir(run_dir)
+    # a default directory: no symlink from <outputs>/replays down; one the user named: itself
+    root = layout.runs_tree_of(run_dir).parent / REPLAYS_DIR if out_dir is None else None  # type: ignore[union-attr]
+    check_outputs([out / MCAP_FILE, *([out / GIF_FILE] if gif else [])], force, root, "replay")
 
     import torch
 
@@ -162,6 +173,7 @@ def replay(
 
     out.mkdir(parents=True, exist_ok=True)
     mcap_path = out / MCAP_FILE
+    part = out / (MCAP_FILE + ".part")  # written, read back, then moved into place
     key = run_key(cfg)
     settings = {"run": key.relpath, "condition": key.condition, "n_reaches": int(n_reaches),
                 "target_radius": env.target_radius, "strength": float(env.params.strength),
@@ -175,10 +187,11 @@ def replay(
         "run": {"relpath": key.relpath, "config_hash": str(done.get("config_hash", ""))},
         REPLAY_METADATA: {k: str(v) for k, v in settings.items()},
     }
-    with ReachLogWriter(mcap_path, metadata=meta, upper_arm_length=env.params.upper_arm_length,
+    with ReachLogWriter(part, metadata=meta, upper_arm_length=env.params.upper_arm_length,
                         forearm_length=env.params.endpoint_from_elbow) as writer:
         reaches = run_reaches(policy, env, n_reaches, seed, log=writer)
-    log = read_reach_log(mcap_path)
+    log = read_reach_log(part)
+    os.replace(part, mcap_path)
     table = reach_table(reaches, log.steps)
 
     gif_path, n_frames = None, 0
@@ -211,6 +224,8 @@ def main(argv: list[str] | None = None) -> None:
     r.add_argument("--no-gif", action="store_true", help="write the MCAP only")
     r.add_argument("--onnx", type=Path, default=None,
                    help="run the exported actor (python -m armrepro.export) under onnxruntime instead")
+    r.add_argument("--force", action="store_true",
+                   help="replace an existing replay.mcap / replay.gif (never written through a symlink)")
     args = ap.parse_args(argv)
     if args.reaches < 1:
         ap.error(f"--reaches must be at least 1, got {args.reaches}")
@@ -227,10 +242,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.run_dir is not None and (args.strength is not None or args.seed is not None):
         ap.error("--strength and --seed name a run by its fields (with --algo and --her); the replay's own "
                  "muscle strength and seed are --replay-strength and --replay-seed")
+    from armrepro.output_guard import OutputRefused
+
     try:
         run_dir = run_from_args(args)
         res = replay(run_dir, args.reaches, args.radius, args.replay_strength, args.out, args.replay_seed,
-                     args.every, args.dpi, gif=not args.no_gif, onnx_path=args.onnx)
+                     args.every, args.dpi, gif=not args.no_gif, onnx_path=args.onnx, force=args.force)
+    except OutputRefused as err:  # the outputs are in the way: refused, exit status 1
+        ap.exit(1, f"{ap.prog}: error: {err}\n")
     except (FileNotFoundError, ValueError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     s = res.settings
