@@ -81,6 +81,7 @@ def precheck(args: Sequence[str]) -> str | None:
 
     from armrepro.config import ConfigError, compose_config
     from armrepro.overrides import check_overrides, check_sweep_seeds
+    from armrepro.validation.paths import check_out_root
     from armrepro.validation.sweep import check_sweep, check_sweep_values
 
     try:
@@ -105,7 +106,8 @@ def precheck(args: Sequence[str]) -> str | None:
         return None
     try:
         check_command_line(a.overrides)
-        check_bounds(compose_config(a.overrides))
+        c = check_bounds(compose_config(a.overrides))
+        check_out_root(c.out_root)
         return None  # composes and validates: nothing to say
     except ConfigError as err:
         problem: str | None = str(err)

@@ -5,20 +5,23 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from omegaconf import OmegaConf
-
-from armrepro.config import Config, validate
+from armrepro.config import Config
 from armrepro.model_zip import ControllerLoadError  # re-exported for callers
 from armrepro.runs import layout
 
 
 def load_run_config(run_dir: str | Path) -> Config:
-    """The validated :class:`Config` a run was trained with (from its ``config.yaml``)."""
+    """The validated :class:`Config` a run was trained with (from its ``config.yaml``).
+
+    ``armrepro.runs.config_file.RunConfigError`` (a ValueError) names the file when it is not a run
+    config (damaged, cut, a YAML tag, keys of another schema); ``ConfigError`` when a value is refused.
+    """
     path = Path(run_dir) / layout.CONFIG_FILE
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: {run_dir} is not a (started) training run")
-    merged = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(path))
-    return validate(OmegaConf.to_object(merged))  # type: ignore[arg-type]
+    from armrepro.runs.config_file import read_run_config
+
+    return read_run_config(path)
 
 
 def load_controller(run_dir: str | Path) -> Any:

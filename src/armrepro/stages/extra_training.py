@@ -29,7 +29,8 @@ from armrepro.runs.layout import RunKey
 from armrepro.stages.common import (Timer, at, inside, parser, run_frame, runs_root, select_runs, spawn_map,
                                     write_csv, write_meta)
 from armrepro.stages.grid import GridRun
-from armrepro.stages.inputs import read_stage_table
+from armrepro.stages.inputs import (BadInputError, check_final_state, note_skipped, read_stage_table, skipped,
+                                    stop_on_bad_input)
 from armrepro.stages.staging import staged
 
 EXTRA_SUFFIX = "-extra"
@@ -89,9 +90,17 @@ def main(argv: list[str] | None = None) -> None:
     picked = pick(eval_runs, a.borderline_max, a.max_per_class) if a.max_per_class else eval_runs.iloc[0:0]
     by_key = {r.key: r for r in sel.runs}
     groups: dict[Path, list[tuple[GridRun, str]]] = {}
+    bad: list[dict[str, str]] = []
     for row in picked.to_dict("records"):
         run = by_key[RunKey(str(row["algo"]), bool(row["her"]), float(row["strength"]), int(row["seed"]))]
+        try:  # in this process: a damaged end state is one message here, not a worker's traceback
+            check_final_state(run)
+        except BadInputError as exc:
+            with stop_on_bad_input("extra_training"):
+                bad.append(skipped(exc, a.allow_bad_inputs)["bad_input"])
+            continue
         groups.setdefault(run.run_dir.parent, []).append((run, str(row["class"])))
+    note_skipped("extra_training", bad)
     items = []
     for members in groups.values():
         runs = [r for r, _ in members]
@@ -119,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
         write_meta(inside(out, tables.EXTRA_META, tables.EXTRA_DIR), {
             "profile": a.profile, "backend": a.study_backend, "max_per_class": a.max_per_class,
             "extra_fraction": a.extra_fraction, "borderline_max": a.borderline_max, "n_runs": len(rows),
-            "candidates": {c: int((classes == c).sum()) for c in (FAILED, BORDERLINE)},
+            "candidates": {c: int((classes == c).sum()) for c in (FAILED, BORDERLINE)}, "bad_inputs": bad,
             "stage_wall_s": round(timer.seconds, 1)})
     print(f"extra_training: {len(rows)} controllers trained on in {timer.seconds / 60:.1f} min -> {study}")
 

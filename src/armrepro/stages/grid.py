@@ -10,12 +10,12 @@ A finished run whose config hash or code fingerprint differs from what the curre
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from armrepro.config import CONFIG_MODULE, VERSION_BASE, Config, normalize_overrides, to_config
 from armrepro.runs import layout
+from armrepro.runs.done_record import BadDoneFile, read_done
 from armrepro.runs.identity import config_hash, run_dir_of, run_key, stale_reason
 
 
@@ -82,7 +82,11 @@ class GridStatus:
 
 
 def split_finished(runs: list[GridRun]) -> GridStatus:
-    """Sort ``runs`` by the state of their directories (``done.json`` against config and code)."""
+    """Sort ``runs`` by the state of their directories (``done.json`` against config and code).
+
+    A done.json that is damaged or not what training writes (``armrepro.runs.done_record``) makes its
+    run missing, with the file and what is wrong as the reason.
+    """
     st = GridStatus([], [], [])
     for r in runs:
         path = r.run_dir / layout.DONE_FILE
@@ -90,8 +94,11 @@ def split_finished(runs: list[GridRun]) -> GridStatus:
             st.missing.append((r, "not started" if not r.run_dir.exists() else "unfinished"))
             continue
         try:
-            done = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as err:
+            done = read_done(path)
+        except BadDoneFile as err:  # damaged or foreign: counted with the unfinished runs, the file named
+            st.missing.append((r, f"bad done.json: {err}"))
+            continue
+        except OSError as err:
             st.missing.append((r, f"unreadable done.json ({err})"))
             continue
         why = stale_reason(done, r.config_hash)

@@ -147,9 +147,17 @@ def _short(values: Sequence[Any], limit: int = 8) -> str:
 
 
 def load_checked_controller(run: GridRun) -> Any:
-    """The run's trained controller (``armrepro.runs.load_controller``); BadInputError if it cannot load."""
-    from armrepro.runs import load_controller
+    """The run's trained controller (``armrepro.runs.load_controller``); BadInputError if it cannot load.
 
+    The run's config.yaml is read first, so a damaged config is reported as such, not as the model's fault.
+    """
+    from armrepro.runs import load_controller, load_run_config
+
+    try:
+        load_run_config(run.run_dir)
+    except Exception as exc:  # noqa: BLE001 - cut, damaged, a YAML tag, another schema, a refused value
+        _fail(run, run.run_dir / layout.CONFIG_FILE,
+              f"the run's config cannot be read ({type(exc).__name__}: {str(exc).strip()[:300]})")
     path = run.run_dir / layout.MODEL_FILE
     try:
         return load_controller(run.run_dir)
@@ -173,6 +181,28 @@ def start_state(run: GridRun) -> np.ndarray | None:
         return saved_arm_state(state)
     except Exception as exc:
         _fail(run, state, f"the end-of-training arm state cannot be read ({type(exc).__name__}: {str(exc)[:200]})")
+
+
+def check_final_state(run: GridRun) -> None:
+    """The run's ``final_state/`` (what extra training resumes from) is complete and every file of it reads
+    with the weights-only / no-pickle loaders; BadInputError naming the file if not (truncated, planted)."""
+    from armrepro.batched.trainer import CHECKPOINT_FILE
+    from armrepro.plainstate import load_npz, load_torch
+    from armrepro.rl.checkpoint import FILES
+    from armrepro.runs.artifacts import CHECKPOINT_COMPLETE
+
+    state = run.run_dir / layout.FINAL_STATE_DIR
+    if not (state / CHECKPOINT_COMPLETE).is_file():
+        _fail(run, state, "no complete end-of-training state: extra training resumes from it (retrain the run)")
+    for name in ([CHECKPOINT_FILE] if str(run.config.backend) == "batched" else list(FILES)):
+        path = state / name
+        if not path.is_file():
+            _fail(run, path, "missing from the end-of-training state: extra training resumes from it")
+        try:
+            (load_torch if path.suffix == ".pt" else load_npz)(path)
+        except Exception as exc:  # noqa: BLE001 - cut, damaged, a pickle that is not plain state
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            _fail(run, path, f"the end-of-training state cannot be read ({type(exc).__name__}: {first})")
 
 
 def stacked_starts(starts: Sequence[np.ndarray | None]) -> np.ndarray | None:
@@ -257,6 +287,6 @@ def note_skipped(stage: str, bad: list[dict[str, str]]) -> None:
           file=sys.stderr)
 
 
-__all__ = ["ALLOW_HINT", "BadInput", "BadInputError", "check_final_log", "load_checked_controller",
+__all__ = ["ALLOW_HINT", "BadInput", "BadInputError", "check_final_log", "check_final_state", "load_checked_controller",
            "map_checked", "note_skipped", "read_checked_log", "read_curve", "read_stage_table", "skipped",
            "split_bad", "stop_on_bad_input"]

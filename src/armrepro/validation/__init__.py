@@ -7,7 +7,8 @@ the entry points call them next to ``validate``:
 * :mod:`.bounds`: the upper bounds (strength, rewards, learning rates, anthropometry, ...);
 * :mod:`.sweep`: the size of a ``-m`` sweep, computed without expanding it;
 * :mod:`.readings`: readings (``conf/reading/``) that set the same key to different values;
-* :mod:`.command_line`: a key given twice on the command line.
+* :mod:`.command_line`: a key given twice on the command line;
+* :mod:`.paths`: an ``out_root`` that is a file.
 
 Light: no torch here (the entry point imports it before Hydra runs).
 """

@@ -8,7 +8,8 @@ each axis arithmetically (a ``range`` by its bounds, a list by its length) on th
 
 * ``profile.n_seeds`` outside [1, :data:`~armrepro.validation.bounds.N_SEEDS_MAX`];
 * a sweep of no run;
-* a sweep of more than :data:`MAX_SWEEP_RUNS` runs, the machine budget (below).
+* a sweep of more than :data:`MAX_SWEEP_RUNS` runs, the machine budget (below);
+* an ``out_root`` that is a file (the sweeper writes ``multirun.yaml`` into it).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 from armrepro.config import CONFIG_MODULE, CONFIG_NAME, VERSION_BASE, ConfigError, normalize_overrides
 from armrepro.validation.bounds import check_n_seeds
+from armrepro.validation.paths import check_out_root
 
 #: The paper's grid: 4 algorithms x 2 strengths x 32 seeds.
 PAPER_GRID_RUNS = 256
@@ -82,6 +84,9 @@ def _seed_axes(parsed: list[Any], fixed: list[str]) -> list[tuple[str, str]]:
             continue  # the job (or Hydra) reports a config that does not compose
         n_seeds = OmegaConf.select(cfg, "profile.n_seeds")
         check_n_seeds(n_seeds)
+        out_root = OmegaConf.select(cfg, "out_root")
+        if isinstance(out_root, str):  # Hydra's sweeper writes multirun.yaml into it first
+            check_out_root(out_root)
         params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True) or {}
         for k, v in params.items():
             axes.setdefault(str(k), str(v))

@@ -1,0 +1,145 @@
+"""Received files that are damaged or planted: one line naming the file, and what is actually wrong
+(issue 37, items 9 and 10). The runs are copies of the session's two smoke runs (``smoke_her_runs``)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import pickle
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from hydra.core.global_hydra import GlobalHydra
+
+from armrepro.__main__ import cli
+from armrepro.overrides import path_override
+from armrepro.runs import layout
+from armrepro.runs.done_record import BadDoneFile, read_done
+from armrepro.stages.grid import GridRun, expand_grid, split_finished
+from armrepro.stages.inputs import BadInputError, check_final_state, load_checked_controller
+
+
+@pytest.fixture()
+def copied(smoke_her_runs: dict[str, Path], tmp_path: Path) -> tuple[Path, GridRun]:
+    """The DDPG-HER smoke run copied into this test's ``outputs/runs`` tree, and its grid entry there."""
+    src = smoke_her_runs["ddpg"]
+    dst = tmp_path / "outputs" / src.relative_to(src.parents[6])
+    shutil.copytree(src, dst)
+    (run,) = expand_grid("smoke", ["backend=sb3", path_override("out_root", tmp_path / "outputs/runs/smoke"),
+                                   "algo=ddpg", "her=true", "strength=1.0", "seed=0"])
+    assert run.run_dir == dst
+    return dst, run
+
+
+def _flip_byte(path: Path, at: int) -> None:
+    data = bytearray(path.read_bytes())
+    data[at] ^= 0xC0
+    path.write_bytes(bytes(data))
+
+
+# --- done.json -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("damage, words", [
+    (lambda p: _flip_byte(p, 3), ("not UTF-8",)),
+    (lambda p: p.write_text("{}"), ("lacks config_hash",)),
+    (lambda p: p.write_text(json.dumps({**json.loads(p.read_text()), "steps": -5})), ("'steps' must be an integer >= 0",)),
+    (lambda p: p.write_text(json.dumps({**json.loads(p.read_text()), "fraction_success": 7})), ("'fraction_success'",)),
+    (lambda p: p.write_text('{"config_hash": '), ("not JSON",)),
+    (lambda p: p.write_text("[1, 2]"), ("not a run record",)),
+], ids=["flipped byte", "empty object", "negative steps", "fraction 7", "cut", "a list"])
+def test_a_bad_done_json_makes_its_run_missing_with_the_reason(copied: tuple[Path, GridRun], damage, words) -> None:  # type: ignore[no-untyped-def]
+    run_dir, run = copied
+    assert split_finished([run]).finished == [run]
+    path = run_dir / layout.DONE_FILE
+    damage(path)
+    with pytest.raises(BadDoneFile) as err:
+        read_done(path)
+    assert str(err.value).startswith(f"{path}: ") and "\n" not in str(err.value)
+    st = split_finished([run])
+    assert not st.finished and not st.stale, st  # never "stale (hash None)"
+    (reason,) = [why for _, why in st.missing]
+    assert "done.json" in reason and all(w in reason for w in words), reason
+
+
+# --- config.yaml -----------------------------------------------------------------------------------
+TAG = "!!python/object/apply:os.system ['touch planted']"
+
+
+@pytest.mark.timeout(300)
+def test_a_planted_config_yaml_is_one_line_in_export_and_replay(copied: tuple[Path, GridRun], tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str],
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    from armrepro.export import main as export_main
+    from armrepro.replay import main as replay_main
+
+    run_dir, _ = copied
+    monkeypatch.chdir(tmp_path)
+    cfg = run_dir / layout.CONFIG_FILE
+    cfg.write_text(cfg.read_text().replace("\nseed: 0\n", f"\nseed: {TAG}\n"))
+    assert TAG in cfg.read_text()
+    for main, argv in ((export_main, ["--out", str(tmp_path / "x.onnx")]),
+                       (replay_main, ["--reaches", "1", "--out", str(tmp_path / "r")])):
+        with pytest.raises(SystemExit) as exc:
+            main([str(run_dir), *argv])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+        assert str(cfg) in err and "ConstructorError" in err, err
+    assert not (tmp_path / "planted").exists() and not (tmp_path / "r").exists() and not (tmp_path / "x.onnx").exists()
+
+
+def test_a_cut_config_yaml_is_reported_as_the_config_not_the_model(copied: tuple[Path, GridRun]) -> None:
+    run_dir, run = copied
+    cfg = run_dir / layout.CONFIG_FILE
+    cfg.write_text(cfg.read_text()[:400])
+    with pytest.raises(BadInputError) as err:
+        load_checked_controller(run)
+    assert err.value.bad.file == cfg.as_posix() and "config" in err.value.bad.reason, err.value
+    assert "cut short" in err.value.bad.reason and "model.zip" not in str(err.value)
+
+
+# --- final_state/ -----------------------------------------------------------------------------------
+class _Planted:
+    def __reduce__(self):  # type: ignore[no-untyped-def]
+        return (print, ("planted code ran",))
+
+
+@pytest.mark.parametrize("damage", ["cut", "planted"])
+def test_a_damaged_end_state_is_one_bad_input_naming_the_file(copied: tuple[Path, GridRun], damage: str,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    run_dir, run = copied
+    check_final_state(run)  # the trained run's state reads
+    path = run_dir / layout.FINAL_STATE_DIR / "policy.pt"
+    if damage == "cut":
+        path.write_bytes(path.read_bytes()[:100])
+    else:
+        path.write_bytes(pickle.dumps(_Planted()))
+    with pytest.raises(BadInputError) as err:
+        check_final_state(run)
+    assert err.value.bad.file == path.as_posix() and "cannot be read" in err.value.bad.reason, err.value
+    assert "planted code ran" not in capsys.readouterr().out
+
+
+# --- out_root that is a file ------------------------------------------------------------------------
+@pytest.fixture()
+def _hydra_state() -> Iterator[None]:
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(level)
+    GlobalHydra.instance().clear()
+
+
+@pytest.mark.usefixtures("_hydra_state")
+@pytest.mark.parametrize("flags, sub", [([], ""), ([], "/below"), (["-m"], "")], ids=["run", "below", "sweep"])
+def test_out_root_that_is_a_file_is_one_line(flags: list[str], sub: str, tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("x")
+    with pytest.raises(SystemExit) as exc:
+        cli([*flags, "profile=smoke", f"out_root={tmp_path / 'a_file'}{sub}"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 1 and err.count("\n") == 1 and "config key 'out_root' must be a directory" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
