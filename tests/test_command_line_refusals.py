@@ -46,6 +46,8 @@ REFUSED: list[tuple[str, tuple[str, ...]]] = [
     ("reading=[baseline,baseline]", ("'baseline'", "twice")),
     ("reading=[joint-damping,joint-damping]", ("'joint-damping'", "twice")),
     ("reading=[baseline,joint-damping]", ("'baseline'", "reading=[joint-damping]")),
+    ("reading=clamp-stops arm.joint_stops=soft", ("'arm.joint_stops'", "'clamp-stops'", "'soft'")),
+    ("-m reading=[joint-damping] arm.joint_damping=1.0,2.0", ("'arm.joint_damping'", "2.0", "'joint-damping'")),
     # a key given twice
     ("seed=0 seed=1", ("'seed'", "twice", "seed=0", "seed=1")),
     ("-m seed=0 seed=1", ("'seed'", "twice")),
@@ -113,6 +115,7 @@ def test_the_count_is_the_grids(overrides: list[str], runs: int) -> None:
     ["-m", "profile=smoke"], ["-m", "profile=paper"], ["-m", "profile=smoke", "reading=[joint-damping,reward-entry]"],
     ["-m", "profile=smoke", "seed=range(0,2)", "strength=0.5,1.0"], ["profile=smoke", "reading=[]"],
     ["profile=smoke", "reading=[activation-50-66,reward-entry]"], ["profile=smoke", "strength=2.0"],
+    ["profile=smoke", "reading=clamp-stops", "arm.joint_stops=clamp"],  # the reading's own value agrees
 ])
 def test_valid_commands_pass(args: list[str]) -> None:
     assert precheck(args) is None
@@ -136,3 +139,20 @@ def test_every_reading_declares_keys_and_agreeing_readings_combine() -> None:
     check_selection(["joint-damping", "reward-entry", "activation-50-66"])  # disjoint keys: combined
     with pytest.raises(ConfigError, match="'reward-entry' and 'reward-replace'.*'env.reward_mode'"):
         check_selection(["reward-entry", "reward-replace"])
+
+
+@pytest.mark.parametrize("stage, argv", [
+    ("evaluate", ["--reading", "clamp-stops", "--reading", "soft-joint-limits"]),
+    ("sensitivity", ["--readings", "clamp-stops+soft-joint-limits"]),
+    ("sensitivity", ["--combination", "activation-15-50", "activation-50-66"]),
+])
+def test_stages_refuse_conflicting_readings(stage: str, argv: list[str], capsys: pytest.CaptureFixture[str],
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])  # params.yaml: the stage's defaults
+    with pytest.raises(SystemExit) as exc:
+        importlib.import_module(f"armrepro.stages.{stage}").main(["--profile", "smoke", *argv])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "conflict" in err and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].startswith(f"python -m armrepro.stages.{stage}: error: readings '"), err

@@ -38,7 +38,15 @@ class _ReadingAction(argparse.Action):
             if o.startswith("reading=["):
                 names = [n for n in o[len("reading=["):-1].split(",") if n]
         overrides = [o for o in overrides if not o.startswith("reading=[")]
-        ns.override = [*overrides, f"reading=[{','.join([*names, str(value)])}]"]
+        names = [*names, str(value)]
+        from armrepro.config import ConfigError
+        from armrepro.validation.readings import check_selection
+
+        try:  # readings that set a key to different values, or one named twice: one argparse error
+            check_selection(names)
+        except ConfigError as err:
+            parser.error(str(err))
+        ns.override = [*overrides, f"reading=[{','.join(names)}]"]
 
 
 def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:

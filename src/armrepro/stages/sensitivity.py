@@ -239,6 +239,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_seeds < 0 or a.jobs < 1 or any(not 0 < s <= 1 for s in a.strengths):
         ap.error("--n-seeds must be >= 0, --jobs >= 1 and every strength in (0, 1]")
     _check_readings(ap, [*a.readings, *a.combination])
+    _check_combined(ap, sorted(dict.fromkeys(r for r in a.combination if r != BASELINE)))  # one study, together
     try:
         more = parse_more(a.more)
         if a.n_seeds:
@@ -311,6 +312,18 @@ def _check_readings(ap: StageParser, readings: Sequence[str]) -> None:
             near = difflib.get_close_matches(r, known, n=1)
             ap.error(f"unknown reading {r!r}" + (f" (did you mean {near[0]!r}?)" if near else "")
                      + f"; known: {', '.join(sorted(known))}")
+        _check_combined(ap, parts)
+
+
+def _check_combined(ap: StageParser, parts: Sequence[str]) -> None:
+    """Exit naming both readings and the key when readings studied together set it to different values."""
+    from armrepro.config import ConfigError
+    from armrepro.validation.readings import check_selection
+
+    try:
+        check_selection(list(parts))
+    except ConfigError as exc:
+        ap.error(str(exc))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ A selection ``reading=[a,b]`` is refused when
 * two readings set the same key to different values (``clamp-stops`` and ``soft-joint-limits``
   both set ``arm.joint_stops``): Hydra would apply the last one and record both;
 * a reading is named twice (``reading=[baseline,baseline]``);
-* ``baseline`` (the defaults, unchanged) is combined with a reading that changes them.
+* ``baseline`` (the defaults, unchanged) is combined with a reading that changes them;
+* the command line sets a key a selected reading sets, to another value (``reading=clamp-stops
+  arm.joint_stops=soft``): the run would be recorded under the reading without its setting.
 
 Two readings that set a key to the same value agree, and are combined. ``reading=[]`` selects no
 reading: the defaults, the same runs as ``reading=baseline`` (conf/config.yaml's default is ``[]``).
@@ -95,10 +97,44 @@ def check_readings(overrides: Sequence[str]) -> None:
         parsed = OverridesParser.create().parse_overrides(normalize_overrides(list(overrides)))
     except HydraException:
         return  # Hydra reports its own parse errors
-    for ov in parsed:
-        if ov.key_or_group == "reading" and ov.package is None and not ov.is_delete():
-            for names in _selections(ov):
-                check_selection(names)
+    selections = [names for ov in parsed if ov.key_or_group == "reading" and ov.package is None
+                  and not ov.is_delete() for names in _selections(ov)]
+    for names in selections:
+        check_selection(names)
+    for ov in parsed:  # a key a selected reading sets, set otherwise on the command line
+        if ov.package is not None or ov.is_hydra_override() or ov.key_or_group == "reading":
+            continue
+        values = _plain_values(ov)
+        for names in selections:
+            for n in names:
+                want = reading_settings(n).get(ov.key_or_group, _ABSENT)
+                other = [v for v in values if want is not _ABSENT and not _same(v, want)]
+                if other:
+                    raise ConfigError(f"config key '{ov.key_or_group}' is set to {other[0]!r} on the command line, "
+                                      f"but reading '{n}' sets it to {want!r}: the run would be recorded under the "
+                                      f"reading without its setting; drop reading '{n}' or the override "
+                                      f"{ov.input_line or ov.key_or_group}")
+
+
+_ABSENT = object()
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal as config values (1 == 1.0; 'soft' == 'soft'; a quoted string by its text)."""
+    a, b = getattr(a, "text", a), getattr(b, "text", b)
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) and not isinstance(b, bool):
+        return float(a) == float(b)
+    return a == b or str(a) == str(b)
+
+
+def _plain_values(ov: Any) -> list[Any]:
+    """The values an override sets (each typed-out element of a sweep); [] for ranges and deletions."""
+    if ov.is_delete():
+        return []
+    if ov.is_sweep_override():
+        value = ov.value()
+        return list(value.list) if hasattr(value, "list") else []
+    return [ov.value()]
 
 
 __all__ = ["BASELINE", "check_readings", "check_selection", "reading_settings"]
