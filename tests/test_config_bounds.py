@@ -1,9 +1,10 @@
-"""Every float of the schema has a lower and an upper bound, or a stated reason why not (issue 37, item 3).
+"""Every number of the schema has a lower and an upper bound, or a stated reason why not (issue 37, item 3).
 
 The schema walk of ``tests/test_config_validation.py`` (every float key, each element of a list)
 sets +1e300 and -1e300 on the smoke config: ``validate`` followed by
 ``armrepro.validation.check_bounds`` must refuse both, naming the key, unless the key is in
-``bounds.CROSS_FIELD`` (bounded through another key, whose reason is stated there). The conf files,
+``bounds.CROSS_FIELD`` (bounded through another key, whose reason is stated there); every integer
+refuses 10^15 the same way (``bounds.INT_CROSS_FIELD``). The conf files,
 every reading and the values the stages use stay accepted.
 """
 
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 from helpers import smoke
 from hydra.core.global_hydra import GlobalHydra
-from test_config_validation import FLOAT_KEYS, _get, _set
+from test_config_validation import FLOAT_KEYS, INT_KEYS, _get, _set
 
 from armrepro.__main__ import cli
 from armrepro.config import Config, ConfigError, validate
@@ -65,11 +66,31 @@ def test_every_float_has_both_bounds(base: Config, key: str, where: tuple[int, .
         assert named and named[1] == key, err.value
 
 
+INT_CASES = [(key, where) for key, depth in INT_KEYS for where in _positions(_get(smoke(), key), depth)]
+
+
+@pytest.mark.parametrize("key, where", INT_CASES, ids=[f"{k}{list(w) if w else ''}" for k, w in INT_CASES])
+def test_every_int_has_an_upper_bound(base: Config, key: str, where: tuple[int, ...]) -> None:
+    """10^15 of anything (steps, buffer, batch, layer width, ...) is refused before it is allocated or run."""
+    with pytest.raises(ConfigError) as err:
+        _check(_set(base, key, _replaced(_get(base, key), where, 10**15)))
+    named = re.match(r"config key '([^']+)'", str(err.value))
+    assert named and (named[1] == key or key in bounds.INT_CROSS_FIELD), err.value
+
+
+def test_too_many_layers_are_refused(base: Config) -> None:
+    with pytest.raises(ConfigError, match="'algo.net_arch' must be at most 16 hidden layers"):
+        _check(_set(base, "algo.net_arch", [8] * 17))
+    _check(_set(base, "algo.net_arch", [4096] * 16))
+
+
 def test_cross_field_keys_are_float_keys_with_reasons() -> None:
     floats = {k for k, _ in FLOAT_KEYS}
     assert set(bounds.CROSS_FIELD) <= floats
     assert all(len(why) > 20 for why in bounds.CROSS_FIELD.values())
     assert {b.key for b in (*bounds.BOUNDS, *bounds.HUMAN_BOUNDS)} <= floats
+    ints = {k for k, _ in INT_KEYS}
+    assert set(bounds.INT_CROSS_FIELD) <= ints and {b[0] for b in bounds.INT_BOUNDS} <= ints
 
 
 @pytest.mark.parametrize("overrides", [

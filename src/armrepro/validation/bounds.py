@@ -3,7 +3,7 @@
 ``armrepro.config.validate`` checks that every number is finite and gives most of them a lower
 bound; :func:`check_bounds` adds what it leaves open: strength as a fraction of the able-bodied
 maximum force, rewards for which float32 critics stay finite, learning rates, noise scales, the
-arm's anthropometry and muscle constants, and the number of seeds. A value outside its range
+arm's anthropometry and muscle constants, and every integer (budgets, buffers, networks, seeds). A value outside its range
 raises ``ConfigError`` in validate's words: ``config key 'strength' must be a finite number in
 (0, 2] (...), got 5``.
 
@@ -104,6 +104,43 @@ SOLIMP_BOUNDS: tuple[tuple[int, str, float, float, str, str], ...] = (
     (4, "power", 1, 100, "", "MuJoCo's default is 2"),
 )
 
+#: Steps of one run at most: 100x the paper's 100 000 (55 simulated hours; a 32-seed TD3 batch of the paper
+#: budget takes about an hour on 2 cores, README "Cost", so this is about four days per condition).
+TIMESTEPS_MAX = 10_000_000
+#: Replay capacity at most: 20x the paper's 50 000. The buffer is allocated whole, about 100 bytes per
+#: transition and seed, so a 32-seed batch holds 3.2 GB at this bound.
+BUFFER_MAX = 1_000_000
+
+#: Integer keys: (key, lo, hi, unit, why); the lower bounds are validate's.
+INT_BOUNDS: tuple[tuple[str, int, int, str, str], ...] = (
+    ("profile.total_timesteps", 1, TIMESTEPS_MAX, "env steps", "100x the paper's 100 000 steps, about four days "
+     "of a 32-seed TD3 batch on 2 cores"),
+    ("profile.eval_every", 1, TIMESTEPS_MAX, "env steps", "at most the longest run"),
+    ("profile.n_eval_reaches", 1, 10_000, "", "100x the paper's 100 reaches per evaluation, each logged step by step"),
+    ("algo.buffer_size", 1, BUFFER_MAX, "transitions", "allocated whole, ~100 B per transition and seed: "
+     "20x the paper's 50 000"),
+    ("her.buffer_size", 1, BUFFER_MAX, "transitions", "allocated whole, ~100 B per transition and seed: "
+     "100x the paper's 10 000; null = algo.buffer_size"),
+    ("algo.batch_size", 1, 8192, "", "64x the paper's 128 samples per gradient step"),
+    ("algo.gradient_steps", -1, 10_000, "", "per training phase (the paper: 50 or 100 per 100 env steps); "
+     "-1 = as many as env steps"),
+    ("algo.learning_starts", 0, TIMESTEPS_MAX, "env steps", "a warm-up longer than the longest run never trains"),
+    ("algo.policy_delay", 1, 100, "", "critic updates per actor update (TD3: 2)"),
+    ("algo.n_critics", 1, 10, "", "TD3 has 2"),
+    ("her.n_sampled_goal", 1, 100, "", "relabelled goals per transition (the paper: 4)"),
+    ("env.n_sub", 1, 1000, "", "Euler sub-steps per 20 ms control step (20 by default; 1000 = 20 us, 50x slower)"),
+    ("torch_threads", 1, 1024, "", "threads per run (1 by default: determinism and speed)"),
+)
+#: The hidden layers of the networks: at most this many, each of at most this many units.
+NET_LAYERS_MAX, NET_UNITS_MAX = 16, 4096
+
+#: Integer keys without an upper bound of their own here, and why that is safe.
+INT_CROSS_FIELD: dict[str, str] = {
+    "algo.train_freq": "profile.total_timesteps must be a multiple of it (validate), so it is at most the run",
+    "profile.n_seeds": "in [1, N_SEEDS_MAX] (check_n_seeds)",
+    "seed": "numpy's seeding range, [0, 2**32 - 1] (validate)",
+}
+
 #: Float keys without an upper bound of their own here, and why that is safe.
 CROSS_FIELD: dict[str, str] = {
     "env.goal_low": "bounded above by env.goal_high (validate names env.goal_high)",
@@ -192,9 +229,20 @@ def check_n_seeds(value: Any, key: str = "profile.n_seeds") -> None:
                 f"process, about 25 MB each (a 32-seed batch peaks at 570-860 MB), so {N_SEEDS_MAX} need ~7 GB")
 
 
+def _check_ints(c: Config) -> None:
+    for key, lo, hi, unit, why in INT_BOUNDS:
+        value = _get(c, key)
+        _number(key, value, lo, hi, integer=True, unit=unit, why=why, null=value is None)
+    arch = list(c.algo.net_arch)
+    if len(arch) > NET_LAYERS_MAX or any(n > NET_UNITS_MAX for n in arch):
+        raise ConfigError(f"config key 'algo.net_arch' must be at most {NET_LAYERS_MAX} hidden layers of at most "
+                          f"{NET_UNITS_MAX} units (the paper's networks are [64, 64]), got {arch!r}")
+
+
 def check_bounds(c: Config, bounds: Sequence[Bound] | None = None) -> Config:
     """Raise ConfigError for the first number of ``c`` beyond its upper bound (``c`` passed validate)."""
     check_n_seeds(c.profile.n_seeds)
+    _check_ints(c)
     for b in bounds if bounds is not None else BOUNDS:
         _check(c, b)
     if _human_bounds_apply():
@@ -206,5 +254,6 @@ def check_bounds(c: Config, bounds: Sequence[Bound] | None = None) -> Config:
     return c
 
 
-__all__ = ["BOUNDS", "CROSS_FIELD", "HUMAN_BOUNDS", "LEARNING_RATE_MAX", "N_SEEDS_MAX", "OTHER_ARM_ENV",
+__all__ = ["BOUNDS", "BUFFER_MAX", "CROSS_FIELD", "HUMAN_BOUNDS", "INT_BOUNDS", "INT_CROSS_FIELD", "NET_LAYERS_MAX",
+           "NET_UNITS_MAX", "TIMESTEPS_MAX", "LEARNING_RATE_MAX", "N_SEEDS_MAX", "OTHER_ARM_ENV",
            "STRENGTH_MAX", "Bound", "check_bounds", "check_n_seeds", "reward_bound"]
