@@ -79,9 +79,9 @@ def test_every_int_has_an_upper_bound(base: Config, key: str, where: tuple[int, 
 
 
 def test_too_many_layers_are_refused(base: Config) -> None:
-    with pytest.raises(ConfigError, match="'algo.net_arch' must be at most 16 hidden layers"):
-        _check(_set(base, "algo.net_arch", [8] * 17))
-    _check(_set(base, "algo.net_arch", [4096] * 16))
+    with pytest.raises(ConfigError, match="'algo.net_arch' must be at most 8 hidden layers"):
+        _check(_set(base, "algo.net_arch", [8] * 9))
+    _check(_set(base, "algo.net_arch", [1024] * 8))
 
 
 def test_cross_field_keys_are_float_keys_with_reasons() -> None:

@@ -143,3 +143,71 @@ def test_out_root_that_is_a_file_is_one_line(flags: list[str], sub: str, tmp_pat
     err = capsys.readouterr().err
     assert exc.value.code == 1 and err.count("\n") == 1 and "config key 'out_root' must be a directory" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+# --- bounded reads: only regular files, of bounded size -------------------------------------------
+def _declare_size(zip_path: Path, entry: str, size: int) -> None:
+    """Patch the central directory's uncompressed size of ``entry`` (what zipfile believes it inflates to)."""
+    import struct
+
+    data = bytearray(zip_path.read_bytes())
+    pos = data.find(b"PK\x01\x02")
+    while pos >= 0:
+        n = struct.unpack_from("<H", data, pos + 28)[0]
+        if data[pos + 46:pos + 46 + n].decode() == entry:
+            struct.pack_into("<I", data, pos + 24, size)
+            zip_path.write_bytes(bytes(data))
+            return
+        pos = data.find(b"PK\x01\x02", pos + 4)
+    raise AssertionError(f"{entry} not in {zip_path}")
+
+
+def test_a_policy_that_inflates_beyond_its_cap_is_refused_before_decompression(copied: tuple[Path, GridRun]) -> None:
+    import tracemalloc
+
+    from armrepro.model_zip import POLICY_MAX_BYTES, ControllerLoadError, read_model_zip
+
+    run_dir, run = copied
+    path = run_dir / layout.MODEL_FILE
+    read_model_zip(path)  # the trained model reads
+    _declare_size(path, "policy.pth", 3 << 30)  # 3 GiB
+    tracemalloc.start()
+    try:
+        with pytest.raises(ControllerLoadError, match=r"policy.pth entry inflates to 3072 MiB, more than the 512 MiB"):
+            read_model_zip(path)
+        assert tracemalloc.get_traced_memory()[1] < 50e6
+    finally:
+        tracemalloc.stop()
+    assert POLICY_MAX_BYTES == 512 << 20
+    with pytest.raises(BadInputError, match="model.zip"):
+        load_checked_controller(run)
+
+
+@pytest.mark.parametrize("name", [layout.DONE_FILE, layout.MODEL_FILE, layout.CONFIG_FILE])
+def test_a_received_file_linked_to_dev_zero_is_refused_unread(copied: tuple[Path, GridRun], name: str) -> None:
+    from armrepro.model_zip import ControllerLoadError, read_model_zip
+    from armrepro.runs.config_file import RunConfigError, read_run_config
+
+    run_dir, run = copied
+    path = run_dir / name
+    path.unlink()
+    path.symlink_to("/dev/zero")
+    reader, error = {layout.DONE_FILE: (read_done, BadDoneFile), layout.MODEL_FILE: (read_model_zip, ControllerLoadError),
+                     layout.CONFIG_FILE: (read_run_config, RunConfigError)}[name]
+    with pytest.raises(error, match=rf"{path}: a character device, not a regular file"):
+        reader(path)
+
+
+def test_an_oversized_done_json_or_config_is_refused_unread(copied: tuple[Path, GridRun]) -> None:
+    from armrepro.runs.config_file import RunConfigError, read_run_config
+
+    run_dir, run = copied
+    for name, reader, error in ((layout.DONE_FILE, read_done, BadDoneFile),
+                                (layout.CONFIG_FILE, read_run_config, RunConfigError)):
+        path = run_dir / name
+        with path.open("a") as f:
+            f.write(" " * (2 << 20))
+        with pytest.raises(error, match=r"2.0 MiB, more than the 1.0 MiB"):
+            reader(path)
+    (reason,) = [why for _, why in split_finished([run]).missing]
+    assert "more than the 1.0 MiB a done.json can be" in reason

@@ -15,6 +15,15 @@ from pathlib import Path
 from typing import Any
 
 
+#: Largest ``model.zip`` [bytes] read at all (the paper's is about 0.15 MB; SB3 stores it uncompressed).
+MODEL_ZIP_MAX_BYTES = 1 << 30
+#: Largest uncompressed ``policy.pth`` [bytes]: every network the config bounds allow fits (the paper's
+#: are 0.14 MB; armrepro.validation.bounds: at most 8 layers of 1024 units and 4 critics, ~320 MiB).
+POLICY_MAX_BYTES = 512 << 20
+#: Largest uncompressed ``data`` entry [bytes] (SB3 writes about 8 KiB).
+DATA_MAX_BYTES = 16 << 20
+
+
 class ControllerLoadError(ValueError):
     """A ``model.zip`` whose weights cannot be read safely, or do not fit the run's config."""
 
@@ -30,16 +39,28 @@ def read_model_zip(path: str | Path) -> tuple[dict[str, Any], dict[str, int]]:
 
     ``policy.pth`` is read with ``torch.load(weights_only=True)`` (tensors only); of the ``data``
     entry, which SB3's own ``load`` partly cloudpickles, only the plain integers of :data:`COUNTERS`
-    are used. Raises :class:`ControllerLoadError` naming the file for anything else.
+    are used. Raises :class:`ControllerLoadError` naming the file for anything else, and before reading
+for a file that is not a regular file or too large, or an entry that would inflate beyond its cap.
     """
     import torch as th
 
+    from armrepro.validation.files import ReceivedFileError, check_received
+
     path = Path(path)
+    try:
+        check_received(path, MODEL_ZIP_MAX_BYTES, "a model.zip")
+    except ReceivedFileError as err:
+        raise ControllerLoadError(str(err)) from None
     try:
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
             if POLICY_ENTRY not in names:
                 raise ControllerLoadError(f"{path}: no {POLICY_ENTRY} entry: not a model.zip saved by SB3")
+            for name, limit in ((POLICY_ENTRY, POLICY_MAX_BYTES), ("data", DATA_MAX_BYTES)):
+                size = z.getinfo(name).file_size if name in names else 0
+                if size > limit:  # the declared size: zipfile never inflates an entry beyond it
+                    raise ControllerLoadError(f"{path}: its {name} entry inflates to {size / (1 << 20):.0f} MiB, more "
+                                              f"than the {limit >> 20} MiB it can be: refused before decompression")
             raw = z.read(POLICY_ENTRY)
             data = z.read("data") if "data" in names else b"{}"
     except ControllerLoadError:
@@ -64,4 +85,5 @@ def read_model_zip(path: str | Path) -> tuple[dict[str, Any], dict[str, int]]:
     return state, counters
 
 
-__all__ = ["COUNTERS", "POLICY_ENTRY", "ControllerLoadError", "read_model_zip"]
+__all__ = ["COUNTERS", "DATA_MAX_BYTES", "MODEL_ZIP_MAX_BYTES", "POLICY_ENTRY", "POLICY_MAX_BYTES",
+           "ControllerLoadError", "read_model_zip"]

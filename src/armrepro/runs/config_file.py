@@ -19,6 +19,10 @@ from armrepro.config import Config, ConfigError, validate
 REQUIRED_KEYS = ("algo", "her", "profile", "env", "arm", "strength", "seed", "backend", "out_root")
 
 
+#: A run's config.yaml is about 2 KiB; anything above this is not one (and is not read).
+CONFIG_MAX_BYTES = 1 << 20
+
+
 class RunConfigError(ValueError):
     """A run's config.yaml that is not a config training writes; the message is one line naming the file."""
 
@@ -34,7 +38,13 @@ def read_run_config(path: Path | str) -> Config:
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    from armrepro.validation.files import ReceivedFileError, check_received
+
     path = Path(path)
+    try:
+        check_received(path, CONFIG_MAX_BYTES, "a run's config.yaml")
+    except ReceivedFileError as err:
+        raise RunConfigError(str(err)) from None
     try:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as err:
@@ -58,4 +68,4 @@ def read_run_config(path: Path | str) -> Config:
         raise ConfigError(f"{path}: {err}") from None
 
 
-__all__ = ["REQUIRED_KEYS", "RunConfigError", "read_run_config"]
+__all__ = ["CONFIG_MAX_BYTES", "REQUIRED_KEYS", "RunConfigError", "read_run_config"]

@@ -4,7 +4,7 @@ The file is received with the runs, so any byte of it may be wrong. :func:`read_
 record or raises :class:`BadDoneFile` with one line naming the file and what is wrong: not UTF-8,
 not JSON, not an object, without the config hash, or with a value of the wrong
 type or outside its range (``steps`` an integer >= 0, ``fraction_success`` in [0, 1], times and
-memory finite and >= 0).
+memory finite and >= 0). Only a regular file of at most :data:`DONE_MAX_BYTES` is read.
 """
 
 from __future__ import annotations
@@ -27,6 +27,10 @@ OPTIONAL: dict[str, str] = {
 _KIND_TEXT = {"text": "a non-empty string", "count": "an integer >= 0", "positive count": "an integer >= 1",
               "fraction": "a number in [0, 1]", "amount": "a finite number >= 0",
               "seconds or NaN": "a finite number >= 0 or NaN", "bool": "true or false", "object": "an object"}
+
+
+#: A done.json is about 1.5 KiB; anything above this is not one (and is not read).
+DONE_MAX_BYTES = 1 << 20
 
 
 class BadDoneFile(ValueError):
@@ -75,6 +79,12 @@ def check_done(done: Any, path: Path | str) -> dict[str, Any]:
 
 def read_done(path: Path | str) -> dict[str, Any]:
     """The checked record of a run's done.json (see the module docstring); OSError if it cannot be read."""
+    from armrepro.validation.files import ReceivedFileError, check_received
+
+    try:
+        check_received(path, DONE_MAX_BYTES, "a done.json")
+    except ReceivedFileError as err:
+        raise BadDoneFile(str(err)) from None
     data = Path(path).read_bytes()
     try:
         text = data.decode("utf-8")
@@ -87,4 +97,4 @@ def read_done(path: Path | str) -> dict[str, Any]:
     return check_done(done, path)
 
 
-__all__ = ["BadDoneFile", "OPTIONAL", "REQUIRED", "check_done", "read_done"]
+__all__ = ["DONE_MAX_BYTES", "BadDoneFile", "OPTIONAL", "REQUIRED", "check_done", "read_done"]
