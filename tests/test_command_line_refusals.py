@@ -156,3 +156,28 @@ def test_stages_refuse_conflicting_readings(stage: str, argv: list[str], capsys:
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "conflict" in err and "Traceback" not in err, err
     assert err.strip().splitlines()[-1].startswith(f"python -m armrepro.stages.{stage}: error: readings '"), err
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("args", [
+    ["profile.n_seeds=100000000", "algo=td3", "her=true", "strength=1.0"], ["profile.n_seeds=0"], ["profile.n_seeds=-3"],
+    ["seed=range(0,-5)"],
+], ids=["n_seeds 1e8", "n_seeds 0", "n_seeds -3", "empty range"])
+def test_the_issues_sweeps_through_python_m(args: list[str], tmp_path: Path) -> None:
+    """The issue's commands as typed, under a 4 GiB address-space limit: exit 1 within seconds, one line, nothing
+    written (before: 4.9 GB after 39 s, or "0/0 runs done", exit 0 and multirun.yaml)."""
+    import resource
+    import subprocess
+    import sys
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "armrepro", "-m", "profile=smoke", *args, "out_root=scratch"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120, preexec_fn=limit, check=False)
+    assert res.returncode == 1, res.stderr[-2000:]
+    assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr[-2000:]
+    assert time.perf_counter() - t0 < 60
+    assert list(tmp_path.iterdir()) == []

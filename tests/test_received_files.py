@@ -211,3 +211,19 @@ def test_an_oversized_done_json_or_config_is_refused_unread(copied: tuple[Path, 
             reader(path)
     (reason,) = [why for _, why in split_finished([run]).missing]
     assert "more than the 1.0 MiB a done.json can be" in reason
+
+
+@pytest.mark.timeout(300)
+def test_export_and_replay_describe_a_run_with_a_damaged_done_json(copied: tuple[Path, GridRun], tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """They only describe the run from done.json: a damaged one is described as unfinished, not a traceback."""
+    pytest.importorskip("onnxruntime")
+    from armrepro.export import export_actor
+    from armrepro.replay import main
+
+    run_dir, _ = copied
+    _flip_byte(run_dir / layout.DONE_FILE, 3)
+    res = export_actor(run_dir, tmp_path / "a.onnx", check=4)
+    assert res.sidecar["run"]["finished"] is False and res.sidecar["run"]["steps"] is None
+    main([str(run_dir), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "r")])
+    assert "wrote" in capsys.readouterr().out and (tmp_path / "r" / "replay.mcap").is_file()

@@ -202,11 +202,9 @@ def _versions() -> dict[str, str]:
 def _run_info(run_dir: Path, cfg: Any) -> dict[str, Any]:
     from armrepro.runs.identity import config_hash, run_key
 
-    done: dict[str, Any] = {}
-    try:
-        done = json.loads((run_dir / layout.DONE_FILE).read_text())
-    except (OSError, json.JSONDecodeError):
-        pass
+    from armrepro.runs.done_record import read_done_or_empty
+
+    done = read_done_or_empty(run_dir / layout.DONE_FILE)  # damaged or foreign: described as unfinished
     key = run_key(cfg)
     return {
         "run_dir": str(run_dir.resolve()),

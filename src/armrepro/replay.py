@@ -178,10 +178,9 @@ def replay(
     settings = {"run": key.relpath, "condition": key.condition, "n_reaches": int(n_reaches),
                 "target_radius": env.target_radius, "strength": float(env.params.strength),
                 "trained_strength": float(cfg.strength), "seed": seed, "controller": controller}
-    try:
-        done = json.loads((run_dir / layout.DONE_FILE).read_text())
-    except (OSError, json.JSONDecodeError):
-        done = {}
+    from armrepro.runs.done_record import read_done_or_empty
+
+    done = read_done_or_empty(run_dir / layout.DONE_FILE)  # only its config hash goes into the log
     meta = {
         "config": {k: json.dumps(v) for k, v in config_dict(cfg).items()},
         "run": {"relpath": key.relpath, "config_hash": str(done.get("config_hash", ""))},

@@ -97,4 +97,17 @@ def read_done(path: Path | str) -> dict[str, Any]:
     return check_done(done, path)
 
 
-__all__ = ["DONE_MAX_BYTES", "BadDoneFile", "OPTIONAL", "REQUIRED", "check_done", "read_done"]
+def read_done_or_empty(path: Path | str) -> dict[str, Any]:
+    """A done.json's JSON object as it is (an extension's too), or {} when there is none to read: missing, not a
+    bounded regular file, not UTF-8 JSON, or not an object. For tools that only describe a run (export, replay)."""
+    from armrepro.validation.files import ReceivedFileError, check_received
+
+    try:
+        check_received(path, DONE_MAX_BYTES, "a done.json")
+        done = json.loads(Path(path).read_bytes().decode("utf-8"))
+    except (OSError, ReceivedFileError, UnicodeDecodeError, json.JSONDecodeError):
+        return {}
+    return done if isinstance(done, dict) else {}
+
+
+__all__ = ["DONE_MAX_BYTES", "BadDoneFile", "read_done_or_empty", "OPTIONAL", "REQUIRED", "check_done", "read_done"]
