@@ -104,7 +104,7 @@ class _Planted:
         return (print, ("planted code ran",))
 
 
-@pytest.mark.parametrize("damage", ["cut", "planted"])
+@pytest.mark.parametrize("damage", ["cut", "planted", "dev-zero"])
 def test_a_damaged_end_state_is_one_bad_input_naming_the_file(copied: tuple[Path, GridRun], damage: str,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     run_dir, run = copied
@@ -112,11 +112,16 @@ def test_a_damaged_end_state_is_one_bad_input_naming_the_file(copied: tuple[Path
     path = run_dir / layout.FINAL_STATE_DIR / "policy.pt"
     if damage == "cut":
         path.write_bytes(path.read_bytes()[:100])
-    else:
+    elif damage == "planted":
         path.write_bytes(pickle.dumps(_Planted()))
+    else:
+        path.unlink()
+        path.symlink_to("/dev/zero")
     with pytest.raises(BadInputError) as err:
         check_final_state(run)
     assert err.value.bad.file == path.as_posix() and "cannot be read" in err.value.bad.reason, err.value
+    if damage == "dev-zero":
+        assert "a character device, not a regular file" in err.value.bad.reason
     assert "planted code ran" not in capsys.readouterr().out
 
 

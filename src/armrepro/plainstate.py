@@ -148,9 +148,37 @@ def save_npz(path: str | Path, tree: Any) -> None:
     _write_atomic(Path(path), lambda f: np.savez(f, **arrays))
 
 
+#: Largest checkpoint file [bytes], on disk and inflated: a seed's state holds its replay buffer (at most
+#: 1 000 000 transitions of ~100 B, armrepro.validation.bounds.BUFFER_MAX), its networks (at most ~320 MiB)
+#: and their Adam moments, well below this.
+STATE_MAX_BYTES = 4 << 30
+
+
+def _check_received(path: Path) -> None:
+    """StateFileError unless ``path`` is a regular file whose size, and its zip entries' inflated total (torch
+    and npz files are zip archives), stay within :data:`STATE_MAX_BYTES`; nothing is inflated to check."""
+    from armrepro.validation.files import ReceivedFileError, check_received
+
+    try:
+        check_received(path, STATE_MAX_BYTES, "a checkpoint file")
+    except ReceivedFileError as err:
+        raise StateFileError(str(err)) from None
+    except OSError:
+        return  # the loader reports a missing file in its own words
+    try:
+        with zipfile.ZipFile(path) as z:
+            inflated = sum(i.file_size for i in z.infolist())
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return  # not a zip (or a damaged one): the loader says so
+    if inflated > STATE_MAX_BYTES:
+        raise StateFileError(f"{path}: inflates to {inflated / (1 << 30):.1f} GiB, more than the "
+                             f"{STATE_MAX_BYTES >> 30} GiB a checkpoint file can be: refused before decompression")
+
+
 def load_npz(path: str | Path) -> Any:
-    """The state tree of a :func:`save_npz` file, read with ``allow_pickle=False``."""
+    """The state tree of a :func:`save_npz` file, read with ``allow_pickle=False`` (bounded: :func:`_check_received`)."""
     path = Path(path)
+    _check_received(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             if TREE_KEY not in z.files:
@@ -179,8 +207,10 @@ def save_torch(path: str | Path, tree: Any) -> None:
 
 
 def load_torch(path: str | Path) -> Any:
-    """The state tree of a :func:`save_torch` file, read with ``torch.load(weights_only=True)``."""
+    """The state tree of a :func:`save_torch` file, read with ``torch.load(weights_only=True)`` (bounded:
+    :func:`_check_received`)."""
     path = Path(path)
+    _check_received(path)
     try:
         doc = th.load(path, map_location="cpu", weights_only=True)
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:

@@ -196,7 +196,7 @@ def check_final_state(run: GridRun) -> None:
         _fail(run, state, "no complete end-of-training state: extra training resumes from it (retrain the run)")
     for name in ([CHECKPOINT_FILE] if str(run.config.backend) == "batched" else list(FILES)):
         path = state / name
-        if not path.is_file():
+        if not path.exists() and not path.is_symlink():
             _fail(run, path, "missing from the end-of-training state: extra training resumes from it")
         try:
             (load_torch if path.suffix == ".pt" else load_npz)(path)
