@@ -232,3 +232,41 @@ def test_export_and_replay_describe_a_run_with_a_damaged_done_json(copied: tuple
     assert res.sidecar["run"]["finished"] is False and res.sidecar["run"]["steps"] is None
     main([str(run_dir), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "r")])
     assert "wrote" in capsys.readouterr().out and (tmp_path / "r" / "replay.mcap").is_file()
+
+
+def _claim_chunk_size(path: Path, size: int) -> None:
+    """Set the first Chunk record's declared uncompressed size (what a decompressor would allocate)."""
+    import struct
+
+    data = bytearray(path.read_bytes())
+    pos = 8  # after the magic: records of opcode (1 byte), length (uint64 LE), content
+    while pos < len(data):
+        opcode, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
+        if opcode == 0x06:  # Chunk: start time, end time, then the uncompressed size
+            struct.pack_into("<Q", data, pos + 9 + 16, size)
+            path.write_bytes(bytes(data))
+            return
+        pos += 9 + length
+    raise AssertionError(f"{path}: no chunk record")
+
+
+def test_an_mcap_log_is_read_only_as_a_bounded_regular_file(copied: tuple[Path, GridRun],
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    from armrepro.logs import scan as mcap_scan
+    from armrepro.logs.complete import IncompleteLogError, read_complete_log
+    from armrepro.logs.scan import CorruptLogError
+
+    run_dir, _ = copied
+    log = run_dir / layout.EVAL_LOG_FILE
+    read_complete_log(log)
+    _claim_chunk_size(log, 1 << 40)  # a 1 TiB chunk: a loss, never decompressed
+    calls: list[int] = []
+    real = mcap_scan.breakup_chunk
+    monkeypatch.setattr(mcap_scan, "breakup_chunk", lambda c, **kw: calls.append(c.uncompressed_size) or real(c, **kw))
+    with pytest.raises((IncompleteLogError, CorruptLogError), match="declares 1048576 MiB uncompressed, more than the 64 MiB"):
+        read_complete_log(log)
+    assert 1 << 40 not in calls
+    log.unlink()
+    log.symlink_to("/dev/zero")
+    with pytest.raises((IncompleteLogError, CorruptLogError), match="a character device, not a regular file"):
+        read_complete_log(log)

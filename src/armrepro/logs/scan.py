@@ -201,8 +201,21 @@ def _chunk_at(buf: bytes, i: int, limit: int) -> bool:
     return isinstance(chunk, Chunk) and _intact(chunk)
 
 
+#: Largest MCAP file read [bytes]: a paper-profile evaluation log is a few MB.
+MCAP_MAX_BYTES = 1 << 30
+#: Largest uncompressed chunk [bytes] decompressed: the writer cuts chunks at 64 KiB
+#: (``ReachLogWriter``), so a larger claim is a damaged or hostile header.
+CHUNK_MAX_BYTES = 64 << 20
+
+
+def _oversized(chunk: Chunk) -> bool:
+    return int(chunk.uncompressed_size) > CHUNK_MAX_BYTES
+
+
 def _intact(chunk: Chunk) -> bool:
-    """True if a chunk decompresses and passes its CRC."""
+    """True if a chunk decompresses (within :data:`CHUNK_MAX_BYTES`) and passes its CRC."""
+    if _oversized(chunk):
+        return False
     try:
         breakup_chunk(chunk, validate_crc=True)
     except Exception:  # any decompression, parse or CRC failure
@@ -384,6 +397,9 @@ class _Pass:
         """Keep the records of an intact chunk; record a loss for a bad one."""
         scan = self.scan
         try:
+            if _oversized(chunk):  # refused before decompression
+                raise ValueError(f"it declares {int(chunk.uncompressed_size) >> 20} MiB uncompressed, more than "
+                                 f"the {CHUNK_MAX_BYTES >> 20} MiB a chunk can be")
             inner = breakup_chunk(chunk, validate_crc=True)
         except CRCValidationError as exc:
             scan.losses.append(Loss("crc", start, end, f"CRC mismatch in {self.label(start)} (expected "
@@ -441,8 +457,16 @@ class _Pass:
 
 
 def scan_log(path: str | Path) -> LogScan:
-    """Scan an MCAP file, checking every CRC; raises :class:`CorruptLogError` only if it is not MCAP."""
+    """Scan an MCAP file, checking every CRC; raises :class:`CorruptLogError` only if it is not MCAP, or not a
+    regular file within :data:`MCAP_MAX_BYTES` (refused unread). A chunk that claims more than
+    :data:`CHUNK_MAX_BYTES` uncompressed is a loss, never decompressed."""
+    from armrepro.validation.files import ReceivedFileError, check_received
+
     path = Path(path)
+    try:
+        check_received(path, MCAP_MAX_BYTES, "an MCAP reach log")
+    except ReceivedFileError as err:
+        raise CorruptLogError(str(err)) from None
     buf = path.read_bytes()
     if buf[: len(MAGIC)] != MAGIC:
         raise CorruptLogError(f"{path}: not an MCAP file (it starts with {buf[: len(MAGIC)]!r})")
