@@ -165,3 +165,52 @@ def test_a_foreign_sidecar_is_one_line_naming_it(copied_run: Path, tmp_path: Pat
         assert exc.value.code == 2 and err.count("\n") == 1 and str(sidecar_path(onnx)) in err, err
         assert "not an exported actor's sidecar" in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()
+
+
+# --- hostile ONNX files given to replay --onnx ---------------------------------------------------------
+def _graph(path: Path, out_dim: int, dtype: str) -> None:
+    """An ONNX model from obs float32 [batch, 8] to 'excitation' [batch, out_dim] of ``dtype`` (zeros)."""
+    import numpy as np
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    elem = {"float": TensorProto.FLOAT, "double": TensorProto.DOUBLE}[dtype]
+    w = numpy_helper.from_array(np.zeros((8, out_dim), dtype=np.float32), "w")
+    nodes = [helper.make_node("MatMul", ["obs", "w"], ["y"])]
+    nodes.append(helper.make_node("Cast", ["y"], ["excitation"], to=elem))
+    graph = helper.make_graph(nodes, "hostile", [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", 8])],
+                              [helper.make_tensor_value_info("excitation", elem, ["batch", out_dim])], [w])
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), str(path))
+
+
+@pytest.mark.timeout(300)
+def test_replay_refuses_hostile_onnx_files_with_one_line(copied_run: Path, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("onnxruntime")
+    import shutil
+
+    from armrepro.export import ONNX_MAX_BYTES, export_actor, sidecar_path
+    from armrepro.replay import main
+
+    good = export_actor(copied_run, tmp_path / "good.onnx", check=4)
+    cases = {"shape": ("its output is float32 (2, 8)",), "dtype": ("its output is float64",),
+             "garbage": ("not a loadable ONNX model",), "huge": ("more than the 256.0 MiB an exported actor",)}
+    for name, words in cases.items():
+        onnx_path = tmp_path / f"{name}.onnx"
+        if name == "shape":
+            _graph(onnx_path, 8, "float")
+        elif name == "dtype":
+            _graph(onnx_path, 6, "double")
+        elif name == "garbage":
+            onnx_path.write_bytes(bytes(range(256)) * 64)
+        else:
+            with onnx_path.open("wb") as f:
+                f.truncate(ONNX_MAX_BYTES + 1)  # sparse: nothing of it is read
+        shutil.copy(good.sidecar_path, sidecar_path(onnx_path))
+        out = tmp_path / f"replay-{name}"
+        with pytest.raises(SystemExit) as exc:
+            main([str(copied_run), "--reaches", "1", "--no-gif", "--out", str(out), "--onnx", str(onnx_path)])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, (name, err)
+        assert str(onnx_path) in err and all(w in err for w in words), (name, err)
+        assert not out.exists(), name  # refused before the replay directory is made

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from armrepro.arm.params import N_MUSCLES
 from armrepro.runs import layout
 
 #: Format tag of the sidecar JSON.
@@ -55,6 +56,10 @@ OUTPUT_NAME = "excitation"
 DEFAULT_ONNX_FILE = "actor.onnx"
 #: Directory under the outputs root that mirrors ``outputs/runs`` with each run's exported actor.
 EXPORTS_DIR = "exports"
+#: Largest ONNX file an OnnxActor loads [bytes]: the paper's actor is about 20 KB.
+ONNX_MAX_BYTES = 256 << 20
+#: Excitations per output row (one per muscle).
+N_MUSCLES_OUT = N_MUSCLES
 #: Tolerance of the torch vs onnxruntime check at export (excitations, 0..1).
 EXPORT_TOLERANCE = 1e-5
 
@@ -316,18 +321,50 @@ class OnnxActor:
     def __init__(self, onnx_path: str | Path, threads: int = 1) -> None:
         import onnxruntime as ort
 
+        from armrepro.validation.files import check_received
+
         self.path = Path(onnx_path)
+        check_received(self.path, ONNX_MAX_BYTES, "an exported actor")  # ValueError: a device, or too large
         self.sidecar = load_sidecar(self.path)
         self.segments = [Segment(s["key"], s["offset"], s["size"]) for s in self.sidecar["input"]["segments"]]
+        self.n_inputs = sum(s.size for s in self.segments)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = int(threads)
         opts.inter_op_num_threads = 1
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
+        try:
+            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # noqa: BLE001 - onnxruntime's InvalidProtobuf, InvalidGraph, Fail, ...
+            first = (str(err).strip().splitlines() or [""])[0][:200]
+            raise ValueError(f"{self.path}: not a loadable ONNX model ({type(err).__name__}: {first})") from None
+        self._check_signature()
+
+    def _check_signature(self) -> None:
+        """ValueError naming the file unless the graph maps float32 [batch, n_inputs] to float32 [batch, 6] in [0, 1]."""
+        ins, outs = self.session.get_inputs(), self.session.get_outputs()
+        if [i.name for i in ins] != [INPUT_NAME] or ins[0].type != "tensor(float)" or not outs:
+            raise ValueError(f"{self.path}: not an exported actor: expects inputs "
+                             f"{[(i.name, i.type) for i in ins]}, not one float32 {INPUT_NAME!r}")
+        probe = self.run_flat(np.zeros((2, self.n_inputs), dtype=np.float32))
+        if not np.all((probe >= 0) & (probe <= 1)):
+            raise ValueError(f"{self.path}: not an exported actor: its excitations leave [0, 1] on a zero input")
 
     def run_flat(self, obs: np.ndarray) -> np.ndarray:
-        """Flat float32 observations [batch, n_inputs] -> excitations [batch, 6]."""
-        return self.session.run(None, {INPUT_NAME: np.asarray(obs, dtype=np.float32)})[0]
+        """Flat float32 observations [batch, n_inputs] -> excitations [batch, 6]; ValueError naming the file
+        for an output of another shape or dtype."""
+        obs = np.asarray(obs, dtype=np.float32)
+        try:
+            out = self.session.run(None, {INPUT_NAME: obs})[0]
+        except Exception as err:  # noqa: BLE001 - a graph that does not take this input
+            first = (str(err).strip().splitlines() or [""])[0][:200]
+            raise ValueError(f"{self.path}: the actor cannot run on float32 {list(obs.shape)} "
+                             f"({type(err).__name__}: {first})") from None
+        want = (obs.shape[0], N_MUSCLES_OUT)
+        if not isinstance(out, np.ndarray) or out.dtype != np.float32 or out.shape != want:
+            shape, dtype = getattr(out, "shape", None), getattr(out, "dtype", type(out).__name__)
+            raise ValueError(f"{self.path}: not an exported actor: its output is {dtype} {shape}, expected "
+                             f"float32 {want} (batch, muscles)")
+        return out
 
     def __call__(self, obs: Mapping[str, Any]) -> np.ndarray:
         """One Dict observation (or a batch: arrays (B, size)) -> excitations (6,) (or (B, 6))."""
