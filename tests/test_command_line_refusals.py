@@ -34,6 +34,7 @@ REFUSED: list[tuple[str, tuple[str, ...]]] = [
     ("-m seed=range(0,100000000)", ("800000000 runs", f"{MAX_SWEEP_RUNS}", "seed 100000000")),
     ("-m profile.n_seeds=2,300", ("'profile.n_seeds'", "got 300")),
     ("-m strength=0.5,5", ("'strength'", "(0, 2]", "got 5")),
+    ("-m strength=range(1,10)", ("'strength'", "(0, 2]", "got 3")),
     ("-m algo.learning_rate=0.001,1e30", ("'algo.learning_rate'", "(0, 1]")),
     ("-m env.step_reward=nan,-inf", ("'env.step_reward'",)),
     # single runs: a huge n_seeds is refused before a batch of that many seeds is composed
@@ -116,6 +117,8 @@ def test_the_count_is_the_grids(overrides: list[str], runs: int) -> None:
     ["-m", "profile=smoke", "seed=range(0,2)", "strength=0.5,1.0"], ["profile=smoke", "reading=[]"],
     ["profile=smoke", "reading=[activation-50-66,reward-entry]"], ["profile=smoke", "strength=2.0"],
     ["profile=smoke", "reading=clamp-stops", "arm.joint_stops=clamp"],  # the reading's own value agrees
+    ["-m", "profile=smoke", "reading=glob(*)"], ["-m", "profile=smoke", "reading=[clamp-stops],[soft-joint-limits]"],
+    ["-m", "profile=smoke", "strength=range(0.25,2.0,0.25)"],
 ])
 def test_valid_commands_pass(args: list[str]) -> None:
     assert precheck(args) is None

@@ -73,10 +73,9 @@ def check_selection(names: Sequence[str]) -> None:
 
 def _selections(ov: Any) -> list[list[str]]:
     """The reading lists an override of the ``reading`` group selects (one per sweep element)."""
-    if ov.is_sweep_override():
-        if not ov.is_discrete_sweep():
-            return []
-        values = [getattr(v, "text", v) for v in ov.sweep_iterator()]
+    if ov.is_sweep_override():  # a typed-out list (a,b or choice(a,b)); glob(*) selects one reading per job
+        value = ov.value()
+        values = [getattr(v, "text", v) for v in value.list] if hasattr(value, "list") else []
     else:
         values = [ov.value()]
     out = []

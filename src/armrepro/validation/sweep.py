@@ -143,6 +143,14 @@ def check_sweep(overrides: Sequence[str]) -> int | None:
     return total
 
 
+def _range_values(ov: Any) -> list[Any]:
+    """The values of a ``range(start, stop, step)`` override of at most :data:`MAX_SWEEP_RUNS` values, else []."""
+    value, n = ov.value(), axis_size(ov)
+    if not (hasattr(value, "start") and n is not None and n <= MAX_SWEEP_RUNS):
+        return []
+    return [value.start + i * value.step for i in range(n)]
+
+
 def _with(obj: Any, key: str, value: Any) -> Any:
     """A copy of the config dataclass ``obj`` with the dotted ``key`` set to ``value``."""
     from dataclasses import replace
@@ -170,7 +178,7 @@ def check_sweep_values(overrides: Sequence[str]) -> None:
     except HydraException:
         return
     swept = [ov for ov in parsed if ov.is_sweep_override() and ov.package is None and not ov.is_hydra_override()
-             and hasattr(ov.value(), "list")]
+             and (hasattr(ov.value(), "list") or (axis_size(ov) or 0) <= MAX_SWEEP_RUNS)]
     if not swept:
         return
     fixed = [ov.input_line for ov in parsed if ov.input_line and not ov.is_sweep_override()
@@ -187,7 +195,7 @@ def check_sweep_values(overrides: Sequence[str]) -> None:
                 break
             node = getattr(node, part)
         else:
-            for v in _values(ov):
+            for v in _values(ov) or _range_values(ov):
                 if isinstance(v, (int, float)) and not isinstance(v, bool) and isinstance(node, (int, float)):
                     check_bounds(validate(_with(base, ov.key_or_group, v)))
 
