@@ -164,7 +164,8 @@ def test_stages_refuse_conflicting_readings(stage: str, argv: list[str], capsys:
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("args", [
-    ["profile.n_seeds=100000000", "algo=td3", "her=true", "strength=1.0"], ["profile.n_seeds=0"], ["profile.n_seeds=-3"],
+    ["profile.n_seeds=100000000", "algo=td3", "her=true", "strength=1.0"], ["profile.n_seeds=0"],
+    ["profile.n_seeds=-3"],
     ["seed=range(0,-5)"],
 ], ids=["n_seeds 1e8", "n_seeds 0", "n_seeds -3", "empty range"])
 def test_the_issues_sweeps_through_python_m(args: list[str], tmp_path: Path) -> None:

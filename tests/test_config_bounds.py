@@ -153,7 +153,8 @@ def _hydra_state() -> Iterator[None]:
     ("strength=1e8", "strength"), ("strength=5", "strength"), ("env.step_reward=-3.4e38", "env.step_reward"),
     ("algo.learning_rate=1e30", "algo.learning_rate"), ("arm.body_mass=1e30", "arm.body_mass"),
     ("arm.f_max=[1,1,1,1,1,1e6]", "arm.f_max"), ("arm.limit_solimp=[0.9,0.95,10.0,0.5,2]", "arm.limit_solimp"),
-    ("arm.endpoint_from_elbow=0.5", "arm.endpoint_from_elbow"), ("algo.target_policy_noise=1e9", "algo.target_policy_noise"),
+    ("arm.endpoint_from_elbow=0.5", "arm.endpoint_from_elbow"),
+    ("algo.target_policy_noise=1e9", "algo.target_policy_noise"),
 ])
 def test_the_command_line_refuses_with_one_line(override: str, key: str, tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch,

@@ -60,7 +60,8 @@ def copied_run(smoke_her_runs: dict[str, Path], tmp_path: Path) -> Path:
     return dst
 
 
-def _refused(main, argv: list[str], capsys: pytest.CaptureFixture[str], *words: str) -> None:  # type: ignore[no-untyped-def]
+def _refused(main, argv: list[str], capsys: pytest.CaptureFixture[str],  # type: ignore[no-untyped-def]
+             *words: str) -> None:
     with pytest.raises(SystemExit) as exc:
         main(argv)
     err = capsys.readouterr().err

@@ -43,12 +43,14 @@ def _flip_byte(path: Path, at: int) -> None:
 @pytest.mark.parametrize("damage, words", [
     (lambda p: _flip_byte(p, 3), ("not UTF-8",)),
     (lambda p: p.write_text("{}"), ("lacks config_hash",)),
-    (lambda p: p.write_text(json.dumps({**json.loads(p.read_text()), "steps": -5})), ("'steps' must be an integer >= 0",)),
+    (lambda p: p.write_text(json.dumps({**json.loads(p.read_text()), "steps": -5})),
+     ("'steps' must be an integer >= 0",)),
     (lambda p: p.write_text(json.dumps({**json.loads(p.read_text()), "fraction_success": 7})), ("'fraction_success'",)),
     (lambda p: p.write_text('{"config_hash": '), ("not JSON",)),
     (lambda p: p.write_text("[1, 2]"), ("not a run record",)),
 ], ids=["flipped byte", "empty object", "negative steps", "fraction 7", "cut", "a list"])
-def test_a_bad_done_json_makes_its_run_missing_with_the_reason(copied: tuple[Path, GridRun], damage, words) -> None:  # type: ignore[no-untyped-def]
+def test_a_bad_done_json_makes_its_run_missing_with_the_reason(  # type: ignore[no-untyped-def]
+        copied: tuple[Path, GridRun], damage, words) -> None:
     run_dir, run = copied
     assert split_finished([run]).finished == [run]
     path = run_dir / layout.DONE_FILE
@@ -197,7 +199,8 @@ def test_a_received_file_linked_to_dev_zero_is_refused_unread(copied: tuple[Path
     path = run_dir / name
     path.unlink()
     path.symlink_to("/dev/zero")
-    reader, error = {layout.DONE_FILE: (read_done, BadDoneFile), layout.MODEL_FILE: (read_model_zip, ControllerLoadError),
+    reader, error = {layout.DONE_FILE: (read_done, BadDoneFile),
+                     layout.MODEL_FILE: (read_model_zip, ControllerLoadError),
                      layout.CONFIG_FILE: (read_run_config, RunConfigError)}[name]
     with pytest.raises(error, match=rf"{path}: a character device, not a regular file"):
         reader(path)
@@ -263,7 +266,8 @@ def test_an_mcap_log_is_read_only_as_a_bounded_regular_file(copied: tuple[Path, 
     calls: list[int] = []
     real = mcap_scan.breakup_chunk
     monkeypatch.setattr(mcap_scan, "breakup_chunk", lambda c, **kw: calls.append(c.uncompressed_size) or real(c, **kw))
-    with pytest.raises((IncompleteLogError, CorruptLogError), match="declares 1048576 MiB uncompressed, more than the 64 MiB"):
+    with pytest.raises((IncompleteLogError, CorruptLogError),
+                       match="declares 1048576 MiB uncompressed, more than the 64 MiB"):
         read_complete_log(log)
     assert 1 << 40 not in calls
     log.unlink()

@@ -340,7 +340,8 @@ class OnnxActor:
         self._check_signature()
 
     def _check_signature(self) -> None:
-        """ValueError naming the file unless the graph maps float32 [batch, n_inputs] to float32 [batch, 6] in [0, 1]."""
+        """ValueError naming the file unless the graph maps float32 [batch, n_inputs] to float32 [batch, 6]
+        in [0, 1]."""
         ins, outs = self.session.get_inputs(), self.session.get_outputs()
         if [i.name for i in ins] != [INPUT_NAME] or ins[0].type != "tensor(float)" or not outs:
             raise ValueError(f"{self.path}: not an exported actor: expects inputs "

@@ -22,7 +22,8 @@ class OutputRefused(Exception):
 
 
 def _chain(directory: Path, root: Path | None) -> list[Path]:
-    """``directory`` and its ancestors down from ``root`` (``directory`` alone when ``root`` is None or not above it)."""
+    """``directory`` and its ancestors down from ``root`` (``directory`` alone when ``root`` is None or not
+    above it)."""
     directory = Path(os.path.abspath(directory))
     if root is None:
         return [directory]

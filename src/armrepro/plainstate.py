@@ -176,7 +176,8 @@ def _check_received(path: Path) -> None:
 
 
 def load_npz(path: str | Path) -> Any:
-    """The state tree of a :func:`save_npz` file, read with ``allow_pickle=False`` (bounded: :func:`_check_received`)."""
+    """The state tree of a :func:`save_npz` file, read with ``allow_pickle=False`` (bounded:
+    :func:`_check_received`)."""
     path = Path(path)
     _check_received(path)
     try:

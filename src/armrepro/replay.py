@@ -1,6 +1,7 @@
 """Replay a trained controller on N reaches: MCAP log, animated GIF and a table of the outcomes.
 
-    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K] [--force]
+    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K]
+                              [--force]
     python -m armrepro.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
 The run is named by its directory or by its fields, spelled as training overrides

@@ -3,8 +3,8 @@
 ``armrepro.config.validate`` checks that every number is finite and gives most of them a lower
 bound; :func:`check_bounds` adds what it leaves open: strength as a fraction of the able-bodied
 maximum force, rewards for which float32 critics stay finite, learning rates, noise scales, the
-arm's anthropometry and muscle constants, and every integer (budgets, buffers, networks, seeds). A value outside its range
-raises ``ConfigError`` in validate's words: ``config key 'strength' must be a finite number in
+arm's anthropometry and muscle constants, and every integer (budgets, buffers, networks, seeds).
+A value outside its range raises ``ConfigError`` in validate's words: ``config key 'strength' must be a finite number in
 (0, 2] (...), got 5``.
 
 The anthropometric bounds (:data:`HUMAN_BOUNDS`: body mass, height, muscle forces and fibre lengths)
@@ -239,7 +239,8 @@ def _check_ints(c: Config) -> None:
     arch = list(c.algo.net_arch)
     if len(arch) > NET_LAYERS_MAX or any(n > NET_UNITS_MAX for n in arch):
         raise ConfigError(f"config key 'algo.net_arch' must be at most {NET_LAYERS_MAX} hidden layers of at most "
-                          f"{NET_UNITS_MAX} units (the paper's networks are [64, 64]; every weight is in model.zip), got {arch!r}")
+                          f"{NET_UNITS_MAX} units (the paper's networks are [64, 64]; every weight is in "
+                          f"model.zip), got {arch!r}")
 
 
 def check_bounds(c: Config, bounds: Sequence[Bound] | None = None) -> Config:

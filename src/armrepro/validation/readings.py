@@ -121,7 +121,8 @@ _ABSENT = object()
 def _same(a: Any, b: Any) -> bool:
     """Equal as config values (1 == 1.0; 'soft' == 'soft'; a quoted string by its text)."""
     a, b = getattr(a, "text", a), getattr(b, "text", b)
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) and not isinstance(b, bool):
+    numbers = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (a, b))
+    if numbers:
         return float(a) == float(b)
     return a == b or str(a) == str(b)
 
