@@ -11,7 +11,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armrepro"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
     ("armrepro.task",),
-    ("armrepro.config", "armrepro.algorithms", "armrepro.overrides"),
+    ("armrepro.config", "armrepro.algorithms", "armrepro.overrides",
+     "armrepro.validation"),  # validation: the checks added beside config.validate (not fingerprinted)
     ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
      "armrepro.behaviour",  # behaviour: pure analysis of evaluation tables
      "armrepro.study_join"),  # study_join: published study tables of several stage runs as one
@@ -22,6 +23,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.stages",),
     ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
      "armrepro.demo", "armrepro.joint_controller", "armrepro.probes", "armrepro.publish",
+     "armrepro.output_guard",  # where export and replay may write (no symlinks, no overwrite without --force)
      "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),
 )

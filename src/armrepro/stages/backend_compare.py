@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 
 from armrepro import tables
+from armrepro.overrides import path_override
 from armrepro.runs.identity import code_fingerprint, library_versions
 from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_runs
@@ -42,7 +43,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_seeds > 0:
         grid = expand_grid(a.profile, [f"algo={','.join(sorted(a.algos))}", "her=true",
                                        f"strength={a.strength}", f"seed=range(0,{a.n_seeds})",
-                                       f"backend={a.backend}", f"out_root={root.as_posix()}", *a.override])
+                                       f"backend={a.backend}", path_override("out_root", root), *a.override])
     st = split_finished(grid)
     finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
     missing = st.missing + st.locked + ([] if a.keep_stale else st.stale)

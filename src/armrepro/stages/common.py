@@ -38,7 +38,15 @@ class _ReadingAction(argparse.Action):
             if o.startswith("reading=["):
                 names = [n for n in o[len("reading=["):-1].split(",") if n]
         overrides = [o for o in overrides if not o.startswith("reading=[")]
-        ns.override = [*overrides, f"reading=[{','.join([*names, str(value)])}]"]
+        names = [*names, str(value)]
+        from armrepro.config import ConfigError
+        from armrepro.validation.readings import check_selection
+
+        try:  # readings that set a key to different values, or one named twice: one argparse error
+            check_selection(names)
+        except ConfigError as err:
+            parser.error(str(err))
+        ns.override = [*overrides, f"reading=[{','.join(names)}]"]
 
 
 def add_study_args(ap: StageParser, backend_flag: str = "--backend") -> None:
@@ -145,7 +153,10 @@ def runs_root(outputs: str | Path, profile: str) -> Path:
 
 def grid_overrides(outputs: str | Path, profile: str, backend: str, overrides: list[str]) -> list[str]:
     """The training overrides that describe a study's runs under an outputs root."""
-    return [f"backend={backend}", f"out_root={runs_root(outputs, profile).as_posix()}", *overrides]
+    from armrepro.overrides import path_override
+
+    # quoted: a path may hold ',', '=', quotes or non-ASCII characters, which Hydra's grammar would parse
+    return [f"backend={backend}", path_override("out_root", runs_root(outputs, profile)), *overrides]
 
 
 def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str, backend: str = "sb3",
