@@ -17,6 +17,8 @@ defaults:
 
 strength: 1.0                   # paper: 1.0 and 0.5
 seed: 0
+backend: batched                # the default everywhere (params.yaml, DVC, export, replay); backend=sb3: stable-baselines3
+                                # a single run trains its one seed; in a sweep (-m) the seed=0 job trains the condition's seeds
 torch_threads: 1                # 1 thread per run (docs/algorithms.md) (speed + bit-identical reruns)
 progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
 keep_stale: false               # true: keep finished runs trained by other code (labelled stale) instead of retraining

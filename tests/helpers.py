@@ -40,8 +40,8 @@ COST_COLUMNS = ["wall_s", "cpu_s"]
 
 # --- smoke-profile runs ------------------------------------------------------------------------
 def smoke(*overrides: str) -> Config:
-    """The smoke profile's config with ``overrides``."""
-    return compose_config(["profile=smoke", *overrides])
+    """The smoke profile's config with ``overrides`` (sb3 backend unless overridden)."""
+    return compose_config(["profile=smoke", "backend=sb3", *overrides])
 
 
 def train_smoke_run(root: Path, *overrides: str) -> Path:

@@ -17,7 +17,7 @@ from armrepro.config import BACKEND_HELP, Backend, ConfigError, compose_config, 
 
 ROOT = Path(__file__).resolve().parents[1]
 #: a tiny sb3 run: 200 steps, evaluations at 0, 100 and 200 (ddpg without HER: the fastest)
-TINY = ["profile=smoke", "profile.total_timesteps=200", "profile.eval_every=100"]
+TINY = ["profile=smoke", "backend=sb3", "profile.total_timesteps=200", "profile.eval_every=100"]
 
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -135,11 +135,12 @@ def test_batched_seed_from_the_cli(tmp_path: Path) -> None:
     res = _run(["-m", *common, "algo=td3", "her=true", "strength=1.0", "seed=0,5"], tmp_path)
     assert res.returncode == 1 and res.stderr.startswith("error: config key 'seed' must be < profile.n_seeds=2")
     assert _files(tmp_path) == []
-    # 0 < seed < n_seeds: trained by the seed=0 job; this job says so and writes nothing
-    res = _run([*common, "seed=1"], tmp_path)
+    # 0 < seed < n_seeds in a single run: that seed alone (K = 1), not a silent no-op
+    res = _run([*common, "seed=1", "algo=ddpg", "her=false", "profile.total_timesteps=200", "profile.eval_every=100"],
+               tmp_path)
     assert res.returncode == 0, res.stderr
-    assert "trained by the seed=0 job" in res.stderr
-    assert _files(tmp_path) == []
+    assert "training ddpg her=false strength=1.0 seed=1 (batched, smoke profile)" in res.stderr
+    assert [p.parent.name for p in (tmp_path / "runs").rglob("done.json")] == ["seed=1"]
 
 
 # --- run lines ---------------------------------------------------------------------------------

@@ -130,7 +130,7 @@ def test_env_kwargs_build_the_env() -> None:
 
 # --- output dirs, sweeps, launchers -------------------------------------------------------------
 def test_run_and_sweep_dirs_coincide() -> None:
-    cfg = _compose_raw(["algo=ddpg", "her=\"false\"", "strength=0.5", "seed=7"], hydra_node=True)
+    cfg = _compose_raw(["algo=ddpg", "her=\"false\"", "strength=0.5", "seed=3"], hydra_node=True)
     # the run driver, not Hydra, chooses each run's directory (backend and variant included), so Hydra
     # creates no empty ones: a single run's job directory is the working directory (a run rejected by
     # validation leaves no directory), a sweep's is the runs root (Hydra writes multirun.yaml there)

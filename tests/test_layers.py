@@ -11,7 +11,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armrepro"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
     ("armrepro.task",),
-    ("armrepro.config", "armrepro.algorithms", "armrepro.overrides"),
+    ("armrepro.config", "armrepro.algorithms", "armrepro.overrides", "armrepro.primary"),
     ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
      "armrepro.behaviour",  # behaviour: pure analysis of evaluation tables
      "armrepro.study_join"),  # study_join: published study tables of several stage runs as one

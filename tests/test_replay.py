@@ -108,9 +108,9 @@ def test_defaults_replay_the_final_evaluation(run: Path) -> None:
 def test_a_run_by_its_fields_or_user_spelled_path(run: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     """``--algo ddpg --her true --strength 1 --seed 0`` and ``her=true/strength=1`` name the run of ``run``."""
-    monkeypatch.chdir(tmp_path)  # no params.yaml: --profile given, --backend the config's default (sb3)
+    monkeypatch.chdir(tmp_path)  # no params.yaml: --profile given (and --backend: the fixture's runs are sb3)
     outputs = run.parents[6]
-    main(["--algo", "ddpg", "--her", "true", "--strength", "1", "--seed", "0", "--profile", "smoke",
+    main(["--algo", "ddpg", "--her", "true", "--strength", "1", "--seed", "0", "--profile", "smoke", "--backend", "sb3",
           "--outputs", str(outputs), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "a")])
     typed = Path(run.as_posix().replace("her=True", "her=true").replace("strength=1.0", "strength=1"))
     assert not typed.exists()

@@ -31,7 +31,7 @@ from armrepro.runs.locked import Elsewhere
 
 RESULT_FIELDS = ("config_hash", "code_fingerprint", "run", "condition", "steps", "fraction_success",
                  "ttt_median", "trained")
-SMOKE_RUN = ["profile=smoke", "algo=ddpg", "her=false", "strength=1.0"]
+SMOKE_RUN = ["profile=smoke", "backend=sb3", "algo=ddpg", "her=false", "strength=1.0"]
 
 
 def dead_pid() -> int:
@@ -299,7 +299,7 @@ def test_a_batched_condition_locks_every_seed_and_a_single_seed_job_of_it_is_ref
             f"out_root={tmp_path / 'runs'}", "profile.total_timesteps=2000"]
     cfgs = condition_configs(smoke(*args[1:]))
     dirs = [run_dir_of(c) for c in cfgs]
-    a = armrepro(tmp_path, *args, "seed=0")
+    a = armrepro(tmp_path, "-m", "hydra/launcher=basic", *args, "seed=0")  # a sweep's seed=0 job: both seeds
     for rd in dirs:
         wait_for(lock.lock_path(rd), a)
     results, held = train_locked([cfgs[1]])

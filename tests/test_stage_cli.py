@@ -176,7 +176,10 @@ def test_run_arguments(outputs: Path, tmp_path: Path, monkeypatch) -> None:
     ap = run_parser("prog", "d", [])
     a = ap.parse_args(["--algo", "td3", "--her", "true", "--strength", "0.5", "--seed", "0", "--profile", "smoke",
                        "--outputs", str(outputs)])
-    assert a.backend == "sb3" and run_from_args(a) == outputs / "runs/smoke/sb3/algo=td3/her=True/strength=0.5/seed=0"
+    assert a.backend == "batched"  # as a bare `python -m armrepro`
+    a = ap.parse_args(["--algo", "td3", "--her", "true", "--strength", "0.5", "--seed", "0", "--profile", "smoke",
+                       "--backend", "sb3", "--outputs", str(outputs)])
+    assert run_from_args(a) == outputs / "runs/smoke/sb3/algo=td3/her=True/strength=0.5/seed=0"
     for argv, message in ((["--algo", "td3", "--her", "true", "--profile", "smoke"], "--strength, --seed missing"),
                           (["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "0"], "needs --profile"),
                           ([str(outputs), "--algo", "td3"], "not both"),

@@ -23,7 +23,7 @@ from armrepro.runs.driver import train_run
 from armrepro.runs.identity import config_hash, run_dir_of, runs_root_of
 from armrepro.runs.schedule import eval_points
 
-SMOKE = ["profile=smoke"]
+SMOKE = ["profile=smoke", "backend=sb3"]
 
 
 def smoke_cfg(tmp_path: Path, *overrides: str):

@@ -1,10 +1,11 @@
 """``python -m armrepro [overrides]``: train controllers by the paper's protocol (a Hydra job).
 
     python -m armrepro --help                               # the groups, their choices, examples
-    python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # quick profile (the default)
+    python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # one run: quick profile, batched backend
     python -m armrepro profile=paper                        # the published budget
     python -m armrepro -m                                   # the grid of the profile's sweep
-    python -m armrepro -m algo=ddpg,td3 her=true,false strength=0.5,1.0 'seed=range(0,32)'
+    python -m armrepro -m algo=td3,ddpg her=true,false strength=0.5,1.0
+    python -m armrepro backend=sb3 seed=3                   # stable-baselines3, the reference implementation
 
 Each job trains into ``outputs/runs/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``
 (see ``armrepro.runs.layout``); a finished job with the same config and code is skipped, a crashed
@@ -31,7 +32,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from armrepro.config import CONFIG_NAME, Backend, normalize_overrides, to_config
+from armrepro.config import CONFIG_NAME, Backend, Config, normalize_overrides, to_config
 
 #: exit status of a command that left runs to another process which had not finished them at its end
 HELD_ELSEWHERE = 3
@@ -44,30 +45,40 @@ def main(cfg: DictConfig) -> float:
     The config is validated (``to_config``) before anything is written; a rejected value raises
     ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1); a
     single run has been checked by :func:`precheck` already, a sweep's jobs are checked here.
-    With ``backend=batched`` the seed=0 job trains the condition's seeds and the others only say so
-    (a seed >= profile.n_seeds is a ConfigError); they write nothing. Runs another process holds
-    are skipped (``armrepro.runs.locked``); NaN when nothing was trained or skipped as done.
+    What it trains: :func:`configs_to_train`. Runs another process holds are skipped
+    (``armrepro.runs.locked``); NaN when nothing was trained or skipped as done.
     """
-    from armrepro.runs.driver import condition_configs
     from armrepro.runs.locked import train_locked
     from armrepro.runs.progress import note_elsewhere
 
     c = to_config(cfg)
     multirun = HydraConfig.get().mode == RunMode.MULTIRUN
     progress = c.progress_bar if c.progress_bar is not None else (sys.stderr.isatty() and not multirun)
-    if c.backend == Backend.batched:
-        if c.seed != 0:
-            print(f"[armrepro] backend=batched: seed {c.seed} is trained by the seed=0 job of its condition "
-                  f"(profile.n_seeds={c.profile.n_seeds} seeds per batch)", file=sys.stderr)
-            return float("nan")
-        cfgs = condition_configs(c)
-    else:
-        cfgs = [c]
+    cfgs = configs_to_train(c, multirun)
+    if not cfgs:
+        print(f"[armrepro] backend=batched: seed {c.seed} is trained by the seed=0 job of its condition "
+              f"(profile.n_seeds={c.profile.n_seeds} seeds per batch)", file=sys.stderr)
+        return float("nan")
     results, elsewhere = train_locked(cfgs, progress=progress)
     note_elsewhere(elsewhere)
     if not results:
         return float("nan")
     return float(sum(r["fraction_success"] for r in results) / len(results))
+
+
+def configs_to_train(c: Config, multirun: bool) -> list[Config]:
+    """The runs one job trains: its own seed alone, or in a batched sweep the condition's seeds.
+
+    A single run trains the seed it names (``seed=3``: seed 3 alone, K = 1 with the batched backend;
+    a seed's result does not depend on the seeds trained beside it). In a ``-m`` sweep with
+    ``backend=batched`` the seed=0 job trains seeds 0 .. profile.n_seeds-1 together and the other
+    seeds' jobs train nothing (empty list); with ``sb3`` every job trains its own seed.
+    """
+    from armrepro.runs.driver import condition_configs
+
+    if c.backend == Backend.batched and multirun:
+        return condition_configs(c) if c.seed == 0 else []
+    return [c]
 
 
 def precheck(args: Sequence[str]) -> str | None:

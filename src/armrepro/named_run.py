@@ -10,7 +10,7 @@ and the directory is the one the training driver chose for them (``armrepro.runs
 variant included). A typed path in that spelling is resolved to the layout's
 (``armrepro.runs.layout.resolve_run_path``). A run that is not there is an error naming the
 nearest existing runs. ``--profile`` and ``--backend`` default to params.yaml's ``profile`` and
-``backend``.
+``backend``; without a params.yaml, ``--backend`` is training's default (``armrepro.primary``).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ class RunNotFoundError(ValueError):
 def run_parser(prog: str, description: str, argv: list[str] | None = None) -> StageParser:
     """Argument parser with ``RUN_DIR`` or the run's fields (defaults of profile and backend: params.yaml)."""
     from armrepro.config import Backend
+    from armrepro.primary import default_backend
 
     ap = StageParser(prog, description, ("profile",), argv)
     ap.add_argument("run_dir", type=Path, nargs="?", default=None, metavar="RUN_DIR",
@@ -48,9 +49,9 @@ def run_parser(prog: str, description: str, argv: list[str] | None = None) -> St
                    help=f"training profile of the run ({'|'.join(profile_names())})"
                         + (f" {ap.from_params('profile')}" if profile is not None else ""))
     backend = ap.top_level("backend")
-    g.add_argument("--backend", choices=[b.value for b in Backend], default=backend or Backend.sb3.value,
+    g.add_argument("--backend", choices=[b.value for b in Backend], default=backend or default_backend(),
                    help="training backend of the run" + (f" {ap.from_params('backend')}" if backend is not None
-                                                         else " (default: %(default)s)"))
+                                                         else " (default: %(default)s, as training's)"))
     g.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="a training override the run was trained with (e.g. env.target_radius=0.05): its "
                         "variant directory; repeatable")
