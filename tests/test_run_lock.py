@@ -310,3 +310,21 @@ def test_a_batched_condition_locks_every_seed_and_a_single_seed_job_of_it_is_ref
     assert "seeds 0, 1 (batched, 2 seeds together" in err
     results, held = train_locked(cfgs)  # finished now: skipped under the lock, nothing held
     assert len(results) == 2 and held == [] and not any(lock.lock_path(rd).exists() for rd in dirs)
+
+
+def test_a_run_with_a_checkpoint_says_it_resumes_from_its_step(tmp_path: Path) -> None:
+    """The line said before training: ``resuming ... from step N``, the newest step every unfinished run has."""
+    from armrepro.runs.identity import code_fingerprint
+    from armrepro.runs.locked import resume_note
+
+    cfgs = [smoke(*SMOKE_RUN[1:], f"seed={s}", f"out_root={tmp_path}") for s in (0, 1)]
+    dirs = [run_dir_of(c) for c in cfgs]
+    assert resume_note(cfgs, dirs) is None  # nothing there: a new run
+    for c, rd, steps in zip(cfgs, dirs, ([100, 200], [100])):
+        for step in steps:
+            ck = rd / layout.CHECKPOINT_DIR / f"step_{step}"
+            ck.mkdir(parents=True)
+            (ck / CHECKPOINT_COMPLETE).write_text(f"{config_hash(c)}.{code_fingerprint()['id']}")
+    assert resume_note(cfgs, dirs) == (f"resuming ddpg her=false strength=1.0 seeds 0, 1 from step 100 of 400 (its "
+                                       f"last checkpoint) -> {dirs[0].parent}")
+    assert resume_note(cfgs[:1], dirs[:1]).startswith("resuming ddpg her=false strength=1.0 seed 0 from step 200 ")

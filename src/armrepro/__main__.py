@@ -147,6 +147,8 @@ def cli(argv: Sequence[str] | None = None) -> None:
         main()
     except BrokenPipeError:  # `python -m armrepro --help | head`: the reader left, not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except KeyboardInterrupt:  # Ctrl-C: a sweep has said "stopped: N of M done ..." (runs.progress)
+        sys.exit(130)
     held = unfinished_elsewhere()
     if held:
         seeds = ", ".join(f"{Path(d['run_dir']).relative_to(Path(d['run_dir']).parents[3])} ({d['holder']})"

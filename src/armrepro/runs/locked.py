@@ -76,6 +76,34 @@ def lock_runs(cfgs: Sequence[Config], dirs: Sequence[Path], stack: ExitStack) ->
     return got, elsewhere
 
 
+def resume_step(cfgs: Sequence[Config], dirs: Sequence[Path]) -> int | None:
+    """The step the driver resumes the unfinished runs from: their newest common checkpoint (None: none)."""
+    from armrepro.runs.artifacts import complete_checkpoints, read_done
+    from armrepro.runs.identity import code_fingerprint, config_hash, stale_reason
+
+    fp = code_fingerprint()["id"]
+    common: set[int] | None = None
+    for c, rd in zip(cfgs, dirs):
+        done = read_done(rd)
+        if done is not None and (stale_reason(done, config_hash(c)) is None or c.keep_stale):
+            continue  # finished: the driver skips it
+        steps = set(complete_checkpoints(rd, f"{config_hash(c)}.{fp}"))
+        common = steps if common is None else common & steps
+    return max(common) if common else None
+
+
+def resume_note(cfgs: Sequence[Config], dirs: Sequence[Path]) -> str | None:
+    """``resuming td3 her=true strength=1.0 seed 0 from step 2000 ...`` when the runs resume, else None."""
+    step = resume_step(cfgs, dirs) if cfgs else None
+    if step is None:
+        return None
+    c = cfgs[0]
+    seeds = ", ".join(str(x.seed) for x in cfgs)
+    plural = "s" if len(cfgs) > 1 else ""
+    what = f"{c.algo.name} her={str(c.her.enabled).lower()} strength={float(c.strength)} seed{plural} {seeds}"
+    return f"resuming {what} from step {step} of {c.profile.total_timesteps} (its last checkpoint) -> {dirs[0].parent}"
+
+
 def train_locked(cfgs: Sequence[Config], run_dirs: Sequence[str | Path] | None = None,
                  progress: bool = False) -> tuple[list[dict[str, Any]], list[Elsewhere]]:
     """``driver.train_runs`` of the runs this process can lock: (their results, the runs held elsewhere).
@@ -102,8 +130,11 @@ def train_locked(cfgs: Sequence[Config], run_dirs: Sequence[str | Path] | None =
         return results, elsewhere
     with ExitStack() as stack:
         got, elsewhere = lock_runs(cfgs, dirs, stack)
+        note = resume_note([cfgs[i] for i in got], [dirs[i] for i in got])
+        if note:
+            _say(note)
         results = train_runs([cfgs[i] for i in got], [dirs[i] for i in got], progress) if got else []
     return results, elsewhere
 
 
-__all__ = ["Elsewhere", "lock_runs", "refusal", "takeover", "train_locked"]
+__all__ = ["Elsewhere", "lock_runs", "refusal", "resume_note", "resume_step", "takeover", "train_locked"]

@@ -3,8 +3,13 @@
 :class:`SweepProgress` is a Hydra callback (``hydra.callbacks.progress`` in ``conf/config.yaml``).
 In the parent process of a sweep it expands the sweep into its jobs and their run directories
 (:func:`sweep_job_overrides`, :func:`plan_jobs`), then a daemon thread polls the run tree and
-shows one line on stderr: redrawn in place when stderr is a terminal, one plain line per finished
-job otherwise. Each job's process marks its start and end in a small directory next to the runs
+shows one line on stderr: redrawn in place when stderr is a terminal and cut to its width (ETA
+first, never cut: :func:`fit_line`); otherwise one plain line per finished run and the whole line
+every ``eta_every_s``. Before anything is measured the ETA is a prior estimate
+(:func:`estimate_seconds`, shown ``~``), which the sweep's header also names with its profile,
+backend and number of runs. Hydra's per-job listing goes to ``multirun.log`` in the sweep
+directory, not the console. Ctrl-C prints ``stopped: N of M runs done, resume with the same
+command`` and removes the markers. Each job's process marks its start and end in a small directory next to the runs
 (``<sweep dir>/.progress-<pid>``, removed when the sweep ends), so the parent knows what runs and
 what failed whatever the launcher (joblib, submitit).
 
@@ -25,8 +30,11 @@ from __future__ import annotations
 
 import atexit
 import json
+import logging
 import os
+import re
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -41,6 +49,12 @@ from omegaconf import DictConfig, OmegaConf
 from armrepro.runs import layout
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+PREFIX = "[armrepro] "
+#: Hydra's per-job listing of a sweep (``#24 : algo=td3 ...``), beside multirun.yaml in the sweep directory
+JOB_LIST_LOG = "multirun.log"
+#: The loggers that list a sweep's jobs: Hydra's basic launcher and the joblib and submitit plugins
+LAUNCHER_LOGGERS = ("hydra._internal.core_plugins.basic_launcher", "hydra_plugins.hydra_joblib_launcher._core",
+                    "hydra_plugins.hydra_submitit_launcher.submitit_launcher")
 PATH_LEVEL_KEYS = ("seed", "strength")  # plain values that change only a run's directory, not its variant
 
 
@@ -85,19 +99,48 @@ def format_rate(steps_per_s: float) -> str:
 
 
 def status_line(runs_done: int, runs_total: int, skipped: int, failed: int, running: Sequence[str],
-                steps_per_s: float | None, elapsed_s: float, eta_s: float | None, elsewhere: int = 0) -> str:
-    """The one progress line: runs done of total, failures, runs held by other processes, what runs, speed, ETA."""
-    parts = [f"sweep: {runs_done}/{runs_total} runs done" + (f" ({skipped} skipped)" if skipped else "")]
-    if failed:
-        parts[0] += f", {failed} job(s) failed"
-    if elsewhere:
-        parts[0] += f", {elsewhere} running elsewhere"
-    if running:
-        parts.append("running " + ", ".join(running))
+                steps_per_s: float | None, elapsed_s: float, eta_s: float | None, elsewhere: int = 0,
+                estimated: bool = False) -> str:
+    """The one progress line: ETA first, then runs done of total, speed, and the rest (failures, what runs).
+
+    ``estimated``: the ETA is the prior estimate (nothing measured yet), shown as ``~``.
+    """
+    parts = [f"ETA {'~' if estimated and eta_s is not None else ''}{format_duration(eta_s)}",
+             f"{runs_done}/{runs_total} runs done"]
     if steps_per_s is not None:
         parts.append(format_rate(steps_per_s))
-    parts.append(f"{format_duration(elapsed_s)} elapsed, ETA {format_duration(eta_s)}")
-    return " | ".join(parts)
+    rest = [f"{skipped} skipped"] if skipped else []
+    if failed:
+        rest.append(f"{failed} job(s) failed")
+    if elsewhere:
+        rest.append(f"{elsewhere} running elsewhere")
+    if running:
+        rest.append("running " + ", ".join(running))
+    rest.append(f"{format_duration(elapsed_s)} elapsed")
+    return " | ".join(parts + rest)
+
+
+def fit_line(line: str, width: int) -> str:
+    """``line`` cut to ``width`` characters with a trailing ``…``; the first field (the ETA) is never cut."""
+    if len(line) <= width:
+        return line
+    head = line.split(" | ", 1)[0]
+    return line[: max(len(head), width - 1)] + "…"
+
+
+#: The prior cost model of a job, before anything is measured: (matmul FLOP per second of one core,
+#: fixed seconds per job for start and evaluations), fitted to the README's timings on 2-core
+#: machines (quick TD3 condition 2.2 min, paper TD3 58 min / DDPG 35 min batched; sb3 paper runs 2.5-3.9 min).
+PRIOR_COST_MODEL: dict[str, tuple[float, float]] = {"batched": (10e9, 30.0), "sb3": (6.5e9, 10.0)}
+
+
+def estimate_seconds(job_costs: Sequence[float], backend: str, n_workers: int = 1) -> float:
+    """Prior wall seconds of jobs of estimated matmul ``job_costs`` on ``n_workers`` cores (0: nothing to do)."""
+    rate, fixed = PRIOR_COST_MODEL.get(backend, PRIOR_COST_MODEL["sb3"])
+    times = [fixed + c / rate for c in job_costs if c > 0]
+    if not times:
+        return 0.0
+    return max(sum(times) / max(1, n_workers), max(times))
 
 
 def submitit_log_hint(folder: str) -> str:
@@ -133,6 +176,16 @@ class JobPlan:
     cost: float
     skipped: list[bool] = field(default_factory=list)  # per run: finished before the sweep started
     steps0: list[int] = field(default_factory=list)  # per run: env steps reached before the sweep started
+    condition: str = ""  # e.g. ``TD3-HER s=0.5``: with each run's seed, the run's label
+
+    def pending_cost(self) -> float:
+        """The estimated cost of the runs not finished before the sweep."""
+        n = len(self.run_dirs)
+        return self.cost * (n - sum(self.skipped)) / n if n else 0.0
+
+    def run_label(self, run_dir: Path) -> str:
+        """``TD3-HER s=0.5 seed=1``: one run of this job."""
+        return f"{self.condition or self.label} {run_dir.name}"
 
 
 def _key_of(override: str) -> str:
@@ -166,7 +219,7 @@ def plan_jobs(job_overrides: Sequence[Sequence[str]]) -> list[JobPlan]:
         else:
             cfgs, label = [c], f"{cond} seed={c.seed}"
         plan = JobPlan(num, label, [run_dir_of(x) for x in cfgs], [config_hash(x) for x in cfgs],
-                       int(c.profile.total_timesteps), float(job_cost(c)))
+                       int(c.profile.total_timesteps), float(job_cost(c)), condition=cond)
         for x, rd in zip(cfgs, plan.run_dirs):
             status, _ = run_status(x, rd)
             plan.skipped.append(status == "finished" or (status == "stale" and bool(x.keep_stale)))
@@ -210,6 +263,29 @@ class Snapshot:
     finished_labels: list[str]
     elsewhere: int = 0  # unfinished runs this sweep skipped because another process holds them
     by_other: int = 0  # runs this sweep skipped as held elsewhere that the other process has finished
+    estimated: bool = False  # eta_s is the prior estimate (nothing measured yet)
+    finished_runs: list[str] = field(default_factory=list)  # runs finished since the last poll (labels)
+
+
+class _JobListToLog(logging.Filter):
+    """Hydra's per-job listing (``#24 : algo=td3 ...``) goes to a log file instead of the console."""
+
+    LINE = re.compile(r"^\s*#\d+ : ")
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = path
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        msg = record.getMessage()
+        if not self.LINE.match(msg):
+            return True
+        try:
+            with self.path.open("a") as f:
+                f.write(msg.strip() + "\n")
+        except OSError:
+            pass
+        return False
 
 
 class _ClearLineStream:
@@ -235,16 +311,17 @@ class _ClearLineStream:
 class SweepProgress(Callback):
     """Hydra callback: one live progress line on stderr for a sweep; nothing for a single run."""
 
-    def __init__(self, interval_s: float = 1.0, plain_interval_s: float = 5.0) -> None:
+    def __init__(self, interval_s: float = 1.0, plain_interval_s: float = 5.0, eta_every_s: float = 60.0) -> None:
         self.interval_s = float(interval_s)
         self.plain_interval_s = float(plain_interval_s)
+        self.eta_every_s = float(eta_every_s)  # without a terminal: a line with the ETA this often
         self.markers: str | None = None  # set in the parent; the jobs get it with the pickled callback
         self.live = False  # the parent redraws its line in place (stderr is a terminal)
         self.clear_job_lines = False  # the jobs' stderr is the parent's terminal: clear the line first
         self._parent_state: dict[str, Any] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"interval_s": self.interval_s, "plain_interval_s": self.plain_interval_s,
+        return {"interval_s": self.interval_s, "plain_interval_s": self.plain_interval_s, "eta_every_s": self.eta_every_s,
                 "markers": self.markers, "live": self.live, "clear_job_lines": self.clear_job_lines,
                 "_parent_state": None}
 
@@ -273,18 +350,50 @@ class SweepProgress(Callback):
         if folder is not None:
             print(f"[armrepro] {submitit_log_hint(str(folder))}", file=stream, flush=True)
         stop = threading.Event()
-        state: dict[str, Any] = {"plans": plans, "t0": t0, "stop": stop, "stream": stream,
-                                 "last": None, "done_reported": set(), "n_parallel": 1, "closed": False}
+        n_workers = int(OmegaConf.select(config, "hydra.launcher.n_jobs", default=1) or 1)
+        backend = str(OmegaConf.select(config, "backend", default="?"))
+        prior = estimate_seconds([p.pending_cost() for p in plans], backend, n_workers) if plans else None
+        joblog = Path(str(config.hydra.sweep.dir)).resolve() / JOB_LIST_LOG
+        state: dict[str, Any] = {"plans": plans, "t0": t0, "stop": stop, "stream": stream, "prior": prior,
+                                 "last": None, "done_reported": set(), "runs_reported": set(), "n_parallel": 1,
+                                 "closed": False, "last_eta_line": time.perf_counter(),
+                                 "filter": self._route_job_list(joblog)}
         self._parent_state = state
         if plans is not None:
             n_runs = sum(len(p.run_dirs) for p in plans)
             n_skip = sum(sum(p.skipped) for p in plans)
-            print(f"[armrepro] sweep: {_n(len(plans), 'job')}, {_n(n_runs, 'run')} ({n_skip} finished earlier)", file=stream,
-                  flush=True)
+            profile = OmegaConf.select(config, "profile.name", default="?")
+            print(f"[armrepro] sweep: profile {profile}, backend {backend}, {_n(n_runs, 'run')} in "
+                  f"{_n(len(plans), 'job')} ({n_skip} finished earlier), estimate ~{format_duration(prior)} on "
+                  f"{_n(n_workers, 'worker')}; job list -> {joblog}", file=stream, flush=True)
+        for p in plans or []:
+            state["runs_reported"].update(str(rd) for rd, sk in zip(p.run_dirs, p.skipped) if sk)
         thread = threading.Thread(target=self._poll_loop, name="sweep-progress", daemon=True)
         state["thread"] = thread
         thread.start()
         atexit.register(self._close, "stopped")
+        if threading.current_thread() is threading.main_thread():
+            state["sigint"] = signal.signal(signal.SIGINT, self._on_sigint)
+
+    @staticmethod
+    def _route_job_list(path: Path) -> _JobListToLog:
+        """Send Hydra's per-job listing to ``path``: a filter on the launchers' loggers.
+
+        On the loggers, not on the root's handlers: a launcher configures Hydra's logging again
+        (new handlers) before it lists the jobs.
+        """
+        flt = _JobListToLog(path)
+        for name in LAUNCHER_LOGGERS:
+            logging.getLogger(name).addFilter(flt)
+        return flt
+
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        """Ctrl-C: the "stopped" summary, markers removed, then KeyboardInterrupt (the jobs are ended)."""
+        st = self._parent_state
+        if st is not None and st.get("sigint") is not None:
+            signal.signal(signal.SIGINT, st["sigint"])
+        self._close("stopped")
+        raise KeyboardInterrupt
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         """Stop the thread and print the summary (runs trained, skipped, failed; wall time)."""
@@ -306,7 +415,7 @@ class SweepProgress(Callback):
                 except (OSError, ValueError):
                     continue
         held = {d["run_dir"] for d in elsewhere_in(markers)} if markers else set()
-        costs, fr, fr0, running, finished_labels = [], [], [], [], []
+        costs, fr, fr0, running, finished_labels, finished_runs = [], [], [], [], [], []
         done = total = skipped = failed_runs = gained = elsewhere = by_other = 0
         for p in plans:
             job_fr, job_fr0, job_cost, pending_runs = [], [], 0.0, 0
@@ -330,6 +439,9 @@ class SweepProgress(Callback):
                     done += 1
                     f = 1.0
                     gained += p.total_steps - s0
+                    if str(rd) not in st.setdefault("runs_reported", set()):
+                        st["runs_reported"].add(str(rd))
+                        finished_runs.append(p.run_label(rd))
                 else:
                     step = curve_step(rd) if p.num in started else s0
                     f = min(1.0, step / p.total_steps) if p.total_steps else 0.0
@@ -353,8 +465,11 @@ class SweepProgress(Callback):
         elapsed = time.perf_counter() - st["t0"]
         failed_jobs = sum(1 for s in ended.values() if s != "COMPLETED")
         eta = eta_seconds(costs, fr, fr0, elapsed, st["n_parallel"]) if costs else 0.0
+        estimated = eta is None and st.get("prior") is not None
+        if estimated:  # nothing measured yet: the prior estimate, counted down
+            eta = max(0.0, float(st["prior"]) - elapsed)
         return Snapshot(done, total, skipped, failed_jobs, failed_runs, running, gained, eta, finished_labels,
-                        elsewhere, by_other)
+                        elsewhere, by_other, estimated, finished_runs)
 
     def _line(self, snap: Snapshot) -> str:
         st = self._parent_state
@@ -362,28 +477,50 @@ class SweepProgress(Callback):
         elapsed = time.perf_counter() - st["t0"]
         rate = snap.steps_gained / elapsed if elapsed > 0 and snap.steps_gained > 0 else None
         return status_line(snap.runs_done, snap.runs_total, snap.skipped, snap.failed_jobs, snap.running,
-                           rate, elapsed, snap.eta_s, snap.elsewhere)
+                           rate, elapsed, snap.eta_s, snap.elsewhere, snap.estimated)
 
     def _poll_loop(self) -> None:
         st = self._parent_state
         assert st is not None
-        stream, stop = st["stream"], st["stop"]
+        stop = st["stop"]
         interval = self.interval_s if self.live else self.plain_interval_s
         while not stop.wait(interval):
             try:
-                snap = self.snapshot()
-                if snap is None:
-                    continue
-                line = self._line(snap)
-                if self.live:
-                    width = shutil.get_terminal_size((120, 24)).columns - 1
-                    stream.write("\r\x1b[K[armrepro] " + line[: max(20, width - 11)])
-                    stream.flush()
-                elif snap.finished_labels:
-                    stream.write(f"[armrepro] {line} (ended: {', '.join(snap.finished_labels)})\n")
-                    stream.flush()
+                self.poll_once()
             except Exception:  # noqa: BLE001, S112 - a failed poll is retried, never fatal
                 continue
+
+    def poll_once(self) -> None:
+        """One poll: redraw the line in place (a terminal, cut to its width) or write the plain lines."""
+        st = self._parent_state
+        assert st is not None
+        snap = self.snapshot()
+        if snap is None:
+            return
+        line = self._line(snap)
+        if self.live:
+            width = shutil.get_terminal_size((120, 24)).columns - 1  # the last column would wrap
+            st["stream"].write("\r\x1b[K" + fit_line(PREFIX + line, width))
+            st["stream"].flush()
+        else:
+            self._plain_lines(snap, line)
+
+    def _plain_lines(self, snap: Snapshot, line: str) -> None:
+        """Without a terminal: one line per finished run or failed job, and the whole line now and then."""
+        st = self._parent_state
+        assert st is not None
+        stream = st["stream"]
+        eta = line.split(" | ", 1)[0]
+        for label in snap.finished_runs:
+            stream.write(f"{PREFIX}run done: {label} ({snap.runs_done}/{snap.runs_total} runs done, {eta})\n")
+        for label in snap.finished_labels:
+            if label.endswith(" FAILED"):
+                stream.write(f"{PREFIX}job failed: {label.removesuffix(' FAILED')} (see its error above)\n")
+        now = time.perf_counter()
+        if now - st["last_eta_line"] >= self.eta_every_s:
+            st["last_eta_line"] = now
+            stream.write(PREFIX + line + "\n")
+        stream.flush()
 
     def _close(self, how: str) -> None:
         st = self._parent_state
@@ -401,6 +538,9 @@ class SweepProgress(Callback):
             snap = None
         if self.live:
             stream.write("\r\x1b[K")
+        elif snap is not None:  # the runs that finished since the last poll get their line too
+            for label in snap.finished_runs:
+                stream.write(f"{PREFIX}run done: {label} ({snap.runs_done}/{snap.runs_total} runs done)\n")
         if self.markers:  # the runs other processes held, for the command's exit status (unfinished_elsewhere)
             _elsewhere.extend(elsewhere_in(Path(self.markers)))
         if snap is not None:
@@ -411,12 +551,20 @@ class SweepProgress(Callback):
             held = f", {snap.elsewhere} running elsewhere" if snap.elsewhere else ""
             msg = (f"sweep {how}: {snap.runs_done}/{snap.runs_total} runs done ({trained} trained, "
                    f"{snap.skipped} finished earlier{other}){held}, {failed}, wall time {format_duration(elapsed)}")
+            if how == "stopped":
+                msg = (f"stopped: {snap.runs_done} of {snap.runs_total} runs done, resume with the same command "
+                       f"(finished runs are skipped, the others resume from their last checkpoint){held}, {failed}, "
+                       f"wall time {format_duration(elapsed)}")
         else:
             msg = f"sweep {how}, wall time {format_duration(elapsed)}"
-        stream.write(f"[armrepro] {msg}\n")
+        stream.write(f"{PREFIX}{msg}\n")
         stream.flush()
         if self.markers:
             shutil.rmtree(self.markers, ignore_errors=True)
+        flt = st.get("filter")
+        if flt is not None:
+            for name in LAUNCHER_LOGGERS:
+                logging.getLogger(name).removeFilter(flt)
 
     # job processes -------------------------------------------------------------------------------
     def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
@@ -504,8 +652,8 @@ def _n(n: int, word: str) -> str:
 
 
 def _touch(path: Path, text: str) -> None:
+    """Write a marker; never creates the marker directory (a job ending after the sweep leaves none)."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
         tmp.write_text(text)
         os.replace(tmp, path)
@@ -519,7 +667,9 @@ __all__ = [
     "SweepProgress",
     "curve_step",
     "elsewhere_in",
+    "estimate_seconds",
     "eta_seconds",
+    "fit_line",
     "format_duration",
     "format_rate",
     "note_elsewhere",
