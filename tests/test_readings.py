@@ -76,9 +76,9 @@ def test_runs_of_a_reading_live_in_its_own_directory(tmp_path: Path) -> None:
                         f"out_root={tmp_path}"])
     v = variant_of(c)
     assert v.name == "reading=reward-replace+shared-hparams" and v.readings == ("reward-replace", "shared-hparams")
-    assert run_dir_of(c) == tmp_path / "sb3" / v.name / "algo=ddpg/her=True/strength=1.0/seed=0"
+    assert run_dir_of(c) == tmp_path / "batched" / v.name / "algo=ddpg/her=True/strength=1.0/seed=0"
     claim_variant(c)
-    record = json.loads((tmp_path / "sb3" / v.name / "variant.json").read_text())
+    record = json.loads((tmp_path / "batched" / v.name / "variant.json").read_text())
     assert record["readings"] == ["reward-replace", "shared-hparams"] and record["extra"] == {}
     # TD3 under the same two readings: only reward-replace changes it, so another directory
     t = compose_config(["profile=smoke", "algo=td3", "her=true", "reading=[reward-replace,shared-hparams]"])

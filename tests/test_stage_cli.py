@@ -166,7 +166,8 @@ def test_a_missing_run_names_the_nearest(outputs: Path) -> None:
 
 
 def test_bad_fields_are_one_message(outputs: Path) -> None:
-    with pytest.raises(ValueError, match="Could not find 'her/maybe'") as exc:
+    did_you_mean = r"unknown choice 'maybe' for config group 'her' \(choices: false, true\)"
+    with pytest.raises(ValueError, match=did_you_mean) as exc:
         find_run("smoke", "sb3", "td3", "maybe", "1", "0", outputs=outputs)
     assert "Config search path" not in str(exc.value)
 

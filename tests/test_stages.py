@@ -33,7 +33,7 @@ def test_grid_sizes_follow_the_profiles():
 
 
 def _grid(tmp_path, *overrides):
-    return expand_grid("smoke", [*overrides, f"out_root={tmp_path / 'runs' / 'smoke'}"])
+    return expand_grid("smoke", ["backend=sb3", *overrides, f"out_root={tmp_path / 'runs' / 'smoke'}"])
 
 
 def test_missing_and_stale_runs_are_named(tmp_path):

@@ -91,8 +91,8 @@ def precheck(args: Sequence[str]) -> str | None:
     """
     from hydra._internal.utils import get_args_parser
 
-    from armrepro.config import ConfigError, compose_config
-    from armrepro.overrides import check_overrides, check_sweep_seeds
+    from armrepro.config import ConfigError
+    from armrepro.overrides import check_overrides, check_sweep_seeds, override_problem
 
     try:
         with contextlib.redirect_stderr(io.StringIO()):
@@ -111,18 +111,8 @@ def precheck(args: Sequence[str]) -> str | None:
         except ConfigError as err:
             return str(err)
         return None
-    try:
-        compose_config(a.overrides)
-        return None  # composes and validates: nothing to say
-    except ConfigError as err:
-        problem: str | None = str(err)
-    except Exception:  # noqa: BLE001 - Hydra reports its own composition errors with their context
-        problem = None
-    try:  # an unknown key or choice: say which valid one was meant
-        check_overrides(a.overrides)
-    except ConfigError as err:
-        return str(err)
-    return problem
+    # Hydra reports its own composition errors (a wrong type, ...) with their context
+    return override_problem(a.overrides, hydra_errors=False)
 
 
 def cli(argv: Sequence[str] | None = None) -> None:

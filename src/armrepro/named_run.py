@@ -26,16 +26,28 @@ FIELDS = ("algo", "her", "strength", "seed")
 N_NEAREST = 5
 
 
+class RunParser(StageParser):
+    """The parser of :func:`run_parser`: a run's fields and ``--override`` are checked as training's overrides."""
+
+    def training_overrides(self, ns: argparse.Namespace) -> list[str] | None:
+        """All four fields given: the overrides that train the run (a bad one exits 1 with did-you-mean)."""
+        if any(getattr(ns, f, None) is None for f in FIELDS) or getattr(ns, "run_dir", None) is not None:
+            return None
+        fields = [f"{f}={getattr(ns, f)}" for f in FIELDS]
+        return [*([f"profile={ns.profile}"] if ns.profile else []), f"backend={ns.backend}", *fields,
+                *ns.override]
+
+
 class RunNotFoundError(ValueError):
     """The run a command line names does not exist (the message lists the nearest runs that do)."""
 
 
-def run_parser(prog: str, description: str, argv: list[str] | None = None) -> StageParser:
+def run_parser(prog: str, description: str, argv: list[str] | None = None) -> RunParser:
     """Argument parser with ``RUN_DIR`` or the run's fields (defaults of profile and backend: params.yaml)."""
     from armrepro.config import Backend
     from armrepro.primary import default_backend
 
-    ap = StageParser(prog, description, ("profile",), argv)
+    ap = RunParser(prog, description, ("profile",), argv)
     ap.add_argument("run_dir", type=Path, nargs="?", default=None, metavar="RUN_DIR",
                     help="a finished training run (holds model.zip); her=true/strength=1 spellings are accepted. "
                          "Or name the run by its fields:")
@@ -94,7 +106,11 @@ def find_run(profile: str, backend: str, algo: str, her: str, strength: str, see
         path = run_dir_for(profile, backend, algo, her, strength, seed, list(overrides or []),
                            out_root=runs_root(outputs, profile))
     except HydraException as err:
-        raise ValueError(f"not a run training could make: {_short(err)}") from None
+        from armrepro.overrides import override_problem
+
+        ovs = [f"profile={profile}", f"backend={backend}", f"algo={algo}", f"her={her}", f"strength={strength}",
+               f"seed={seed}", *(overrides or [])]
+        raise ValueError(f"not a run training could make: {override_problem(ovs) or _short(err)}") from None
     if not path.is_dir():
         train = " ".join(["python -m armrepro", f"profile={profile}", f"backend={backend}", f"algo={algo}",
                           f"her={her}", f"strength={strength}", f"seed={seed}", *(overrides or [])])

@@ -8,11 +8,16 @@ written) and rejects, with the closest valid name (difflib):
 * a choice that is not an option of its config group (``algo=tdd3``, ``hydra/launcher=slrum``).
 
 Keys under ``hydra.`` and overrides with a ``@package`` are left to Hydra. Light: no torch here.
+
+Every entry point that takes training overrides (``python -m armrepro``, ``armrepro.arm``,
+``replay`` / ``export`` by a run's fields, the stages' ``--override``) checks them with
+:func:`override_problem` / :func:`exit_on_bad_overrides`: one ``<prog>: error: ...`` line, exit 1.
 """
 
 from __future__ import annotations
 
 import difflib
+import sys
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -186,4 +191,45 @@ def check_sweep_seeds(overrides: Sequence[str]) -> None:
             validate(replace(base, seed=v))
 
 
-__all__ = ["check_overrides", "check_sweep_seeds"]
+def one_line(err: BaseException) -> str:
+    """Hydra's or OmegaConf's message on one line, without its config search path listing (and its cause)."""
+    text = str(err).split("Config search path")[0].strip() or type(err).__name__
+    cause = err.__cause__
+    if cause is not None and str(cause).strip() and str(cause).strip() not in text:
+        text += f": {str(cause).strip()}"
+    return " ".join(text.split())
+
+
+def override_problem(overrides: Sequence[str], hydra_errors: bool = True) -> str | None:
+    """The one-line error for training overrides that would not compose and validate, or None.
+
+    An unknown key or group choice gets the closest valid one (:func:`check_overrides`); a value
+    out of range, the validation's message. Another composition error (a wrong type, a bad
+    override syntax) is Hydra's message on one line, or None with ``hydra_errors=False`` (the
+    training CLI leaves it to Hydra, which prints it with its context).
+    """
+    from armrepro.config import compose_config
+
+    try:
+        compose_config(list(overrides))
+        return None
+    except ConfigError as err:
+        problem: str | None = str(err)
+    except Exception as err:  # noqa: BLE001 - Hydra's and OmegaConf's errors, said on one line
+        problem = one_line(err) if hydra_errors else None
+    try:  # an unknown key or choice: say which valid one was meant
+        check_overrides(overrides)
+    except ConfigError as err:
+        return str(err)
+    return problem
+
+
+def exit_on_bad_overrides(prog: str, overrides: Sequence[str]) -> None:
+    """Exit with status 1 and one line ``<prog>: error: ...`` when ``overrides`` are not a valid run."""
+    problem = override_problem(overrides)
+    if problem is not None:
+        print(f"{prog}: error: {problem}", file=sys.stderr)
+        sys.exit(1)
+
+
+__all__ = ["check_overrides", "check_sweep_seeds", "exit_on_bad_overrides", "one_line", "override_problem"]

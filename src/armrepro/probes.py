@@ -205,6 +205,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="instead: one table comparing these readings (conf/reading/; no names: every reading "
                          "that changes the arm)")
     a = ap.parse_args(argv)
+    if a.readings:  # each reading is a training override: a misspelled one exits 1 with did-you-mean
+        from armrepro.overrides import exit_on_bad_overrides
+
+        for r in a.readings:
+            exit_on_bad_overrides(ap.prog, ["profile=smoke", f"reading={r}"])
     try:
         if a.readings is not None:
             sys.stdout.write(readings_table(a.readings or arm_readings(), a.strength))

@@ -103,7 +103,22 @@ class StageParser(argparse.ArgumentParser):
         if profile is not None and profile not in profile_names():
             self.error(f"--profile {profile!r} is not a profile (there are: {', '.join(profile_names())}; "
                        f"conf/profile/<name>.yaml)")
+        overrides = self.training_overrides(ns)
+        if overrides:  # as the training CLI: one line with the closest valid key or choice, exit 1
+            from armrepro.overrides import exit_on_bad_overrides
+
+            exit_on_bad_overrides(self.prog, overrides)
         return ns, rest
+
+    def training_overrides(self, ns: argparse.Namespace) -> list[str] | None:
+        """The training overrides the parsed ``--override`` options make (with profile and backend), or None."""
+        extra = list(getattr(ns, "override", None) or [])
+        if not extra:
+            return None
+        fixed = [f"profile={v}" for v in [getattr(ns, "profile", None)] if v]
+        fixed += [f"backend={v}" for v in [getattr(ns, "study_backend", None) or getattr(ns, "backend", None)]
+                  if isinstance(v, str)]
+        return [*fixed, *extra]
 
     def top_level(self, key: str) -> Any:
         """A top-level value of the params file (None if absent), e.g. ``backend``."""

@@ -1,0 +1,69 @@
+"""Every entry point that takes training overrides speaks the training CLI: one line, did-you-mean, exit 1."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra.core.global_hydra import GlobalHydra
+
+from armrepro.overrides import override_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+FIELDS = ["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "0", "--profile", "smoke"]
+
+
+@pytest.fixture(autouse=True)
+def _no_global_hydra():
+    yield
+    GlobalHydra.instance().clear()
+
+
+def _exit(main, argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    return int(exc.value.code), capsys.readouterr().err
+
+
+def test_the_shared_check_names_the_closest_key_or_choice_or_the_rule() -> None:
+    assert override_problem(["profile=smoke", "strength=0.5"]) is None
+    assert override_problem(["strenght=0.5"]) == "unknown config key 'strenght'; did you mean 'strength'?"
+    assert override_problem(["algo=tdd3"]).startswith("unknown choice 'tdd3' for config group 'algo'; did you mean")
+    assert override_problem(["strength=-1"]).startswith("config key 'strength' must be a finite number > 0")
+    wrong_type = override_problem(["strength=strong"])
+    assert wrong_type is not None and "\n" not in wrong_type and "strength" in wrong_type
+    assert override_problem(["strength=strong"], hydra_errors=False) is None  # the training CLI leaves it to Hydra
+
+
+@pytest.mark.parametrize("module", ["armrepro.export", "armrepro.replay"])
+def test_export_and_replay_by_fields(module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+
+    main = importlib.import_module(module).main
+    monkeypatch.chdir(tmp_path)
+    code, err = _exit(main, [*FIELDS, "--override", "env.target_radus=0.05"], capsys)
+    assert code == 1 and err.strip().splitlines() == [
+        f"python -m {module}: error: unknown config key 'env.target_radus'; did you mean 'env.target_radius'?"]
+    code, err = _exit(main, [*FIELDS[:1], "tdd3", *FIELDS[2:]], capsys)
+    assert code == 1 and "unknown choice 'tdd3' for config group 'algo'; did you mean 'td3'?" in err
+    assert len(err.strip().splitlines()) == 1 and not any(tmp_path.iterdir())
+
+
+def test_a_stage_override(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    from armrepro.stages.evaluate import main
+
+    monkeypatch.chdir(ROOT)  # params.yaml: the stage's other options
+    code, err = _exit(main, ["--profile", "smoke", "--override", "strenght=0.5"], capsys)
+    assert code == 1 and err.strip().splitlines() == [
+        "python -m armrepro.stages.evaluate: error: unknown config key 'strenght'; did you mean 'strength'?"]
+
+
+def test_probes_readings(capsys: pytest.CaptureFixture[str]) -> None:
+    from armrepro.probes import main
+
+    code, err = _exit(main, ["--readings", "joint-dampng"], capsys)
+    assert code == 1 and err.strip().splitlines() == [
+        "python -m armrepro.probes: error: unknown choice 'joint-dampng' for config group 'reading'; did you mean "
+        "'joint-damping'? (choices: " + err.split("(choices: ", 1)[1].strip()]
+    assert "Traceback" not in err
