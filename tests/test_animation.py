@@ -81,6 +81,24 @@ def test_title_labels_both_seeds() -> None:
     assert "trained at strength 1" in t and "replayed at strength 0.5" in t and "radius 7.5 cm" in t
 
 
+@pytest.mark.parametrize("dpi", [60, 100])
+def test_the_replay_title_fits_the_frame(dpi: int) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from armrepro.animation import fit_suptitle
+
+    title = replay_title("TD3-HER", 1.0, 3, 0.5, 0.075, 2873456)
+    fig = Figure(figsize=(6.4, 3.6), dpi=dpi)  # render_gif's frame
+    FigureCanvasAgg(fig)
+    text = fit_suptitle(fig, title)
+    box = text.get_window_extent(fig.canvas.get_renderer())
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width and box.y1 <= fig.bbox.height
+    assert text.get_fontsize() < 8  # the paper's longest title needed shrinking
+    short = fit_suptitle(Figure(figsize=(6.4, 3.6), dpi=dpi), "TD3-HER")
+    assert short.get_fontsize() == 8
+
+
 def test_muscles_are_labelled_by_full_name() -> None:
     assert [label.replace("\n", " ") for label in MUSCLE_LABELS] == [m.replace("_", " ") for m in MUSCLE_NAMES]
 

@@ -18,6 +18,7 @@ import argparse
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -47,7 +48,7 @@ _COLORS = ("#000000", "#333333", "#8a8176", "#d9d4cc", "#e8e2d8", TARGET_COLOR, 
 #: Bar labels: the muscles' full names, two lines where long.
 MUSCLE_LABELS = tuple(n.replace("_", " ").replace(" ", "\n", 1) if len(n) > 10 else n for n in MUSCLE_NAMES)
 
-__all__ = ["MUSCLE_LABELS", "bar_values", "frame_rows", "main", "render_gif", "replay_title"]
+__all__ = ["MUSCLE_LABELS", "bar_values", "fit_suptitle", "frame_rows", "main", "render_gif", "replay_title"]
 
 
 def bar_values(steps: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -71,6 +72,22 @@ def replay_title(condition: str, trained_strength: float, training_seed: int, st
     """GIF title of a replay: which controller (condition, strength, training seed) and which reaches (seed of the targets)."""
     return (f"{condition}, training seed {training_seed}, trained at strength {trained_strength:g}  |  "
             f"replayed at strength {strength:g}, radius {100 * radius_m:g} cm, target sequence seed {target_seed}")
+
+
+def fit_suptitle(fig: Any, title: str, fontsize: float = 8.0, min_fontsize: float = 5.0, margin: float = 0.98) -> Any:
+    """The figure's title, its font shrunk (down to ``min_fontsize``, then on two lines) to fit the width."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    text = fig.suptitle(title, fontsize=fontsize, y=0.995)
+    canvas = fig.canvas if hasattr(fig.canvas, "get_renderer") else FigureCanvasAgg(fig)
+    renderer = canvas.get_renderer()
+    room = margin * fig.bbox.width
+    width = text.get_window_extent(renderer).width
+    if width > room:
+        text.set_fontsize(max(min_fontsize, fontsize * room / width))
+        if text.get_window_extent(renderer).width > room and "  |  " in title:
+            text.set_text(title.replace("  |  ", "\n", 1))
+    return text
 
 
 def frame_rows(steps: pd.DataFrame, every: int = 2) -> np.ndarray:
@@ -156,7 +173,7 @@ def render_gif(
                      family="monospace")
     status = ax.text(0.99, 0.99, "", transform=ax.transAxes, ha="right", va="top", fontsize=9, weight="bold")
     if title:
-        fig.suptitle(title, fontsize=8, y=0.995)
+        fit_suptitle(fig, title)
 
     y = np.arange(len(MUSCLE_NAMES))
     exc_bars = bx.barh(y, np.zeros(len(y)), height=0.8, color=EXC_COLOR, label="excitation")
