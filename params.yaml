@@ -41,7 +41,7 @@ extra_training:          # paper §IV.A: borderline and failed controllers of th
 sensitivity:             # the readings of the paper's open points, each trained beside a baseline of the same budget
                          # (stages/sensitivity.py; docs/fidelity.md). The budget: n-seeds x 4 conditions x strengths
                          # x (1 + readings) runs of the profile (a reading that changes nothing for a condition
-                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: 52 condition batches, ≈ 4.0 h on 2 cores (projected from measured batches: README).
+                         # reuses the baseline's runs). Paper profile, 8 seeds, 100 %: 52 condition batches, ≈ 4.0 h on 2 cores (projected from measured batches: docs/timing.md).
   n-seeds: 0             # seeds per condition and study; 0 = no sensitivity study (the quick default); paper study: 8
   strengths: [1.0]       # fractions of F_max
   readings: [shared-hparams, action-noise, reward-replace, reward-entry, relabel-penalty, euler-single-step,

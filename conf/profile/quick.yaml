@@ -5,7 +5,7 @@
 # project's paper-profile study; that is the paper profile's job). Evaluating every 2 500 steps
 # gives a 5-point learning curve; 50 reaches keep each evaluation short; 4 seeds are the fewest
 # that still give a spread across seeds.
-# Measured times: README ("How long it takes") and benchmarks/bench_pipeline.py.
+# Measured times: docs/timing.md and benchmarks/bench_pipeline.py.
 name: quick
 total_timesteps: 10000
 eval_every: 2500

@@ -129,7 +129,7 @@ def fit_line(line: str, width: int) -> str:
 
 
 #: The prior cost model of a job, before anything is measured: (matmul FLOP per second of one core,
-#: fixed seconds per job for start and evaluations), fitted to the README's timings on 2-core
+#: fixed seconds per job for start and evaluations), fitted to docs/timing.md's timings on 2-core
 #: machines (quick TD3 condition 2.2 min, paper TD3 58 min / DDPG 35 min batched; sb3 paper runs 2.5-3.9 min).
 PRIOR_COST_MODEL: dict[str, tuple[float, float]] = {"batched": (10e9, 30.0), "sb3": (6.5e9, 10.0)}
 
