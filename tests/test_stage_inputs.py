@@ -187,7 +187,7 @@ def test_evaluate_stops_on_a_bad_curve(study: Study, damage: str) -> None:
 
 
 def _one_run(study: Study, relpath: str):
-    (run,) = [r for r in expand_grid("smoke", ["her=true", "strength=1.0", "seed=0",
+    (run,) = [r for r in expand_grid("smoke", ["backend=sb3", "her=true", "strength=1.0", "seed=0",
                                                f"out_root={study.outputs / 'runs' / 'smoke'}"])
               if r.key.relpath == relpath]
     return run
