@@ -389,9 +389,6 @@ class SweepProgress(Callback):
 
     def _on_sigint(self, signum: int, frame: Any) -> None:
         """Ctrl-C: the "stopped" summary, markers removed, then KeyboardInterrupt (the jobs are ended)."""
-        st = self._parent_state
-        if st is not None and st.get("sigint") is not None:
-            signal.signal(signal.SIGINT, st["sigint"])
         self._close("stopped")
         raise KeyboardInterrupt
 
@@ -527,6 +524,8 @@ class SweepProgress(Callback):
         if st is None or st["closed"]:
             return
         st["closed"] = True
+        if st.get("sigint") is not None and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, st.pop("sigint"))  # Ctrl-C is the command's again
         st["stop"].set()
         st["thread"].join(timeout=5)
         stream = st["stream"]
