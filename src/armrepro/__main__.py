@@ -1,10 +1,11 @@
 """``python -m armrepro [overrides]``: train controllers by the paper's protocol (a Hydra job).
 
     python -m armrepro --help                               # the groups, their choices, examples
-    python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # quick profile (the default)
+    python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # one run: quick profile, batched backend
     python -m armrepro profile=paper                        # the published budget
     python -m armrepro -m                                   # the grid of the profile's sweep
-    python -m armrepro -m algo=ddpg,td3 her=true,false strength=0.5,1.0 'seed=range(0,32)'
+    python -m armrepro -m algo=td3,ddpg her=true,false strength=0.5,1.0
+    python -m armrepro backend=sb3 seed=3                   # stable-baselines3, the reference implementation
 
 Each job trains into ``outputs/runs/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``
 (see ``armrepro.runs.layout``); a finished job with the same config and code is skipped, a crashed
@@ -31,7 +32,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from armrepro.config import CONFIG_NAME, Backend, normalize_overrides, to_config
+from armrepro.config import CONFIG_NAME, Backend, Config, normalize_overrides, to_config
 from armrepro.validation import check_bounds
 
 #: exit status of a command that left runs to another process which had not finished them at its end
@@ -46,25 +47,20 @@ def main(cfg: DictConfig) -> float:
     anything is written; a rejected value raises
     ``armrepro.config.ConfigError``, which Hydra prints without a traceback (exit status 1); a
     single run has been checked by :func:`precheck` already, a sweep's jobs are checked here.
-    With ``backend=batched`` the seed=0 job trains the condition's seeds and the others only say so
-    (a seed >= profile.n_seeds is a ConfigError); they write nothing. Runs another process holds
-    are skipped (``armrepro.runs.locked``); NaN when nothing was trained or skipped as done.
+    What it trains: :func:`configs_to_train`. Runs another process holds are skipped
+    (``armrepro.runs.locked``); NaN when nothing was trained or skipped as done.
     """
-    from armrepro.runs.driver import condition_configs
     from armrepro.runs.locked import train_locked
     from armrepro.runs.progress import note_elsewhere
 
     c = check_bounds(to_config(cfg))
     multirun = HydraConfig.get().mode == RunMode.MULTIRUN
     progress = c.progress_bar if c.progress_bar is not None else (sys.stderr.isatty() and not multirun)
-    if c.backend == Backend.batched:
-        if c.seed != 0:
-            print(f"[armrepro] backend=batched: seed {c.seed} is trained by the seed=0 job of its condition "
-                  f"(profile.n_seeds={c.profile.n_seeds} seeds per batch)", file=sys.stderr)
-            return float("nan")
-        cfgs = condition_configs(c)
-    else:
-        cfgs = [c]
+    cfgs = configs_to_train(c, multirun)
+    if not cfgs:
+        print(f"[armrepro] backend=batched: seed {c.seed} is trained by the seed=0 job of its condition "
+              f"(profile.n_seeds={c.profile.n_seeds} seeds per batch)", file=sys.stderr)
+        return float("nan")
     results, elsewhere = train_locked(cfgs, progress=progress)
     note_elsewhere(elsewhere)
     if not results:
@@ -80,6 +76,21 @@ def check_command_line(overrides: Sequence[str]) -> None:
     check_readings(overrides)
 
 
+def configs_to_train(c: Config, multirun: bool) -> list[Config]:
+    """The runs one job trains: its own seed alone, or in a batched sweep the condition's seeds.
+
+    A single run trains the seed it names (``seed=3``: seed 3 alone, K = 1 with the batched backend;
+    a seed's result does not depend on the seeds trained beside it). In a ``-m`` sweep with
+    ``backend=batched`` the seed=0 job trains seeds 0 .. profile.n_seeds-1 together and the other
+    seeds' jobs train nothing (empty list); with ``sb3`` every job trains its own seed.
+    """
+    from armrepro.runs.driver import condition_configs
+
+    if c.backend == Backend.batched and multirun:
+        return condition_configs(c) if c.seed == 0 else []
+    return [c]
+
+
 def precheck(args: Sequence[str]) -> str | None:
     """The one-line error for ``args`` (Hydra flags and overrides) that would fail, or None.
 
@@ -92,9 +103,8 @@ def precheck(args: Sequence[str]) -> str | None:
     """
     from hydra._internal.utils import get_args_parser
 
-    from armrepro.config import ConfigError, compose_config
-    from armrepro.overrides import check_overrides, check_sweep_seeds
-    from armrepro.validation.paths import check_out_root
+    from armrepro.config import ConfigError
+    from armrepro.overrides import check_overrides, check_sweep_seeds, override_problem
     from armrepro.validation.sweep import check_sweep, check_sweep_values
 
     try:
@@ -117,20 +127,8 @@ def precheck(args: Sequence[str]) -> str | None:
         except ConfigError as err:
             return str(err)
         return None
-    try:
-        check_command_line(a.overrides)
-        c = check_bounds(compose_config(a.overrides))
-        check_out_root(c.out_root)
-        return None  # composes and validates: nothing to say
-    except ConfigError as err:
-        problem: str | None = str(err)
-    except Exception:  # noqa: BLE001 - Hydra reports its own composition errors with their context
-        problem = None
-    try:  # an unknown key or choice: say which valid one was meant
-        check_overrides(a.overrides)
-    except ConfigError as err:
-        return str(err)
-    return problem
+    # Hydra reports its own composition errors (a wrong type, ...) with their context
+    return override_problem(a.overrides, hydra_errors=False)
 
 
 def cli(argv: Sequence[str] | None = None) -> None:
@@ -155,6 +153,8 @@ def cli(argv: Sequence[str] | None = None) -> None:
         main()
     except BrokenPipeError:  # `python -m armrepro --help | head`: the reader left, not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except KeyboardInterrupt:  # Ctrl-C: a sweep has said "stopped: N of M done ..." (runs.progress)
+        sys.exit(130)
     held = unfinished_elsewhere()
     if held:
         seeds = ", ".join(f"{Path(d['run_dir']).relative_to(Path(d['run_dir']).parents[3])} ({d['holder']})"
