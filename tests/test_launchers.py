@@ -39,4 +39,5 @@ def test_submitit_local_sweep_warns_once_says_where_the_logs_are_and_leaves_no_s
     assert f"[armrepro] submitit: each job's output is in {logs}/<job id>_<task>_log.out" in p.stderr
     assert [d.name for d in (tmp_path / "outputs/.submitit").iterdir()] == ["local"]
     assert list(logs.glob("*_0_log.err")), "the job's stderr log"
-    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == ["multirun.yaml"]  # no .progress-* left
+    # no .progress-* left; multirun.log holds Hydra's per-job listing (kept off the console)
+    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == ["multirun.log", "multirun.yaml"]
