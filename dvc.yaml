@@ -31,6 +31,7 @@ stages:
       - src/armrepro/rl
       - src/armrepro/batched
       - src/armrepro/runs
+      - src/armrepro/validation
     params:
       - profile
       - backend
@@ -56,6 +57,8 @@ stages:
       - src/armrepro/rl
       - src/armrepro/batched
       - src/armrepro/runs
+      - src/armrepro/overrides.py
+      - src/armrepro/validation
       - src/armrepro/stages
     params:
       - profile
@@ -81,6 +84,7 @@ stages:
       - src/armrepro/rl
       - src/armrepro/batched
       - src/armrepro/runs
+      - src/armrepro/overrides.py
       - src/armrepro/stages
     params:
       - profile

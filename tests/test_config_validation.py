@@ -347,7 +347,7 @@ def test_sweep_of_bad_values_writes_nothing(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
-def test_sweep_whose_jobs_refuse_their_config_writes_only_hydras_multirun_yaml(tmp_path: Path) -> None:
+def test_sweep_whose_jobs_refuse_their_config_writes_only_hydras_multirun_files(tmp_path: Path) -> None:
     """-m: a config that only the job composes (here ddpg with TD3's policy delay) fails in the job; Hydra's
     sweeper has written multirun.yaml into out_root first, and no job writes a file of its own."""
     root = tmp_path / "runs"
@@ -355,4 +355,6 @@ def test_sweep_whose_jobs_refuse_their_config_writes_only_hydras_multirun_yaml(t
                     'her="false"', "strength=1.0", "seed=0", "algo.policy_delay=2")
     assert res.returncode == 1 and "config key 'algo.policy_delay'" in res.stderr, res.stderr
     assert "Traceback" not in res.stderr
-    assert [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")] == ["runs", "runs/multirun.yaml"]
+    # and its multirun.log (Hydra's per-job listing, kept off the console)
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == [
+        "runs", "runs/multirun.log", "runs/multirun.yaml"]
