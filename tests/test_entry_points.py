@@ -67,3 +67,13 @@ def test_probes_readings(capsys: pytest.CaptureFixture[str]) -> None:
         "python -m armrepro.probes: error: unknown choice 'joint-dampng' for config group 'reading'; did you mean "
         "'joint-damping'? (choices: " + err.split("(choices: ", 1)[1].strip()]
     assert "Traceback" not in err
+
+
+def test_a_stage_grid_override_is_checked_by_its_keys_not_composed() -> None:
+    """The sensitivity stage hands evaluate `--override seed=range(0,n)`: a sweep, valid; its keys are still checked."""
+    from armrepro.overrides import has_sweep, override_problem
+
+    assert has_sweep(["seed=range(0,2)"]) and has_sweep(["strength=0.5,1.0"]) and not has_sweep(["seed=1"])
+    assert override_problem(["profile=smoke", "seed=range(0,2)", "strength=0.5,1.0"]) is None
+    assert "did you mean 'strength'" in (override_problem(["profile=smoke", "seed=range(0,2)", "strenght=1"]) or "")
+    assert "must be a finite number in (0, 2]" in (override_problem(["profile=smoke", "strength=5"]) or "")

@@ -223,6 +223,16 @@ def one_line(err: BaseException) -> str:
     return " ".join(text.split())
 
 
+def has_sweep(overrides: Sequence[str]) -> bool:
+    """Does any of ``overrides`` sweep (``a,b``, ``range(...)``, ``choice(...)``, a glob)? False when they do not parse."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        return any(o.is_sweep_override() for o in OverridesParser.create().parse_overrides(list(overrides)))
+    except Exception:  # noqa: BLE001 - a syntax error is reported by the composition that follows
+        return False
+
+
 def override_problem(overrides: Sequence[str], hydra_errors: bool = True) -> str | None:
     """The one-line error for training overrides that would not compose and validate, or None.
 
@@ -238,6 +248,9 @@ def override_problem(overrides: Sequence[str], hydra_errors: bool = True) -> str
     try:
         check_duplicate_keys(overrides)
         check_readings(overrides)
+        if has_sweep(overrides):  # a grid (the stages' seed=range(0,n), a,b lists): its keys and choices only
+            check_overrides(overrides)
+            return None
         check_out_root(check_bounds(compose_config(list(overrides))).out_root)
         return None
     except ConfigError as err:
@@ -259,5 +272,5 @@ def exit_on_bad_overrides(prog: str, overrides: Sequence[str]) -> None:
         sys.exit(1)
 
 
-__all__ = ["check_overrides", "check_sweep_seeds", "exit_on_bad_overrides", "one_line", "override_problem",
+__all__ = ["check_overrides", "check_sweep_seeds", "exit_on_bad_overrides", "has_sweep", "one_line", "override_problem",
            "path_override", "quote_value"]
