@@ -90,7 +90,8 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
         sruns = pd.read_csv(sens / f"{sub}eval" / "runs.csv")
         assert len(sruns) == 4 and set(sruns["strength"]) == {1.0}, sub
     why = report[report.index("## Why our numbers differ"):]
-    assert "| baseline" in why and "| action-noise" in why and "Not available" not in why.split("## ")[1]
+    # the report shows what each reading moves and the findings per study (the detail is why.md's)
+    assert "| `baseline`" in why and "| action-noise" in why and "Not available" not in why.split("## ")[1]
     index = yaml.safe_load((sens / "index.json").read_text())
     combo = [st for st in index["studies"] if st["combination"]]
     assert [(st["name"], st["n_runs"]) for st in combo] == [("combination shared-hparams", 16)]

@@ -129,7 +129,11 @@ def test_same_seed_same_results(tmp_path):
 
 
 def _cli(out_root: Path, *overrides: str, multirun: bool = False) -> list[str]:
-    return [sys.executable, "-m", "armrepro", *(["-m"] if multirun else []), *SMOKE, f"out_root={out_root}",
+    """The training command on the smoke profile; a ``backend=`` among ``overrides`` replaces SMOKE's (a key is
+    given once: the command line refuses a key given twice)."""
+    keys = {o.split("=", 1)[0] for o in overrides}
+    base = [o for o in SMOKE if o.split("=", 1)[0] not in keys]
+    return [sys.executable, "-m", "armrepro", *(["-m"] if multirun else []), *base, f"out_root={out_root}",
             *overrides]
 
 
@@ -185,14 +189,14 @@ def test_submitit_local_sweep_two_jobs_and_rerun_skips(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(300)  # measured 15-29 s
 def test_joblib_sweep_one_failing_job_does_not_stop_the_other(tmp_path):
-    # strength=-0.5 fails validation inside its own job (a bad seed of a sweep is rejected before any
-    # job starts: tests/test_cli.py); the strength=1.0 job must still finish
-    cmd = _cli(tmp_path, "algo=ddpg", "her=false", "strength=1.0,-0.5", "seed=0", "profile.total_timesteps=200",
-               "profile.eval_every=100", multirun=True)
+    # DDPG with TD3's policy delay fails validation inside its own job (a bad value of a swept key is rejected
+    # before any job starts: tests/test_command_line_refusals.py); the TD3 job must still finish
+    cmd = _cli(tmp_path, "algo=td3,ddpg", "her=false", "strength=1.0", "seed=0", "algo.policy_delay=2",
+               "profile.total_timesteps=200", "profile.eval_every=100", multirun=True)
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode != 0
-    assert "config key 'strength'" in res.stderr
-    root = runs_root_of(smoke_cfg(tmp_path, "profile.total_timesteps=200", "profile.eval_every=100"))
+    assert "config key 'algo.policy_delay'" in res.stderr
+    root = runs_root_of(smoke_cfg(tmp_path, "algo=td3", "profile.total_timesteps=200", "profile.eval_every=100"))
     keys = layout.find_runs(root)
     assert [(k.seed, layout.is_finished(root, k)) for k in keys] == [(0, True)]
 
