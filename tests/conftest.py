@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,3 +20,16 @@ def smoke_her_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """
     root = tmp_path_factory.mktemp("smoke_her_runs") / "outputs" / "runs" / "smoke"
     return {algo: train_smoke_run(root, f"algo={algo}", "her=true") for algo in ("ddpg", "td3")}
+
+
+@pytest.fixture
+def hydra_state() -> Iterator[None]:
+    """Undo what the in-process Hydra app leaves: its logging handlers and the global Hydra."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(level)
+    GlobalHydra.instance().clear()

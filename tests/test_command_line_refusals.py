@@ -7,14 +7,11 @@ an empty working directory with ``out_root`` inside it, and must end with exit s
 
 from __future__ import annotations
 
-import logging
 import time
 import tracemalloc
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from hydra.core.global_hydra import GlobalHydra
 
 from armrepro.__main__ import cli, precheck
 from armrepro.config import ConfigError, compose_config
@@ -59,13 +56,8 @@ REFUSED: list[tuple[str, tuple[str, ...]]] = [
 
 
 @pytest.fixture(autouse=True)
-def _hydra_state() -> Iterator[None]:
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
-    GlobalHydra.instance().clear()
+def _hydra_state(hydra_state: None) -> None:
+    """Every test here: the shared ``hydra_state`` fixture (conftest.py)."""
 
 
 @pytest.mark.timeout(120)

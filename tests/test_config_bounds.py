@@ -10,14 +10,11 @@ every reading and the values the stages use stay accepted.
 
 from __future__ import annotations
 
-import logging
 import re
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from helpers import smoke
-from hydra.core.global_hydra import GlobalHydra
 from test_config_validation import FLOAT_KEYS, INT_KEYS, _get, _set
 
 from armrepro.__main__ import cli
@@ -138,13 +135,8 @@ def test_another_arm_lifts_only_the_anthropometric_bounds(base: Config, monkeypa
 
 
 @pytest.fixture
-def _hydra_state() -> Iterator[None]:
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
-    GlobalHydra.instance().clear()
+def _hydra_state(hydra_state: None) -> None:
+    """The shared ``hydra_state`` fixture (conftest.py)."""
 
 
 @pytest.mark.timeout(120)

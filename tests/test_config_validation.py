@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import logging
 import math
 import re
 import subprocess
@@ -26,7 +25,6 @@ from typing import Any
 import pytest
 import yaml
 from helpers import smoke
-from hydra.core.global_hydra import GlobalHydra
 
 from armrepro.__main__ import cli
 from armrepro.arm import ArmParams
@@ -118,14 +116,8 @@ GROUPS = {"top", "env", "profile", "algo", "fidelity", "her", "arm", "combinatio
 
 
 @pytest.fixture(autouse=True)
-def _hydra_state() -> Iterator[None]:
-    """Undo what the in-process Hydra app leaves: its logging handlers (and any global Hydra)."""
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
-    GlobalHydra.instance().clear()
+def _hydra_state(hydra_state: None) -> None:
+    """Every test here: the shared ``hydra_state`` fixture (conftest.py)."""
 
 
 @pytest.fixture

@@ -4,14 +4,11 @@
 from __future__ import annotations
 
 import json
-import logging
 import pickle
 import shutil
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from hydra.core.global_hydra import GlobalHydra
 
 from armrepro.__main__ import cli
 from armrepro.overrides import path_override
@@ -128,14 +125,9 @@ def test_a_damaged_end_state_is_one_bad_input_naming_the_file(copied: tuple[Path
 
 
 # --- out_root that is a file ------------------------------------------------------------------------
-@pytest.fixture()
-def _hydra_state() -> Iterator[None]:
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
-    GlobalHydra.instance().clear()
+@pytest.fixture
+def _hydra_state(hydra_state: None) -> None:
+    """The shared ``hydra_state`` fixture (conftest.py)."""
 
 
 @pytest.mark.usefixtures("_hydra_state")
