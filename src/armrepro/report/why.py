@@ -372,7 +372,7 @@ def section(main: ReportInputs, index: dict[str, Any] | None, figures_dir: Path 
     left out without them), then one line per reading, the verdicts, and with ``detail`` every row of every
     reading (tables of at most 1 + MAX_STUDY_COLUMNS columns).
     """
-    from armrepro.report import effects, figures, findings
+    from armrepro.report import effects, factorial, figures, findings
 
     out = [heading, ""]
     if not index or not index.get("studies"):
@@ -401,9 +401,10 @@ def section(main: ReportInputs, index: dict[str, Any] | None, figures_dir: Path 
     out += [markdown(["reading", "toward the paper", "away", "rows tested", "moved toward", "moved away"],
                      rank.itertuples(index=False, name=None)), ""]
     out += _findings_by_study(cols)
-    entry = next((st for st in index.get("studies", []) if st.get("combination")), None)
+    entry = best_combination(index)
     combo = next((c for c in cols if entry and c.name == entry["name"]), None)
     out += combination_lines(main, cols, entry, combo.inputs if combo else None, per.get(entry["name"]) if entry else None)
+    out += factorial.section(main, index, load_study, study_dir)
     if not detail:
         return out
     out += ["### Detail: each reading against the baseline of its seeds", ""]
@@ -477,6 +478,16 @@ def same_code_scale(main_col: StudyResult, base: StudyResult | None) -> list[str
             "this is not evidence that it reads the paper better.", ""]
 
 
+def best_combination(index: dict[str, Any]) -> dict[str, Any] | None:
+    """The index entry of the "best combination" study: the first whole-grid combination that is not a cell of
+    the paper-literal factorial (a literal reading alone on the whole grid, or the pair: armrepro.report.factorial)."""
+    from armrepro.report import factorial
+
+    cells = {frozenset([factorial.EULER]), frozenset([factorial.ENTRY]), frozenset(factorial.FACTORS)}
+    return next((st for st in index.get("studies", [])
+                 if st.get("combination") and factorial.study_parts(st) not in cells), None)
+
+
 def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: dict[str, Any] | None,
                       combo_inp: ReportInputs | None, effs: Sequence[Any] | None = None,
                       baseline: str = "baseline") -> list[str]:
@@ -519,6 +530,6 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
         "default\"); the old default stays one override away.", ""]
 
 
-__all__ = ["Cell", "INDEX_DIR_KEY", "StudyResult", "baseline_check", "combination_lines", "common_strengths", "compute",
+__all__ = ["Cell", "INDEX_DIR_KEY", "StudyResult", "baseline_check", "best_combination", "combination_lines", "common_strengths", "compute",
            "explanations", "load_study", "ranking", "read_index", "reading_legend", "restrict", "same_code_scale",
            "section", "strengths_of", "study_cells", "study_dir"]
