@@ -19,7 +19,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.rl",),
     ("armrepro.batched",),
     ("armrepro.runs",),
-    ("armrepro.report",),
+    ("armrepro.report",
+     "armrepro.diagnosis"),  # diagnosis: measurements on finished runs' final state (issue 34); report quotes it
     ("armrepro.stages",),
     ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
      "armrepro.demo", "armrepro.joint_controller", "armrepro.probes", "armrepro.publish",
