@@ -154,6 +154,7 @@ def test_bounds_pattern_of_evaluation_returns() -> None:
     assert nm.bounds_pattern(-29.4985, 50, -0.1, 0.245) == 4
     assert nm.bounds_pattern(-5.0, 50, -0.1, 0.245) == 0
     assert nm.bounds_pattern(-20.0, 50, -0.1, 0.245) is None
+    assert nm.bounds_pattern(-17.25 + 0.01, 50, -0.1, 0.245) is None  # one step inside in 100 reaches: not "never"
     c = pd.DataFrame({"algo": "ddpg", "her": True, "strength": 1.0, "seed": [0, 0, 0, 1, 1, 1],
                       "step": [0, 1, 2] * 2, "sim_minutes": [0, 5, 10] * 2,
                       "mean_return": [-14.0, -17.25, -17.25, -14.0, -22.3241, 20.0],
@@ -212,3 +213,22 @@ def test_cli_reports_a_missing_final_state(tmp_path: Path, capsys: pytest.Captur
 def test_cli_help_runs() -> None:
     r = subprocess.run([sys.executable, "-m", "armrepro.diagnosis", "--help"], capture_output=True, text=True, check=False)
     assert r.returncode == 0 and "--out" in r.stdout
+
+
+# --- published facts ---------------------------------------------------------------------------------------
+def test_facts_of_a_crafted_runs_table() -> None:
+    from armrepro.diagnosis import facts
+
+    runs = pd.DataFrame({
+        "trained": [False, False, True], "evals_on_bounds": [6, 5, 0],
+        "real_pre_tanh_abs_median": [20.0, 22.0, 5.0], "real_zero_grad_share": [1.0, 0.9, 0.3],
+        "real_dq_da_abs_median_at_bounds": [0.07, 0.09, 0.13], "real_dq_da_inward_share_at_bounds": [0.6, 0.7, 0.3],
+        "real_tanh_factor_log10_median": [-17.0, -18.0, -4.0], "relabel_inside_share": [0.9, 1.0, 0.8],
+        "real_inside_share": [0.0, 0.0, 0.7], "achieved_in_goal_box_share": [0.0, 0.0, 0.86],
+        "on_a_stop_share": [0.7, 0.9, 0.0], "policy_sat_share": [1.0, 1.0, 0.7],
+        "real_actor_out_grad_norm": [0.0, 0.1, 0.5], "relabelled_actor_out_grad_norm": [0.0, 0.0, 0.4]})
+    f = facts.run_facts(runs)
+    assert f["diagnosis.runs"] == "2/3"
+    assert f["diagnosis.failed.pre_tanh"] == "21" and f["diagnosis.trained.pre_tanh"] == "5"
+    assert f["diagnosis.failed.frozen"] == "1/2" and f["diagnosis.failed.ever_on_bounds"] == "2/2"
+    assert f["diagnosis.failed.zero_grad"] == "0.95"

@@ -12,7 +12,8 @@ Keys (``<g>`` is ``failed`` or ``trained``; medians over the runs of the group):
 * ``diagnosis.drive.<g>.<stops>.<metric>`` — the final actors driven on the rigid / clamp arm (relabel_inside,
   goal_box, success);
 * ``diagnosis.curves.<study>.on_bounds.<minutes>`` — share of a study's DDPG-HER runs at 100 % whose evaluation
-  is on the bounds; ``diagnosis.curves.<study>.stuck`` — runs on the bounds from some evaluation to the end.
+  is on the bounds; ``diagnosis.curves.<study>.stuck`` — runs on the bounds from some evaluation to the end;
+  ``diagnosis.curves.<study>.all_off`` — share of the on-bounds evaluations with every command at 0.
 """
 
 from __future__ import annotations
@@ -72,6 +73,10 @@ def curve_facts(curves: pd.DataFrame, curve_runs: pd.DataFrame) -> dict[str, str
     c = curves[(curves["group"] == "all") & (curves["strength"] == 1.0)]
     for (study, minutes), g in c.groupby(["study", "sim_minutes"]):
         out[f"diagnosis.curves.{study}.on_bounds.{minutes:g}"] = f"{float(g['share_on_bounds'].iloc[0]):.2f}"
+    for study, g in c.groupby("study"):
+        on = float((g["share_on_bounds"] * g["n_runs"]).sum())
+        off = float((g["share_all_off"] * g["n_runs"]).sum())
+        out[f"diagnosis.curves.{study}.all_off"] = f"{off / on:.2f}" if on > 0 else "–"
     r = curve_runs[curve_runs["strength"] == 1.0]
     for study, g in r.groupby("study"):
         out[f"diagnosis.curves.{study}.stuck"] = f"{int(g['on_bounds_from_step'].notna().sum())}/{len(g)}"

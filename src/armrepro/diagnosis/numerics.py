@@ -207,8 +207,10 @@ def bounds_return(k: int, n_steps: int, step_reward: float, activation_weight: f
 
 
 def bounds_pattern(mean_return: float, n_steps: int, step_reward: float, activation_weight: float,
-                   n_muscles: int = 6, tol: float = 0.01) -> int | None:
-    """k when an evaluation's mean return is within ``tol`` of :func:`bounds_return` for k muscles at 1, else None."""
+                   n_muscles: int = 6, tol: float = 0.005) -> int | None:
+    """k when an evaluation's mean return is within ``tol`` of :func:`bounds_return` for k muscles at 1, else None.
+
+    ``tol`` 0.005 is half of what one step inside a target adds to the mean return of 100 reaches (+1 / 100)."""
     for k in range(n_muscles + 1):
         if abs(mean_return - bounds_return(k, n_steps, step_reward, activation_weight)) <= tol:
             return k

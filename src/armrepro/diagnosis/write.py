@@ -76,15 +76,16 @@ def summary(runs: pd.DataFrame, curves: pd.DataFrame, curve_runs: pd.DataFrame, 
               "Share of DDPG-HER runs whose evaluation has every command exactly on a bound (mean return = that of k "
               "muscles at 1, the rest at 0, hand never inside; a lower bound), per simulated minute:", ""]
     c = curves[curves["group"] == "all"]
-    minutes = sorted(c["sim_minutes"].unique())
-    lines += ["| study | force | runs | " + " | ".join(f"{m:g} min" for m in minutes) + " | on the bounds to the end |",
-              "|---|---|---|" + "---|" * len(minutes) + "---|"]
+    steps = sorted(c["step"].unique())
+    minutes = c.groupby("step")["sim_minutes"].first()
+    lines += ["| study | force | runs | " + " | ".join(f"{minutes[s]:g} min" for s in steps)
+              + " | on the bounds to the end |", "|---|---|---|" + "---|" * len(steps) + "---|"]
     for (study, strength), g in c.groupby(["study", "strength"], sort=False):
-        by = g.set_index("sim_minutes")["share_on_bounds"]
+        by = g.set_index("step")["share_on_bounds"]
         r = curve_runs[(curve_runs["study"] == study) & (curve_runs["strength"] == strength)]
         stuck = f"{int(r['on_bounds_from_step'].notna().sum())}/{len(r)}"
         lines.append(f"| {study} | {strength:.0%} | {int(g['n_runs'].max())} | "
-                     + " | ".join(f"{by.get(m, np.nan):.2f}" for m in minutes) + f" | {stuck} |")
+                     + " | ".join(f"{by.get(s, np.nan):.2f}" for s in steps) + f" | {stuck} |")
     lines += ["", f"Per run: `{RUNS_FILE}`; per study and evaluation: `{CURVES_FILE}`, `{CURVE_RUNS_FILE}`; "
               f"per stored episode: `{EPISODES_FILE}`; figure: `{FIGURE_FILE}`.", ""]
     return "\n".join(lines)

@@ -19,7 +19,9 @@ README.md docs/fidelity.md`` after a publish). Keys:
 * ``moves.<name>.toward`` / ``.away`` / ``.tested`` — rows a reading moves toward / away from the paper
   (:mod:`armrepro.report.effects`);
 * ``backend.<condition>.trained`` / ``.trained_p`` / ``.success_p`` / ``.n_ref`` — the backend comparison
-  (:mod:`armrepro.report.backends`).
+  (:mod:`armrepro.report.backends`);
+* ``diagnosis.*`` — why DDPG-HER fails in some seeds, from ``<results>/ddpg_her_failure/``
+  (:mod:`armrepro.diagnosis.facts`).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import num
 
 MARKER = re.compile(r"<!--fact:([A-Za-z0-9_.+\- ]+?)-->(.*?)<!--/fact-->", re.S)
+DIAGNOSIS_DIR = "ddpg_her_failure"  # the diagnosis tables (python -m armrepro.diagnosis) under a results directory
 _METRIC_KEY = {"trained": "trained", "final success": "success", "plateau": "plateau"}
 
 
@@ -92,8 +95,10 @@ def main_facts(inp: ReportInputs) -> dict[str, str]:
 
 def compute(results_dir: Path, keys: Iterable[str] | None = None) -> dict[str, str]:
     """The facts of the results published in ``results_dir`` (only the studies that ``keys`` name, when given)."""
+    from armrepro.diagnosis import facts as diagnosis_facts
+
     main = inputs.load(results_dir)
-    out = main_facts(main)
+    out = main_facts(main) | diagnosis_facts.compute(Path(results_dir) / DIAGNOSIS_DIR)
     index = why.read_index(Path(results_dir) / "sensitivity" / why.INDEX_FILE)
     wanted = None if keys is None else {k.split(".")[1] for k in keys if k.startswith(("study.", "moves."))}
     for st in (index or {}).get("studies", []):
@@ -172,4 +177,4 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["MARKER", "backend_facts", "check", "compute", "fill", "force_key", "main_facts", "markers", "study_facts"]
+__all__ = ["DIAGNOSIS_DIR", "MARKER", "backend_facts", "check", "compute", "fill", "force_key", "main_facts", "markers", "study_facts"]
