@@ -22,7 +22,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -48,7 +49,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -57,7 +59,8 @@ stages:
       - src/armrepro/rl
       - src/armrepro/batched
       - src/armrepro/runs
-      - src/armrepro/overrides.py
+      - src/armrepro/cli/__init__.py
+      - src/armrepro/cli/overrides.py
       - src/armrepro/validation
       - src/armrepro/stages
     params:
@@ -75,7 +78,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -84,7 +88,8 @@ stages:
       - src/armrepro/rl
       - src/armrepro/batched
       - src/armrepro/runs
-      - src/armrepro/overrides.py
+      - src/armrepro/cli/__init__.py
+      - src/armrepro/cli/overrides.py
       - src/armrepro/stages
     params:
       - profile
@@ -104,7 +109,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -131,7 +137,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -158,7 +165,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -184,7 +192,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -194,7 +203,8 @@ stages:
       - src/armrepro/batched
       - src/armrepro/runs
       - src/armrepro/stages
-      - src/armrepro/behaviour.py
+      - src/armrepro/analysis/__init__.py
+      - src/armrepro/analysis/behaviour.py
     params:
       - profile
       - backend
@@ -212,7 +222,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -241,7 +252,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -271,7 +283,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -281,7 +294,8 @@ stages:
       - src/armrepro/batched
       - src/armrepro/runs
       - src/armrepro/stages
-      - src/armrepro/behaviour.py
+      - src/armrepro/analysis/__init__.py
+      - src/armrepro/analysis/behaviour.py
     params:
       - profile
       - backend
@@ -314,7 +328,8 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
-      - src/armrepro/tables.py
+      - src/armrepro/publish/__init__.py
+      - src/armrepro/publish/tables.py
       - src/armrepro/plainstate.py
       - src/armrepro/model_zip.py
       - src/armrepro/logs
@@ -324,7 +339,8 @@ stages:
       - src/armrepro/batched
       - src/armrepro/runs
       - src/armrepro/stages
-      - src/armrepro/behaviour.py
+      - src/armrepro/analysis/__init__.py
+      - src/armrepro/analysis/behaviour.py
       - src/armrepro/report
     params:
       - profile

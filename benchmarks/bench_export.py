@@ -3,7 +3,7 @@
     python benchmarks/bench_export.py [RUN_DIR] [--n 5000]
 
 Without RUN_DIR a smoke DDPG-HER controller is trained in a temp dir (seconds). The actor is
-exported with :func:`armrepro.export.export_actor`, then both back ends answer the same ``n``
+exported with :func:`armrepro.controllers.export.export_actor`, then both back ends answer the same ``n``
 random observations one at a time, on one core (onnxruntime
 ``intra_op_num_threads=1``, ``torch.set_num_threads(1)``). Prints the median and p99 latency [µs]
 and their share of the 20 ms control period of the 50 Hz FES controller (paper §IV.D).
@@ -60,7 +60,7 @@ def main() -> None:
     import onnxruntime
     import torch
 
-    from armrepro.export import OnnxActor, export_actor, flatten_observation, random_observations
+    from armrepro.controllers.export import OnnxActor, export_actor, flatten_observation, random_observations
     from armrepro.runs import load_controller
 
     torch.set_num_threads(1)

@@ -216,7 +216,7 @@ def measure_stages(seeds: int) -> StageTimes:
     """evaluate / shrink-target of smoke runs (HER, strength 1, td3 + ddpg), batched and per run, 1 job."""
     import pandas as pd
 
-    from armrepro import tables
+    from armrepro.publish import tables
     from armrepro.stages.common import select_runs
     from armrepro.stages.evaluate import evaluate_runs
     from armrepro.stages.shrink_target import shrink_runs

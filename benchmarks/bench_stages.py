@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
 
     import pandas as pd
 
-    from armrepro import tables
+    from armrepro.publish import tables
     from armrepro.stages.common import select_runs
     from armrepro.stages.evaluate import evaluate_runs
     from armrepro.stages.shrink_target import shrink_runs

@@ -39,7 +39,7 @@ FLOAT_RTOL = 1e-2  # across kinds of machine: 2026-12-23, AMD EPYC (AVX2) agains
 
 def machine_kind() -> dict[str, str]:
     """What the bits of a run depend on: the CPU model and the instruction set torch dispatches to."""
-    from armrepro.publish import machine
+    from armrepro.publish.publish import machine
 
     return {"cpu": machine()["cpu"], "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}
 

@@ -23,13 +23,13 @@ from armrepro.arm import ArmParams, endpoint, mass_matrix
 from armrepro.arm.params import MUSCLE_NAMES
 from armrepro.batched.nets import OBS_KEYS, StackedPolicy, _pairs
 from armrepro.config import Config, compose_config, env_kwargs
+from armrepro.logs import ReachLogWriter, read_reach_log
+from armrepro.publish import tables
 from armrepro.report.document import write_report
 from armrepro.report.inputs import load, under
 from armrepro.runs import layout, load_controller
-from armrepro.runs.evaluation import run_reaches
-from armrepro import tables
-from armrepro.logs import ReachLogWriter, read_reach_log
 from armrepro.runs.driver import train_run
+from armrepro.runs.evaluation import run_reaches
 from armrepro.runs.identity import run_dir_of
 from armrepro.runs.schedule import eval_seed
 from armrepro.task import ArmReachEnv

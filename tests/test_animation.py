@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 from PIL import Image, ImageColor
 
-from armrepro import animation
-from armrepro.animation import ACT_COLOR, EXC_COLOR, MUSCLE_LABELS, bar_values, render_gif, replay_title
 from armrepro.arm.params import MUSCLE_NAMES
+from armrepro.controllers import animation
+from armrepro.controllers.animation import ACT_COLOR, EXC_COLOR, MUSCLE_LABELS, bar_values, render_gif, replay_title
 from armrepro.report import figures
 from armrepro.report.colors import TARGET_COLOR, TARGET_EDGE_COLOR
 
@@ -86,7 +86,7 @@ def test_the_replay_title_fits_the_frame(dpi: int) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from armrepro.animation import fit_suptitle
+    from armrepro.controllers.animation import fit_suptitle
 
     title = replay_title("TD3-HER", 1.0, 3, 0.5, 0.075, 2873456)
     fig = Figure(figsize=(6.4, 3.6), dpi=dpi)  # render_gif's frame

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from helpers import build, make_outputs, section
 
-from armrepro import tables
+from armrepro.publish import tables
 from armrepro.report import backends, stats
 from armrepro.report.inputs import under
 from armrepro.stages.train_reference import sweep_command

@@ -470,7 +470,7 @@ def test_sb3_model_gets_normal_action_noise_only_when_set() -> None:
 
 # --- reading eval-from-training -------------------------------------------------------------------
 def test_evaluation_from_a_given_start_keeps_the_seeded_targets() -> None:
-    from armrepro.joint_controller import JointSpaceController
+    from armrepro.demo.joint_controller import JointSpaceController
 
     env = ArmReachEnv()
     seeded = run_reaches(JointSpaceController(env), env, 4, 7)

@@ -1,4 +1,4 @@
-"""The failure-mode classifier (armrepro.behaviour) on crafted evaluation trajectories."""
+"""The failure-mode classifier (armrepro.analysis.behaviour) on crafted evaluation trajectories."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import yaml
 
 from armrepro.arm import ArmParams, endpoint
 from armrepro.arm.params import MUSCLE_NAMES
-from armrepro.behaviour import (MISSING, MOTIONLESS, PARKED, REACHING, BehaviourRule, hand_paths, on_stop,
+from armrepro.analysis.behaviour import (MISSING, MOTIONLESS, PARKED, REACHING, BehaviourRule, hand_paths, on_stop,
                                 summarise)
 
 P = ArmParams()
@@ -145,8 +145,8 @@ def write_log(path: Path, q_deg: tuple[tuple[float, float], tuple[float, float]]
 
 @pytest.fixture
 def crafted_study(tmp_path: Path) -> tuple[Path, Path]:
-    from armrepro import tables
     from armrepro.algorithms import condition_label
+    from armrepro.publish import tables
 
     study = tmp_path / "study"
     rows = []

@@ -11,9 +11,9 @@ import yaml
 from hydra.core.global_hydra import GlobalHydra
 
 from armrepro.__main__ import configs_to_train, precheck
+from armrepro.cli.primary import default_backend
 from armrepro.config import Backend, compose_config
-from armrepro.named_run import run_parser
-from armrepro.primary import default_backend
+from armrepro.controllers.named_run import run_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,7 +61,7 @@ def test_a_bare_single_run_then_export_by_fields_with_no_flags(tmp_path: Path) -
     assert (runs / "seed=1/done.json").is_file() and not (runs / "seed=0").exists()  # seed 1 alone
     res = _cli("armrepro", ["profile=smoke", "algo=td3", "her=true", "strength=1.0"], tmp_path)
     assert res.returncode == 0 and (runs / "seed=0/done.json").is_file(), res.stderr[-3000:]
-    exp = _cli("armrepro.export", ["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "0",
+    exp = _cli("armrepro.controllers.export", ["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "0",
                                    "--profile", "smoke"], tmp_path)
     assert exp.returncode == 0, exp.stderr[-3000:]
     assert (tmp_path / "outputs/exports/smoke/batched/algo=td3/her=True/strength=1.0/seed=0/actor.onnx").is_file()

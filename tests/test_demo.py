@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armrepro.demo import main, run_demo
-from armrepro.joint_controller import JointSpaceController
+from armrepro.demo.demo import main, run_demo
+from armrepro.demo.joint_controller import JointSpaceController
 from armrepro.logs import read_reach_log
 from armrepro.task import ArmReachEnv
 

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from armrepro.behaviour import BehaviourRule
+from armrepro.analysis.behaviour import BehaviourRule
 from armrepro.diagnosis import curves as cv
 from armrepro.diagnosis import numerics as nm
 from armrepro.diagnosis.__main__ import main

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from hydra.core.global_hydra import GlobalHydra
 
-from armrepro.overrides import override_problem
+from armrepro.cli.overrides import override_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = ["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "0", "--profile", "smoke"]
@@ -35,7 +35,7 @@ def test_the_shared_check_names_the_closest_key_or_choice_or_the_rule() -> None:
     assert override_problem(["strength=strong"], hydra_errors=False) is None  # the training CLI leaves it to Hydra
 
 
-@pytest.mark.parametrize("module", ["armrepro.export", "armrepro.replay"])
+@pytest.mark.parametrize("module", ["armrepro.controllers.export", "armrepro.controllers.replay"])
 def test_export_and_replay_by_fields(module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                      monkeypatch: pytest.MonkeyPatch) -> None:
     import importlib
@@ -60,18 +60,18 @@ def test_a_stage_override(capsys: pytest.CaptureFixture[str], monkeypatch: pytes
 
 
 def test_probes_readings(capsys: pytest.CaptureFixture[str]) -> None:
-    from armrepro.probes import main
+    from armrepro.analysis.probes import main
 
     code, err = _exit(main, ["--readings", "joint-dampng"], capsys)
     assert code == 1 and err.strip().splitlines() == [
-        "python -m armrepro.probes: error: unknown choice 'joint-dampng' for config group 'reading'; did you mean "
+        "python -m armrepro.analysis.probes: error: unknown choice 'joint-dampng' for config group 'reading'; did you mean "
         "'joint-damping'? (choices: " + err.split("(choices: ", 1)[1].strip()]
     assert "Traceback" not in err
 
 
 def test_a_stage_grid_override_is_checked_by_its_keys_not_composed() -> None:
     """The sensitivity stage hands evaluate `--override seed=range(0,n)`: a sweep, valid; its keys are still checked."""
-    from armrepro.overrides import has_sweep, override_problem
+    from armrepro.cli.overrides import has_sweep, override_problem
 
     assert has_sweep(["seed=range(0,2)"]) and has_sweep(["strength=0.5,1.0"]) and not has_sweep(["seed=1"])
     assert override_problem(["profile=smoke", "seed=range(0,2)", "strength=0.5,1.0"]) is None

@@ -18,7 +18,7 @@ import torch  # noqa: E402
 
 from armrepro.arm.params import MUSCLE_NAMES  # noqa: E402
 from armrepro.config import env_kwargs  # noqa: E402
-from armrepro.export import (  # noqa: E402
+from armrepro.controllers.export import (  # noqa: E402
     DEFAULT_ONNX_FILE, INPUT_NAME, OUTPUT_NAME, OnnxActor, export_actor, flatten_observation, load_sidecar,
     main, random_observations, sidecar_path, torch_actor,
 )
@@ -145,7 +145,7 @@ def test_metadata_copy_of_the_sidecar(exported: dict, tmp_path: Path) -> None:
 @pytest.mark.timeout(400)  # measured 27 s + 30 s for smoke_her_runs if first
 def test_cli_out_and_errors(runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "deploy" / "td3_actor.onnx"
-    proc = subprocess.run([sys.executable, "-m", "armrepro.export", str(runs["td3"]), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "armrepro.controllers.export", str(runs["td3"]), "--out", str(out)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert out.exists() and out.with_suffix(".json").exists() and "max |torch - onnxruntime|" in proc.stdout

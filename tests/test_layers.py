@@ -11,20 +11,23 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armrepro"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
     ("armrepro.task",),
-    ("armrepro.config", "armrepro.algorithms", "armrepro.overrides", "armrepro.primary",
+    ("armrepro.config", "armrepro.algorithms",
+     "armrepro.cli",  # cli: the override check before Hydra runs, the primary config's defaults
      "armrepro.validation"),  # validation: the checks added beside config.validate (not fingerprinted)
-    ("armrepro.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
-     "armrepro.behaviour",  # behaviour: pure analysis of evaluation tables
-     "armrepro.study_join"),  # study_join: published study tables of several stage runs as one
+    ("armrepro.publish.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
+     "armrepro.analysis.behaviour",  # behaviour: pure analysis of evaluation tables
+     "armrepro.publish.study_join"),  # study_join: published study tables of several stage runs as one
     ("armrepro.rl",),
     ("armrepro.batched",),
     ("armrepro.runs",),
     ("armrepro.report",
      "armrepro.diagnosis"),  # diagnosis: measurements on finished runs' final state (issue 34); report quotes it
     ("armrepro.stages",),
-    ("armrepro.__main__", "armrepro.export", "armrepro.replay", "armrepro.named_run", "armrepro.animation",
-     "armrepro.demo", "armrepro.joint_controller", "armrepro.probes", "armrepro.publish",
-     "armrepro.output_guard",  # where export and replay may write (no symlinks, no overwrite without --force)
+    ("armrepro.__main__",
+     "armrepro.controllers",  # export, replay, animation, named_run, output_guard: using a trained controller
+     "armrepro.analysis",  # probes (a CLI); its behaviour module sits in the data-format layer
+     "armrepro.demo",  # demo, joint_controller
+     "armrepro.publish",  # publish (make publish); its tables and study_join sit in the data-format layer
      "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),
 )
@@ -138,7 +141,7 @@ def test_the_check_is_not_vacuous() -> None:
     crafted = (
         "from armrepro.arm import ArmParams\n"
         "import numpy as np\n"
-        "from armrepro import tables\n"
+        "from armrepro.publish import tables\n"
         "def f():\n"
         "    from armrepro.stages import report\n"
         "    import armrepro.runs.layout\n"

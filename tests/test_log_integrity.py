@@ -17,7 +17,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from PIL import Image
 from test_mcaplog import make_reaches, write_log
 
-from armrepro.animation import main as animation_main
+from armrepro.controllers.animation import main as animation_main
 from armrepro.logs import (
     CorruptLogError,
     CorruptLogWarning,

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from armrepro.cli.overrides import path_override, quote_value
 from armrepro.config import compose_config
-from armrepro.overrides import path_override, quote_value
 from armrepro.stages.common import grid_overrides, runs_root
 from armrepro.stages.grid import expand_grid
 
@@ -79,7 +79,7 @@ def _tree(root: Path) -> dict[str, bytes]:
 def test_export_refuses_to_overwrite_and_never_reads_a_foreign_sidecar(copied_run: Path, tmp_path: Path,
                                                                        capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("onnxruntime")
-    from armrepro.export import main, sidecar_path
+    from armrepro.controllers.export import main, sidecar_path
 
     out = tmp_path / "deploy" / "x.onnx"
     out.parent.mkdir()
@@ -102,8 +102,8 @@ def test_export_refuses_to_overwrite_and_never_reads_a_foreign_sidecar(copied_ru
 @pytest.mark.timeout(300)
 def test_export_and_replay_never_write_through_a_symlinked_directory(copied_run: Path, tmp_path: Path,
                                                                      capsys: pytest.CaptureFixture[str]) -> None:
-    from armrepro.export import main as export_main
-    from armrepro.replay import main as replay_main
+    from armrepro.controllers.export import main as export_main
+    from armrepro.controllers.replay import main as replay_main
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
@@ -130,7 +130,7 @@ def test_export_and_replay_never_write_through_a_symlinked_directory(copied_run:
 @pytest.mark.timeout(300)
 def test_replay_refuses_to_overwrite_and_an_out_that_is_a_file(copied_run: Path, tmp_path: Path,
                                                                capsys: pytest.CaptureFixture[str]) -> None:
-    from armrepro.replay import main
+    from armrepro.controllers.replay import main
 
     out = tmp_path / "r"
     main([str(copied_run), "--reaches", "1", "--no-gif", "--out", str(out)])
@@ -154,8 +154,8 @@ def test_replay_refuses_to_overwrite_and_an_out_that_is_a_file(copied_run: Path,
 def test_a_foreign_sidecar_is_one_line_naming_it(copied_run: Path, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("onnxruntime")
-    from armrepro.export import export_actor, sidecar_path
-    from armrepro.replay import main
+    from armrepro.controllers.export import export_actor, sidecar_path
+    from armrepro.controllers.replay import main
 
     onnx = export_actor(copied_run, tmp_path / "a.onnx", check=4).onnx_path
     for text in ('{"my": "data"}', "not json {", '{"format": "armrepro.actor/1", "input": {"segments": [{}]}}'):
@@ -190,8 +190,8 @@ def test_replay_refuses_hostile_onnx_files_with_one_line(copied_run: Path, tmp_p
     pytest.importorskip("onnxruntime")
     import shutil
 
-    from armrepro.export import ONNX_MAX_BYTES, export_actor, sidecar_path
-    from armrepro.replay import main
+    from armrepro.controllers.export import ONNX_MAX_BYTES, export_actor, sidecar_path
+    from armrepro.controllers.replay import main
 
     good = export_actor(copied_run, tmp_path / "good.onnx", check=4)
     cases = {"shape": ("its output is float32 (2, 8)",), "dtype": ("its output is float64",),

@@ -130,7 +130,7 @@ def test_replay_and_export_by_name_leave_the_pipeline_up_to_date(repo):
 
     dvc(repo, "commit", "-f")
     assert "up to date" in dvc(repo, "status").stdout
-    run = subprocess.run([sys.executable, "-m", "armrepro.replay", "--algo", "td3", "--her", "true", "--strength",
+    run = subprocess.run([sys.executable, "-m", "armrepro.controllers.replay", "--algo", "td3", "--her", "true", "--strength",
                           "1", "--seed", "0", "--reaches", "2", "--every", "10"],  # profile, backend: params.yaml
                          cwd=repo, env=_env(), capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
@@ -139,7 +139,7 @@ def test_replay_and_export_by_name_leave_the_pipeline_up_to_date(repo):
     assert (repo / "outputs" / "replays" / rel / "replay.gif").is_file()
     if importlib.util.find_spec("onnx") is not None:
         typed = "outputs/runs/smoke/sb3/algo=ddpg/her=false/strength=0.5/seed=1"  # the user's spelling
-        exp = subprocess.run([sys.executable, "-m", "armrepro.export", typed], cwd=repo, env=_env(),
+        exp = subprocess.run([sys.executable, "-m", "armrepro.controllers.export", typed], cwd=repo, env=_env(),
                              capture_output=True, text=True, timeout=300)
         assert exp.returncode == 0, exp.stderr
         assert (repo / "outputs" / "exports" / "smoke" / "sb3" / "algo=ddpg" / "her=False" / "strength=0.5"

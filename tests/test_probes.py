@@ -1,4 +1,4 @@
-"""Physical probes (armrepro.probes): peak hand speeds of the model's checks, parking, chance success."""
+"""Physical probes (armrepro.analysis.probes): peak hand speeds of the model's checks, parking, chance success."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from armrepro.analysis.probes import PEAK_PATTERNS, excitation, hand_velocity, main, park, peak_hand_speed
 from armrepro.arm import ArmParams, endpoint
-from armrepro.probes import PEAK_PATTERNS, excitation, hand_velocity, main, park, peak_hand_speed
 
 # The expected peak speeds of the model checks (docs/model.md, "Physical probes"): peak hand speed [m/s]
 # within 0.3 s, s = 1 and s = 0.5. They were computed with its joint-stop rule, MotorNet's clamp (reading clamp-stops).
@@ -104,7 +104,7 @@ def test_strength_is_taken_from_the_params() -> None:
 
 
 def test_fixed_controller_acquires_targets_and_reports_its_time() -> None:
-    from armrepro.probes import fixed_controller_reaches
+    from armrepro.analysis.probes import fixed_controller_reaches
 
     ok, ttt = fixed_controller_reaches(ArmParams(), n_reaches=20)
     assert ok == 1.0 and 0.0 < ttt < 0.9
@@ -113,14 +113,14 @@ def test_fixed_controller_acquires_targets_and_reports_its_time() -> None:
 
 
 def test_arm_readings_are_those_that_change_the_arm() -> None:
-    from armrepro.probes import arm_readings
+    from armrepro.analysis.probes import arm_readings
 
     assert arm_readings() == ["baseline", "activation-15-50", "activation-50-66", "clamp-stops", "das3-hill",
                               "euler-single-step", "joint-damping", "soft-joint-limits"]
 
 
 def test_readings_table_probes_each_reading_arm() -> None:
-    from armrepro.probes import reading_arm, readings_table
+    from armrepro.analysis.probes import reading_arm, readings_table
 
     p, n_sub = reading_arm("joint-damping", 0.5)
     assert (p.joint_damping, p.strength, n_sub) == (1.0, 0.5, 20)

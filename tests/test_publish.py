@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from armrepro import publish
+from armrepro.publish import publish
 from armrepro.runs.identity import code_fingerprint
 
 
@@ -74,7 +74,7 @@ def test_publish_copies_small_tables_and_figures_stamps_and_fills_the_readme(stu
 
 
 def test_large_tables_are_committed_gzipped_and_read_back_by_the_report(tmp_path: Path) -> None:
-    from armrepro import tables
+    from armrepro.publish import tables
     from armrepro.report import inputs
 
     src = tmp_path / "study"

@@ -99,7 +99,7 @@ def test_her_only_settings_do_not_change_a_run_without_her() -> None:
 
 
 def test_an_unknown_reading_is_refused_with_the_closest_name() -> None:
-    from armrepro.overrides import check_overrides
+    from armrepro.cli.overrides import check_overrides
     from armrepro.config import ConfigError
 
     with pytest.raises(ConfigError, match="unknown choice 'shared-hparms' for config group 'reading'; did you "

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from armrepro.__main__ import cli
-from armrepro.overrides import path_override
+from armrepro.cli.overrides import path_override
 from armrepro.runs import layout
 from armrepro.runs.done_record import BadDoneFile, read_done
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
@@ -69,8 +69,8 @@ TAG = "!!python/object/apply:os.system ['touch planted']"
 def test_a_planted_config_yaml_is_one_line_in_export_and_replay(copied: tuple[Path, GridRun], tmp_path: Path,
                                                                 capsys: pytest.CaptureFixture[str],
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    from armrepro.export import main as export_main
-    from armrepro.replay import main as replay_main
+    from armrepro.controllers.export import main as export_main
+    from armrepro.controllers.replay import main as replay_main
 
     run_dir, _ = copied
     monkeypatch.chdir(tmp_path)
@@ -218,8 +218,8 @@ def test_export_and_replay_describe_a_run_with_a_damaged_done_json(copied: tuple
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     """They only describe the run from done.json: a damaged one is described as unfinished, not a traceback."""
     pytest.importorskip("onnxruntime")
-    from armrepro.export import export_actor
-    from armrepro.replay import main
+    from armrepro.controllers.export import export_actor
+    from armrepro.controllers.replay import main
 
     run_dir, _ = copied
     _flip_byte(run_dir / layout.DONE_FILE, 3)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from armrepro.animation import REACH_END_PAUSE_MS, frame_rows
+from armrepro.controllers.animation import REACH_END_PAUSE_MS, frame_rows
+from armrepro.controllers.replay import GIF_FILE, MCAP_FILE, REPLAY_METADATA, main, replay
 from armrepro.logs import TOPICS, read_reach_log
-from armrepro.replay import GIF_FILE, MCAP_FILE, REPLAY_METADATA, main, replay
 from armrepro.runs import layout
 
 N_REACHES = 3
@@ -122,7 +122,7 @@ def test_a_run_by_its_fields_or_user_spelled_path(run: Path, tmp_path: Path, cap
 
 def test_onnx_controller_replays_like_torch(run: Path, tmp_path: Path) -> None:
     pytest.importorskip("onnxruntime")
-    from armrepro.export import export_actor
+    from armrepro.controllers.export import export_actor
 
     onnx_path = export_actor(run, tmp_path / "actor.onnx").onnx_path
     a = replay(run, 2, out_dir=tmp_path / "torch", seed=5, gif=False)
@@ -162,6 +162,6 @@ def test_missing_run_and_model(tmp_path: Path, capsys: pytest.CaptureFixture) ->
 @pytest.mark.slow
 @pytest.mark.timeout(60)  # measured 2.5 s
 def test_cli_bad_argument_subprocess(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "armrepro.replay", str(tmp_path), "--reaches", "0"],
+    proc = subprocess.run([sys.executable, "-m", "armrepro.controllers.replay", str(tmp_path), "--reaches", "0"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--reaches must be at least 1" in proc.stderr

@@ -14,8 +14,8 @@ import pandas as pd
 import pytest
 from helpers import ARM, PNG_MAGIC, build, figure_links, make_outputs, section
 
-from armrepro import tables
 from armrepro.arm import endpoint
+from armrepro.publish import tables
 from armrepro.report import claims, examples, paper, results, stats
 from armrepro.report.document import FIGURE_FILES
 from armrepro.report.inputs import load, under

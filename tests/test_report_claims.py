@@ -13,8 +13,9 @@ import pytest
 from helpers import make_outputs
 from scipy import stats as st
 
-from armrepro import behaviour, tables
+from armrepro.analysis import behaviour
 from armrepro.arm import ArmParams
+from armrepro.publish import tables
 from armrepro.report import claims, model_figure, stats
 from armrepro.report.inputs import ReportInputs, load, under
 

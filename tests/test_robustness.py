@@ -15,9 +15,9 @@ import pytest
 import yaml
 from helpers import smoke
 
-from armrepro import tables
 from armrepro.arm import ArmParams, hand_point
 from armrepro.config import env_kwargs
+from armrepro.publish import tables
 from armrepro.runs.schedule import eval_seed
 from armrepro.stages.robustness import SEQUENCE_TAG, cells, main_evaluation, sequence_row, sequence_seed
 from armrepro.task import ArmReachEnv

@@ -148,7 +148,7 @@ def test_stages_refuse_a_locked_run_naming_it(tmp_path: Path) -> None:
 
 
 def test_publish_refuses_while_a_run_is_being_trained(tmp_path: Path) -> None:
-    from armrepro.publish import runs_being_written
+    from armrepro.publish.publish import runs_being_written
 
     rd = tmp_path / "runs" / "smoke" / "batched" / "algo=td3" / "her=True" / "strength=1.0" / "seed=0"
     assert runs_being_written([tmp_path / "runs"]) == []

@@ -3,7 +3,7 @@
 A shared ``model.zip`` is planted with payloads that write a marker file when unpickled: in the
 ``data`` entry SB3's own ``load`` cloudpickles, and as a pickled object in ``policy.pth``. Each
 payload is first shown to run under the unsafe loader (so the test can fail), then not to run
-under ``load_controller``, ``python -m armrepro.export``, ``python -m armrepro.replay`` and the
+under ``load_controller``, ``python -m armrepro.controllers.export``, ``python -m armrepro.controllers.replay`` and the
 ``evaluate`` stage. Checkpoints of both backends are plain data and resume bit-identically.
 """
 
@@ -31,10 +31,10 @@ import torch as th
 from helpers import REPO, curve_without_timing, smoke
 
 from armrepro.batched.trainer import CHECKPOINT_FILE, BatchedTrainer
-from armrepro.export import export_actor, random_observations
-from armrepro.export import main as export_main
+from armrepro.controllers.export import export_actor, random_observations
+from armrepro.controllers.export import main as export_main
+from armrepro.controllers.replay import main as replay_main
 from armrepro.plainstate import StateFileError, load_npz, load_torch, save_npz, save_torch
-from armrepro.replay import main as replay_main
 from armrepro.rl import checkpoint
 from armrepro.rl.algos import SB2TD3
 from armrepro.rl.build import make_vec_env

@@ -170,8 +170,8 @@ def _eval_runs(rows: list[tuple[str, bool, float, int, float]]) -> pd.DataFrame:
 
 
 def test_table_i_cell_and_no_her_success_verdicts() -> None:
+    from armrepro.publish import tables
     from armrepro.report.inputs import ReportInputs
-    from armrepro import tables
 
     # TD3 at 100 %: 3/8 trained -> Wilson [0.14, 0.69]: the paper's 0.75 is outside -> differs;
     # TD3-HER: 8/8 -> [0.68, 1.00]: 0.94 inside -> agrees
@@ -276,8 +276,8 @@ def test_movement_window_keeps_steps_up_to_the_time_to_target() -> None:
 
 
 def test_combination_study_supersedes_its_single_reading_and_is_reported_beside_the_main_study() -> None:
+    from armrepro.publish import tables
     from armrepro.report.inputs import ReportInputs
-    from armrepro import tables
     from armrepro.stages import sensitivity
 
     assert sensitivity.combination_study([]) is None and sensitivity.combination_study(["baseline"]) is None
@@ -321,7 +321,8 @@ def test_combination_study_supersedes_its_single_reading_and_is_reported_beside_
 def test_studies_of_other_strengths_are_compared_like_with_like() -> None:
     """A baseline that also covers 50 % (a larger budget for some reading) is ranked and compared with a
     100 %-only reading on its 100 % runs, and the pooled rows (failure mode) are given per strength."""
-    from armrepro import behaviour, tables
+    from armrepro.analysis import behaviour
+    from armrepro.publish import tables
     from armrepro.report.inputs import ReportInputs
 
     def inputs(rows: list[tuple[str, bool, float, int, float]]) -> ReportInputs:

@@ -14,10 +14,10 @@ import torch as th
 import yaml
 from helpers import REPO, smoke, train_smoke_run
 
-from armrepro import tables
 from armrepro.batched.evaluation import run_reaches_batched
 from armrepro.config import env_kwargs
 from armrepro.logs import ReachLogWriter, read_reach_log
+from armrepro.publish import tables
 from armrepro.rl.build import build_model
 from armrepro.runs.evaluation import run_reaches, run_reaches_batch
 from armrepro.runs.schedule import eval_seed

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from armrepro.config import compose_config
-from armrepro.named_run import RunNotFoundError, find_run, find_run_path, run_from_args, run_parser
+from armrepro.controllers.named_run import RunNotFoundError, find_run, find_run_path, run_from_args, run_parser
 from armrepro.runs import layout
 from armrepro.runs.identity import run_dir_of
 
@@ -190,8 +190,8 @@ def test_run_arguments(outputs: Path, tmp_path: Path, monkeypatch) -> None:
 
 
 def test_outputs_mirror_the_run_outside_the_run_tree(outputs: Path, tmp_path: Path) -> None:
-    from armrepro.export import default_onnx_path
-    from armrepro.replay import default_out_dir
+    from armrepro.controllers.export import default_onnx_path
+    from armrepro.controllers.replay import default_out_dir
 
     run = outputs / "runs/smoke/sb3/env.target_radius=0.05/algo=td3/her=True/strength=1.0/seed=0"
     rel = run.relative_to(outputs / "runs")
@@ -205,8 +205,8 @@ def test_outputs_mirror_the_run_outside_the_run_tree(outputs: Path, tmp_path: Pa
 
 
 def test_replay_and_export_cli_errors(outputs: Path, capsys, monkeypatch) -> None:
-    from armrepro.export import main as export_main
-    from armrepro.replay import main as replay_main
+    from armrepro.controllers.export import main as export_main
+    from armrepro.controllers.replay import main as replay_main
 
     monkeypatch.chdir(REPO)
     fields = ["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "7", "--profile", "smoke",

@@ -21,9 +21,9 @@ import pytest
 import yaml
 from helpers import figure_links, write_eval_log
 
-from armrepro import tables
 from armrepro.logs import recover
 from armrepro.logs.complete import IncompleteLogError, read_complete_log
+from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.stages import coactivation, evaluate, report, shrink_target
 from armrepro.stages.grid import expand_grid

@@ -1,4 +1,4 @@
-"""Joining one readings study's tables from two stage runs at disjoint strengths (armrepro.study_join)."""
+"""Joining one readings study's tables from two stage runs at disjoint strengths (armrepro.publish.study_join)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from armrepro.study_join import budget, join_entries, join_meta, join_tables, joined_meta, kept_parts
+from armrepro.publish.study_join import budget, join_entries, join_meta, join_tables, joined_meta, kept_parts
 
 JOIN, REPLACE = [True], [False]  # a one-part study's part kept beside the later one, or superseded by it
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from armrepro.arm import endpoint
-from armrepro.joint_controller import JointSpaceController
+from armrepro.demo.joint_controller import JointSpaceController
 from armrepro.task import ENV_ID, ArmReachEnv, EnvConf
 from armrepro.task.protocol import reach_outcome
 

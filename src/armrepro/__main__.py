@@ -95,7 +95,7 @@ def precheck(args: Sequence[str]) -> str | None:
     """The one-line error for ``args`` (Hydra flags and overrides) that would fail, or None.
 
     Before Hydra runs (so nothing is written): an unknown key or group choice gets the closest
-    valid one (``armrepro.overrides.check_overrides``), in a sweep (``-m``) too, as do a key given
+    valid one (``armrepro.cli.overrides.check_overrides``), in a sweep (``-m``) too, as do a key given
     twice and readings that conflict; a sweep is counted (no run, or too many: ``armrepro.validation.
     sweep``); a single run is also composed and validated (``armrepro.config.compose_config`` and
     ``armrepro.validation.check_bounds``). Flags that are not a
@@ -103,8 +103,8 @@ def precheck(args: Sequence[str]) -> str | None:
     """
     from hydra._internal.utils import get_args_parser
 
+    from armrepro.cli.overrides import check_overrides, check_sweep_seeds, override_problem
     from armrepro.config import ConfigError
-    from armrepro.overrides import check_overrides, check_sweep_seeds, override_problem
     from armrepro.validation.sweep import check_sweep, check_sweep_values
 
     try:

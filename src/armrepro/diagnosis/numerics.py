@@ -2,7 +2,7 @@
 
 Actions are in the policy's [-1, 1] scaling (what the replay buffer stores and the tanh outputs); an
 excitation is ``(a + 1) / 2`` in [0, 1]. A command is *saturated* when its excitation is below 5 % or above
-95 % (the behaviour stage's rule, :class:`armrepro.behaviour.BehaviourConf`), i.e. ``|a| > 0.9``.
+95 % (the behaviour stage's rule, :class:`armrepro.analysis.behaviour.BehaviourConf`), i.e. ``|a| > 0.9``.
 """
 
 from __future__ import annotations

@@ -65,8 +65,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from armrepro import behaviour
-from armrepro.behaviour import BehaviourRule
+from armrepro.analysis import behaviour
+from armrepro.analysis.behaviour import BehaviourRule
 from armrepro.report import comparisons, paper, results, stats
 from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import interval, num, pct

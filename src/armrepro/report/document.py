@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro import behaviour, tables
+from armrepro.analysis import behaviour
 from armrepro.arm import ArmParams
 from armrepro.logs import FORMAT_METADATA
 from armrepro.logs.complete import IncompleteLogError, read_complete_log
+from armrepro.publish import tables
 from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, findings, model_figure, paper, results, stats, why
@@ -444,7 +445,7 @@ def _behaviour(inp: ReportInputs) -> list[str]:
         rows.append([cond, T.pct(float(s)), len(part), *[int((part["label"] == lab).sum()) for lab in labels]])
     order = {c: i for i, c in enumerate(paper.CONDITIONS)}
     rows.sort(key=lambda r: (order.get(str(r[0]), 99), r[1]))
-    out += ["Each controller's final evaluation, labelled by `armrepro.behaviour`: **reaching** = at least "
+    out += ["Each controller's final evaluation, labelled by `armrepro.analysis.behaviour`: **reaching** = at least "
             f"{meta['reaching_min']:.0%} of targets acquired; otherwise a hand whose median path per reach is "
             f"below {meta['still_path_m'] * 100:g} cm is still, **parked on a joint stop** when a joint is on its "
             f"limit for at least {meta['stop_share']:.0%} of the steps and **motionless in the workspace** when "

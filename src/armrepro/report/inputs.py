@@ -1,4 +1,4 @@
-"""Load the stage tables and metadata the report is built from (paths from ``armrepro/tables.py``)."""
+"""Load the stage tables and metadata the report is built from (paths from ``armrepro/publish/tables.py``)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pandas as pd
 
 from armrepro.algorithms import condition_label
 
-from armrepro import tables
+from armrepro.publish import tables
 
 #: table name -> (path under the default outputs root, columns, stage that writes it)
 REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
@@ -47,7 +47,7 @@ class MissingInputError(RuntimeError):
 
 
 def under(path: Path, outputs: str | Path) -> Path:
-    """A path of ``armrepro/tables.py`` (relative to ``tables.OUTPUTS``) relocated under ``outputs``."""
+    """A path of ``armrepro/publish/tables.py`` (relative to ``tables.OUTPUTS``) relocated under ``outputs``."""
     return Path(outputs) / Path(path).relative_to(tables.OUTPUTS)
 
 

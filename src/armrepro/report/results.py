@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro.behaviour import BehaviourRule
+from armrepro.analysis.behaviour import BehaviourRule
 from armrepro.report import paper, stats
 
 ALGOS: tuple[str, ...] = ("DDPG", "TD3")

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro import behaviour
+from armrepro.analysis import behaviour
 from armrepro.report import claims, paper, results, stats
 from armrepro.report import inputs
 from armrepro.report.inputs import ReportInputs
@@ -195,9 +195,9 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
 
 def study_budget(overrides: Sequence[str], parts: Sequence[dict[str, Any]] | None = None) -> str:
     """A study's budget from its overrides: ``seed=range(0,16)``, ``strength=0.5,1.0`` -> "16 seeds at 50 %, 100 %";
-    a study joined from stage runs of other seeds (``parts``, armrepro.study_join) names each: "16 seeds at 100 %
+    a study joined from stage runs of other seeds (``parts``, armrepro.publish.study_join) names each: "16 seeds at 100 %
     and 8 seeds at 50 %"."""
-    from armrepro.study_join import budget
+    from armrepro.publish.study_join import budget
 
     if parts and len({budget(p.get("overrides"))[0] for p in parts}) > 1:
         return " and ".join(study_budget(p.get("overrides") or []) for p in parts)

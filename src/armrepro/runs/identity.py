@@ -248,8 +248,8 @@ def run_dir_for(profile: str, backend: str, algo: str, her: str | bool, strength
 
     Raises Hydra's or :class:`armrepro.config.ConfigError`'s exception for a value training would reject.
     """
+    from armrepro.cli.overrides import path_override
     from armrepro.config import compose_config
-    from armrepro.overrides import path_override
 
     ovs = [f"profile={profile}", f"backend={backend}", f"algo={algo}", f"her={her}", f"strength={strength}",
            f"seed={seed}", *([] if out_root is None else [path_override("out_root", out_root)])]

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import sys
 
-from armrepro import tables
-from armrepro.overrides import path_override
+from armrepro.cli.overrides import path_override
+from armrepro.publish import tables
 from armrepro.runs.identity import code_fingerprint, library_versions
 from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.evaluate import evaluate_runs

@@ -3,7 +3,7 @@
     python -m armrepro.stages.behaviour [--reaching-min 0.9] [--still-path 0.02] [--stop-share 0.5]
 
 From each run's final-evaluation MCAP log (the one the evaluate stage lists), one label per
-controller (:mod:`armrepro.behaviour`): reaching; parked on a joint stop; motionless in the
+controller (:mod:`armrepro.analysis.behaviour`): reaching; parked on a joint stop; motionless in the
 workspace; moving but missing; with the measures behind it (median hand path per reach, share of
 steps on a joint stop, mean excitation, share of saturated commands, median final posture). The paper: failed controllers
 "tended to remain nearly motionless near the limits of motion" with outputs "close to 0". Writes
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from armrepro import tables
+from armrepro.analysis.behaviour import LABELS, BehaviourRule, summarise
 from armrepro.arm.params import ArmParams
-from armrepro.behaviour import LABELS, BehaviourRule, summarise
+from armrepro.publish import tables
 from armrepro.runs.layout import RunKey
 from armrepro.stages.common import Timer, at, inside, log_stage_parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,

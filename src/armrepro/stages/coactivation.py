@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from armrepro import tables
 from armrepro.arm import MUSCLE_NAMES
+from armrepro.publish import tables
 from armrepro.runs.layout import RunKey
 from armrepro.stages.common import Timer, at, inside, log_stage_parser, run_frame, study_of, write_csv, write_meta
 from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,

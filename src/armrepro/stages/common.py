@@ -16,8 +16,8 @@ from typing import Any, Callable, Iterable, Sequence, TypeVar
 
 import pandas as pd
 
-from armrepro import tables
 from armrepro.config import Backend
+from armrepro.publish import tables
 from armrepro.stages.defaults import StageParser, profile_names
 from armrepro.stages.grid import GridRun, expand_grid, split_finished
 
@@ -153,7 +153,7 @@ def runs_root(outputs: str | Path, profile: str) -> Path:
 
 def grid_overrides(outputs: str | Path, profile: str, backend: str, overrides: list[str]) -> list[str]:
     """The training overrides that describe a study's runs under an outputs root."""
-    from armrepro.overrides import path_override
+    from armrepro.cli.overrides import path_override
 
     # quoted: a path may hold ',', '=', quotes or non-ASCII characters, which Hydra's grammar would parse
     return [f"backend={backend}", path_override("out_root", runs_root(outputs, profile)), *overrides]

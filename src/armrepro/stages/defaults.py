@@ -105,7 +105,7 @@ class StageParser(argparse.ArgumentParser):
                        f"conf/profile/<name>.yaml)")
         overrides = self.training_overrides(ns)
         if overrides:  # as the training CLI: one line with the closest valid key or choice, exit 1
-            from armrepro.overrides import exit_on_bad_overrides
+            from armrepro.cli.overrides import exit_on_bad_overrides
 
             exit_on_bad_overrides(self.prog, overrides)
         return ns, rest

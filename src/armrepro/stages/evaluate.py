@@ -5,7 +5,7 @@
 Exploration is off and the arm continues from reach to reach, as in training; the evaluation env
 uses the run's own evaluation seed (the same targets as its training-time evaluations). Writes
 ``outputs/eval/{reaches,runs,curves}.csv``, one MCAP log per run under ``outputs/eval/logs/`` and
-``outputs/eval/meta.json`` (see :mod:`armrepro.tables`), all replaced together only when the stage
+``outputs/eval/meta.json`` (see :mod:`armrepro.publish.tables`), all replaced together only when the stage
 succeeds (:mod:`armrepro.stages.staging`). Each run's learning curve, final evaluation log and
 model are checked first (:mod:`armrepro.stages.inputs`): a bad one stops the stage, naming the run
 and file, unless ``--allow-bad-inputs``; then the run is skipped and listed in ``meta.json``.
@@ -19,8 +19,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from armrepro import tables
 from armrepro.config import env_kwargs
+from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.runs.identity import code_fingerprint
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,

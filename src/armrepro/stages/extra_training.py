@@ -24,7 +24,7 @@ from typing import Any
 
 import pandas as pd
 
-from armrepro import tables
+from armrepro.publish import tables
 from armrepro.runs.layout import RunKey
 from armrepro.stages.common import (Timer, at, inside, parser, run_frame, runs_root, select_runs, spawn_map,
                                     write_csv, write_meta)

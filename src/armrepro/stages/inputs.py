@@ -22,7 +22,7 @@ from typing import Any, NoReturn, TypeVar
 import numpy as np
 import pandas as pd
 
-from armrepro import tables
+from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.stages.grid import GridRun
 

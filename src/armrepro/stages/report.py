@@ -1,7 +1,7 @@
 """Report stage: every table and figure of the paper into ``<study>/report.md`` + ``<study>/figures/``.
 
 The study root is ``outputs/<profile>/<backend>[/<variant>]``. Reads the tables of the evaluate,
-shrink_target and coactivation stages there (paths in :mod:`armrepro.tables`, relative to
+shrink_target and coactivation stages there (paths in :mod:`armrepro.publish.tables`, relative to
 the study root) and their ``meta.json``. Exits non-zero
 when a table is missing, or when the stages ran on a partial set of runs and ``--allow-partial``
 was not given (with it, the report carries a warning at its top listing the missing runs), and
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import sys
 
-from armrepro import tables
+from armrepro.publish import tables
 from armrepro.report.document import check_example_logs, write_report
 from armrepro.report.inputs import MissingInputError, bad_inputs, load, missing_runs, partial_reasons, under
 from armrepro.stages.common import add_allow_bad_inputs, add_study_args, add_study_dir_arg, study_of

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro import tables
 from armrepro.config import env_kwargs
+from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)

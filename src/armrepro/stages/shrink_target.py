@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from armrepro import tables
 from armrepro.config import env_kwargs
+from armrepro.publish import tables
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
 from armrepro.stages.grid import GridRun

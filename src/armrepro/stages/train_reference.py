@@ -21,10 +21,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from armrepro import tables
 from armrepro.algorithms import ALGORITHMS
+from armrepro.cli.overrides import path_override
 from armrepro.config import Backend
-from armrepro.overrides import path_override
+from armrepro.publish import tables
 from armrepro.stages.common import parser, runs_root, write_meta
 from armrepro.stages.defaults import StageParser
 

@@ -42,7 +42,7 @@ def _flat(node: Any, prefix: str = "") -> Iterable[tuple[str, Any]]:
 def reading_settings(name: str) -> dict[str, Any]:
     """The dotted keys ``conf/reading/<name>.yaml`` sets and their values (its ``readings`` flag left out)."""
     path = importlib.resources.files(CONFIG_MODULE).joinpath("reading", f"{name}.yaml")
-    if not path.is_file():  # an unknown reading: armrepro.overrides.check_overrides names the choices
+    if not path.is_file():  # an unknown reading: armrepro.cli.overrides.check_overrides names the choices
         return {}
     data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     return {k: v for k, v in _flat(data) if k.split(".")[0] != FLAG_KEY}

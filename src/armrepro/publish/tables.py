@@ -86,7 +86,7 @@ COACT_META = COACT_DIR / "meta.json"
 
 # --- behaviour (failure modes, paper section IV.A) -------------------------------------------
 BEHAV_DIR = OUTPUTS / "behaviour"
-#: one row per run: what its final evaluation does (armrepro.behaviour: label and measures)
+#: one row per run: what its final evaluation does (armrepro.analysis.behaviour: label and measures)
 BEHAV_RUNS = BEHAV_DIR / "runs.csv"
 BEHAV_RUN_COLUMNS = RUN_COLUMNS + [
     "fraction_success", "label", "path_per_reach", "stop_share", "mean_excitation", "saturated_share",

@@ -1,11 +1,11 @@
 """Replay a trained controller on N reaches: MCAP log, animated GIF and a table of the outcomes.
 
-    python -m armrepro.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K]
+    python -m armrepro.controllers.replay RUN_DIR [--reaches N] [--radius R] [--replay-strength S] [--out DIR] [--replay-seed K]
                               [--force]
-    python -m armrepro.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
+    python -m armrepro.controllers.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
 The run is named by its directory or by its fields, spelled as training overrides
-(:mod:`armrepro.named_run`). Exploration is off (``predict(deterministic=True)``, or the exported
+(:mod:`armrepro.controllers.named_run`). Exploration is off (``predict(deterministic=True)``, or the exported
 ONNX actor with ``--onnx``). The environment is the run's (``env_kwargs`` of its ``config.yaml``)
 with the target radius [m] and muscle strength overridden if given (``--radius``,
 ``--replay-strength``), hard-reset once with the seed (``--replay-seed``), and the arm continues
@@ -16,10 +16,10 @@ reaches are those of the run's ``final_eval.mcap``. (``--strength`` and ``--seed
 Writes into ``--out`` (default ``outputs/replays/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``,
 the run's path under ``outputs/runs`` mirrored: never inside the run tree, which DVC tracks):
 ``replay.mcap`` (the channels of the evaluation logs, :mod:`armrepro.logs`; open it in Foxglove) and
-``replay.gif`` (the arm from above, :mod:`armrepro.animation`), and prints one row per reach:
+``replay.gif`` (the arm from above, :mod:`armrepro.controllers.animation`), and prints one row per reach:
 success, time to target, start and closest distance to the target. An existing ``replay.mcap`` or
 ``replay.gif`` is replaced only with ``--force``, and nothing is written through a symlinked
-directory (``armrepro.output_guard``).
+directory (``armrepro.controllers.output_guard``).
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def format_table(table: pd.DataFrame) -> str:
 
 def _policy(run_dir: Path, onnx_path: Path | None) -> tuple[Any, str]:
     if onnx_path is not None:
-        from armrepro.export import OnnxActor
+        from armrepro.controllers.export import OnnxActor
 
         actor = OnnxActor(onnx_path)
         return actor, f"onnx:{onnx_path}"
@@ -131,10 +131,10 @@ def replay(
     """Run the controller of ``run_dir`` on ``n_reaches`` reaches; write MCAP (+ GIF); radius in m.
 
     ``out_dir`` defaults to :func:`default_out_dir` (ValueError for a run outside an ``outputs/runs`` tree).
-    ``armrepro.output_guard.OutputRefused`` (before any work) when ``replay.mcap`` or ``replay.gif``
+    ``armrepro.controllers.output_guard.OutputRefused`` (before any work) when ``replay.mcap`` or ``replay.gif``
     exists there (unless ``force``), or the directory is (or lies under) a symlink or is a file.
     """
-    from armrepro.output_guard import check_outputs
+    from armrepro.controllers.output_guard import check_outputs
 
     _check_args(n_reaches, radius, strength, every, dpi)
     run_dir = Path(run_dir)
@@ -152,7 +152,7 @@ def replay(
 
     import torch
 
-    from armrepro.animation import render_gif, replay_title
+    from armrepro.controllers.animation import render_gif, replay_title
     from armrepro.config import env_kwargs
     from armrepro.runs import load_run_config
     from armrepro.runs.evaluation import run_reaches
@@ -205,9 +205,9 @@ def replay(
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    from armrepro.named_run import run_from_args, run_parser
+    from armrepro.controllers.named_run import run_from_args, run_parser
 
-    ap = run_parser("python -m armrepro.replay", __doc__.split("\n\n")[0], argv)
+    ap = run_parser("python -m armrepro.controllers.replay", __doc__.split("\n\n")[0], argv)
     r = ap.add_argument_group("the replay")
     r.add_argument("--reaches", type=int, default=DEFAULT_REACHES, help="number of reaches, >= 1")
     r.add_argument("--radius", type=float, default=None,
@@ -223,7 +223,7 @@ def main(argv: list[str] | None = None) -> None:
     r.add_argument("--dpi", type=int, default=100, help="GIF resolution (100: 640x360 px)")
     r.add_argument("--no-gif", action="store_true", help="write the MCAP only")
     r.add_argument("--onnx", type=Path, default=None,
-                   help="run the exported actor (python -m armrepro.export) under onnxruntime instead")
+                   help="run the exported actor (python -m armrepro.controllers.export) under onnxruntime instead")
     r.add_argument("--force", action="store_true",
                    help="replace an existing replay.mcap / replay.gif (never written through a symlink)")
     args = ap.parse_args(argv)
@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.run_dir is not None and (args.strength is not None or args.seed is not None):
         ap.error("--strength and --seed name a run by its fields (with --algo and --her); the replay's own "
                  "muscle strength and seed are --replay-strength and --replay-seed")
-    from armrepro.output_guard import OutputRefused
+    from armrepro.controllers.output_guard import OutputRefused
 
     try:
         run_dir = run_from_args(args)

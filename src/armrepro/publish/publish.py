@@ -37,7 +37,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from armrepro import tables
+from armrepro.publish import tables
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 SENSITIVITY_DIR = "sensitivity"  # the readings study's tables, under results/<profile>/
@@ -396,10 +396,10 @@ def merge_studies(committed: list[dict[str, Any]], new: list[dict[str, Any]]
     A new study of the same name or table directory as a committed one replaces it when it covers every seed
     and strength of it (a one-reading combination supersedes that reading's smaller study, as in one stage
     run), and is joined with it when it is the same reading at other strengths, or supersedes only some of the
-    stage runs it was joined from (:mod:`armrepro.study_join`: the tables are then joined row by row, in the
+    stage runs it was joined from (:mod:`armrepro.publish.study_join`: the tables are then joined row by row, in the
     committed place); anything else would drop published runs and raises ValueError. The committed order is
     kept, new studies go last."""
-    from armrepro.study_join import budget, join_entries, kept_parts
+    from armrepro.publish.study_join import budget, join_entries, kept_parts
 
     out: list[dict[str, Any]] = []
     joins: dict[str, tuple[list[bool], frozenset[float]]] = {}
@@ -498,12 +498,12 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
     stamped on its own. Returns the exit status."""
     import pandas as pd
 
+    from armrepro.publish.study_join import join_tables
     from armrepro.report import inputs as I
     from armrepro.report import results as R
     from armrepro.report import tables as T
     from armrepro.report import why
     from armrepro.runs.identity import code_fingerprint, library_versions
-    from armrepro.study_join import join_tables
 
     main_dest = Path(a.dest) / a.profile
     dest = main_dest / SENSITIVITY_DIR

@@ -1,8 +1,8 @@
 """A run named on the command line of ``replay`` and ``export``: by its directory or by its fields.
 
-    python -m armrepro.replay outputs/runs/quick/batched/algo=td3/her=True/strength=1.0/seed=0
-    python -m armrepro.replay outputs/runs/quick/batched/algo=td3/her=true/strength=1/seed=0   # same run
-    python -m armrepro.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
+    python -m armrepro.controllers.replay outputs/runs/quick/batched/algo=td3/her=True/strength=1.0/seed=0
+    python -m armrepro.controllers.replay outputs/runs/quick/batched/algo=td3/her=true/strength=1/seed=0   # same run
+    python -m armrepro.controllers.replay --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
                               [--override env.target_radius=0.05]
 
 The fields are spelled as training overrides (``python -m armrepro algo=td3 her=true strength=1 ...``)
@@ -10,7 +10,7 @@ and the directory is the one the training driver chose for them (``armrepro.runs
 variant included). A typed path in that spelling is resolved to the layout's
 (``armrepro.runs.layout.resolve_run_path``). A run that is not there is an error naming the
 nearest existing runs. ``--profile`` and ``--backend`` default to params.yaml's ``profile`` and
-``backend``; without a params.yaml, ``--backend`` is training's default (``armrepro.primary``).
+``backend``; without a params.yaml, ``--backend`` is training's default (``armrepro.cli.primary``).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from armrepro import tables
+from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.stages.defaults import StageParser, profile_names
 
@@ -44,8 +44,8 @@ class RunNotFoundError(ValueError):
 
 def run_parser(prog: str, description: str, argv: list[str] | None = None) -> RunParser:
     """Argument parser with ``RUN_DIR`` or the run's fields (defaults of profile and backend: params.yaml)."""
+    from armrepro.cli.primary import default_backend
     from armrepro.config import Backend
-    from armrepro.primary import default_backend
 
     ap = RunParser(prog, description, ("profile",), argv)
     ap.add_argument("run_dir", type=Path, nargs="?", default=None, metavar="RUN_DIR",
@@ -106,7 +106,7 @@ def find_run(profile: str, backend: str, algo: str, her: str, strength: str, see
         path = run_dir_for(profile, backend, algo, her, strength, seed, list(overrides or []),
                            out_root=runs_root(outputs, profile))
     except HydraException as err:
-        from armrepro.overrides import override_problem
+        from armrepro.cli.overrides import override_problem
 
         ovs = [f"profile={profile}", f"backend={backend}", f"algo={algo}", f"her={her}", f"strength={strength}",
                f"seed={seed}", *(overrides or [])]

@@ -6,8 +6,8 @@ that changes the peak hand speed changes the time to target a controller can rea
 that changes where an idle or untrained controller parks the hand changes the success rate of the
 controllers that never learned (a still hand inside the target is a success).
 
-    python -m armrepro.probes                       # the paper's arm at 100 % and 50 % strength
-    python -m armrepro.probes --readings            # every arm reading (conf/reading/) side by side
+    python -m armrepro.analysis.probes              # the paper's arm at 100 % and 50 % strength
+    python -m armrepro.analysis.probes --readings   # every arm reading (conf/reading/) side by side
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from armrepro.analysis.behaviour import on_stop as joint_on_stop
 from armrepro.arm.kinematics import endpoint
-from armrepro.behaviour import on_stop as joint_on_stop
 from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams
 
 #: Single agonist sets at full excitation from rest, with their start postures [deg]: the patterns
@@ -118,9 +118,9 @@ def park(p: ArmParams, level: float, *, goal_low: float = math.radians(20.0),
 def fixed_controller_reaches(p: ArmParams, n_reaches: int = 100, seed: int = 0, n_sub: int = 20,
                              target_radius: float = 0.075) -> tuple[float, float]:
     """(success rate, median time to target [s]) of the fixed joint-space reach controller
-    (:class:`armrepro.joint_controller.JointSpaceController`, default gains) over ``n_reaches``
+    (:class:`armrepro.demo.joint_controller.JointSpaceController`, default gains) over ``n_reaches``
     reaches of the paper's task on arm ``p``: the time scale the arm allows a simple controller."""
-    from armrepro.joint_controller import JointSpaceController
+    from armrepro.demo.joint_controller import JointSpaceController
     from armrepro.runs.evaluation import run_reaches
     from armrepro.task import ArmReachEnv
     from armrepro.task.settings import EnvConf
@@ -196,8 +196,9 @@ def readings_table(readings: Sequence[str], strengths: Sequence[float] = (1.0, 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m armrepro.probes``: print the probes of the paper's arm."""
-    ap = argparse.ArgumentParser(prog="python -m armrepro.probes", description=__doc__.split("\n\n")[0],
+    """``python -m armrepro.analysis.probes``: print the probes of the paper's arm."""
+    ap = argparse.ArgumentParser(prog="python -m armrepro.analysis.probes",
+                                 description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--strength", type=float, nargs="+", default=[1.0, 0.5], help="muscle strengths (1 = 100 %%)")
     ap.add_argument("--n-sub", type=int, default=20, help="Euler sub-steps per 20 ms control step")
@@ -206,7 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                          "that changes the arm)")
     a = ap.parse_args(argv)
     if a.readings:  # each reading is a training override: a misspelled one exits 1 with did-you-mean
-        from armrepro.overrides import exit_on_bad_overrides
+        from armrepro.cli.overrides import exit_on_bad_overrides
 
         for r in a.readings:
             exit_on_bad_overrides(ap.prog, ["profile=smoke", f"reading={r}"])

@@ -1,13 +1,13 @@
 """Export a trained controller's deterministic actor to ONNX, for a 50 Hz embedded controller.
 
-    python -m armrepro.export RUN_DIR [--out deploy/actor.onnx] [--force]
-    python -m armrepro.export --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
+    python -m armrepro.controllers.export RUN_DIR [--out deploy/actor.onnx] [--force]
+    python -m armrepro.controllers.export --algo td3 --her true --strength 1 --seed 0 [--profile quick] [--backend batched]
 
 The run is named by its directory or by its fields, spelled as training overrides
-(:mod:`armrepro.named_run`). The default output is ``outputs/exports/<profile>/<backend>[/<variant>]/
+(:mod:`armrepro.controllers.named_run`). The default output is ``outputs/exports/<profile>/<backend>[/<variant>]/
 algo=…/her=…/strength=…/seed=…/actor.onnx``: the run's path under ``outputs/runs`` mirrored, never
 inside the run tree (which DVC tracks). An existing ONNX file or sidecar is replaced only with
-``--force``, and nothing is written through a symlinked directory (``armrepro.output_guard``).
+``--force``, and nothing is written through a symlinked directory (``armrepro.controllers.output_guard``).
 
 Only the actor is needed at run time (paper §IV.D). The ONNX graph contains everything between the
 environment's observation and the muscle command, so a runtime only has to fill one float buffer:
@@ -290,7 +290,7 @@ def _checked_sidecar(text: str, source: str) -> dict[str, Any]:
                 isinstance(s.get(k), int) and not isinstance(s.get(k), bool) and s[k] >= 0 for k in ("offset", "size"))
             for s in segments):
         raise ValueError(f"{source}: not an exported actor's sidecar (expected format {SIDECAR_FORMAT!r} with "
-                         f"input.segments of key, offset and size; python -m armrepro.export writes it)")
+                         f"input.segments of key, offset and size; python -m armrepro.controllers.export writes it)")
     return data
 
 
@@ -434,10 +434,10 @@ def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int 
                  force: bool = False) -> ExportResult:
     """Export the run's actor to ``out`` (default :func:`default_onnx_path`) + sidecar; check ``check`` rows.
 
-    ``armrepro.output_guard.OutputRefused`` (before any work) when the ONNX file or its sidecar exists
+    ``armrepro.controllers.output_guard.OutputRefused`` (before any work) when the ONNX file or its sidecar exists
     (unless ``force``) or would be written through a symlink (never).
     """
-    from armrepro.output_guard import check_outputs
+    from armrepro.controllers.output_guard import check_outputs
     from armrepro.runs import load_controller, load_run_config
 
     run_dir = Path(run_dir)
@@ -476,16 +476,16 @@ def export_actor(run_dir: str | Path, out: str | Path | None = None, check: int 
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    from armrepro.named_run import run_from_args, run_parser
+    from armrepro.controllers.named_run import run_from_args, run_parser
 
-    ap = run_parser("python -m armrepro.export", __doc__.split("\n\n")[0], argv)
+    ap = run_parser("python -m armrepro.controllers.export", __doc__.split("\n\n")[0], argv)
     ap.add_argument("--out", type=Path, default=None,
                     help=f"ONNX file to write (default: outputs/exports/<the run's path under outputs/runs>/"
                          f"{DEFAULT_ONNX_FILE}); the sidecar gets .json")
     ap.add_argument("--force", action="store_true",
                     help="replace an existing ONNX file and its sidecar (never written through a symlink)")
     args = ap.parse_args(argv)
-    from armrepro.output_guard import OutputRefused
+    from armrepro.controllers.output_guard import OutputRefused
 
     try:
         res = export_actor(run_from_args(args), args.out, force=args.force)

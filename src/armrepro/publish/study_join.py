@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from armrepro.tables import write_published
+from armrepro.publish.tables import write_published
 
 # meta.json numbers that count runs, steps or seconds: they add up when two stage runs' tables are joined
 COUNT_KEYS = frozenset({"n_runs", "evaluated_runs", "finished_runs", "expected_runs", "n_time_steps",

@@ -1,6 +1,6 @@
 """Animated GIF of logged reaches, the arm seen from above (matplotlib + Pillow, no ffmpeg).
 
-    python -m armrepro.animation LOG.mcap [--out reaches.gif] [--every 2] [--dpi 100]
+    python -m armrepro.controllers.animation LOG.mcap [--out reaches.gif] [--every 2] [--dpi 100]
 
 Works on any reach log of :mod:`armrepro.logs` (``final_eval.mcap``, ``replay.mcap``).
 Frame: the right arm in the horizontal plane, shoulder at the origin, +x lateral, +y straight ahead
@@ -255,7 +255,8 @@ def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     from armrepro.logs import FORMAT_METADATA, CorruptLogError, read_reach_log
 
-    ap = argparse.ArgumentParser(prog="python -m armrepro.animation", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m armrepro.controllers.animation",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("log", type=Path, help="a reach log (.mcap) written by armrepro")
     ap.add_argument("--out", type=Path, default=None,
                     help="GIF to write (default: LOG with .gif); missing directories are created")

@@ -2,14 +2,14 @@
 
 ``python -m armrepro.demo [--reaches 8] [--seed 0] [--strength 1.0] [--controller joint|random] [--out DIR]``
 
-``joint`` (default): :class:`armrepro.joint_controller.JointSpaceController`, a fixed proportional-
+``joint`` (default): :class:`armrepro.demo.joint_controller.JointSpaceController`, a fixed proportional-
 derivative drive in joint space split onto the six muscles; it acquires the targets, so the
 table and the GIF show the Hill-type arm reaching (speed, overshoot, holding in the target).
 ``random``: excitations drawn uniformly in [0, --level] every 20 ms, what the learning
 algorithms start from (it rarely reaches a target and often parks the arm on a joint stop).
 
 Each reach starts where the previous one ended (as in training). Writes ``demo.mcap`` (every
-step, :mod:`armrepro.logs`) and ``demo.gif`` (:mod:`armrepro.animation`) into ``--out``
+step, :mod:`armrepro.logs`) and ``demo.gif`` (:mod:`armrepro.controllers.animation`) into ``--out``
 (default ``outputs/demo``) and prints one row per reach.
 """
 
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro.joint_controller import JointSpaceController
+from armrepro.demo.joint_controller import JointSpaceController
 from armrepro.task import ArmReachEnv
 
 CONTROLLERS = ("joint", "random")
@@ -54,9 +54,9 @@ def make_policy(controller: str, env: ArmReachEnv, seed: int, level: float = 0.5
 def run_demo(n_reaches: int, seed: int, strength: float, controller: str = "joint", level: float = 0.5,
              out: str | Path = "outputs/demo", gif: bool = True) -> DemoResult:
     """Run ``n_reaches`` reaches with ``controller`` at muscle ``strength``; log them (and draw the GIF) into ``out``."""
-    from armrepro.animation import render_gif
+    from armrepro.controllers.animation import render_gif
+    from armrepro.controllers.replay import reach_table
     from armrepro.logs import ReachLogWriter, read_reach_log
-    from armrepro.replay import reach_table
     from armrepro.runs.evaluation import run_reaches
 
     out = Path(out)
@@ -88,7 +88,7 @@ def describe(controller: str, level: float = 0.5) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    from armrepro.replay import format_table
+    from armrepro.controllers.replay import format_table
 
     ap = argparse.ArgumentParser(prog="python -m armrepro.demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--reaches", type=int, default=8, help="number of reaches (default 8)")
