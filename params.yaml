@@ -27,7 +27,7 @@ coactivation:
   active: 0.1            # a muscle is active above 10 % (paper §II.D)
   low: 0.05              # paper §III.D: share of commands below 5 % ...
   high: 0.95             # ... or above 95 %
-behaviour:               # what the final controllers do (paper §IV.A; armrepro.behaviour)
+behaviour:               # what the final controllers do (paper §IV.A; armrepro.analysis.behaviour)
   reaching-min: 0.9      # share of targets acquired that counts as reaching ("nearly 100 %")
   still-path: 0.02       # m: median hand path per reach below this is a still hand
   stop-share: 0.5        # share of steps with a joint on its limit that makes a still hand "parked"
