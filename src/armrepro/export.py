@@ -491,8 +491,10 @@ def main(argv: list[str] | None = None) -> None:
         res = export_actor(run_from_args(args), args.out, force=args.force)
     except OutputRefused as err:  # the outputs are in the way: refused, exit status 1
         ap.exit(1, f"{ap.prog}: error: {err}\n")
-    except (FileNotFoundError, ValueError, TypeError) as err:
-        ap.exit(2, f"{ap.prog}: error: {err}\n")
+    except (OSError, ValueError, TypeError) as err:  # a bad input or run: one line, exit status 1
+        from armrepro.overrides import fail
+
+        fail(ap.prog, err)
     s = res.sidecar
     print(f"wrote {res.onnx_path} ({res.onnx_path.stat().st_size / 1024:.1f} KiB) and {res.sidecar_path}")
     print(f"  run {s['run']['relpath']}, config {s['run']['config_hash']}, "

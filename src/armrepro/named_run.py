@@ -124,6 +124,10 @@ def find_run_path(path: str | Path, backend: str | None = None, outputs: str | P
     if found.is_dir():
         return found
     if layout.parse_user_relpath(found) is None:
+        field = str(path).partition("=")[0]
+        if "/" not in str(path) and field in FIELDS:  # `export strength=1`: a field typed as a training override
+            raise RunNotFoundError(f"{path}: no such run directory (a run by its fields: --algo, --her, --strength "
+                                   f"and --seed, e.g. --{field} {str(path).partition('=')[2]})")
         raise RunNotFoundError(f"{path}: no such run directory")
     raise RunNotFoundError(_not_found(found, layout.runs_tree_of(found) or Path(outputs) / tables.RUNS_ROOT.name))
 
@@ -134,7 +138,7 @@ def _not_found(path: Path, tree: Path,
     near = layout.nearest_runs(tree, path, N_NEAREST)
     if not near:
         return f"{path}: no such run directory, and no runs at all under {tree}. Train it first ({train})."
-    return f"{path}: no such run directory. The nearest runs there are:\n  " + "\n  ".join(p.as_posix() for p in near)
+    return f"{path}: no such run directory; the nearest runs there are " + ", ".join(p.as_posix() for p in near)
 
 
 def _short(err: Exception) -> str:

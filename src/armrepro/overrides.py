@@ -12,15 +12,18 @@ Keys under ``hydra.`` and overrides with a ``@package`` are left to Hydra. Light
 Every entry point that takes training overrides (``python -m armrepro``, ``armrepro.arm``,
 ``replay`` / ``export`` by a run's fields, the stages' ``--override``) checks them with
 :func:`override_problem` / :func:`exit_on_bad_overrides`: one ``<prog>: error: ...`` line, exit 1.
+Their own flags are parsed by :class:`CliParser` (an ``argparse`` parser), whose errors are the same
+one line and exit status, with the closest option or choice for a misspelled one (:func:`fail`).
 """
 
 from __future__ import annotations
 
+import argparse
 import difflib
 import re
 import sys
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from armrepro.config import CONFIG_MODULE, CONFIG_NAME, VERSION_BASE, ConfigError, normalize_overrides
 
@@ -268,9 +271,61 @@ def exit_on_bad_overrides(prog: str, overrides: Sequence[str]) -> None:
     """Exit with status 1 and one line ``<prog>: error: ...`` when ``overrides`` are not a valid run."""
     problem = override_problem(overrides)
     if problem is not None:
-        print(f"{prog}: error: {problem}", file=sys.stderr)
-        sys.exit(1)
+        fail(prog, problem)
 
 
-__all__ = ["check_overrides", "check_sweep_seeds", "exit_on_bad_overrides", "has_sweep", "one_line", "override_problem",
-           "path_override", "quote_value"]
+def fail(prog: str, message: object) -> NoReturn:
+    """End a command line: ``<prog>: error: <message>`` on one line of stderr (line breaks folded), exit status 1."""
+    print(f"{prog}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    sys.exit(1)
+
+
+def _options(parser: argparse.ArgumentParser) -> list[str]:
+    return [o for a in parser._actions for o in a.option_strings if o.startswith("--")]  # noqa: SLF001
+
+
+def _closest_option(word: str, options: list[str]) -> str | None:
+    """The option closest to ``word``, compared without their leading dashes (``--bogus`` is not ``--out``)."""
+    hint = _closest(word.lstrip("-"), [o.lstrip("-") for o in options])
+    return f"--{hint}" if hint else None
+
+
+_INVALID_CHOICE = re.compile(r"invalid choice: '(?P<value>[^']*)' \(choose from (?P<choices>.*)\)")
+
+
+def explain_parse_error(parser: argparse.ArgumentParser, message: str) -> str:
+    """argparse's ``message`` with what was probably meant: the closest option to an unknown one, the closest
+    choice, or for an unknown ``key=value`` that it is a training override (``--override key=value``)."""
+    if message.startswith("unrecognized arguments: "):
+        word = message.removeprefix("unrecognized arguments: ").split()[0]
+        options = _options(parser)
+        if word.startswith("-"):
+            hint = _closest_option(word.split("=", 1)[0], options)
+            mean = f"; did you mean '{hint}'?" if hint else ""
+            return f"unknown option '{word}'{mean} (--help lists them)"
+        if "=" in word and "--override" in options:
+            return (f"'{word}' is not an option: a training override is given as --override {word} "
+                    "(--help lists the options)")
+        key, _, value = word.partition("=")
+        hint = _closest_option(key.lstrip("+"), options) if value else None
+        mean = f"; did you mean '{hint} {value}'?" if hint else ""
+        return f"unexpected argument '{word}'{mean} (--help lists the arguments)"
+    m = _INVALID_CHOICE.search(message)
+    if m:
+        hint = _closest(m["value"], re.findall(r"'([^']*)'", m["choices"]))
+        return message + (f"; did you mean '{hint}'?" if hint else "")
+    if message.startswith("the following arguments are required"):
+        return message + " (--help says what each is; a stage reads them from params.yaml, or --params PATH)"
+    return message
+
+
+class CliParser(argparse.ArgumentParser):
+    """An ``argparse`` parser whose errors are the training CLI's: one ``<prog>: error: ...`` line, exit status 1,
+    with the closest option or choice (:func:`explain_parse_error`); no usage block."""
+
+    def error(self, message: str) -> NoReturn:  # type: ignore[override]
+        fail(self.prog, explain_parse_error(self, message))
+
+
+__all__ = ["CliParser", "check_overrides", "check_sweep_seeds", "exit_on_bad_overrides", "explain_parse_error", "fail",
+           "has_sweep", "one_line", "override_problem", "path_override", "quote_value"]

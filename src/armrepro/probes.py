@@ -197,8 +197,10 @@ def readings_table(readings: Sequence[str], strengths: Sequence[float] = (1.0, 0
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m armrepro.probes``: print the probes of the paper's arm."""
-    ap = argparse.ArgumentParser(prog="python -m armrepro.probes", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    from armrepro.overrides import CliParser  # errors: one line, exit status 1, the closest option
+
+    ap = CliParser(prog="python -m armrepro.probes", description=__doc__.split("\n\n")[0],
+                   formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--strength", type=float, nargs="+", default=[1.0, 0.5], help="muscle strengths (1 = 100 %%)")
     ap.add_argument("--n-sub", type=int, default=20, help="Euler sub-steps per 20 ms control step")
     ap.add_argument("--readings", nargs="*", metavar="NAME", default=None,

@@ -250,8 +250,10 @@ def main(argv: list[str] | None = None) -> None:
                      args.every, args.dpi, gif=not args.no_gif, onnx_path=args.onnx, force=args.force)
     except OutputRefused as err:  # the outputs are in the way: refused, exit status 1
         ap.exit(1, f"{ap.prog}: error: {err}\n")
-    except (FileNotFoundError, ValueError) as err:
-        ap.exit(2, f"{ap.prog}: error: {err}\n")
+    except (OSError, ValueError, TypeError) as err:  # a bad input or run: one line, exit status 1
+        from armrepro.overrides import fail
+
+        fail(ap.prog, err)
     s = res.settings
     print(f"Replay of {s['run']} ({s['condition']}, trained at strength {s['trained_strength']:g}): "
           f"{s['n_reaches']} reaches, target radius {100 * s['target_radius']:g} cm, strength "

@@ -20,7 +20,8 @@ import sys
 from armrepro import tables
 from armrepro.overrides import path_override
 from armrepro.runs.identity import code_fingerprint, library_versions
-from armrepro.stages.common import Timer, at, inside, parser, run_frame, study_of, write_csv, write_meta
+from armrepro.stages.common import (Timer, at, inside, parser, run_frame, skip_bad_done, study_of, write_csv,
+                                    write_meta)
 from armrepro.stages.evaluate import evaluate_runs
 from armrepro.stages.grid import expand_grid, split_finished
 from armrepro.stages.staging import staged
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> None:
                                        f"strength={a.strength}", f"seed=range(0,{a.n_seeds})",
                                        f"backend={a.backend}", path_override("out_root", root), *a.override])
     st = split_finished(grid)
+    bad_done = skip_bad_done("backend-compare", st, a.allow_partial, a.allow_bad_inputs)  # a damaged done.json
     finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
     missing = st.missing + st.locked + ([] if a.keep_stale else st.stale)
     for r, why in st.locked:  # being trained now: never read, left out like a missing run
@@ -53,6 +55,7 @@ def main(argv: list[str] | None = None) -> None:
     with staged(at(tables.COMPARE_DIR, study)) as (out,):
         results, bad = evaluate_runs("backend-compare", finished, out, tables.COMPARE_DIR,
                                      tables.COMPARE_LOGS, a.n_reaches, a.radius, a.jobs, a.allow_bad_inputs)
+        bad = bad_done + bad
         write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS),
                   inside(out, tables.COMPARE_RUNS, tables.COMPARE_DIR))
         write_csv(run_frame([x for r in results for x in r["curve"]], tables.EVAL_CURVE_COLUMNS),

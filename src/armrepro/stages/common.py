@@ -9,7 +9,7 @@ import multiprocessing as mp
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence, TypeVar
@@ -19,7 +19,7 @@ import pandas as pd
 from armrepro import tables
 from armrepro.config import Backend
 from armrepro.stages.defaults import StageParser, profile_names
-from armrepro.stages.grid import GridRun, expand_grid, split_finished
+from armrepro.stages.grid import GridRun, GridStatus, expand_grid, split_finished
 
 BACKENDS = tuple(b.value for b in Backend)
 
@@ -160,20 +160,25 @@ def grid_overrides(outputs: str | Path, profile: str, backend: str, overrides: l
 
 
 def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str, backend: str = "sb3",
-                overrides: list[str] | None = None, keep_stale: bool = False) -> "Selection":
+                overrides: list[str] | None = None, keep_stale: bool = False,
+                allow_bad_inputs: bool = False) -> "Selection":
     """The runs a stage uses: the finished runs of the study's grid (stale ones only with ``keep_stale``).
 
     Exits naming the runs when some are being trained now (their directories are locked; with
     ``allow_partial`` they are left out), missing (unless ``allow_partial``) or stale (unless
-    ``keep_stale``), and with one line when the study's runs directory does not exist at all.
+    ``keep_stale``), and with one line when the study's runs directory does not exist at all. A run
+    whose done.json is damaged or foreign is one line naming the file: the stage exits, unless
+    ``allow_bad_inputs`` (skipped, said on one line, counted in :attr:`Selection.bad_inputs`) or
+    ``allow_partial`` (left out as missing).
     """
     grid = expand_grid(profile, grid_overrides(outputs, profile, backend, list(overrides or [])))
     st = split_finished(grid)
     root = grid[0].run_dir.parents[3] if grid else runs_root(outputs, profile)
     if not root.is_dir():
         sys.exit(f"{stage}: no runs of profile '{profile}' (backend {backend}) under {root}: that directory does "
-                 f"not exist.\nTrain them first (python -m armrepro -m profile={profile} backend={backend}, or "
-                 "dvc repro), or pass --outputs for another outputs root.")
+                 f"not exist; train them first (python -m armrepro -m profile={profile} backend={backend}, or "
+                 "dvc repro), or pass --outputs for another outputs root")
+    bad_inputs = skip_bad_done(stage, st, allow_partial, allow_bad_inputs)
     locked = [f"{r.key.relpath}: {why}" for r, why in st.locked]
     missing = [f"{r.key.relpath}: {why}" for r, why in st.missing]
     stale = [f"{r.key.relpath}: {why}" for r, why in st.stale]
@@ -192,7 +197,34 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
     used.sort(key=lambda r: (r.key.algo, r.key.her, r.key.strength, r.key.seed))
     if not used:
         sys.exit(f"{stage}: no finished run of profile '{profile}' under {root}")
-    return Selection(used, missing, stale if keep_stale else [], study_variant(grid))
+    return Selection(used, missing, stale if keep_stale else [], study_variant(grid), bad_inputs)
+
+
+def skip_bad_done(stage: str, st: GridStatus, allow_partial: bool, allow_bad_inputs: bool) -> list[dict[str, str]]:
+    """The runs of ``st`` whose done.json is damaged or foreign (``st.bad_done``), dealt with as bad inputs.
+
+    Without ``allow_bad_inputs`` or ``allow_partial`` the stage exits with one line naming the (first)
+    file. With ``allow_bad_inputs`` they are taken out of ``st.missing``, each said on one stderr line,
+    and returned as ``bad_inputs`` entries (``BadInput.as_dict``) for the stage's meta.json; with
+    ``allow_partial`` alone they stay missing runs (returns []).
+    """
+    if st.bad_done and not (allow_partial or allow_bad_inputs):
+        more = f" (and {len(st.bad_done) - 1} more run(s) like it)" if len(st.bad_done) > 1 else ""
+        sys.exit(f"{stage}: {st.bad_done[0][1]}{more}; retrain the run, or pass --allow-bad-inputs to skip it "
+                 "(--allow-partial: count it missing)")
+    if not (st.bad_done and allow_bad_inputs):
+        return []
+    from armrepro.runs.layout import DONE_FILE
+    from armrepro.stages.inputs import BadInput
+
+    bad_dirs = {r.run_dir for r, _ in st.bad_done}
+    st.missing = [(r, why) for r, why in st.missing if r.run_dir not in bad_dirs]
+    out = []
+    for r, why in st.bad_done:
+        path = (r.run_dir / DONE_FILE).as_posix()
+        out.append(BadInput(r.key.relpath, path, why.removeprefix(f"{path}: ")).as_dict())
+        print(f"{stage}: skipping {why} (--allow-bad-inputs)", file=sys.stderr)
+    return out
 
 
 def _refuse_or_go_on(head: str, lines: list[str], allowed: bool, hint: str, going_on: str) -> None:
@@ -213,6 +245,8 @@ class Selection:
     missing: list[str]
     stale: list[str]
     variant: str | None
+    #: runs skipped for a damaged done.json under --allow-bad-inputs (``BadInput.as_dict`` entries)
+    bad_inputs: list[dict[str, str]] = field(default_factory=list)
 
     def study(self, outputs: str | Path, profile: str, backend: str) -> Path:
         """The study root of these runs (see :func:`study_root`)."""

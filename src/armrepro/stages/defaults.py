@@ -15,14 +15,19 @@ from typing import Any
 
 import yaml
 
+from armrepro.overrides import CliParser
+
 PARAMS_FILE = Path("params.yaml")
 
 
 def params_path(argv: Sequence[str] | None) -> Path:
     """The ``--params`` file named in ``argv`` (default ``params.yaml`` in the working directory)."""
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = argparse.ArgumentParser(add_help=False, exit_on_error=False)
     pre.add_argument("--params", type=Path, default=PARAMS_FILE)
-    return pre.parse_known_args(argv)[0].params
+    try:
+        return pre.parse_known_args(argv)[0].params
+    except argparse.ArgumentError:  # `--params` without a value: the stage's own parser says so, on one line
+        return PARAMS_FILE
 
 
 def load_defaults(path: Path, sources: Sequence[str]) -> dict[str, Any]:
@@ -74,8 +79,9 @@ class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False, break_long_words=False)
 
 
-class StageParser(argparse.ArgumentParser):
-    """Argument parser of a stage: option defaults from ``params.yaml``, shown by ``--help``."""
+class StageParser(CliParser):
+    """Argument parser of a stage: option defaults from ``params.yaml``, shown by ``--help``; its errors are one
+    line with exit status 1 and the closest option or choice (:class:`armrepro.overrides.CliParser`)."""
 
     def __init__(self, prog: str, description: str, sources: Sequence[str],
                  argv: Sequence[str] | None = None) -> None:
@@ -101,8 +107,11 @@ class StageParser(argparse.ArgumentParser):
         ns, rest = super().parse_known_args(args, namespace)
         profile = getattr(ns, "profile", None)
         if profile is not None and profile not in profile_names():
-            self.error(f"--profile {profile!r} is not a profile (there are: {', '.join(profile_names())}; "
-                       f"conf/profile/<name>.yaml)")
+            import difflib
+
+            near = difflib.get_close_matches(str(profile), profile_names(), n=1)
+            self.error(f"--profile {profile!r} is not a profile" + (f"; did you mean {near[0]!r}?" if near else "")
+                       + f" (there are: {', '.join(profile_names())}; conf/profile/<name>.yaml)")
         overrides = self.training_overrides(ns)
         if overrides:  # as the training CLI: one line with the closest valid key or choice, exit 1
             from armrepro.overrides import exit_on_bad_overrides

@@ -15,28 +15,29 @@ The seeds of a condition are evaluated together on the batched arm (:mod:`armrep
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from armrepro import tables
 from armrepro.config import env_kwargs
-from armrepro.runs import layout
 from armrepro.runs.identity import code_fingerprint
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
 from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import (BadInputError, check_final_log, load_checked_controller, map_checked,
-                                    read_curve, skipped, stacked_starts, start_state)
+                                    read_checked_done, read_curve, skipped, stacked_starts, start_state)
 from armrepro.stages.staging import staged
 
 
 Item = tuple[GridRun, str, int, float, str, bool]
 GroupItem = tuple[list[GridRun], str, int, float, str, bool]
+#: the done.json keys a run's row in runs.csv is made of (armrepro.runs.done_record checks their values)
+_DONE_KEYS = ("steps", "wall_s", "cpu_s", "peak_rss_mb")
 
 
 def _checked_inputs(run: GridRun) -> tuple[Any, Any]:
     """(learning curve, controller) of a run, checked (:mod:`armrepro.stages.inputs`); BadInputError if bad."""
+    read_checked_done(run, _DONE_KEYS)  # what _result copies into runs.csv: checked before anything is evaluated
     curve = read_curve(run)
     check_final_log(run, curve)
     return curve, load_checked_controller(run)
@@ -65,7 +66,7 @@ def _result(run: GridRun, curve: Any, reaches: Any, log_rel: Path) -> dict[str, 
     from armrepro.runs.evaluation import summarize
 
     keys = key_columns(run)
-    done = json.loads((run.run_dir / layout.DONE_FILE).read_text())
+    done = read_checked_done(run, _DONE_KEYS)
     s = summarize(reaches)
     run_row = {**keys, **s, "trained": bool(reaches["success"].any()), "train_steps": done["steps"],
                "train_wall_s": done["wall_s"], "train_cpu_s": done["cpu_s"],
@@ -194,12 +195,14 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_reaches < 1 or not a.radius > 0:
         ap.error("--n-reaches must be >= 1 and --radius > 0")
     timer = Timer()
-    sel = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate", a.study_backend, a.override, a.keep_stale)
+    sel = select_runs(a.profile, a.outputs, a.allow_partial, "evaluate", a.study_backend, a.override, a.keep_stale,
+                      a.allow_bad_inputs)
     runs, missing = sel.runs, sel.missing
     study = sel.study(a.outputs, a.profile, a.study_backend)
     with staged(at(tables.EVAL_DIR, study)) as (out,):
         results, bad = evaluate_runs("evaluate", runs, out, tables.EVAL_DIR, tables.EVAL_LOGS, a.n_reaches,
                                      a.radius, a.jobs, a.allow_bad_inputs, a.per_run)
+        bad = sel.bad_inputs + bad  # a damaged done.json: skipped at the selection
         write_csv(run_frame([x for r in results for x in r["reaches"]], tables.EVAL_REACH_COLUMNS),
                   inside(out, tables.EVAL_REACHES, tables.EVAL_DIR))
         write_csv(run_frame([r["run"] for r in results], tables.EVAL_RUN_COLUMNS),
@@ -210,7 +213,8 @@ def main(argv: list[str] | None = None) -> None:
         write_meta(inside(out, tables.EVAL_META, tables.EVAL_DIR), {
             "profile": a.profile, "backend": a.study_backend, "variant": sel.variant, "overrides": a.override,
             "n_seeds": runs[0].config.profile.n_seeds, "n_reaches": a.n_reaches,
-            "radius": a.radius, "expected_runs": len(runs) + len(missing), "finished_runs": len(runs),
+            "radius": a.radius, "expected_runs": len(runs) + len(missing) + len(sel.bad_inputs),
+            "finished_runs": len(runs),
             "evaluated_runs": len(results), "missing_runs": missing, "partial": bool(missing),
             "stale_runs": sel.stale, "bad_inputs": bad, "n_bad_inputs": len(bad),
             "code_fingerprint": code_fingerprint()["id"], "git_commit": versions.get("git_commit"),

@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> None:
                {"max_per_class": a.max_per_class, "extra_fraction": a.extra_fraction,
                 "borderline_max": a.borderline_max})
     sel = select_runs(a.profile, a.outputs, a.allow_partial, "extra_training", a.study_backend, a.override,
-                      a.keep_stale)
+                      a.keep_stale, a.allow_bad_inputs)
     study = sel.study(a.outputs, a.profile, a.study_backend)
     eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "extra_training", "evaluate")
     classes = classify(eval_runs, a.borderline_max)
@@ -92,7 +92,9 @@ def main(argv: list[str] | None = None) -> None:
     groups: dict[Path, list[tuple[GridRun, str]]] = {}
     bad: list[dict[str, str]] = []
     for row in picked.to_dict("records"):
-        run = by_key[RunKey(str(row["algo"]), bool(row["her"]), float(row["strength"]), int(row["seed"]))]
+        run = by_key.get(RunKey(str(row["algo"]), bool(row["her"]), float(row["strength"]), int(row["seed"])))
+        if run is None:  # evaluated once, not a finished run now (skipped or missing above, and listed there)
+            continue
         try:  # in this process: a damaged end state is one message here, not a worker's traceback
             check_final_state(run)
         except BadInputError as exc:
@@ -128,7 +130,8 @@ def main(argv: list[str] | None = None) -> None:
         write_meta(inside(out, tables.EXTRA_META, tables.EXTRA_DIR), {
             "profile": a.profile, "backend": a.study_backend, "max_per_class": a.max_per_class,
             "extra_fraction": a.extra_fraction, "borderline_max": a.borderline_max, "n_runs": len(rows),
-            "candidates": {c: int((classes == c).sum()) for c in (FAILED, BORDERLINE)}, "bad_inputs": bad,
+            "candidates": {c: int((classes == c).sum()) for c in (FAILED, BORDERLINE)},
+            "bad_inputs": sel.bad_inputs + bad,  # a damaged done.json: skipped at the selection
             "stage_wall_s": round(timer.seconds, 1)})
     print(f"extra_training: {len(rows)} controllers trained on in {timer.seconds / 60:.1f} min -> {study}")
 

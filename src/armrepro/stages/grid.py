@@ -75,12 +75,18 @@ def expand_grid(profile: str, overrides: list[str] | None = None) -> list[GridRu
 
 @dataclass
 class GridStatus:
-    """The runs of a grid sorted by state: finished, stale (other code or config), missing, locked (being trained)."""
+    """The runs of a grid sorted by state: finished, stale (other code or config), missing, locked (being trained).
+
+    ``bad_done`` are the missing runs whose done.json is there but damaged or foreign, each with the
+    one-line message naming the file (:class:`armrepro.runs.done_record.BadDoneFile`): the stages
+    skip them as bad inputs under ``--allow-bad-inputs``, as missing runs under ``--allow-partial``.
+    """
 
     finished: list[GridRun]
     stale: list[tuple[GridRun, str]]
     missing: list[tuple[GridRun, str]]
     locked: list[tuple[GridRun, str]] = field(default_factory=list)
+    bad_done: list[tuple[GridRun, str]] = field(default_factory=list)
 
 
 def split_finished(runs: list[GridRun]) -> GridStatus:
@@ -103,9 +109,11 @@ def split_finished(runs: list[GridRun]) -> GridStatus:
             done = read_done(path)
         except BadDoneFile as err:  # damaged or foreign: counted with the unfinished runs, the file named
             st.missing.append((r, f"bad done.json: {err}"))
+            st.bad_done.append((r, str(err)))
             continue
         except OSError as err:
             st.missing.append((r, f"unreadable done.json ({err})"))
+            st.bad_done.append((r, f"{path}: unreadable ({type(err).__name__}: {err.strerror or err})"))
             continue
         why = stale_reason(done, r.config_hash)
         if why is None:

@@ -146,6 +146,24 @@ def _short(values: Sequence[Any], limit: int = 8) -> str:
     return f"[{', '.join(map(str, vals[:4]))}, ..., {', '.join(map(str, vals[-2:]))}] ({len(vals)} points)"
 
 
+def read_checked_done(run: GridRun, required: Sequence[str] = ()) -> dict[str, Any]:
+    """The run's ``done.json`` (:func:`armrepro.runs.done_record.read_done`), with the ``required`` keys too;
+    BadInputError naming the file if it is damaged, foreign, not a bounded regular file, or lacks one."""
+    from armrepro.runs.done_record import BadDoneFile, read_done
+
+    path = run.run_dir / layout.DONE_FILE
+    try:
+        done = read_done(path)
+    except BadDoneFile as exc:
+        _fail(run, path, str(exc).removeprefix(f"{path}: "))
+    except OSError as exc:
+        _fail(run, path, f"unreadable ({type(exc).__name__}: {exc.strerror or exc})")
+    absent = [k for k in required if k not in done]
+    if absent:
+        _fail(run, path, f"lacks {', '.join(absent)} (training writes them): retrain the run")
+    return done
+
+
 def load_checked_controller(run: GridRun) -> Any:
     """The run's trained controller (``armrepro.runs.load_controller``); BadInputError if it cannot load.
 
@@ -288,5 +306,5 @@ def note_skipped(stage: str, bad: list[dict[str, str]]) -> None:
 
 
 __all__ = ["ALLOW_HINT", "BadInput", "BadInputError", "check_final_log", "check_final_state", "load_checked_controller",
-           "map_checked", "note_skipped", "read_checked_log", "read_curve", "read_stage_table", "skipped",
+           "map_checked", "note_skipped", "read_checked_done", "read_checked_log", "read_curve", "read_stage_table", "skipped",
            "split_bad", "stop_on_bad_input"]

@@ -24,7 +24,6 @@ reach that started inside. No MCAP logs are written.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ import pandas as pd
 from armrepro import tables
 from armrepro.config import env_kwargs
 from armrepro.runs import layout
+from armrepro.runs.done_record import read_done
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
 from armrepro.stages.grid import GridRun
@@ -263,20 +263,22 @@ def main(argv: list[str] | None = None) -> None:
     if a.n_sequences < 1 or a.n_reaches < 1 or not radius > 0:
         ap.error("--n-sequences and --n-reaches must be >= 1 and --radius > 0")
     timer = Timer()
-    sel = select_runs(a.profile, a.outputs, a.allow_partial, "robustness", a.study_backend, a.override, a.keep_stale)
+    sel = select_runs(a.profile, a.outputs, a.allow_partial, "robustness", a.study_backend, a.override, a.keep_stale,
+                      a.allow_bad_inputs)
     runs = sel.runs
     study = sel.study(a.outputs, a.profile, a.study_backend)
     eval_runs = _optional_table(at(tables.EVAL_RUNS, study), tables.RUN_COLUMNS + ["trained"])
     eval_reaches = _optional_table(at(tables.EVAL_REACHES, study), tables.RUN_COLUMNS + ["success", "time_to_target"])
     with staged(at(tables.ROBUST_DIR, study)) as (out,):
         results, bad = robustness_runs(runs, a.n_sequences, a.n_reaches, radius, a.jobs, a.allow_bad_inputs)
+        bad = sel.bad_inputs + bad  # a damaged done.json: skipped at the selection
         seqs = run_frame([x for r in results for x in r["sequences"]], tables.ROBUST_SEQUENCE_COLUMNS)
         main_ev = main_evaluation(run_frame([r["main"] for r in results], tables.RUN_COLUMNS + ["trained"]),
                                   eval_runs, eval_reaches)
         table = cells(seqs, main_ev)
         write_csv(seqs, inside(out, tables.ROBUST_SEQUENCES, tables.ROBUST_DIR))
         write_csv(table, inside(out, tables.ROBUST_CELLS, tables.ROBUST_DIR))
-        done = json.loads((runs[0].run_dir / layout.DONE_FILE).read_text())
+        done = read_done(runs[0].run_dir / layout.DONE_FILE)  # checked at the selection: read as checked
         write_meta(inside(out, tables.ROBUST_META, tables.ROBUST_DIR), {
             "profile": a.profile, "backend": a.study_backend, "variant": sel.variant, "overrides": a.override,
             "n_sequences": a.n_sequences, "n_reaches": a.n_reaches, "radius": radius,

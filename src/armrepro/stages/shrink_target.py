@@ -136,11 +136,12 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--n-reaches must be >= 1 and every radius > 0 [m]")
     timer = Timer()
     sel = select_runs(a.profile, a.outputs, a.allow_partial, "shrink-target", a.study_backend, a.override,
-                      a.keep_stale)
+                      a.keep_stale, a.allow_bad_inputs)
     runs, missing = sel.runs, sel.missing
     study = sel.study(a.outputs, a.profile, a.study_backend)
     with staged(at(tables.SHRINK_DIR, study)) as (out,):
         results, bad = shrink_runs(runs, a.n_reaches, tuple(a.radii), a.jobs, a.allow_bad_inputs, a.per_run)
+        bad = sel.bad_inputs + bad  # a damaged done.json: skipped at the selection
         write_csv(run_frame([x for r in results for x in r["reaches"]], tables.SHRINK_REACH_COLUMNS),
                   inside(out, tables.SHRINK_REACHES, tables.SHRINK_DIR))
         write_csv(run_frame([x for r in results for x in r["runs"]], tables.SHRINK_RUN_COLUMNS),
