@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 ALLOW_CUDA_TORCH ?=
 TORCH_CPU := torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 
-.PHONY: help setup check-torch run demo test test-fast bench publish clean
+.PHONY: help setup check-torch run status dry demo test test-fast bench publish clean
 
 help:  ## list these targets
 	@echo "make TARGET  (a fresh clone: make run, then make test)"
@@ -34,6 +34,19 @@ check-torch:  ## say whether the venv's torch is the CPU build the project expec
 
 run: setup  ## the quick study through DVC: train, evaluate, report (outputs/quick/batched/report.md)
 	PATH="$(abspath $(BIN)):$$PATH" DVC_NO_ANALYTICS=1 $(BIN)/dvc repro
+
+# A fresh clone has no dvc.lock (the first dvc repro writes it): plain `dvc status` then calls every
+# dependency "modified", and `dvc repro --dry` stops at the first stage whose input an earlier stage
+# makes (DVC 3.67 hashes a missing dependency in its run-cache probe, treeverse/dvc#9818). Both
+# targets say it as it is there: nothing has run, so every stage will (docs/pipeline.md).
+DVC := DVC_NO_ANALYTICS=1 PATH="$(abspath $(BIN)):$$PATH" $(BIN)/python -m dvc
+N_STAGES = $(shell grep -cE '^  [a-z-]+:$$' dvc.yaml)
+
+status:  ## what dvc repro would redo (dvc status; a fresh clone: one line, every stage)
+	@if [ -f dvc.lock ]; then $(DVC) status; else echo "no dvc.lock: nothing has run here, so dvc repro runs all $(N_STAGES) stages of dvc.yaml (make dry lists their commands)"; fi
+
+dry:  ## the commands dvc repro would run, without running them (a fresh clone: all of them)
+	@if [ -f dvc.lock ]; then $(DVC) repro --dry; else $(DVC) repro --dry --force; fi
 
 demo: setup  ## the arm and the reach task without training (a fixed controller, demo.mcap)
 	$(BIN)/python -m armrepro.demo

@@ -186,7 +186,7 @@ def test_behaviour_stage_refuses_a_bad_threshold(crafted_study: tuple[Path, Path
     study, params = crafted_study
     with pytest.raises(SystemExit) as e:
         stage.main(["--params", str(params), "--study", str(study), "--stop-share", "2"])
-    assert e.value.code == 2 and not (study / "behaviour").exists()
+    assert e.value.code == 1 and not (study / "behaviour").exists()
 
 
 def test_report_section_shows_the_counts_beside_the_paper(crafted_study: tuple[Path, Path]) -> None:

@@ -149,8 +149,8 @@ def test_stages_refuse_conflicting_readings(stage: str, argv: list[str], capsys:
     with pytest.raises(SystemExit) as exc:
         importlib.import_module(f"armrepro.stages.{stage}").main(["--profile", "smoke", *argv])
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and "conflict" in err and "Traceback" not in err, err
-    assert err.strip().splitlines()[-1].startswith(f"python -m armrepro.stages.{stage}: error: readings '"), err
+    assert exc.value.code == 1 and "conflict" in err and "Traceback" not in err, err
+    assert err.count("\n") == 1 and err.startswith(f"python -m armrepro.stages.{stage}: error: readings '"), err
 
 
 @pytest.mark.slow
@@ -176,4 +176,72 @@ def test_the_issues_sweeps_through_python_m(args: list[str], tmp_path: Path) -> 
     assert res.returncode == 1, res.stderr[-2000:]
     assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr[-2000:]
     assert time.perf_counter() - t0 < 60
+    assert list(tmp_path.iterdir()) == []
+
+
+REPO = Path(__file__).resolve().parents[1]
+RUN = ["--algo", "td3", "--her", "true", "--strength", "1", "--seed", "0", "--profile", "smoke"]
+#: (module, arguments, words the one line must contain): the other entry points speak the training CLI's way
+ENTRY_REFUSALS: list[tuple[str, list[str], tuple[str, ...]]] = [
+    ("armrepro.probes", ["--strenght", "1"], ("unknown option '--strenght'", "did you mean '--strength'?")),
+    ("armrepro.probes", ["strenght=0.5"], ("'strenght=0.5'", "did you mean '--strength 0.5'?")),
+    ("armrepro.probes", ["--readings", "clampstops"], ("'clampstops'", "did you mean 'clamp-stops'?")),
+    ("armrepro.probes", ["--n-sub", "0"], ("n_sub",)),
+    ("armrepro.export", ["--outptus", "x"], ("did you mean '--outputs'?",)),
+    ("armrepro.export", ["--backend", "batchd", *RUN], ("invalid choice: 'batchd'", "did you mean 'batched'?")),
+    ("armrepro.export", ["--algo", "tdd3", *RUN[2:]], ("'tdd3'", "did you mean 'td3'?")),
+    ("armrepro.export", [*RUN, "--override", "strenght=1"], ("'strenght'", "did you mean 'strength'?")),
+    ("armrepro.export", ["strength=1"], ("strength=1: no such run directory", "--strength 1")),
+    ("armrepro.export", RUN, ("seed=0: no such run directory", "no runs at all")),
+    ("armrepro.export", [], ("name a run",)),
+    ("armrepro.replay", [*RUN, "--reaches", "0"], ("--reaches must be at least 1",)),
+    ("armrepro.replay", [*RUN, "--profile", "smokee"], ("'smokee' is not a profile", "did you mean 'smoke'?")),
+    ("armrepro.replay", ["no/such/run"], ("no/such/run: no such run directory",)),
+    ("armrepro.stages.evaluate", ["--profile", "smokee"], ("'smokee' is not a profile", "did you mean 'smoke'?")),
+    ("armrepro.stages.evaluate", ["--profile", "smoke", "strenght=0.5"], ("--override strenght=0.5",)),
+    ("armrepro.stages.evaluate", ["--profile", "smoke", "--override", "strenght=0.5"], ("did you mean 'strength'?",)),
+    ("armrepro.stages.evaluate", ["--profile", "smoke", "--allow-partail"], ("did you mean '--allow-partial'?",)),
+    ("armrepro.stages.evaluate", ["--profile", "smoke", "--backend", "gpu"], ("invalid choice: 'gpu'",)),
+    ("armrepro.stages.report", ["--profile", "smoke", "--dpi", "5"], ("--dpi must be at least 20",)),
+    ("armrepro.stages.sensitivity", ["--profile", "smoke", "--readings", "clampstops"], ("'clampstops'",)),
+]
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("module, argv, words", ENTRY_REFUSALS, ids=[f"{m} {' '.join(a)}" for m, a, _ in ENTRY_REFUSALS])
+def test_every_entry_point_refuses_with_one_line(module: str, argv: list[str], words: tuple[str, ...], tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """probes, export, replay and the stages: exit 1, one ``<prog>: error:`` line (the closest valid name when one
+    is close), no usage block, no traceback, nothing written (the stages read the repository's params.yaml)."""
+    import importlib
+
+    monkeypatch.chdir(tmp_path)
+    extra = ["--params", str(REPO / "params.yaml")] if ".stages." in module else []
+    where = "--root" if module.endswith(".sensitivity") else "--outputs"
+    extra += [where, str(tmp_path / "outputs")] if module != "armrepro.probes" and "--outptus" not in argv else []
+    with pytest.raises(SystemExit) as exit_:
+        importlib.import_module(module).main([*argv, *extra])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 1, err
+    assert err.startswith(f"python -m {module}: error: ") and err.count("\n") == 1, err
+    assert "usage:" not in err and "Traceback" not in err
+    for w in words:
+        assert w in err, (w, err)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == []
+
+
+def test_the_issues_stage_outputs_path_through_python_m(tmp_path: Path) -> None:
+    """`python -m armrepro.stages.evaluate --profile smoke --backend batched --outputs "o/ünï"`: the stage's own
+    message on one line (its runs are missing), exit 1, not a Hydra parse traceback; nothing written."""
+    import subprocess
+    import sys
+
+    for name in ("ünï", "a,b", "a=b", "it's"):
+        res = subprocess.run([sys.executable, "-m", "armrepro.stages.evaluate", "--params", str(REPO / "params.yaml"),
+                              "--profile", "smoke", "--backend", "batched", "--outputs", f"o/{name}"],
+                             cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False)
+        assert res.returncode == 1, res.stderr[-2000:]
+        assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, res.stderr[-2000:]
+        assert res.stderr.startswith(f"evaluate: no runs of profile 'smoke' (backend batched) under o/{name}/runs")
     assert list(tmp_path.iterdir()) == []

@@ -158,5 +158,5 @@ def test_cli_out_and_errors(runs: dict[str, Path], tmp_path: Path, capsys: pytes
                           ([str(runs["td3"]), "--out", str(tmp_path / "a.txt")], ".onnx file")):
         with pytest.raises(SystemExit) as exc:
             main(argv)
-        assert exc.value.code == 2
+        assert exc.value.code == 1
         assert message in capsys.readouterr().err

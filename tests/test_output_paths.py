@@ -44,6 +44,7 @@ def test_a_stage_on_such_outputs_says_its_runs_are_missing(name: str, tmp_path: 
         main(["--profile", "smoke", "--backend", "batched", "--outputs", str(outputs)])
     msg = str(exc.value.code)
     assert msg.startswith(f"evaluate: no runs of profile 'smoke' (backend batched) under {outputs}/runs/smoke"), msg
+    assert "\n" not in msg, msg  # one line (sys.exit: exit status 1)
     assert list(tmp_path.rglob("*")) == []
 
 
@@ -163,7 +164,7 @@ def test_a_foreign_sidecar_is_one_line_naming_it(copied_run: Path, tmp_path: Pat
         with pytest.raises(SystemExit) as exc:
             main([str(copied_run), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "r"), "--onnx", str(onnx)])
         err = capsys.readouterr().err
-        assert exc.value.code == 2 and err.count("\n") == 1 and str(sidecar_path(onnx)) in err, err
+        assert exc.value.code == 1 and err.count("\n") == 1 and str(sidecar_path(onnx)) in err, err
         assert "not an exported actor's sidecar" in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()
 
@@ -212,6 +213,6 @@ def test_replay_refuses_hostile_onnx_files_with_one_line(copied_run: Path, tmp_p
         with pytest.raises(SystemExit) as exc:
             main([str(copied_run), "--reaches", "1", "--no-gif", "--out", str(out), "--onnx", str(onnx_path)])
         err = capsys.readouterr().err
-        assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, (name, err)
+        assert exc.value.code == 1 and err.count("\n") == 1 and "Traceback" not in err, (name, err)
         assert str(onnx_path) in err and all(w in err for w in words), (name, err)
         assert not out.exists(), name  # refused before the replay directory is made

@@ -59,6 +59,32 @@ def test_a_bad_done_json_makes_its_run_missing_with_the_reason(  # type: ignore[
     assert not st.finished and not st.stale, st  # never "stale (hash None)"
     (reason,) = [why for _, why in st.missing]
     assert "done.json" in reason and all(w in reason for w in words), reason
+    assert [(r, why) for r, why in st.bad_done] == [(run, str(err.value))]  # a bad input, the file named
+
+
+def test_a_bad_done_json_stops_a_stage_in_one_line_or_is_a_counted_skip(copied: tuple[Path, GridRun],
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """Without a flag: one line naming the file, exit 1. --allow-bad-inputs: skipped, one line, counted as a bad
+    input. --allow-partial alone: a missing run (as before)."""
+    from armrepro.stages.common import skip_bad_done
+
+    run_dir, run = copied
+    path = run_dir / layout.DONE_FILE
+    _flip_byte(path, 3)
+    with pytest.raises(SystemExit) as exc:
+        skip_bad_done("evaluate", split_finished([run]), allow_partial=False, allow_bad_inputs=False)
+    msg = str(exc.value.code)
+    assert msg.startswith(f"evaluate: {path}: not UTF-8 text (byte 3)") and "\n" not in msg, msg
+    assert "--allow-bad-inputs" in msg
+    st = split_finished([run])
+    assert skip_bad_done("evaluate", st, allow_partial=True, allow_bad_inputs=False) == [] and len(st.missing) == 1
+    st = split_finished([run])
+    (bad,) = skip_bad_done("evaluate", st, allow_partial=False, allow_bad_inputs=True)
+    assert bad == {"run": run.key.relpath, "file": path.as_posix(),
+                   "reason": "not UTF-8 text (byte 3): a damaged done.json"}
+    assert st.missing == [] and not st.finished
+    assert capsys.readouterr().err.splitlines() == [f"evaluate: skipping {path}: not UTF-8 text (byte 3): a damaged "
+                                                    "done.json (--allow-bad-inputs)"]
 
 
 # --- config.yaml -----------------------------------------------------------------------------------
@@ -82,7 +108,7 @@ def test_a_planted_config_yaml_is_one_line_in_export_and_replay(copied: tuple[Pa
         with pytest.raises(SystemExit) as exc:
             main([str(run_dir), *argv])
         err = capsys.readouterr().err
-        assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+        assert exc.value.code == 1 and err.count("\n") == 1 and "Traceback" not in err, err
         assert str(cfg) in err and "ConstructorError" in err, err
     assert not (tmp_path / "planted").exists() and not (tmp_path / "r").exists() and not (tmp_path / "x.onnx").exists()
 

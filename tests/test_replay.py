@@ -146,17 +146,17 @@ def test_onnx_controller_replays_like_torch(run: Path, tmp_path: Path) -> None:
 def test_bad_arguments(run: Path, argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exc:
         main([str(run), *argv])
-    assert exc.value.code == 2
+    assert exc.value.code == 1
     assert message in capsys.readouterr().err
 
 
 def test_missing_run_and_model(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exc:
         main([str(tmp_path / "nope")])
-    assert exc.value.code == 2 and "no such run directory" in capsys.readouterr().err
+    assert exc.value.code == 1 and "no such run directory" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main([str(tmp_path)])
-    assert exc.value.code == 2 and "model.zip not found" in capsys.readouterr().err
+    assert exc.value.code == 1 and "model.zip not found" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -164,4 +164,4 @@ def test_missing_run_and_model(tmp_path: Path, capsys: pytest.CaptureFixture) ->
 def test_cli_bad_argument_subprocess(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "armrepro.replay", str(tmp_path), "--reaches", "0"],
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "--reaches must be at least 1" in proc.stderr
+    assert proc.returncode == 1 and "--reaches must be at least 1" in proc.stderr

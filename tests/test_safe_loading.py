@@ -180,7 +180,7 @@ def test_export_runs_no_payload(planted: dict[str, Any], tmp_path: Path, capsys:
     run, marker = planted["weights"]
     with pytest.raises(SystemExit) as exc:
         export_main([str(run), "--out", str(tmp_path / "bad.onnx")])
-    assert exc.value.code == 2
+    assert exc.value.code == 1
     assert f"{run / layout.MODEL_FILE}: policy.pth is not a plain weights file" in capsys.readouterr().err
     assert not marker.exists() and not (tmp_path / "bad.onnx").exists()
 
@@ -192,7 +192,7 @@ def test_replay_runs_no_payload(planted: dict[str, Any], tmp_path: Path, capsys:
     run, marker = planted["weights"]
     with pytest.raises(SystemExit) as exc:
         replay_main([str(run), "--reaches", "1", "--no-gif", "--out", str(tmp_path / "bad")])
-    assert exc.value.code == 2
+    assert exc.value.code == 1
     assert f"{run / layout.MODEL_FILE}: policy.pth is not a plain weights file" in capsys.readouterr().err
     assert not marker.exists()
 

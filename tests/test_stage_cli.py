@@ -85,7 +85,7 @@ def test_a_bad_profile_is_one_argparse_error(stage, capsys, monkeypatch) -> None
     with pytest.raises(SystemExit) as exc:
         importlib.import_module(f"armrepro.stages.{stage}").main(["--profile", "nope"])
     err = capsys.readouterr().err
-    assert exc.value.code == 2
+    assert exc.value.code == 1 and err.count("\n") == 1, err  # one line, as every entry point's
     assert "--profile 'nope' is not a profile (there are: paper, quick, smoke" in err
     assert "Traceback" not in err and "Config search path" not in err
 
@@ -96,7 +96,7 @@ def test_an_unknown_backend_is_one_argparse_error(capsys, monkeypatch) -> None:
     monkeypatch.chdir(REPO)
     with pytest.raises(SystemExit) as exc:
         main(["--backend", "gpu"])
-    assert exc.value.code == 2 and "invalid choice: 'gpu'" in capsys.readouterr().err
+    assert exc.value.code == 1 and "invalid choice: 'gpu'" in capsys.readouterr().err
 
 
 def test_a_missing_runs_directory_is_one_message(tmp_path, monkeypatch) -> None:
@@ -156,7 +156,8 @@ def test_a_missing_run_names_the_nearest(outputs: Path) -> None:
         find_run("smoke", "sb3", "td3", "true", "1", "3", outputs=outputs)  # seed 3 was never trained
     msg = str(exc.value)
     assert msg.startswith(f"{outputs}/runs/smoke/sb3/algo=td3/her=True/strength=1.0/seed=3: no such run directory")
-    listed = msg.split("nearest runs there are:")[1].split()
+    assert "\n" not in msg  # one line, for the command line's one error line
+    listed = msg.split("nearest runs there are: ")[1].split(", ")
     assert listed[0] == f"{outputs}/runs/smoke/sb3/algo=td3/her=True/strength=1.0/seed=1"  # one level differs
     assert len(listed) == 5
     with pytest.raises(RunNotFoundError, match="nearest runs there are:"):
@@ -215,9 +216,10 @@ def test_replay_and_export_cli_errors(outputs: Path, capsys, monkeypatch) -> Non
         with pytest.raises(SystemExit) as exc:
             main(fields)
         err = capsys.readouterr().err
-        assert exc.value.code == 2 and "seed=7: no such run directory" in err and "seed=1" in err
+        assert exc.value.code == 1 and "seed=7: no such run directory" in err and "seed=1" in err
+        assert err.count("\n") == 1, err
         assert "Traceback" not in err
     run = outputs / "runs/smoke/sb3/algo=td3/her=True/strength=1.0/seed=1"
     with pytest.raises(SystemExit) as exc:
         replay_main([str(run), "--strength", "0.5"])
-    assert exc.value.code == 2 and "--replay-strength" in capsys.readouterr().err
+    assert exc.value.code == 1 and "--replay-strength" in capsys.readouterr().err

@@ -254,6 +254,45 @@ def test_evaluate_skips_a_bad_run_when_allowed(study: Study) -> None:
     assert not (out / "logs" / f"{TD3}.mcap").exists()
 
 
+# --- done.json ------------------------------------------------------------------------------------
+def test_a_flipped_byte_in_done_json_is_one_line_or_a_counted_skip(study: Study,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue's UnicodeDecodeError at stages/grid.py: one line naming the file (exit 1, the previous outputs
+    byte for byte); under --allow-bad-inputs the run is skipped with one line and counted in meta.json."""
+    done = study.run_dir(TD3) / layout.DONE_FILE
+    data = bytearray(done.read_bytes())
+    data[3] ^= 0xC0
+    done.write_bytes(bytes(data))
+    out = at(study.outputs, tables.EVAL_DIR)
+    before = snapshot(out)
+    with pytest.raises(SystemExit) as exc:
+        study.evaluate()
+    msg = str(exc.value.code)
+    assert msg.startswith(f"evaluate: {done}: not UTF-8 text") and "\n" not in msg and "--allow-bad-inputs" in msg
+    assert snapshot(out) == before and leftovers(out.parent) == []
+    capsys.readouterr()
+    study.evaluate("--allow-bad-inputs")
+    said = [line for line in capsys.readouterr().err.splitlines() if "done.json" in line]
+    assert said == [f"evaluate: skipping {done}: not UTF-8 text (byte 3): a damaged done.json (--allow-bad-inputs)"]
+    m = meta(out / "meta.json")
+    assert m["n_bad_inputs"] == 1 and m["evaluated_runs"] == 1 and m["expected_runs"] == 2 and not m["partial"]
+    assert (m["bad_inputs"][0]["run"], m["bad_inputs"][0]["file"]) == (TD3, done.as_posix())
+    assert set(pd.read_csv(out / "runs.csv")["algo"]) == {"ddpg"}
+    study.shrink("--allow-partial")  # --allow-partial alone: a missing run, as before
+    m = meta(at(study.outputs, tables.SHRINK_DIR) / "meta.json")
+    assert m["n_bad_inputs"] == 0 and m["partial"] and TD3 in m["missing_runs"][0]
+
+
+def test_done_json_values_the_row_needs_are_checked(study: Study) -> None:
+    """A done.json without the training cost the runs.csv row copies: a bad input naming it, not a KeyError."""
+    done = study.run_dir(TD3) / layout.DONE_FILE
+    record = json.loads(done.read_text())
+    del record["wall_s"]
+    done.write_text(json.dumps(record))
+    msg = assert_refused(study.evaluate, TD3, done, at(study.outputs, tables.EVAL_DIR))
+    assert "lacks wall_s" in msg and "KeyError" not in msg
+
+
 # --- the evaluation logs coactivation reads ---------------------------------------------------------
 @pytest.mark.parametrize("damage", ["truncated", "byte-flipped"])
 def test_coactivation_stops_on_a_damaged_log(study: Study, damage: str) -> None:

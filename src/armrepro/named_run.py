@@ -138,7 +138,7 @@ def _not_found(path: Path, tree: Path,
     near = layout.nearest_runs(tree, path, N_NEAREST)
     if not near:
         return f"{path}: no such run directory, and no runs at all under {tree}. Train it first ({train})."
-    return f"{path}: no such run directory; the nearest runs there are " + ", ".join(p.as_posix() for p in near)
+    return f"{path}: no such run directory; the nearest runs there are: " + ", ".join(p.as_posix() for p in near)
 
 
 def _short(err: Exception) -> str:
