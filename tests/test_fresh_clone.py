@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 pytestmark = [pytest.mark.skipif(shutil.which("git") is None or shutil.which("make") is None, reason="needs git, make"),
               pytest.mark.skipif(not (ROOT / ".git").exists(), reason="not a git checkout")]
+pytest.importorskip("dvc", reason="needs DVC (the pipeline extra of pyproject.toml)")
 ENV = {**os.environ, "DVC_NO_ANALYTICS": "1", "PATH": f"{BIN}:{os.environ['PATH']}"}
 
 

@@ -11,11 +11,9 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
-
-from armrepro.overrides import CliParser
 
 PARAMS_FILE = Path("params.yaml")
 
@@ -79,9 +77,15 @@ class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False, break_long_words=False)
 
 
-class StageParser(CliParser):
+class StageParser(argparse.ArgumentParser):
     """Argument parser of a stage: option defaults from ``params.yaml``, shown by ``--help``; its errors are one
-    line with exit status 1 and the closest option or choice (:class:`armrepro.overrides.CliParser`)."""
+    line with exit status 1 and the closest option or choice, as :class:`armrepro.overrides.CliParser`'s."""
+
+    def error(self, message: str) -> NoReturn:  # type: ignore[override]
+        """One line ``<prog>: error: ...`` and exit status 1 (imported here: the stages' DVC deps stay as listed)."""
+        from armrepro.overrides import explain_parse_error, fail
+
+        fail(self.prog, explain_parse_error(self, message))
 
     def __init__(self, prog: str, description: str, sources: Sequence[str],
                  argv: Sequence[str] | None = None) -> None:
