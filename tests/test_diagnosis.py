@@ -175,7 +175,7 @@ def test_hand_motion() -> None:
 
 # --- command line -----------------------------------------------------------------------------------------
 def test_cli_missing_directory_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
+    assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no such file or directory" in err[0]
 
@@ -190,7 +190,7 @@ def test_cli_refuses_a_run_that_is_not_ddpg_her(tmp_path: Path, capsys: pytest.C
     (run / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(compose_config(["algo=td3", "her=true"]))))
     (run / "done.json").write_text("{}")
     (run / "learning_curve.csv").write_text("step,fraction_success,mean_return\n0,0,0\n")
-    assert main([str(run), "--out", str(tmp_path / "o")]) == 2
+    assert main([str(run), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a DDPG-HER run (algo=td3" in err[0]
 
@@ -205,7 +205,7 @@ def test_cli_reports_a_missing_final_state(tmp_path: Path, capsys: pytest.Captur
     (run / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(compose_config(["algo=ddpg", "her=true"]))))
     (run / "done.json").write_text("{}")
     (run / "learning_curve.csv").write_text("step,fraction_success,mean_return\n0,0,0\n")
-    assert main([str(tmp_path), "--out", str(tmp_path / "o")]) == 2  # a condition dir: its seed=* children
+    assert main([str(tmp_path), "--out", str(tmp_path / "o")]) == 1  # a condition dir: its seed=* children
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no final_state/seed_state.pt (batched backend)" in err[0]
 

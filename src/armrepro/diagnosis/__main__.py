@@ -44,7 +44,9 @@ def _curves_arg(text: str) -> tuple[str, Path]:
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
     """The command line."""
-    ap = argparse.ArgumentParser(prog="python -m armrepro.diagnosis", description=__doc__.split("\n\n")[0],
+    from armrepro.cli.overrides import CliParser  # errors: one line, exit status 1, the closest option
+
+    ap = CliParser(prog="python -m armrepro.diagnosis", description=__doc__.split("\n\n")[0],
                                  epilog="example: python -m armrepro.diagnosis "
                                         "'outputs/runs/paper-reference/sb3/algo=ddpg/her=True/strength=1.0' --out diag")
     ap.add_argument("runs", nargs="+", help="run directories, condition directories or globs")
@@ -111,12 +113,12 @@ def run(argv: list[str] | None = None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: a bad input is one line on stderr and exit status 2."""
+    """Entry point: a bad input is one line on stderr and exit status 1 (the project's CLIs' convention)."""
     try:
         return run(argv)
     except DiagnosisInputError as err:
         print(f"diagnosis: {err}", file=sys.stderr)
-        return 2
+        return 1
 
 
 if __name__ == "__main__":
