@@ -51,6 +51,9 @@ sensitivity:             # the readings of the paper's open points, each trained
                          # "joint-damping=16@0.5,1.0" (quoted: a flow list splits at the comma; the baseline then covers every budget); [] = none
   combination: []       # readings trained together on the profile's whole grid (paper: 256 runs, 108 min on 2 cores measured), the
                          # candidate default, shown beside the main study; [] = none. Choose it from the readings study
+  alone: []              # readings trained at READING=SEEDS[@S1,S2] with no baseline of their own, judged against the
+                         # main study's runs of the same seeds: the paper-literal factorial's cells, e.g.
+                         # ["euler-single-step=16@0.5,1.0"] (quoted, as in `more`); [] = none
   root: outputs/sensitivity  # its runs (runs/<profile>/<backend>/...) and tables (<profile>/<backend>/...)
   main-outputs: outputs    # the main study's outputs root: a run it has trained with the same config and code
                            # (the baseline's seeds are its seeds 0 .. n-1) is copied, not trained again

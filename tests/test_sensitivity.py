@@ -394,3 +394,22 @@ def test_each_studys_budget_is_read_from_its_own_overrides() -> None:
     assert why.study_budget(["seed=range(0,8)", "strength=0.5,1.0"], [  # same seeds: one grid
         {"overrides": ["seed=range(0,8)", "strength=1.0"]}, {"overrides": ["seed=range(0,8)", "strength=0.5"]}]
     ) == "8 seeds at 50 %, 100 %"
+
+
+def test_readings_alone_get_their_budget_and_no_baseline(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--alone: the factorial's cells filled in without training a baseline beside them (the main study is theirs)."""
+    from armrepro.stages import sensitivity
+
+    alone = sensitivity.parse_more(["euler-single-step=16@0.5,1.0", "reward-entry=16"])
+    plan = {s.name: s.overrides for s in sensitivity.alone_studies(alone, [0.5])}
+    assert plan == {"euler-single-step": ("seed=range(0,16)", "strength=0.5,1.0", "reading=[euler-single-step]"),
+                    "reward-entry": ("seed=range(0,16)", "strength=0.5", "reading=[reward-entry]")}
+    assert "baseline" not in plan
+    with pytest.raises(SystemExit):  # one study per reading and stage run
+        sensitivity.main(["--n-seeds", "8", "--readings", "reward-entry", "--alone", "reward-entry=16",
+                          "--root", str(tmp_path)])
+    assert "in both --readings and --alone" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        sensitivity.main(["--n-seeds", "0", "--alone", "euler-single-step=0", "--root", str(tmp_path)])
+    assert "bad --alone budget" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # refused before anything is written

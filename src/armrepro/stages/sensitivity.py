@@ -1,7 +1,7 @@
 """Stage ``sensitivity``: every reading of the paper's open points trained and evaluated beside a baseline of the same budget.
 
     python -m armrepro.stages.sensitivity [--n-seeds 8] [--strengths 1.0] [--readings a b ...]
-        [--more a=16@0.5,1.0 ...] [--combination a b]
+        [--more a=16@0.5,1.0 ...] [--alone a=16@0.5,1.0 ...] [--combination a b]
     # defaults: params.yaml
 
 A *reading* (``conf/reading/``, docs/fidelity.md) is one way to read a sentence the paper leaves
@@ -24,6 +24,10 @@ with the same config hash and code fingerprint: the baseline's seeds are the mai
 0 .. n-1) is copied instead of trained again (:func:`adopt_runs`): a seed's result does not depend
 on the seeds trained beside it (tests/test_batched.py::test_seed_independent_of_batch).
 ``index.json`` (last) lists the studies, their tables and the cost.
+
+``--alone a=16@0.5,1.0`` trains reading ``a`` on that budget with no baseline beside it: the report judges
+every reading against the main study's runs of the same seeds, so a reading's cells can be filled in (the
+paper-literal factorial's, :mod:`armrepro.report.factorial`) without training the baseline again.
 
 ``--combination a b`` adds one more study: the readings a and b together on the profile's whole
 grid (every seed and strength: 256 runs on the paper profile), the candidate for a new default,
@@ -116,6 +120,16 @@ def studies(readings: Sequence[str], n_seeds: int, strengths: Sequence[float],
     base_strengths = list(dict.fromkeys(float(x) for b in [(0, tuple(strengths)), *budgets.values()] for x in b[1]))
     return [Study(BASELINE, _grid(base_seeds, base_strengths))] + [
         Study(r, (*_grid(*budgets[r]), f"reading=[{','.join(reading_parts(r))}]")) for r in names]
+
+
+def alone_studies(alone: dict[str, Budget], strengths: Sequence[float]) -> list[Study]:
+    """Readings trained on their own budget with no baseline of their own (``--alone``; strengths default to
+    ``strengths``): each is judged against the main study's runs of the same seeds, as every reading is in the
+    report (armrepro.report.effects), e.g. the cells of the paper-literal factorial (armrepro.report.factorial)."""
+    if not strengths and any(not ss for _, ss in alone.values()):
+        raise ValueError("need at least one strength")
+    return [Study(r, (*_grid(n, ss or tuple(strengths)), f"reading=[{','.join(reading_parts(r))}]"))
+            for r, (n, ss) in alone.items() if r != BASELINE]
 
 
 def reading_parts(name: str) -> list[str]:
@@ -234,13 +248,21 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_param("--more", nargs="*", help="larger budgets for some readings: READING=SEEDS[@S1,S2] (the baseline "
                  "covers them all)")
     ap.add_param("--combination", nargs="*", help="readings trained together on the profile's whole grid (none: off)")
+    ap.add_param("--alone", nargs="*", help="readings trained at READING=SEEDS[@S1,S2] with no baseline of their own "
+                 "(judged against the main study's runs of the same seeds)")
     ap.add_param("--root", help="sensitivity outputs root (runs and tables below it)")
     ap.add_param("--main-outputs", help="the main study's outputs root: its finished runs of the same config and "
                  "code are copied instead of retrained")
     a = ap.parse_args(argv)
     if a.n_seeds < 0 or a.jobs < 1 or any(not 0 < s <= 1 for s in a.strengths):
         ap.error("--n-seeds must be >= 0, --jobs >= 1 and every strength in (0, 1]")
-    _check_readings(ap, [*a.readings, *a.combination])
+    try:
+        alone = parse_more(a.alone)
+    except ValueError as exc:
+        ap.error(str(exc).replace("bad budget", "bad --alone budget"))
+    if a.n_seeds and (both := sorted(set(alone) & set(a.readings))):
+        ap.error(f"{', '.join(both)}: in both --readings and --alone (a reading is studied once per stage run)")
+    _check_readings(ap, [*a.readings, *a.combination, *alone])
     _check_combined(ap, sorted(dict.fromkeys(r for r in a.combination if r != BASELINE)))  # one study, together
     try:
         more = parse_more(a.more)
@@ -253,14 +275,15 @@ def main(argv: list[str] | None = None) -> None:
     # the DVC output exists even when nothing is trained (n-seeds 0, the quick default)
     write_meta(runs_root(a.root, a.profile) / a.backend / REQUEST_FILE,
                {"n_seeds": a.n_seeds, "strengths": list(a.strengths), "readings": list(a.readings),
-                "more": list(a.more), "combination": list(a.combination)})
+                "more": list(a.more), "combination": list(a.combination), "alone": list(a.alone)})
     combo = combination_study(a.combination)
-    if a.n_seeds == 0 and combo is None:
+    solo = alone_studies(alone, a.strengths)
+    if a.n_seeds == 0 and combo is None and not solo:
         write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": 0, "studies": [],
                                 "note": "sensitivity.n-seeds is 0: no sensitivity study (set it to 8 for one)"})
         print(f"sensitivity: off (n-seeds 0) -> {index_path}")
         return
-    plan = studies(a.readings, a.n_seeds, a.strengths, more) if a.n_seeds else []
+    plan = (studies(a.readings, a.n_seeds, a.strengths, more) if a.n_seeds else []) + solo
     grids = {st: _study_grid(a.root, a.profile, a.backend, st) for st in [*plan, *([combo] if combo else [])]}
     where = {st: study_root(a.root, a.profile, a.backend, study_variant(g)) for st, g in grids.items()}
     if combo is not None:
@@ -281,7 +304,8 @@ def main(argv: list[str] | None = None) -> None:
         entries.append({"name": st.name, "overrides": list(st.overrides), "combination": st is combo,
                         "study": where[st].as_posix(), "n_runs": len(grids[st])})
     write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
-                            "strengths": list(a.strengths), "more": list(a.more), "studies": entries,
+                            "strengths": list(a.strengths), "more": list(a.more), "alone": list(a.alone),
+                            "studies": entries,
                             "trained_runs": sum(len(g) for g in queue), "adopted_runs": len(adopted),
                             "train_wall_min": round(train_min, 1),
                             "stage_wall_min": round(timer.seconds / 60, 1)})
