@@ -20,6 +20,8 @@ stages:
       - conf
       - src/armrepro/__main__.py
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -47,6 +49,8 @@ stages:
       - conf
       - src/armrepro/__main__.py
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -76,6 +80,8 @@ stages:
       - outputs/runs/${profile}-reference
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -107,6 +113,8 @@ stages:
       - outputs/runs/${profile}/${backend}
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -135,6 +143,8 @@ stages:
       - outputs/runs/${profile}/${backend}
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -163,6 +173,8 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -190,6 +202,8 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -220,6 +234,8 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -250,6 +266,8 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -281,6 +299,8 @@ stages:
       - conf
       - src/armrepro/__main__.py
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -326,6 +346,8 @@ stages:
       - ${sensitivity.root}/${profile}/${backend}
       - conf
       - src/armrepro/config.py
+      - src/armrepro/study/__init__.py
+      - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py

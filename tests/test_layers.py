@@ -12,7 +12,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
     ("armrepro.task",),
     ("armrepro.config", "armrepro.algorithms",
-     "armrepro.cli",  # cli: the override check before Hydra runs, the primary config's defaults
+     "armrepro.cli", "armrepro.study.sweep",  # study.sweep: a sweep's jobs from its overrides (hydra only); cli: the override check before Hydra runs, the primary config's defaults
      "armrepro.validation"),  # validation: the checks added beside config.validate (not fingerprinted)
     ("armrepro.publish.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
      "armrepro.analysis.behaviour",  # behaviour: pure analysis of evaluation tables
@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
      "armrepro.controllers",  # export, replay, animation, named_run, output_guard: using a trained controller
      "armrepro.analysis",  # probes (a CLI); its behaviour module sits in the data-format layer
      "armrepro.demo",  # demo, joint_controller
+     "armrepro.study",  # study.plan: python -m armrepro --plan (its sweep module sits in the config layer)
      "armrepro.publish",  # publish (make publish); its tables and study_join sit in the data-format layer
      "armrepro.arm.__main__",  # the command that prints a composed config's arm: a CLI, not the model
      "armrepro"),

@@ -34,6 +34,8 @@ from omegaconf import DictConfig
 
 from armrepro.config import CONFIG_NAME, Backend, Config, normalize_overrides, to_config
 from armrepro.validation import check_bounds
+from armrepro.runs.jobs import configs_to_train
+from armrepro.study.sweep import hydra_flags
 
 #: exit status of a command that left runs to another process which had not finished them at its end
 HELD_ELSEWHERE = 3
@@ -76,19 +78,8 @@ def check_command_line(overrides: Sequence[str]) -> None:
     check_readings(overrides)
 
 
-def configs_to_train(c: Config, multirun: bool) -> list[Config]:
-    """The runs one job trains: its own seed alone, or in a batched sweep the condition's seeds.
-
-    A single run trains the seed it names (``seed=3``: seed 3 alone, K = 1 with the batched backend;
-    a seed's result does not depend on the seeds trained beside it). In a ``-m`` sweep with
-    ``backend=batched`` the seed=0 job trains seeds 0 .. profile.n_seeds-1 together and the other
-    seeds' jobs train nothing (empty list); with ``sb3`` every job trains its own seed.
-    """
-    from armrepro.runs.driver import condition_configs
-
-    if c.backend == Backend.batched and multirun:
-        return condition_configs(c) if c.seed == 0 else []
-    return [c]
+#: ``python -m armrepro --plan [-m] [overrides]``: print the runs and the estimated cost, train nothing
+PLAN_FLAG = "--plan"
 
 
 def precheck(args: Sequence[str]) -> str | None:
@@ -101,15 +92,13 @@ def precheck(args: Sequence[str]) -> str | None:
     ``armrepro.validation.check_bounds``). Flags that are not a
     training run (``--help``, ``--cfg``, ``--info``, another config) are left to Hydra.
     """
-    from hydra._internal.utils import get_args_parser
-
     from armrepro.cli.overrides import check_overrides, check_sweep_seeds, override_problem
     from armrepro.config import ConfigError
     from armrepro.validation.sweep import check_sweep, check_sweep_values
 
     try:
         with contextlib.redirect_stderr(io.StringIO()):
-            a = get_args_parser().parse_args(list(args))
+            a = hydra_flags(args)
     except SystemExit:  # a flag Hydra cannot parse: Hydra says so itself
         return None
     not_a_run = ("help", "hydra_help", "shell_completion", "config_path", "config_name", "config_dir",
@@ -142,10 +131,16 @@ def cli(argv: Sequence[str] | None = None) -> None:
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
     args = normalize_overrides(sys.argv[1:] if argv is None else argv)
+    plan_only = PLAN_FLAG in args
+    args = [a for a in args if a != PLAN_FLAG]
     problem = precheck(args)
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
         sys.exit(1)
+    if plan_only:  # the runs and their cost, nothing trained or written
+        from armrepro.study.plan import show
+
+        sys.exit(show(args))
     sys.argv = [sys.argv[0], *args]
     _show_schema_warning_once()
     reset_elsewhere()

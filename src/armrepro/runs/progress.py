@@ -47,14 +47,15 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from armrepro.runs import layout
+from armrepro.study.sweep import split_jobs
 
-BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+BASIC_SWEEPER = "BasicSweeper"  # the class name of Hydra's basic sweeper (``hydra.sweeper._target_``)
 PREFIX = "[armrepro] "
 #: Hydra's per-job listing of a sweep (``#24 : algo=td3 ...``), beside multirun.yaml in the sweep directory
 JOB_LIST_LOG = "multirun.log"
-#: The loggers that list a sweep's jobs: Hydra's basic launcher and the joblib and submitit plugins
-LAUNCHER_LOGGERS = ("hydra._internal.core_plugins.basic_launcher", "hydra_plugins.hydra_joblib_launcher._core",
-                    "hydra_plugins.hydra_submitit_launcher.submitit_launcher")
+#: The loggers that list a sweep's jobs besides the configured launcher's own module (Hydra's basic
+#: launcher logs from the module of ``hydra.launcher._target_``): the joblib and submitit plugins'
+LAUNCHER_LOGGERS = ("hydra_plugins.hydra_joblib_launcher._core", "hydra_plugins.hydra_submitit_launcher.submitit_launcher")
 PATH_LEVEL_KEYS = ("seed", "strength")  # plain values that change only a run's directory, not its variant
 
 
@@ -152,16 +153,12 @@ def submitit_log_hint(folder: str) -> str:
 # --- the sweep's jobs ---------------------------------------------------------------------------
 def sweep_job_overrides(cfg: DictConfig) -> list[list[str]] | None:
     """The override list of every job Hydra's basic sweeper launches for ``cfg``, in order (None for another sweeper)."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    if OmegaConf.select(cfg, "hydra.sweeper._target_") != BASIC_SWEEPER:
+    if str(OmegaConf.select(cfg, "hydra.sweeper._target_", default="")).rsplit(".", 1)[-1] != BASIC_SWEEPER:
         return None
     params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True) if cfg.hydra.sweeper.params else {}
     args = [f"{k}={v}" for k, v in (params or {}).items()]
     args += [str(o) for o in OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)]  # type: ignore[union-attr]
-    overrides = OverridesParser.create().parse_overrides(args)
-    return [job for batch in BasicSweeper.split_arguments(overrides, None) for job in batch]
+    return split_jobs(args)
 
 
 @dataclass
@@ -192,14 +189,18 @@ def _key_of(override: str) -> str:
     return override.split("=", 1)[0].lstrip("+~")
 
 
-def plan_jobs(job_overrides: Sequence[Sequence[str]]) -> list[JobPlan]:
-    """The :class:`JobPlan` of every job (one config composed per group of jobs differing only in seed / strength)."""
+def plan_jobs(job_overrides: Sequence[Sequence[str]], multirun: bool = True) -> list[JobPlan]:
+    """The :class:`JobPlan` of every job (one config composed per group of jobs differing only in seed / strength).
+
+    Each job trains what :func:`armrepro.runs.jobs.configs_to_train` says (``multirun``: the jobs of a ``-m`` sweep).
+    """
     from dataclasses import replace
 
     from armrepro.algorithms import condition_label
     from armrepro.config import Backend, compose_config
-    from armrepro.runs.driver import condition_configs, run_status
+    from armrepro.runs.driver import run_status
     from armrepro.runs.identity import config_hash, run_dir_of
+    from armrepro.runs.jobs import configs_to_train
     from armrepro.runs.schedule import job_cost
 
     composed: dict[tuple[str, ...], Any] = {}
@@ -213,11 +214,11 @@ def plan_jobs(job_overrides: Sequence[Sequence[str]]) -> list[JobPlan]:
         values = {_key_of(o): o.split("=", 1)[1] for o in ovs if _key_of(o) in PATH_LEVEL_KEYS}
         c = replace(c, seed=int(values.get("seed", c.seed)), strength=float(values.get("strength", c.strength)))
         cond = f"{condition_label(str(c.algo.name), bool(c.her.enabled))} s={c.strength:g}"
-        if c.backend == Backend.batched:
-            cfgs = condition_configs(c) if c.seed == 0 else []
+        cfgs = configs_to_train(c, multirun)
+        if c.backend == Backend.batched and multirun:
             label = f"{cond} K={len(cfgs)}" if cfgs else f"{cond} seed={c.seed} (in seed 0's batch)"
         else:
-            cfgs, label = [c], f"{cond} seed={c.seed}"
+            label = f"{cond} seed={c.seed}"
         plan = JobPlan(num, label, [run_dir_of(x) for x in cfgs], [config_hash(x) for x in cfgs],
                        int(c.profile.total_timesteps), float(job_cost(c)), condition=cond)
         for x, rd in zip(cfgs, plan.run_dirs):
@@ -275,6 +276,7 @@ class _JobListToLog(logging.Filter):
     def __init__(self, path: Path) -> None:
         super().__init__()
         self.path = path
+        self.loggers: tuple[str, ...] = ()  # the loggers it is attached to
 
     def filter(self, record: logging.LogRecord) -> bool:
         msg = record.getMessage()
@@ -357,7 +359,7 @@ class SweepProgress(Callback):
         state: dict[str, Any] = {"plans": plans, "t0": t0, "stop": stop, "stream": stream, "prior": prior,
                                  "last": None, "done_reported": set(), "runs_reported": set(), "n_parallel": 1,
                                  "closed": False, "last_eta_line": time.perf_counter(),
-                                 "filter": self._route_job_list(joblog)}
+                                 "filter": self._route_job_list(joblog, launcher.rpartition(".")[0])}
         self._parent_state = state
         if plans is not None:
             n_runs = sum(len(p.run_dirs) for p in plans)
@@ -376,14 +378,16 @@ class SweepProgress(Callback):
             state["sigint"] = signal.signal(signal.SIGINT, self._on_sigint)
 
     @staticmethod
-    def _route_job_list(path: Path) -> _JobListToLog:
-        """Send Hydra's per-job listing to ``path``: a filter on the launchers' loggers.
+    def _route_job_list(path: Path, launcher_module: str = "") -> _JobListToLog:
+        """Send Hydra's per-job listing to ``path``: a filter on the launchers' loggers (``launcher_module``: the
+        configured launcher's module, whose logger lists the jobs of Hydra's basic launcher).
 
         On the loggers, not on the root's handlers: a launcher configures Hydra's logging again
         (new handlers) before it lists the jobs.
         """
         flt = _JobListToLog(path)
-        for name in LAUNCHER_LOGGERS:
+        flt.loggers = (*LAUNCHER_LOGGERS, *([launcher_module] if launcher_module else []))
+        for name in flt.loggers:
             logging.getLogger(name).addFilter(flt)
         return flt
 
@@ -562,7 +566,7 @@ class SweepProgress(Callback):
             shutil.rmtree(self.markers, ignore_errors=True)
         flt = st.get("filter")
         if flt is not None:
-            for name in LAUNCHER_LOGGERS:
+            for name in getattr(flt, "loggers", LAUNCHER_LOGGERS):
                 logging.getLogger(name).removeFilter(flt)
 
     # job processes -------------------------------------------------------------------------------

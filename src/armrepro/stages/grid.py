@@ -1,7 +1,7 @@
 """The runs a profile's sweep asks for, and which of them are finished with the current config and code.
 
-The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/grid.yaml`` (this uses Hydra's
-internal sweeper API; hydra-core is pinned < 1.4), so a stage reports on exactly the runs the
+The grid is expanded the way Hydra's basic sweeper expands ``conf/sweep/grid.yaml``
+(:func:`armrepro.study.sweep.split_jobs`, the one expansion of a sweep), so a stage reports on exactly the runs the
 profile trains, in the directories the run driver puts them in (backend and variant included).
 A finished run whose config hash or code fingerprint differs from what the current code gives is
 *stale*: stages refuse it unless told to accept it. A run whose directory is locked
@@ -18,6 +18,7 @@ from armrepro.config import CONFIG_MODULE, VERSION_BASE, Config, normalize_overr
 from armrepro.runs import layout, lock
 from armrepro.runs.done_record import BadDoneFile, read_done
 from armrepro.runs.identity import config_hash, run_dir_of, run_key, stale_reason
+from armrepro.study.sweep import split_jobs
 
 
 @dataclass(frozen=True)
@@ -42,9 +43,7 @@ def expand_grid(profile: str, overrides: list[str] | None = None) -> list[GridRu
     ``env.target_radius=0.05``, ``backend=batched``, ``out_root=...``) applies to every run.
     """
     from hydra import compose, initialize_config_module
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
 
     base = [f"profile={profile}"]
     GlobalHydra.instance().clear()
@@ -58,8 +57,7 @@ def expand_grid(profile: str, overrides: list[str] | None = None) -> list[GridRu
                 params[k] = v
             else:
                 fixed.append(ov)
-        parsed = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
-        jobs = BasicSweeper.split_arguments(parsed, None)[0]
+        jobs = split_jobs([f"{k}={v}" for k, v in params.items()])
         by_condition: dict[tuple[str, ...], Config] = {}
         runs = []
         for job in jobs:

@@ -1,0 +1,68 @@
+"""A sweep's jobs from its override strings, and Hydra's own command-line flags, with Hydra's public API only.
+
+:func:`split_jobs` expands ``key=a,b`` and ``key=range(0,4)`` overrides into the cartesian product of jobs
+exactly as Hydra's basic sweeper does (a later override of a key replaces an earlier one; the order of
+the keys is their first appearance), so the CLI's plan, the progress line and the stages name the same
+runs as the jobs Hydra launches (``tests/test_study_plan.py`` checks it against the sweeper itself).
+:func:`hydra_flags` parses a command line as ``@hydra.main`` does: its flags, then the overrides.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from collections.abc import Sequence
+
+#: Hydra's command-line flags (hydra-core 1.3's ``@hydra.main``): (names, argparse keywords)
+HYDRA_FLAGS: tuple[tuple[tuple[str, ...], dict], ...] = (
+    (("--help", "-h"), {"action": "store_true"}),
+    (("--hydra-help",), {"action": "store_true"}),
+    (("--version",), {"action": "store_true"}),
+    (("--cfg", "-c"), {"choices": ["job", "hydra", "all"]}),
+    (("--resolve",), {"action": "store_true"}),
+    (("--package", "-p"), {}),
+    (("--run", "-r"), {"action": "store_true"}),
+    (("--multirun", "-m"), {"action": "store_true"}),
+    (("--shell-completion", "-sc"), {"action": "store_true"}),
+    (("--config-path", "-cp"), {}),
+    (("--config-name", "-cn"), {}),
+    (("--config-dir", "-cd"), {}),
+    (("--experimental-rerun",), {}),
+    (("--info", "-i"), {"const": "all", "nargs": "?",
+                        "choices": ["all", "config", "defaults", "defaults-tree", "plugins", "searchpath"]}),
+)
+
+
+def hydra_flags(argv: Sequence[str]) -> argparse.Namespace:
+    """``argv`` parsed as Hydra parses it: its flags (``multirun``, ``cfg``, ``info``, ...) and ``overrides``.
+
+    Raises SystemExit (argparse's) for a flag Hydra cannot parse either.
+    """
+    ap = argparse.ArgumentParser(add_help=False, prog="armrepro")
+    ap.add_argument("overrides", nargs="*")
+    for names, kwargs in HYDRA_FLAGS:
+        ap.add_argument(*names, **kwargs)
+    return ap.parse_args(list(argv))
+
+
+def split_jobs(overrides: Sequence[str]) -> list[list[str]]:
+    """Every job of a basic-sweeper sweep of ``overrides`` (``["seed=range(0,2)", "algo=ddpg,td3"]``), in launch order.
+
+    Each job is its list of ``key=value`` overrides. Only discrete sweeps (lists, ``range``, ``choice``)
+    are supported, as by Hydra's basic sweeper; an interval sweep raises ValueError.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    final: dict[str, list[str]] = {}
+    for o in OverridesParser.create().parse_overrides(list(overrides)):
+        key = o.get_key_element()
+        if o.is_sweep_override():
+            if not o.is_discrete_sweep():
+                raise ValueError(f"{key}: the basic sweeper sweeps lists, range() and choice(), not intervals")
+            final[key] = [f"{key}={v}" for v in o.sweep_string_iterator()]
+        else:
+            final[key] = [f"{key}={o.get_value_element_as_str()}"]
+    return [list(job) for job in itertools.product(*final.values())]
+
+
+__all__ = ["HYDRA_FLAGS", "hydra_flags", "split_jobs"]
