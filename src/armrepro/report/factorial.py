@@ -162,6 +162,46 @@ def default_rule(effs: Sequence[effects.Effect]) -> tuple[bool, list[str]]:
     return (bool(toward) and not stoppers, stoppers if toward else ["no row moved toward the paper"] + stoppers)
 
 
+@dataclass
+class Factorial:
+    """The factorial's cells, its rows and their Holm-adjusted tests, the restore verdicts and the default rule."""
+
+    cells: list[ReportInputs]  # CELL_NAMES order
+    rows: list[Interaction]
+    p_euler: list[float]  # Euler alone vs baseline (final success), Holm over the rows
+    p_both_euler: list[float]
+    p_both_base: list[float]
+    p_did_trained: list[float]
+    p_did_success: list[float]
+    verdicts: list[str]  # restore_verdict per row
+    pair_effects: list[effects.Effect]  # the pair against the main study (effects.reading_effects)
+    default_met: bool
+    default_stoppers: list[str]
+
+
+def compute(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_dir: Any) -> Factorial | str:
+    """The factorial of ``index``'s studies beside ``main``, or why there is none (a one-line reason)."""
+    found = find_cells(index)
+    both = found.get(frozenset(FACTORS))
+    if both is None:
+        return (f"Not trained: the pair `{EULER}` + `{ENTRY}` (the paper's text read literally) is trained by "
+                f"`sensitivity.combination: [{EULER}, {ENTRY}]` on the profile's whole grid.")
+    entries = [None, found.get(frozenset([EULER])), found.get(frozenset([ENTRY])), both]
+    missing = [CELL_NAMES[i] for i, e in enumerate(entries) if i and e is None]
+    if missing:
+        return f"Incomplete: no study of {', '.join(missing)} in the readings study."
+    cells = [main] + [load(study_dir(e, index)) for e in entries[1:]]
+    rows = interactions(cells)
+    p_eb = _holm([x.euler_vs_base[1] for x in rows])
+    p_be = _holm([x.both_vs_euler[1] for x in rows])
+    p_bb = _holm([x.both_vs_base[1] for x in rows])
+    effs = effects.reading_effects(main, cells[3])
+    met, stoppers = default_rule(effs)
+    return Factorial(cells, rows, p_eb, p_be, p_bb, _holm([x.did_trained[3] for x in rows]),
+                     _holm([x.did_success[3] for x in rows]),
+                     [restore_verdict(x, a, b, c) for x, a, b, c in zip(rows, p_eb, p_be, p_bb)], effs, met, stoppers)
+
+
 def section(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_dir: Any) -> list[str]:
     """Markdown lines of "The paper-literal model": the factorial's verdicts, Table I, findings and interaction.
 
@@ -170,27 +210,14 @@ def section(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_d
     from armrepro.report import findings
 
     out = ["### The paper-literal model: both literal readings, a 2 × 2 factorial", ""]
-    found = find_cells(index)
-    both = found.get(frozenset(FACTORS))
-    if both is None:
-        return out + [f"Not trained: the pair `{EULER}` + `{ENTRY}` (the paper's text read literally) is trained by "
-                      f"`sensitivity.combination: [{EULER}, {ENTRY}]` on the profile's whole grid.", ""]
-    entries = [None, found.get(frozenset([EULER])), found.get(frozenset([ENTRY])), both]
-    missing = [CELL_NAMES[i] for i, e in enumerate(entries) if i and e is None]
-    if missing:
-        return out + [f"Incomplete: no study of {', '.join(missing)} in the readings study.", ""]
-    cells = [main] + [load(study_dir(e, index)) for e in entries[1:]]
-    rows = interactions(cells)
+    fx = compute(main, index, load, study_dir)
+    if isinstance(fx, str):
+        return out + [fx, ""]
+    cells, rows, verdicts = fx.cells, fx.rows, fx.verdicts
+    p_eb, p_be, p_dt, p_ds = fx.p_euler, fx.p_both_euler, fx.p_did_trained, fx.p_did_success
+    combo_effects, met, stoppers = fx.pair_effects, fx.default_met, fx.default_stoppers
     budgets = [f"{len(c.eval_runs)} runs" for c in cells]
-    p_eb = _holm([x.euler_vs_base[1] for x in rows])
-    p_be = _holm([x.both_vs_euler[1] for x in rows])
-    p_bb = _holm([x.both_vs_base[1] for x in rows])
-    p_dt = _holm([x.did_trained[3] for x in rows])
-    p_ds = _holm([x.did_success[3] for x in rows])
-    verdicts = [restore_verdict(x, a, b, c) for x, a, b, c in zip(rows, p_eb, p_be, p_bb)]
     dh = [(x, v) for x, v in zip(rows, verdicts) if x.condition == "DDPG-HER"]
-    combo_effects = effects.reading_effects(main, cells[3])
-    met, stoppers = default_rule(combo_effects)
     n_inter = sum(1 for p in [*p_dt, *p_ds] if math.isfinite(p) and p < ALPHA)
     out += ["**Does the pair restore DDPG-HER, which the Euler step alone breaks?** "
             + "; ".join(f"at {pct(x.strength)}: **{v}** (Euler alone − baseline {num(x.euler_vs_base[0])}, Holm p "
@@ -234,5 +261,6 @@ def section(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_d
     return out
 
 
-__all__ = ["CELL_NAMES", "FACTORS", "Interaction", "default_rule", "did", "find_cells", "interactions",
+__all__ = ["CELL_NAMES", "FACTORS", "Factorial", "Interaction", "compute", "default_rule", "did", "find_cells",
+           "interactions",
            "restore_verdict", "section", "study_parts"]

@@ -20,6 +20,8 @@ README.md docs/fidelity.md`` after a publish). Keys:
   (:mod:`armrepro.report.effects`);
 * ``backend.<condition>.trained`` / ``.trained_p`` / ``.success_p`` / ``.n_ref`` — the backend comparison
   (:mod:`armrepro.report.backends`);
+* ``factorial.<condition>.<force>.restore`` / ``.n_seeds`` / ``.did_success`` / ``.did_trained``,
+  ``factorial.default`` — the paper-literal factorial (:mod:`armrepro.report.factorial`);
 * ``diagnosis.*`` — why DDPG-HER fails in some seeds, from ``<results>/ddpg_her_failure/``
   (:mod:`armrepro.diagnosis.facts`).
 """
@@ -111,6 +113,24 @@ def compute(results_dir: Path, keys: Iterable[str] | None = None) -> dict[str, s
         out |= {f"moves.{name}.toward": str(sum(e.move == effects.TOWARD for e in effs)),
                 f"moves.{name}.away": str(sum(e.move == effects.AWAY for e in effs)),
                 f"moves.{name}.tested": str(len(effs))}
+    if keys is None or any(k.startswith("factorial.") for k in keys):
+        out |= factorial_facts(main, index)
+    return out
+
+
+def factorial_facts(main: ReportInputs, index: dict | None) -> dict[str, str]:
+    """``factorial.<condition>.<force>.restore`` / ``.n_seeds`` / ``.did_success`` / ``.did_trained`` and
+    ``factorial.default`` (met / stopped) of the paper-literal factorial (:mod:`armrepro.report.factorial`)."""
+    from armrepro.report import factorial
+
+    fx = factorial.compute(main, index, why.load_study, why.study_dir)
+    if isinstance(fx, str):
+        return {}
+    out = {"factorial.default": "met" if fx.default_met else "stopped"}
+    for x, v in zip(fx.rows, fx.verdicts):
+        where = f"factorial.{x.condition}.{force_key(x.strength)}"
+        out |= {f"{where}.restore": v, f"{where}.n_seeds": str(x.n_seeds),
+                f"{where}.did_success": num(x.did_success[0]), f"{where}.did_trained": num(x.did_trained[0])}
     return out
 
 
