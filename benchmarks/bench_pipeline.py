@@ -394,6 +394,44 @@ def measure_roofs(reps: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def fresh_clone(repo: Path, target_s: float = 300.0) -> dict[str, float]:
+    """A newcomer's first report, timed: ``git clone`` of ``repo`` into a temp dir, ``make setup``, ``make run``.
+
+    Prints and returns the seconds of each part and the total against ``target_s`` (issue: five minutes,
+    setup included), then removes the clone. pip installs from its own cache and wheel folder as it would
+    for the user; the pipeline runs the committed params.yaml (the quick profile).
+    """
+    import shutil
+    import subprocess
+    import tempfile
+
+    root = Path(tempfile.mkdtemp(prefix="armrepro-fresh-"))
+    clone = root / "repo"
+    times: dict[str, float] = {}
+    try:
+        for part, cmd in (("clone", ["git", "clone", "--quiet", str(repo), str(clone)]),
+                          ("make setup", ["make", "-C", str(clone), "setup"]),
+                          ("make run", ["make", "-C", str(clone), "run"])):
+            t0 = time.perf_counter()
+            r = subprocess.run(cmd, capture_output=True, text=True, check=False,
+                               env={**os.environ, "DVC_NO_ANALYTICS": "1", "MPLBACKEND": "Agg"})
+            times[part] = time.perf_counter() - t0
+            if r.returncode != 0:
+                tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
+                raise SystemExit(f"fresh clone: {part} failed (exit {r.returncode}): " + " | ".join(tail))
+            print(f"  {part:<12}{times[part]:>8.1f} s", flush=True)
+        report = next((clone / "outputs").glob("*/*/report.md"), None)
+        if report is None:
+            raise SystemExit("fresh clone: make run wrote no outputs/<profile>/<backend>/report.md")
+        total = sum(times.values())
+        times["total"] = total
+        print(f"  {'total':<12}{total:>8.1f} s   target <= {target_s:.0f} s: {verdict(total <= target_s)}   "
+              f"(report: {report.relative_to(clone)})")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    return times
+
+
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -406,7 +444,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-reaches", type=int, default=10)
     ap.add_argument("--skip-paper", action="store_true", help="leave the paper projection out")
     ap.add_argument("--stage-seeds", type=int, default=4, help="smoke seeds per algorithm for the stage timing")
+    ap.add_argument("--fresh-clone", action="store_true",
+                    help="only time a newcomer's first report: clone this repository, make setup, make run")
     a = ap.parse_args(argv)
+    if a.fresh_clone:
+        print(f"machine: {bs.cpu_model()}, {os.cpu_count()} cores, load average {load_avg()} at the start; "
+              f"commit {git_commit()}\nfresh clone: git clone, make setup, make run (quick profile)")
+        fresh_clone(Path(__file__).resolve().parents[1])
+        return
 
     import torch
 
