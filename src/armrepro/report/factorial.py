@@ -240,10 +240,12 @@ def section(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_d
     body = [[pct(x.strength), x.condition, *x.success,
              f"{num(x.did_trained[0])} {interval(*x.did_trained[1:3])}, p {pval(pt)}",
              f"{num(x.did_success[0])} {interval(*x.did_success[1:3])}, p {pval(ps)}", v]
-            for x, pt, ps, v in zip(rows, p_dt, p_ds, verdicts)]
+            for x, pt, ps, v in zip(rows, p_dt, p_ds, [v if x.condition in results.HER_CONDITIONS else "—"
+                                                       for x, v in zip(rows, verdicts)])]
     out += ["Median final success per cell; the interaction (both − Euler alone) − (entry − baseline) of the fraction "
-            "trained and of the mean final success over shared seeds, 95 % bootstrap interval, Holm p; and whether "
-            "the pair restores what the Euler step alone breaks:", "",
+            "trained and of the mean final success over shared seeds, 95 % bootstrap interval, Holm p; and, for the HER "
+            "conditions (where the paper's controllers learn), whether the pair restores what the Euler step alone "
+            "breaks:", "",
             markdown(["force", "condition", *CELL_NAMES, "interaction, trained", "interaction, final success",
                       "the pair"], body, compact=True), ""]
     keys = [k for k, *_ in findings.SPECS]
