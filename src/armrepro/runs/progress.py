@@ -566,7 +566,7 @@ class SweepProgress(Callback):
             shutil.rmtree(self.markers, ignore_errors=True)
         flt = st.get("filter")
         if flt is not None:
-            for name in getattr(flt, "loggers", LAUNCHER_LOGGERS):
+            for name in flt.loggers:
                 logging.getLogger(name).removeFilter(flt)
 
     # job processes -------------------------------------------------------------------------------

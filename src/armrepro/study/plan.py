@@ -15,8 +15,9 @@ from typing import TextIO
 from armrepro.study.sweep import hydra_flags, split_jobs
 
 
-def job_overrides(args: Sequence[str]) -> tuple[list[list[str]], str, int]:
-    """(the jobs' override lists, the backend, the launcher's worker count) of the command line ``args``."""
+def job_overrides(args: Sequence[str]) -> tuple[list[list[str]], str, int, bool]:
+    """(the jobs' override lists, the backend, the launcher's worker count, whether it is a ``-m`` sweep) of the
+    command line ``args``."""
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -32,20 +33,21 @@ def job_overrides(args: Sequence[str]) -> tuple[list[list[str]], str, int]:
     with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):
         cfg = compose(CONFIG_NAME, overrides=fixed, return_hydra_config=True)
     backend = str(cfg.backend)
-    workers = int(OmegaConf.select(cfg, "hydra.launcher.n_jobs", default=1) or 1) if a.multirun else 1
     if not a.multirun:
-        return [[o for o in overrides if not o.startswith("hydra")]], backend, 1
+        return [[o for o in overrides if not o.startswith("hydra")]], backend, 1, False
+    workers = int(OmegaConf.select(cfg, "hydra.launcher.n_jobs", default=1) or 1)
     params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True) or {}
     jobs = split_jobs([f"{k}={v}" for k, v in params.items()] + overrides)  # type: ignore[union-attr]
-    return [[o for o in job if not o.split("=", 1)[0].lstrip("+~").startswith("hydra")] for job in jobs], backend, workers
+    keep = [[o for o in job if not o.split("=", 1)[0].lstrip("+~").startswith("hydra")] for job in jobs]
+    return keep, backend, workers, True
 
 
 def show(args: Sequence[str], stream: TextIO = sys.stdout) -> int:
     """Print the plan of ``args`` (one line per job that trains, then the totals and the estimate); exit status."""
     from armrepro.runs.progress import estimate_seconds, format_duration, plan_jobs
 
-    jobs, backend, workers = job_overrides(args)
-    plans = plan_jobs(jobs, multirun=bool(hydra_flags(args).multirun))
+    jobs, backend, workers, multirun = job_overrides(args)
+    plans = plan_jobs(jobs, multirun=multirun)
     n_runs = sum(len(p.run_dirs) for p in plans)
     n_done = sum(sum(p.skipped) for p in plans)
     for p in plans:
