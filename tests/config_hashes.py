@@ -25,7 +25,7 @@ READINGS = ("baseline", "shared-hparams", "action-noise", "reward-replace", "rew
 
 def collect() -> dict[str, dict[str, list[str]]]:
     """{"profile/backend/reading": {"algo/her/strength": [config hash, run dir]}} of seed 0."""
-    from armrepro.stages.grid import expand_grid
+    from armrepro.study.expand import expand_grid
 
     out: dict[str, dict[str, list[str]]] = {}
     for profile in PROFILES:

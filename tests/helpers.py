@@ -279,3 +279,14 @@ def copy_project(dst: Path, params: dict[str, Any]) -> Path:
         subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
     return dst
 
+
+
+# --- study plans ---------------------------------------------------------------------------------------------
+def write_study_plan(outputs: str | Path, profile: str, backend: str, *overrides: str) -> Path:
+    """Write the plan of the study of ``overrides`` under the outputs root ``outputs`` (what its sweep writes
+    before it trains, ``python -m armrepro --write-plan``), for runs a test trained by the driver; its path."""
+    from armrepro.stages.common import grid_overrides
+    from armrepro.study.expand import build_plan
+    from armrepro.study.store import write_plan
+
+    return write_plan(build_plan(profile, grid_overrides(outputs, profile, backend, list(overrides))))

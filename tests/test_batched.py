@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -501,13 +502,13 @@ def test_evaluation_from_a_given_start_keeps_the_seeded_targets() -> None:
 
 @pytest.mark.parametrize("backend", ["batched", "sb3"])
 def test_eval_from_training_starts_each_evaluation_at_the_training_arm(tmp_path: Path, backend: str) -> None:
-    from armrepro.stages.grid import GridRun
+    from armrepro.study.spec import RunSpec
     from armrepro.stages.inputs import start_state
 
     cfg = smoke("algo=td3", "her=true", f"out_root={tmp_path}", f"backend={backend}", "reading=eval-from-training")
     rd = layout.run_dir(tmp_path, run_key(cfg))
     train_condition([cfg], [rd])
-    x_end = start_state(GridRun(run_key(cfg), cfg, config_hash(cfg), rd))  # the training arm at the end
+    x_end = start_state(dataclasses.replace(RunSpec.of(cfg), run_dir=rd))  # the training arm at the end
     log = read_reach_log(rd / layout.EVAL_LOG_FILE)
     first = log.steps[(log.steps["reach"] == 0) & (log.steps["step"] == 0)].iloc[0]
     np.testing.assert_allclose([first["q1"], first["q2"]], x_end[:2], rtol=0, atol=1e-6)  # logged as float32

@@ -20,6 +20,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.rl",),
     ("armrepro.batched",),
     ("armrepro.runs",),
+    ("armrepro.study.spec", "armrepro.study.expand", "armrepro.study.store"),  # the study plan: its record, the
+    # one expansion of a sweep that builds it, and plan.json (above runs: a run's identity is runs.identity's)
     ("armrepro.report",
      "armrepro.diagnosis"),  # diagnosis: measurements on finished runs' final state (issue 34); report quotes it
     ("armrepro.stages",),

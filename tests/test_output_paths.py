@@ -11,7 +11,7 @@ import pytest
 from armrepro.cli.overrides import path_override, quote_value
 from armrepro.config import compose_config
 from armrepro.stages.common import grid_overrides, runs_root
-from armrepro.stages.grid import expand_grid
+from armrepro.study.expand import expand_grid
 
 REPO = Path(__file__).resolve().parents[1]
 #: directory names that Hydra's override grammar would parse unquoted

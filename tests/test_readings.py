@@ -119,8 +119,7 @@ def test_stages_take_readings_as_one_override() -> None:
 
 
 def test_a_readings_study_is_named_by_its_readings_though_some_runs_are_the_baselines() -> None:
-    from armrepro.stages.common import study_variant
-    from armrepro.stages.grid import expand_grid
+    from armrepro.study.expand import expand_grid, study_variant
 
     grid = expand_grid("smoke", ["reading=[shared-hparams]"])
     assert {variant_of(r.config).name for r in grid} == {None, "reading=shared-hparams"}  # TD3: the baseline's

@@ -14,12 +14,14 @@ from armrepro.__main__ import cli
 from armrepro.cli.overrides import path_override
 from armrepro.runs import layout
 from armrepro.runs.done_record import BadDoneFile, read_done
-from armrepro.stages.grid import GridRun, expand_grid, split_finished
+from armrepro.stages.grid import split_finished
+from armrepro.study.expand import expand_grid
+from armrepro.study.spec import RunSpec
 from armrepro.stages.inputs import BadInputError, check_final_state, load_checked_controller
 
 
 @pytest.fixture()
-def copied(smoke_her_runs: dict[str, Path], tmp_path: Path) -> tuple[Path, GridRun]:
+def copied(smoke_her_runs: dict[str, Path], tmp_path: Path) -> tuple[Path, RunSpec]:
     """The DDPG-HER smoke run copied into this test's ``outputs/runs`` tree, and its grid entry there."""
     src = smoke_her_runs["ddpg"]
     dst = tmp_path / "outputs" / src.relative_to(src.parents[6])
@@ -47,7 +49,7 @@ def _flip_byte(path: Path, at: int) -> None:
     (lambda p: p.write_text("[1, 2]"), ("not a run record",)),
 ], ids=["flipped byte", "empty object", "negative steps", "fraction 7", "cut", "a list"])
 def test_a_bad_done_json_makes_its_run_missing_with_the_reason(  # type: ignore[no-untyped-def]
-        copied: tuple[Path, GridRun], damage, words) -> None:
+        copied: tuple[Path, RunSpec], damage, words) -> None:
     run_dir, run = copied
     assert split_finished([run]).finished == [run]
     path = run_dir / layout.DONE_FILE
@@ -62,7 +64,7 @@ def test_a_bad_done_json_makes_its_run_missing_with_the_reason(  # type: ignore[
     assert [(r, why) for r, why in st.bad_done] == [(run, str(err.value))]  # a bad input, the file named
 
 
-def test_a_bad_done_json_stops_a_stage_in_one_line_or_is_a_counted_skip(copied: tuple[Path, GridRun],
+def test_a_bad_done_json_stops_a_stage_in_one_line_or_is_a_counted_skip(copied: tuple[Path, RunSpec],
                                                                          capsys: pytest.CaptureFixture[str]) -> None:
     """Without a flag: one line naming the file, exit 1. --allow-bad-inputs: skipped, one line, counted as a bad
     input. --allow-partial alone: a missing run (as before)."""
@@ -92,7 +94,7 @@ TAG = "!!python/object/apply:os.system ['touch planted']"
 
 
 @pytest.mark.timeout(300)
-def test_a_planted_config_yaml_is_one_line_in_export_and_replay(copied: tuple[Path, GridRun], tmp_path: Path,
+def test_a_planted_config_yaml_is_one_line_in_export_and_replay(copied: tuple[Path, RunSpec], tmp_path: Path,
                                                                 capsys: pytest.CaptureFixture[str],
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     from armrepro.controllers.export import main as export_main
@@ -113,7 +115,7 @@ def test_a_planted_config_yaml_is_one_line_in_export_and_replay(copied: tuple[Pa
     assert not (tmp_path / "planted").exists() and not (tmp_path / "r").exists() and not (tmp_path / "x.onnx").exists()
 
 
-def test_a_cut_config_yaml_is_reported_as_the_config_not_the_model(copied: tuple[Path, GridRun]) -> None:
+def test_a_cut_config_yaml_is_reported_as_the_config_not_the_model(copied: tuple[Path, RunSpec]) -> None:
     run_dir, run = copied
     cfg = run_dir / layout.CONFIG_FILE
     cfg.write_text(cfg.read_text()[:400])
@@ -130,7 +132,7 @@ class _Planted:
 
 
 @pytest.mark.parametrize("damage", ["cut", "planted", "dev-zero"])
-def test_a_damaged_end_state_is_one_bad_input_naming_the_file(copied: tuple[Path, GridRun], damage: str,
+def test_a_damaged_end_state_is_one_bad_input_naming_the_file(copied: tuple[Path, RunSpec], damage: str,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     run_dir, run = copied
     check_final_state(run)  # the trained run's state reads
@@ -187,7 +189,7 @@ def _declare_size(zip_path: Path, entry: str, size: int) -> None:
     raise AssertionError(f"{entry} not in {zip_path}")
 
 
-def test_a_policy_that_inflates_beyond_its_cap_is_refused_before_decompression(copied: tuple[Path, GridRun]) -> None:
+def test_a_policy_that_inflates_beyond_its_cap_is_refused_before_decompression(copied: tuple[Path, RunSpec]) -> None:
     import tracemalloc
 
     from armrepro.model_zip import POLICY_MAX_BYTES, ControllerLoadError, read_model_zip
@@ -209,7 +211,7 @@ def test_a_policy_that_inflates_beyond_its_cap_is_refused_before_decompression(c
 
 
 @pytest.mark.parametrize("name", [layout.DONE_FILE, layout.MODEL_FILE, layout.CONFIG_FILE])
-def test_a_received_file_linked_to_dev_zero_is_refused_unread(copied: tuple[Path, GridRun], name: str) -> None:
+def test_a_received_file_linked_to_dev_zero_is_refused_unread(copied: tuple[Path, RunSpec], name: str) -> None:
     from armrepro.model_zip import ControllerLoadError, read_model_zip
     from armrepro.runs.config_file import RunConfigError, read_run_config
 
@@ -224,7 +226,7 @@ def test_a_received_file_linked_to_dev_zero_is_refused_unread(copied: tuple[Path
         reader(path)
 
 
-def test_an_oversized_done_json_or_config_is_refused_unread(copied: tuple[Path, GridRun]) -> None:
+def test_an_oversized_done_json_or_config_is_refused_unread(copied: tuple[Path, RunSpec]) -> None:
     from armrepro.runs.config_file import RunConfigError, read_run_config
 
     run_dir, run = copied
@@ -240,7 +242,7 @@ def test_an_oversized_done_json_or_config_is_refused_unread(copied: tuple[Path, 
 
 
 @pytest.mark.timeout(300)
-def test_export_and_replay_describe_a_run_with_a_damaged_done_json(copied: tuple[Path, GridRun], tmp_path: Path,
+def test_export_and_replay_describe_a_run_with_a_damaged_done_json(copied: tuple[Path, RunSpec], tmp_path: Path,
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     """They only describe the run from done.json: a damaged one is described as unfinished, not a traceback."""
     pytest.importorskip("onnxruntime")
@@ -271,7 +273,7 @@ def _claim_chunk_size(path: Path, size: int) -> None:
     raise AssertionError(f"{path}: no chunk record")
 
 
-def test_an_mcap_log_is_read_only_as_a_bounded_regular_file(copied: tuple[Path, GridRun],
+def test_an_mcap_log_is_read_only_as_a_bounded_regular_file(copied: tuple[Path, RunSpec],
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     from armrepro.logs import scan as mcap_scan
     from armrepro.logs.complete import IncompleteLogError, read_complete_log

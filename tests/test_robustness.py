@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from helpers import smoke
+from helpers import smoke, write_study_plan
 
 from armrepro.arm import ArmParams, hand_point
 from armrepro.config import env_kwargs
@@ -182,6 +182,7 @@ def smoke_study(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     params["evaluate"]["n-reaches"] = 4
     params["robustness"].update({"n-sequences": 3, "n-reaches": 4})
     (base / "params.yaml").write_text(yaml.safe_dump(params))
+    write_study_plan(base / "outputs", "smoke", "batched", *GRID[3::2])  # its sweep's plan (GRID's overrides)
     return base / "outputs", base / "params.yaml"
 
 

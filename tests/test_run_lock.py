@@ -22,7 +22,7 @@ from typing import Any
 import pandas as pd
 import pytest
 import torch as th
-from helpers import curve_without_timing, smoke, train_smoke_run
+from helpers import curve_without_timing, smoke, train_smoke_run, write_study_plan
 
 from armrepro.runs import layout, load_controller, lock, progress
 from armrepro.runs.artifacts import CHECKPOINT_COMPLETE
@@ -133,10 +133,12 @@ def test_without_flock_the_record_is_the_lock(tmp_path: Path, monkeypatch: pytes
 # --- readers: stages, publish, the sweep summary --------------------------------------------------
 def test_stages_refuse_a_locked_run_naming_it(tmp_path: Path) -> None:
     from armrepro.stages.common import runs_root, select_runs
-    from armrepro.stages.grid import GridRun, split_finished
+    from armrepro.stages.grid import split_finished
+    from armrepro.study.spec import RunSpec
 
     cfg = smoke(f"out_root={runs_root(tmp_path, 'smoke').as_posix()}", "backend=batched")
-    run = GridRun.of(cfg)
+    run = RunSpec.of(cfg)
+    write_study_plan(tmp_path, "smoke", "batched")
     with lock.acquire(run.run_dir):
         st = split_finished([run])
         assert st.locked and not st.missing and f"pid {os.getpid()}" in st.locked[0][1]

@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch as th
-from helpers import REPO, curve_without_timing, smoke
+from helpers import REPO, curve_without_timing, smoke, write_study_plan
 
 from armrepro.batched.trainer import CHECKPOINT_FILE, BatchedTrainer
 from armrepro.controllers.export import export_actor, random_observations
@@ -101,6 +101,7 @@ def planted(smoke_her_runs: dict[str, Path], tmp_path_factory: pytest.TempPathFa
         plant(run / layout.MODEL_FILE, marker)
         out[kind] = (run, marker)
         out[f"{kind}_outputs"] = root / kind
+        write_study_plan(root / kind, "smoke", "sb3")
     return out
 
 

@@ -12,8 +12,8 @@ import pytest
 from armrepro.report import claims, stats, why
 from armrepro.report.why import Cell, StudyResult
 from armrepro.stages import extra_training as xt
-from armrepro.stages.grid import GridRun
-from armrepro.stages.sensitivity import BASELINE, studies, training_queue
+from armrepro.study.spec import RunSpec
+from armrepro.stages.sensitivity import BASELINE, studies, study_plans, training_queue
 
 
 def test_studies_baseline_first_each_reading_over_the_same_grid() -> None:
@@ -52,7 +52,7 @@ def test_a_larger_budget_for_one_reading_and_the_baseline_covers_it() -> None:
 
 def test_queue_trains_a_run_shared_by_studies_once_costliest_first(tmp_path: Path) -> None:
     plan = studies(["shared-hparams"], 2, [1.0])
-    queue = training_queue("smoke", "batched", tmp_path, plan)
+    queue = training_queue(list(study_plans(tmp_path, "smoke", "batched", plan).values()))
     dirs = [g[0].run_dir.parent.relative_to(tmp_path / "runs" / "smoke" / "batched").as_posix() for g in queue]
     # shared-hparams changes only DDPG (it gives DDPG TD3's values): its TD3 runs are the baseline's
     assert sorted(dirs) == sorted([f"algo={a}/her={h}/strength=1.0" for a in ("ddpg", "td3") for h in (False, True)]
@@ -64,7 +64,7 @@ def test_queue_trains_a_run_shared_by_studies_once_costliest_first(tmp_path: Pat
     first.run_dir.mkdir(parents=True)
     done = {"config_hash": first.config_hash, "code_fingerprint": _fingerprint()}
     (first.run_dir / "done.json").write_text(__import__("json").dumps(done))
-    again = training_queue("smoke", "batched", tmp_path, plan)
+    again = training_queue(list(study_plans(tmp_path, "smoke", "batched", plan).values()))
     assert sum(len(g) for g in again) == sum(len(g) for g in queue) - 1
 
 
@@ -102,13 +102,13 @@ def test_the_baseline_adopts_the_main_studys_finished_runs_of_the_same_config_an
     main_runs = {r.run_dir.relative_to(main / "runs"): r for st in plan[:1] for r in _grid(main, st)}
     # the main study's own grid (the sweep's every seed) gives its seeds 0 .. n-1 the baseline's config hash
     from armrepro.stages.common import grid_overrides
-    from armrepro.stages.grid import expand_grid
+    from armrepro.study.expand import expand_grid
 
     whole = {r.run_dir.relative_to(main / "runs"): r.config_hash
              for r in expand_grid("smoke", grid_overrides(main, "smoke", "batched", []))}
     assert len(whole) > len(main_runs) and all(whole[k] == r.config_hash for k, r in main_runs.items())
 
-    def finish(run: GridRun, chash: str, fp: str, marker: str) -> None:
+    def finish(run: RunSpec, chash: str, fp: str, marker: str) -> None:
         run.run_dir.mkdir(parents=True, exist_ok=True)
         (run.run_dir / "done.json").write_text(json.dumps({"config_hash": chash, "code_fingerprint": fp}))
         (run.run_dir / "model.zip").write_text(marker)
@@ -136,16 +136,14 @@ def test_the_baseline_adopts_the_main_studys_finished_runs_of_the_same_config_an
     assert not by_rel[other_cfg].run_dir.exists() and not by_rel[other_code].run_dir.exists()
     assert not list((sens / "runs").rglob("*.adopting"))
     # adopted runs are finished for the queue (only the others are trained), and a second call adopts nothing
-    queued = {r.run_dir for g in training_queue("smoke", "batched", sens, plan) for r in g}
+    queued = {r.run_dir for g in training_queue(list(study_plans(sens, "smoke", "batched", plan).values())) for r in g}
     assert not queued & {r.run_dir for r in adopted} and len(queued) == len(runs) - 3
     assert adopt_runs(runs, sens, main, "smoke") == []
     assert adopt_runs(runs, sens, tmp_path / "absent", "smoke") == []
 
 
-def _grid(root: Path, st) -> list[GridRun]:  # noqa: ANN001
-    from armrepro.stages.sensitivity import _study_grid
-
-    return _study_grid(root, "smoke", "batched", st)
+def _grid(root: Path, st) -> list[RunSpec]:  # noqa: ANN001
+    return list(study_plans(root, "smoke", "batched", [st])[st].runs)
 
 
 def _fingerprint() -> str:
@@ -257,9 +255,9 @@ def test_extra_training_classes_and_pick() -> None:
 
 
 def test_extra_dir_mirrors_the_run_under_the_extra_root() -> None:
-    from armrepro.stages.grid import expand_grid
+    from armrepro.study.expand import expand_grid
 
-    run: GridRun = expand_grid("smoke", ["backend=batched", "out_root=outputs/runs/smoke", "seed=1",
+    run: RunSpec = expand_grid("smoke", ["backend=batched", "out_root=outputs/runs/smoke", "seed=1",
                                          "algo=td3", "her=true", "strength=1.0"])[0]
     assert xt.extra_dir(run, "smoke") == Path("outputs/runs/smoke-extra/batched/algo=td3/her=True/strength=1.0/seed=1")
 

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 import torch as th
 import yaml
-from helpers import REPO, smoke, train_smoke_run
+from helpers import REPO, smoke, train_smoke_run, write_study_plan
 
 from armrepro.batched.evaluation import run_reaches_batched
 from armrepro.config import env_kwargs
@@ -24,7 +24,7 @@ from armrepro.runs.schedule import eval_seed
 from armrepro.stages import evaluate, shrink_target
 from armrepro.stages.batch_eval import ExactActors, group_key, group_runs
 from armrepro.stages.batch_shrink import run_reaches_radii
-from armrepro.stages.grid import expand_grid
+from armrepro.study.expand import expand_grid
 from armrepro.task import ArmReachEnv
 
 #: output biases that make the untrained actors hold a posture, so that some reaches succeed
@@ -133,6 +133,7 @@ def smoke_study(smoke_her_runs: dict[str, Path], tmp_path_factory: pytest.TempPa
     params["evaluate"]["n-reaches"] = 4
     params["shrink_target"].update({"n-reaches": 3, "radii": [0.075, 0.025]})
     (base / "params.yaml").write_text(yaml.safe_dump(params))
+    write_study_plan(outputs, "smoke", "sb3", *GRID[1::2])  # its sweep's plan (GRID's overrides)
     return outputs, base / "params.yaml"
 
 

@@ -19,14 +19,14 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from helpers import figure_links, write_eval_log
+from helpers import figure_links, write_eval_log, write_study_plan
 
 from armrepro.logs import recover
 from armrepro.logs.complete import IncompleteLogError, read_complete_log
 from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.stages import coactivation, evaluate, report, shrink_target
-from armrepro.stages.grid import expand_grid
+from armrepro.study.expand import expand_grid
 from armrepro.stages.inputs import BadInputError, read_curve
 from armrepro.stages.staging import OLD_TAG, TMP_TAG, staged
 
@@ -137,6 +137,7 @@ def evaluated(smoke_her_runs: dict[str, Path], tmp_path_factory: pytest.TempPath
     s = Study(base / "outputs", write_params(base / "params.yaml"))
     for rd in smoke_her_runs.values():
         shutil.copytree(rd, s.outputs / "runs" / "smoke" / rd.relative_to(rd.parents[4]))
+    write_study_plan(s.outputs, "smoke", "sb3", *GRID[1::2])  # its sweep's plan (GRID's overrides)
     s.evaluate()
     s.shrink()
     pretend_successful(s.outputs)

@@ -10,13 +10,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import write_study_plan
 
 from armrepro.arm import MUSCLE_NAMES
 from armrepro.runs import layout
 from armrepro.runs.evaluation import run_reaches, run_reaches_batch
 from armrepro.stages import coactivation
-from armrepro.stages.common import select_runs, study_root, study_variant
-from armrepro.stages.grid import expand_grid, split_finished
+from armrepro.stages.common import select_runs, study_root
+from armrepro.stages.grid import split_finished
+from armrepro.study.expand import expand_grid, study_variant
 from armrepro.task import ArmReachEnv, EnvConf
 
 
@@ -55,6 +57,9 @@ def test_missing_and_stale_runs_are_named(tmp_path):
     (d / layout.DONE_FILE).write_text(json.dumps({"config_hash": runs[0].config_hash,
                                                   "code_fingerprint": code_fingerprint()["id"]}))
     assert split_finished(runs).finished == [runs[0]]
+    with pytest.raises(SystemExit, match="no study plan there.*--write-plan -m profile=smoke backend=sb3 out_root="):
+        select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate")  # what the stage reads: the plan
+    write_study_plan(tmp_path, "smoke", "sb3")
     with pytest.raises(SystemExit, match="algo=ddpg/her=False/strength=0.5/seed=0"):
         select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate")
 
@@ -65,6 +70,7 @@ def test_stages_refuse_stale_runs_unless_told(tmp_path):
         r.run_dir.mkdir(parents=True)
         (r.run_dir / layout.DONE_FILE).write_text(json.dumps({"config_hash": r.config_hash,
                                                               "code_fingerprint": "old"}))
+    write_study_plan(tmp_path, "smoke", "sb3")
     with pytest.raises(SystemExit, match="16 of 16 runs .* are stale"):
         select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate")
     sel = select_runs("smoke", tmp_path, allow_partial=False, stage="evaluate", keep_stale=True)

@@ -10,6 +10,9 @@
 Each job trains into ``outputs/runs/<profile>/<backend>[/<variant>]/algo=…/her=…/strength=…/seed=…``
 (see ``armrepro.runs.layout``); a finished job with the same config and code is skipped, a crashed
 one resumes from its last checkpoint, a stale one (other code) is retrained unless keep_stale=true.
+A sweep (``-m``) first writes its plan, every run it asks for with its config, directory and job, to
+``<out_root>/<backend>/plan.json`` (``plans/<digest>.json`` for a sweep with other overrides;
+``armrepro.study``), which the stages read; ``--write-plan`` writes it and trains nothing.
 Each run is locked while a job trains it (``armrepro.runs.locked``): a run another process holds is
 skipped and said so, and the command exits with status 3 (:data:`HELD_ELSEWHERE`) when such a run is
 still unfinished at its end.
@@ -80,6 +83,8 @@ def check_command_line(overrides: Sequence[str]) -> None:
 
 #: ``python -m armrepro --plan [-m] [overrides]``: print the runs and the estimated cost, train nothing
 PLAN_FLAG = "--plan"
+#: ``python -m armrepro --write-plan -m [overrides]``: write the sweep's plan.json (as every sweep does), train nothing
+WRITE_PLAN_FLAG = "--write-plan"
 
 
 def precheck(args: Sequence[str]) -> str | None:
@@ -131,8 +136,8 @@ def cli(argv: Sequence[str] | None = None) -> None:
     # her=true,false on the command line: Hydra would parse a bare true/false as a bool, but a
     # config-group choice must be a string (see armrepro.config.normalize_overrides)
     args = normalize_overrides(sys.argv[1:] if argv is None else argv)
-    plan_only = PLAN_FLAG in args
-    args = [a for a in args if a != PLAN_FLAG]
+    plan_only, write_only = PLAN_FLAG in args, WRITE_PLAN_FLAG in args
+    args = [a for a in args if a not in (PLAN_FLAG, WRITE_PLAN_FLAG)]
     problem = precheck(args)
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
@@ -141,6 +146,10 @@ def cli(argv: Sequence[str] | None = None) -> None:
         from armrepro.study.plan import show
 
         sys.exit(show(args))
+    if write_only or _is_sweep_run(args):
+        _write_plan(args, strict=write_only)
+        if write_only:
+            sys.exit(0)
     sys.argv = [sys.argv[0], *args]
     _show_schema_warning_once()
     reset_elsewhere()
@@ -158,6 +167,38 @@ def cli(argv: Sequence[str] | None = None) -> None:
               f"{seeds}{' ...' if len(held) > 20 else ''}; rerun this command once they end (finished runs "
               f"are skipped)", file=sys.stderr)
         sys.exit(HELD_ELSEWHERE)
+
+
+def _is_sweep_run(args: Sequence[str]) -> bool:
+    """True when ``args`` trains a ``-m`` sweep (not ``--cfg``, ``--info``, ``--help`` or another config)."""
+    a = hydra_flags(args)
+    others = ("help", "hydra_help", "shell_completion", "config_path", "config_name", "config_dir",
+              "experimental_rerun", "cfg", "info", "version")
+    return bool(a.multirun) and not any(getattr(a, name, None) for name in others)
+
+
+def _write_plan(args: Sequence[str], strict: bool) -> None:
+    """Write the sweep's plan.json before it trains (``armrepro.study.plan.write_sweep_plan``).
+
+    ``strict`` (``--write-plan``): a sweep that has no plan ends with one ``error:`` line (exit 1) and
+    the plan's path is printed; otherwise the sweep trains without one, saying why on one line (a job
+    whose config is rejected fails on its own, as without a plan).
+    """
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from armrepro.study.plan import write_sweep_plan
+
+    try:
+        path = write_sweep_plan(args)
+    except (ValueError, HydraException, OmegaConfBaseException) as err:  # ConfigError is a ValueError
+        if strict:
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(1)
+        print(f"[armrepro] no plan.json written for this sweep: {err}", file=sys.stderr)
+        return
+    if strict:
+        print(path)
 
 
 def _show_schema_warning_once() -> None:

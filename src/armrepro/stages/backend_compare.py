@@ -17,15 +17,14 @@ from __future__ import annotations
 
 import sys
 
-from armrepro.cli.overrides import path_override
 from armrepro.publish import tables
 from armrepro.runs.identity import code_fingerprint, library_versions
-from armrepro.stages.common import (Timer, at, inside, parser, run_frame, skip_bad_done, study_of, write_csv,
-                                    write_meta)
+from armrepro.stages.common import (Timer, at, inside, parser, run_frame, skip_bad_done, study_of, study_plan,
+                                    write_csv, write_meta)
 from armrepro.stages.evaluate import evaluate_runs
-from armrepro.stages.grid import expand_grid, split_finished
+from armrepro.stages.grid import split_finished
 from armrepro.stages.staging import staged
-from armrepro.stages.train_reference import add_reference_args, read_request, reference_root
+from armrepro.stages.train_reference import add_reference_args, read_request, reference_overrides, reference_root
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -41,17 +40,16 @@ def main(argv: list[str] | None = None) -> None:
     timer = Timer()
     root = reference_root(a.outputs, a.profile)
     grid = []
-    if a.n_seeds > 0:
-        grid = expand_grid(a.profile, [f"algo={','.join(sorted(a.algos))}", "her=true",
-                                       f"strength={a.strength}", f"seed=range(0,{a.n_seeds})",
-                                       f"backend={a.backend}", path_override("out_root", root), *a.override])
+    if a.n_seeds > 0:  # the comparison's plan, written by the train-reference stage
+        ref = reference_overrides(a.algos, a.strength, a.n_seeds, a.override)
+        grid = list(study_plan(a.outputs, a.profile, a.backend, ref, "backend-compare", out_root=root).runs)
     st = split_finished(grid)
     bad_done = skip_bad_done("backend-compare", st, a.allow_partial, a.allow_bad_inputs)  # a damaged done.json
     finished = st.finished + ([r for r, _ in st.stale] if a.keep_stale else [])
     missing = st.missing + st.locked + ([] if a.keep_stale else st.stale)
     for r, why in st.locked:  # being trained now: never read, left out like a missing run
         print(f"backend-compare: {r.key.relpath}: {why}; left out", file=sys.stderr)
-    study = study_of(a)
+    study = study_of(a, "backend-compare")
     with staged(at(tables.COMPARE_DIR, study)) as (out,):
         results, bad = evaluate_runs("backend-compare", finished, out, tables.COMPARE_DIR,
                                      tables.COMPARE_LOGS, a.n_reaches, a.radius, a.jobs, a.allow_bad_inputs)

@@ -22,11 +22,11 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import note_skipped, split_bad, stop_on_bad_input
+from armrepro.study.spec import RunSpec
 
 
-def group_key(run: GridRun, radius: float | None = None) -> str | None:
+def group_key(run: RunSpec, radius: float | None = None) -> str | None:
     """What a run's evaluation depends on besides its seed (env kwargs at ``radius`` [m], actor spec).
 
     None when the batched path cannot evaluate the run (its algorithm has no batched actor): such a
@@ -44,7 +44,7 @@ def group_key(run: GridRun, radius: float | None = None) -> str | None:
     return repr((kw, spec.net_arch, spec.obs_clip, spec.obs_dim, spec.act_dim))
 
 
-def group_runs(runs: Sequence[GridRun], key: Callable[[GridRun], str | None]) -> list[list[int]]:
+def group_runs(runs: Sequence[RunSpec], key: Callable[[RunSpec], str | None]) -> list[list[int]]:
     """Indices into ``runs`` grouped by ``key`` (groups in order of first appearance; None: alone)."""
     groups: dict[str, list[int]] = {}
     out: list[list[int]] = []

@@ -14,7 +14,9 @@ only when the stage succeeds. A truncated or damaged log stops the stage, naming
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -22,7 +24,8 @@ from armrepro.analysis.behaviour import LABELS, BehaviourRule, summarise
 from armrepro.arm.params import ArmParams
 from armrepro.publish import tables
 from armrepro.runs.layout import RunKey
-from armrepro.stages.common import Timer, at, inside, log_stage_parser, run_frame, study_of, write_csv, write_meta
+from armrepro.stages.common import (Timer, at, inside, log_stage_parser, run_frame, run_keys, study_of,
+                                    study_plan, write_csv, write_meta)
 from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,
                                     stop_on_bad_input)
 from armrepro.stages.staging import staged
@@ -31,11 +34,12 @@ GROUP = ["algo", "her", "strength", "condition"]
 
 
 def classify_runs(eval_runs: pd.DataFrame, outputs: str | Path, arm: ArmParams, rule: BehaviourRule,
-                  allow_bad: bool = False) -> tuple[pd.DataFrame, list[dict[str, str]]]:
-    """One row per run of ``eval_runs`` (BEHAV_RUN_COLUMNS) from its evaluation log, and the bad inputs."""
+                  keys: Sequence[RunKey], allow_bad: bool = False) -> tuple[pd.DataFrame, list[dict[str, str]]]:
+    """One row per run of ``eval_runs`` (BEHAV_RUN_COLUMNS) from its evaluation log, and the bad inputs;
+    ``keys`` are the rows' runs (``stages.common.run_keys``: the plan's)."""
     rows, bad = [], []
-    for row in eval_runs.itertuples(index=False):
-        run = RunKey(str(row.algo), bool(row.her), float(row.strength), int(row.seed)).relpath
+    for key, row in zip(keys, eval_runs.itertuples(index=False)):
+        run = key.relpath
         try:
             log = read_checked_log(run, Path(outputs) / str(row.mcap), int(row.n_reaches))
         except BadInputError as err:
@@ -57,6 +61,18 @@ def counts(runs: pd.DataFrame) -> pd.DataFrame:
     return run_frame(out, tables.BEHAV_COUNT_COLUMNS)
 
 
+def tables_only_config(a: Any) -> Any:
+    """The config of a study named by its tables alone (``--study``: no plan): the profile's, with the
+    overrides that are not sweeps (the arm does not depend on the seed)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from armrepro.config import compose_config, normalize_overrides
+
+    fixed = [o.input_line for o in OverridesParser.create().parse_overrides(normalize_overrides(a.override))
+             if not o.is_sweep_override()]
+    return compose_config([f"profile={a.profile}", f"backend={a.study_backend}", *fixed])
+
+
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = log_stage_parser("behaviour", __doc__, argv)
@@ -69,16 +85,18 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as e:
         ap.error(str(e))
     from armrepro.config import arm_params
-    from armrepro.stages.common import grid_overrides
-    from armrepro.stages.grid import expand_grid
 
-    # the joint limits of the study's arm (a run of its grid: overrides may sweep grid axes, e.g. seed=range(0,8))
-    arm = arm_params(expand_grid(a.profile, grid_overrides(a.outputs, a.profile, a.study_backend, a.override))[0].config)
     timer = Timer()
-    study = study_of(a)
-    eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "behaviour", "evaluate")
+    study = study_of(a, "behaviour")
+    table = at(tables.EVAL_RUNS, study)
+    eval_runs = read_stage_table(table, tables.EVAL_RUN_COLUMNS, "behaviour", "evaluate")
+    # the runs of the rows and the study's arm: the study's plan's (--study names a study by its tables alone:
+    # no plan, and the arm is the profile's with the overrides)
+    plan = None if a.study else study_plan(a.outputs, a.profile, a.study_backend, a.override, "behaviour")
+    arm = arm_params(plan.runs[0].config if plan and plan.runs else tables_only_config(a))
+    keys = run_keys(eval_runs, plan, table, "behaviour")
     with stop_on_bad_input("behaviour"):
-        runs, bad = classify_runs(eval_runs, study, arm, rule, a.allow_bad_inputs)
+        runs, bad = classify_runs(eval_runs, study, arm, rule, keys, a.allow_bad_inputs)
     note_skipped("behaviour", bad)
     with staged(at(tables.BEHAV_DIR, study)) as (out,):
         write_csv(runs, inside(out, tables.BEHAV_RUNS, tables.BEHAV_DIR))

@@ -17,6 +17,7 @@ run is left out and listed in ``meta.json``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,8 @@ import pandas as pd
 from armrepro.arm import MUSCLE_NAMES
 from armrepro.publish import tables
 from armrepro.runs.layout import RunKey
-from armrepro.stages.common import Timer, at, inside, log_stage_parser, run_frame, study_of, write_csv, write_meta
+from armrepro.stages.common import (Timer, at, inside, log_stage_parser, run_frame, run_keys, study_of,
+                                    study_plan, write_csv, write_meta)
 from armrepro.stages.inputs import (BadInputError, note_skipped, read_checked_log, read_stage_table, skipped,
                                     stop_on_bad_input)
 from armrepro.stages.staging import staged
@@ -34,18 +36,20 @@ GROUP = ["algo", "her", "strength", "condition"]
 N_BINS = 20
 
 
-def commands(eval_runs: pd.DataFrame, outputs: str | Path, min_success: float,
+def commands(eval_runs: pd.DataFrame, outputs: str | Path, min_success: float, keys: Sequence[RunKey],
              allow_bad: bool = False) -> tuple[pd.DataFrame, pd.DataFrame, list[dict[str, str]]]:
     """(selected runs, commanded excitations per time step with the run's group columns, bad inputs).
 
-    Each selected run's evaluation log must be complete, with the ``n_reaches`` reaches of its
-    row; otherwise :class:`BadInputError` names the run and the log, or, with ``allow_bad``, the run
-    is left out and listed in the third element.
+    ``keys`` are the runs of the rows of ``eval_runs`` (``stages.common.run_keys``: the plan's). Each
+    selected run's evaluation log must be complete, with the ``n_reaches`` reaches of its row;
+    otherwise :class:`BadInputError` names the run and the log, or, with ``allow_bad``, the run is
+    left out and listed in the third element.
     """
-    sel = eval_runs[eval_runs["fraction_success"] > min_success].copy()
+    chosen = (eval_runs["fraction_success"] > min_success).to_numpy()
+    sel = eval_runs[chosen].copy()
     frames, bad, used = [], [], []
-    for i, row in zip(sel.index, sel.itertuples(index=False)):
-        run = RunKey(str(row.algo), bool(row.her), float(row.strength), int(row.seed)).relpath
+    for i, key, row in zip(sel.index, [k for k, c in zip(keys, chosen) if c], sel.itertuples(index=False)):
+        run = key.relpath
         try:
             log = read_checked_log(run, Path(outputs) / str(row.mcap), int(row.n_reaches))
         except BadInputError as err:
@@ -118,11 +122,14 @@ def main(argv: list[str] | None = None) -> None:
     if not (0 <= a.low < a.high <= 1 and 0 <= a.active <= 1 and 0 <= a.min_success <= 1):
         ap.error("need 0 <= low < high <= 1 and active, min-success in [0, 1]")
     timer = Timer()
-    study = study_of(a)
-    eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "coactivation",
-                                 "evaluate")
+    study = study_of(a, "coactivation")
+    table = at(tables.EVAL_RUNS, study)
+    eval_runs = read_stage_table(table, tables.EVAL_RUN_COLUMNS, "coactivation", "evaluate")
+    # the runs of the rows: the study's plan's (--study names a study by its tables alone: no plan)
+    plan = None if a.study else study_plan(a.outputs, a.profile, a.study_backend, a.override, "coactivation")
+    keys = run_keys(eval_runs, plan, table, "coactivation")
     with stop_on_bad_input("coactivation"):
-        sel, cmds, bad = commands(eval_runs, study, a.min_success, a.allow_bad_inputs)
+        sel, cmds, bad = commands(eval_runs, study, a.min_success, keys, a.allow_bad_inputs)
     note_skipped("coactivation", bad)
     with staged(at(tables.COACT_DIR, study)) as (out,):
         write_csv(histograms(cmds), inside(out, tables.COACT_HIST, tables.COACT_DIR))

@@ -1,5 +1,5 @@
-"""What every pipeline stage shares: arguments, table locations under an outputs root, the
-check that the profile's runs are all there, metadata files, and a process pool over runs."""
+"""What every pipeline stage shares: arguments, table locations under an outputs root, the study's plan, the
+check that its runs are all there, metadata files, and a process pool over runs."""
 
 from __future__ import annotations
 
@@ -19,7 +19,9 @@ import pandas as pd
 from armrepro.config import Backend
 from armrepro.publish import tables
 from armrepro.stages.defaults import StageParser, profile_names
-from armrepro.stages.grid import GridRun, GridStatus, expand_grid, split_finished
+from armrepro.runs.layout import RunKey
+from armrepro.stages.grid import GridStatus, split_finished
+from armrepro.study.spec import PlanError, RunSpec, StudyPlan
 
 BACKENDS = tuple(b.value for b in Backend)
 
@@ -103,14 +105,15 @@ def log_stage_parser(name: str, doc: str, argv: Sequence[str] | None) -> StagePa
     return ap
 
 
-def study_of(a: argparse.Namespace) -> Path:
-    """The study root named by :func:`add_study_args` options (``outputs/<profile>/<backend>[/<variant>]``)."""
+def study_of(a: argparse.Namespace, stage: str) -> Path:
+    """The study root named by :func:`add_study_args` options (``outputs/<profile>/<backend>[/<variant>]``);
+    with overrides, the variant is the study plan's (:func:`study_plan`)."""
     if getattr(a, "study", None):
         return Path(a.study)
     if not a.override:
         return study_root(a.outputs, a.profile, a.study_backend)
-    grid = expand_grid(a.profile, grid_overrides(a.outputs, a.profile, a.study_backend, list(a.override)))
-    return study_root(a.outputs, a.profile, a.study_backend, study_variant(grid))
+    plan = study_plan(a.outputs, a.profile, a.study_backend, list(a.override), stage)
+    return study_root(a.outputs, a.profile, a.study_backend, plan.variant)
 
 
 def study_root(outputs: str | Path, profile: str, backend: str = "sb3", variant: str | None = None) -> Path:
@@ -119,21 +122,46 @@ def study_root(outputs: str | Path, profile: str, backend: str = "sb3", variant:
     return root / variant if variant else root
 
 
-def study_variant(runs: list[GridRun]) -> str | None:
-    """The variant name shared by the runs of a study (None: the profile's defaults)."""
-    from armrepro.runs.identity import variant_name, variant_of
+def study_plan(outputs: str | Path, profile: str, backend: str, overrides: Sequence[str], stage: str,
+               out_root: str | Path | None = None) -> StudyPlan:
+    """The plan of the study of ``overrides`` whose runs are under ``out_root`` (default: the profile's under the
+    outputs root, :func:`runs_root`), read by ``armrepro.study.store``; or exit 1 with one line naming the file
+    and the command that writes it."""
+    from armrepro.study.expand import study_overrides
+    from armrepro.study.store import load_plan
 
-    variants = [variant_of(r.config) for r in runs]
-    requested = sorted({name for r in runs for name, on in r.config.readings.items() if on} - {"baseline"})
-    if requested and all(v.name is None or v.readings and not v.extra for v in variants):
-        # a readings study: its runs live under the readings that change them (or are the baseline's)
-        return "reading=" + "+".join(requested)
-    names = sorted({v.name or "" for v in variants})
-    if names == [""]:
-        return None
-    if len(names) == 1:
-        return names[0]
-    return variant_name({"variants": names})
+    root = runs_root(outputs, profile) if out_root is None else Path(out_root)
+    try:
+        return load_plan(root, profile, backend, study_overrides(overrides))
+    except PlanError as err:
+        sys.exit(f"{stage}: {err}; {plan_hint(root, profile, backend, overrides)}")
+
+
+def plan_hint(out_root: Path, profile: str, backend: str, overrides: Sequence[str]) -> str:
+    """What writes a study's plan: its training sweep (or dvc repro), or ``--write-plan`` without training."""
+    from armrepro.cli.overrides import path_override
+
+    where = [] if out_root == runs_root(tables.OUTPUTS, profile) else [path_override("out_root", out_root)]
+    args = " ".join([f"profile={profile}", f"backend={backend}", *where, *overrides])
+    return (f"write it with python -m armrepro --write-plan -m {args} (or train the study: the same command "
+            "without --write-plan, or dvc repro)")
+
+
+def run_keys(frame: pd.DataFrame, plan: StudyPlan | None, table: str | Path, stage: str) -> list[RunKey]:
+    """The run of each row of a stage table: the plan's (exit 1 naming the table when a row's run is not in it),
+    or, for a study named by its tables alone (``--study``: no plan), the row's own coordinates."""
+    keys = []
+    for row in frame[["algo", "her", "strength", "seed"]].itertuples(index=False):
+        if plan is None:
+            keys.append(RunKey(str(row.algo), bool(row.her), float(row.strength), int(row.seed)))
+            continue
+        spec = plan.find(row.algo, row.her, row.strength, row.seed)
+        if spec is None:
+            sys.exit(f"{stage}: {table} lists run algo={row.algo}/her={row.her}/strength={row.strength}/"
+                     f"seed={row.seed}, which the study's plan does not have: the table is of another study; "
+                     "rerun the evaluate stage")
+        keys.append(spec.key)
+    return keys
 
 
 def at(path: Path, outputs: str | Path) -> Path:
@@ -162,7 +190,10 @@ def grid_overrides(outputs: str | Path, profile: str, backend: str, overrides: l
 def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: str, backend: str = "sb3",
                 overrides: list[str] | None = None, keep_stale: bool = False,
                 allow_bad_inputs: bool = False) -> "Selection":
-    """The runs a stage uses: the finished runs of the study's grid (stale ones only with ``keep_stale``).
+    """The runs a stage uses: the finished runs of the study's plan (stale ones only with ``keep_stale``).
+
+    The plan is the study's ``plan.json`` (:func:`study_plan`; missing, out of date or of another study:
+    exit 1 with one line naming the command that writes it).
 
     Exits naming the runs when some are being trained now (their directories are locked; with
     ``allow_partial`` they are left out), missing (unless ``allow_partial``) or stale (unless
@@ -171,13 +202,13 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
     ``allow_bad_inputs`` (skipped, said on one line, counted in :attr:`Selection.bad_inputs`) or
     ``allow_partial`` (left out as missing).
     """
-    grid = expand_grid(profile, grid_overrides(outputs, profile, backend, list(overrides or [])))
+    root = runs_root(outputs, profile) / backend
+    _need_runs_dir(stage, profile, backend, root)  # before the plan: there is none without this directory
+    plan = study_plan(outputs, profile, backend, list(overrides or []), stage)
+    grid = list(plan.runs)
+    root = grid[0].run_dir.parents[3] if grid else root
+    _need_runs_dir(stage, profile, backend, root)
     st = split_finished(grid)
-    root = grid[0].run_dir.parents[3] if grid else runs_root(outputs, profile)
-    if not root.is_dir():
-        sys.exit(f"{stage}: no runs of profile '{profile}' (backend {backend}) under {root}: that directory does "
-                 f"not exist; train them first (python -m armrepro -m profile={profile} backend={backend}, or "
-                 "dvc repro), or pass --outputs for another outputs root")
     bad_inputs = skip_bad_done(stage, st, allow_partial, allow_bad_inputs)
     locked = [f"{r.key.relpath}: {why}" for r, why in st.locked]
     missing = [f"{r.key.relpath}: {why}" for r, why in st.missing]
@@ -197,7 +228,15 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
     used.sort(key=lambda r: (r.key.algo, r.key.her, r.key.strength, r.key.seed))
     if not used:
         sys.exit(f"{stage}: no finished run of profile '{profile}' under {root}")
-    return Selection(used, missing, stale if keep_stale else [], study_variant(grid), bad_inputs)
+    return Selection(used, missing, stale if keep_stale else [], plan.variant, bad_inputs, plan)
+
+
+def _need_runs_dir(stage: str, profile: str, backend: str, root: Path) -> None:
+    """Exit with one line when the runs directory ``root`` does not exist."""
+    if not root.is_dir():
+        sys.exit(f"{stage}: no runs of profile '{profile}' (backend {backend}) under {root}: that directory does "
+                 f"not exist; train them first (python -m armrepro -m profile={profile} backend={backend}, or "
+                 "dvc repro), or pass --outputs for another outputs root")
 
 
 def skip_bad_done(stage: str, st: GridStatus, allow_partial: bool, allow_bad_inputs: bool) -> list[dict[str, str]]:
@@ -241,12 +280,13 @@ def _refuse_or_go_on(head: str, lines: list[str], allowed: bool, hint: str, goin
 class Selection:
     """The runs a stage uses, what it left out (missing) or accepted (stale), and the study's variant."""
 
-    runs: list[GridRun]
+    runs: list[RunSpec]
     missing: list[str]
     stale: list[str]
     variant: str | None
     #: runs skipped for a damaged done.json under --allow-bad-inputs (``BadInput.as_dict`` entries)
     bad_inputs: list[dict[str, str]] = field(default_factory=list)
+    plan: StudyPlan | None = None  # the study's plan the runs were selected from
 
     def study(self, outputs: str | Path, profile: str, backend: str) -> Path:
         """The study root of these runs (see :func:`study_root`)."""
@@ -262,7 +302,7 @@ def run_frame(rows: list[dict[str, Any]], columns: list[str]) -> pd.DataFrame:
     return df.reindex(columns=columns)
 
 
-def key_columns(run: GridRun) -> dict[str, Any]:
+def key_columns(run: RunSpec) -> dict[str, Any]:
     """The run-coordinate columns of every table."""
     k = run.key
     return {"algo": k.algo, "her": k.her, "strength": k.strength, "seed": k.seed, "condition": k.condition}

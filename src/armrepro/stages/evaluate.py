@@ -24,19 +24,19 @@ from armrepro.runs import layout
 from armrepro.runs.identity import code_fingerprint
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
-from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import (BadInputError, check_final_log, load_checked_controller, map_checked,
                                     read_checked_done, read_curve, skipped, stacked_starts, start_state)
 from armrepro.stages.staging import staged
+from armrepro.study.spec import RunSpec
 
 
-Item = tuple[GridRun, str, int, float, str, bool]
-GroupItem = tuple[list[GridRun], str, int, float, str, bool]
+Item = tuple[RunSpec, str, int, float, str, bool]
+GroupItem = tuple[list[RunSpec], str, int, float, str, bool]
 #: the done.json keys a run's row in runs.csv is made of (armrepro.runs.done_record checks their values)
 _DONE_KEYS = ("steps", "wall_s", "cpu_s", "peak_rss_mb")
 
 
-def _checked_inputs(run: GridRun) -> tuple[Any, Any]:
+def _checked_inputs(run: RunSpec) -> tuple[Any, Any]:
     """(learning curve, controller) of a run, checked (:mod:`armrepro.stages.inputs`); BadInputError if bad."""
     read_checked_done(run, _DONE_KEYS)  # what _result copies into runs.csv: checked before anything is evaluated
     curve = read_curve(run)
@@ -44,7 +44,7 @@ def _checked_inputs(run: GridRun) -> tuple[Any, Any]:
     return curve, load_checked_controller(run)
 
 
-def _open_log(run: GridRun, logs_dir: str, logs_rel: str, n_reaches: int, radius: float,
+def _open_log(run: RunSpec, logs_dir: str, logs_rel: str, n_reaches: int, radius: float,
               params: Any) -> tuple[Any, Path]:
     """(MCAP writer of the run's evaluation log, that log's path as the ``mcap`` column names it)."""
     from armrepro.logs import ReachLogWriter
@@ -62,7 +62,7 @@ def _open_log(run: GridRun, logs_dir: str, logs_rel: str, n_reaches: int, radius
     return writer, log_rel
 
 
-def _result(run: GridRun, curve: Any, reaches: Any, log_rel: Path) -> dict[str, Any]:
+def _result(run: RunSpec, curve: Any, reaches: Any, log_rel: Path) -> dict[str, Any]:
     """A run's reach rows, run row and learning-curve rows from its evaluated ``reaches``."""
     from armrepro.runs.evaluation import summarize
 
@@ -161,7 +161,7 @@ def evaluate_group(args: GroupItem) -> list[dict[str, Any]]:
     return [r for r in out if r is not None]
 
 
-def evaluate_runs(stage: str, runs: list[GridRun], out: Path, stage_dir: Path, logs: Path, n_reaches: int,
+def evaluate_runs(stage: str, runs: list[RunSpec], out: Path, stage_dir: Path, logs: Path, n_reaches: int,
                   radius: float, jobs: int, allow_bad: bool,
                   per_run: bool = False) -> tuple[list[dict[str, Any]], list[dict[str, str]]]:
     """Evaluate ``runs``: (results of the runs used, in order, bad inputs of the runs skipped).

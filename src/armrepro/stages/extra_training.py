@@ -25,13 +25,12 @@ from typing import Any
 import pandas as pd
 
 from armrepro.publish import tables
-from armrepro.runs.layout import RunKey
 from armrepro.stages.common import (Timer, at, inside, parser, run_frame, runs_root, select_runs, spawn_map,
                                     write_csv, write_meta)
-from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import (BadInputError, check_final_state, note_skipped, read_stage_table, skipped,
                                     stop_on_bad_input)
 from armrepro.stages.staging import staged
+from armrepro.study.spec import RunSpec
 
 EXTRA_SUFFIX = "-extra"
 REQUEST_FILE = "request.json"  # in the extra runs' root: what the stage was last asked for
@@ -52,14 +51,14 @@ def pick(eval_runs: pd.DataFrame, borderline_max: float, max_per_class: int) -> 
     return df.groupby(["algo", "her", "strength", "class"], sort=False).head(max_per_class).reset_index(drop=True)
 
 
-def extra_dir(run: GridRun, profile: str) -> Path:
+def extra_dir(run: RunSpec, profile: str) -> Path:
     """Where the extension of ``run`` lives: its path with ``outputs/runs/<profile>`` -> ``<profile>-extra``."""
     parts = list(run.run_dir.parts)
     i = len(parts) - 1 - parts[::-1].index(profile)  # the runs root's profile level
     return Path(*parts[:i], profile + EXTRA_SUFFIX, *parts[i + 1:])
 
 
-def extend_group(args: tuple[list[GridRun], list[str], int]) -> list[dict[str, Any]]:
+def extend_group(args: tuple[list[RunSpec], list[str], int]) -> list[dict[str, Any]]:
     """Train one condition's picked runs on (:func:`armrepro.runs.extension.extend_runs`)."""
     from armrepro.runs.extension import extend_runs
 
@@ -88,12 +87,13 @@ def main(argv: list[str] | None = None) -> None:
     eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "extra_training", "evaluate")
     classes = classify(eval_runs, a.borderline_max)
     picked = pick(eval_runs, a.borderline_max, a.max_per_class) if a.max_per_class else eval_runs.iloc[0:0]
-    by_key = {r.key: r for r in sel.runs}
-    groups: dict[Path, list[tuple[GridRun, str]]] = {}
+    assert sel.plan is not None
+    used = {r.run_dir for r in sel.runs}
+    groups: dict[Path, list[tuple[RunSpec, str]]] = {}
     bad: list[dict[str, str]] = []
     for row in picked.to_dict("records"):
-        run = by_key.get(RunKey(str(row["algo"]), bool(row["her"]), float(row["strength"]), int(row["seed"])))
-        if run is None:  # evaluated once, not a finished run now (skipped or missing above, and listed there)
+        run = sel.plan.find(row["algo"], row["her"], row["strength"], row["seed"])
+        if run is None or run.run_dir not in used:  # not a finished run now (skipped or missing above, listed there)
             continue
         try:  # in this process: a damaged end state is one message here, not a worker's traceback
             check_final_state(run)

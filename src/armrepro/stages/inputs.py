@@ -24,7 +24,7 @@ import pandas as pd
 
 from armrepro.publish import tables
 from armrepro.runs import layout
-from armrepro.stages.grid import GridRun
+from armrepro.study.spec import RunSpec
 
 T = TypeVar("T")
 
@@ -59,12 +59,12 @@ class BadInputError(Exception):
         return (BadInputError, (self.bad,))
 
 
-def _fail(run: GridRun | str, path: Path, reason: str) -> NoReturn:
+def _fail(run: RunSpec | str, path: Path, reason: str) -> NoReturn:
     name = run if isinstance(run, str) else run.key.relpath
     raise BadInputError(BadInput(name, Path(path).as_posix(), reason))
 
 
-def read_curve(run: GridRun) -> pd.DataFrame:
+def read_curve(run: RunSpec) -> pd.DataFrame:
     """A run's ``learning_curve.csv``, checked against ``tables.CURVE_COLUMNS`` and the run's config.
 
     The rows must be exactly the evaluation points of the run's profile (``eval_points``), each of
@@ -146,7 +146,7 @@ def _short(values: Sequence[Any], limit: int = 8) -> str:
     return f"[{', '.join(map(str, vals[:4]))}, ..., {', '.join(map(str, vals[-2:]))}] ({len(vals)} points)"
 
 
-def read_checked_done(run: GridRun, required: Sequence[str] = ()) -> dict[str, Any]:
+def read_checked_done(run: RunSpec, required: Sequence[str] = ()) -> dict[str, Any]:
     """The run's ``done.json`` (:func:`armrepro.runs.done_record.read_done`), with the ``required`` keys too;
     BadInputError naming the file if it is damaged, foreign, not a bounded regular file, or lacks one."""
     from armrepro.runs.done_record import BadDoneFile, read_done
@@ -164,7 +164,7 @@ def read_checked_done(run: GridRun, required: Sequence[str] = ()) -> dict[str, A
     return done
 
 
-def load_checked_controller(run: GridRun) -> Any:
+def load_checked_controller(run: RunSpec) -> Any:
     """The run's trained controller (``armrepro.runs.load_controller``); BadInputError if it cannot load.
 
     The run's config.yaml is read first, so a damaged config is reported as such, not as the model's fault.
@@ -183,7 +183,7 @@ def load_checked_controller(run: GridRun) -> Any:
         _fail(run, path, f"the controller cannot be loaded ({type(exc).__name__}: {str(exc).strip()[:300]})")
 
 
-def start_state(run: GridRun) -> np.ndarray | None:
+def start_state(run: RunSpec) -> np.ndarray | None:
     """Where the run's stage evaluations start: None (the seeded rest posture), or under
     ``evaluation.start=training`` the training arm's state at the end of training (10,), read from
     ``final_state/`` (weights-only / no-pickle loaders); BadInputError if it is missing or unreadable."""
@@ -201,7 +201,7 @@ def start_state(run: GridRun) -> np.ndarray | None:
         _fail(run, state, f"the end-of-training arm state cannot be read ({type(exc).__name__}: {str(exc)[:200]})")
 
 
-def check_final_state(run: GridRun) -> None:
+def check_final_state(run: RunSpec) -> None:
     """The run's ``final_state/`` (what extra training resumes from) is complete and every file of it reads
     with the weights-only / no-pickle loaders; BadInputError naming the file if not (truncated, planted)."""
     from armrepro.batched.trainer import CHECKPOINT_FILE
@@ -232,7 +232,7 @@ def stacked_starts(starts: Sequence[np.ndarray | None]) -> np.ndarray | None:
     return np.stack(list(starts))
 
 
-def read_checked_log(run: GridRun | str, path: Path, n_reaches: int | None = None) -> Any:
+def read_checked_log(run: RunSpec | str, path: Path, n_reaches: int | None = None) -> Any:
     """A complete MCAP reach log of a run (``n_reaches`` reaches, if given); BadInputError if it is not."""
     from armrepro.logs.complete import IncompleteLogError, read_complete_log
 
@@ -242,7 +242,7 @@ def read_checked_log(run: GridRun | str, path: Path, n_reaches: int | None = Non
         _fail(run, path, str(exc).removeprefix(f"{Path(path)}: "))
 
 
-def check_final_log(run: GridRun, curve: pd.DataFrame) -> None:
+def check_final_log(run: RunSpec, curve: pd.DataFrame) -> None:
     """The run's ``final_eval.mcap`` is complete and agrees with the last point of its learning curve."""
     path = run.run_dir / layout.EVAL_LOG_FILE
     log = read_checked_log(run, path, run.config.profile.n_eval_reaches)

@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.dpi < 20:
         ap.error("--dpi must be at least 20")
     try:
-        inp = load(study_of(a))
+        inp = load(study_of(a, "report"))
     except MissingInputError as exc:
         print(f"report: {exc}", file=sys.stderr)
         return EXIT_MISSING_TABLE

@@ -36,10 +36,10 @@ from armrepro.runs import layout
 from armrepro.runs.done_record import read_done
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
-from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import (BadInputError, load_checked_controller, read_curve, skipped, stacked_starts,
                                     start_state)
 from armrepro.stages.staging import staged
+from armrepro.study.spec import RunSpec
 
 #: SeedSequence tag of the robustness sequences (``[seed, SEQUENCE_TAG, j]``); not 0xE7A1 (eval_seed)
 #: nor 0xB1..0xB5 (batched training streams). A trailing 0 adds nothing to a SeedSequence's entropy,
@@ -50,7 +50,7 @@ AT_START_TOL = 1e-9
 GROUP = ["algo", "her", "strength", "condition"]
 KEYS = ["algo", "her", "strength", "seed"]
 
-GroupItem = tuple[list[GridRun], int, int, float, bool]
+GroupItem = tuple[list[RunSpec], int, int, float, bool]
 
 
 def sequence_seed(seed: int, sequence: int) -> int:
@@ -148,7 +148,7 @@ def evaluate_group(args: GroupItem) -> list[dict[str, Any]]:
     return [r for r in out if r is not None]
 
 
-def robustness_runs(runs: list[GridRun], n_seq: int, n_reaches: int, radius: float, jobs: int,
+def robustness_runs(runs: list[RunSpec], n_seq: int, n_reaches: int, radius: float, jobs: int,
                     allow_bad: bool) -> tuple[list[dict[str, Any]], list[dict[str, str]]]:
     """Every sequence for ``runs``, one condition per worker job: (results of the runs used, bad inputs)."""
     from armrepro.stages.batch_eval import group_key, group_runs, map_groups

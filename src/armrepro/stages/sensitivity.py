@@ -42,10 +42,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armrepro.stages.common import (Timer, grid_overrides, runs_root, spawn_map, study_root, study_variant,
-                                    write_meta)
+from armrepro.stages.common import Timer, grid_overrides, runs_root, spawn_map, study_root, write_meta
 from armrepro.stages.defaults import StageParser, group_names
-from armrepro.stages.grid import GridRun, expand_grid, split_finished
+from armrepro.stages.grid import split_finished
+from armrepro.study.spec import RunSpec, StudyPlan
 
 INDEX_FILE = "index.json"
 REQUEST_FILE = "request.json"  # in the runs' root: what the stage was last asked for
@@ -149,29 +149,34 @@ def combination_study(readings: Sequence[str]) -> Study | None:
     return Study(COMBINATION_PREFIX + "+".join(names), (f"reading=[{','.join(names)}]",))
 
 
-def training_queue(profile: str, backend: str, outputs: str | Path, plan: Sequence[Study]) -> list[list[GridRun]]:
-    """The unfinished runs of every study, one group per condition directory, costliest group first.
+def study_plans(root: str | Path, profile: str, backend: str, plan: Sequence[Study]) -> dict[Study, StudyPlan]:
+    """The plan of every study (``armrepro.study.expand.build_plan``: its runs under ``root``), in order."""
+    from armrepro.study.expand import build_plan
+
+    return {st: build_plan(profile, grid_overrides(root, profile, backend, list(st.overrides))) for st in plan}
+
+
+def training_queue(plans: Sequence[StudyPlan]) -> list[list[RunSpec]]:
+    """The unfinished runs of every study's plan, one group per condition directory, costliest group first.
 
     A run shared by several studies (a reading inactive for its condition) appears once.
     """
-    from armrepro.runs.schedule import training_cost
-
-    by_dir: dict[Path, GridRun] = {}
-    for st in plan:
-        for r in expand_grid(profile, grid_overrides(outputs, profile, backend, list(st.overrides))):
+    by_dir: dict[Path, RunSpec] = {}
+    for p in plans:
+        for r in p.runs:
             by_dir.setdefault(r.run_dir, r)
     status = split_finished(list(by_dir.values()))
     # a locked run is being trained by another process: queued, the driver's lock then skips it, saying so
     todo = [r for r, _ in status.missing] + [r for r, _ in status.stale] + [r for r, _ in status.locked]
-    groups: dict[Path, list[GridRun]] = {}
+    groups: dict[Path, list[RunSpec]] = {}
     for r in todo:
         # the seeds of one condition train together (batched) when they share everything but the seed
         groups.setdefault(r.run_dir.parent, []).append(r)
     out = [sorted(g, key=lambda r: r.key.seed) for g in groups.values()]
-    return sorted(out, key=lambda g: (-training_cost(g[0].config) * len(g), str(g[0].run_dir)))
+    return sorted(out, key=lambda g: (-g[0].cost * len(g), str(g[0].run_dir)))
 
 
-def adopt_runs(runs: Sequence[GridRun], root: str | Path, main_root: str | Path, profile: str) -> list[GridRun]:
+def adopt_runs(runs: Sequence[RunSpec], root: str | Path, main_root: str | Path, profile: str) -> list[RunSpec]:
     """Copy into ``root`` the runs of ``runs`` the main study under ``main_root`` has already trained; returns them.
 
     A run is adopted when it is not finished under ``root`` and the main study's run at the same
@@ -205,7 +210,7 @@ def adopt_runs(runs: Sequence[GridRun], root: str | Path, main_root: str | Path,
     return adopted
 
 
-def train_group(runs: Sequence[GridRun]) -> str:
+def train_group(runs: Sequence[RunSpec]) -> str:
     """Train (or resume) the runs of one condition with the run driver, under their run locks
     (``armrepro.runs.locked``: a run another process holds is skipped); returns the condition's directory."""
     from armrepro.runs.locked import train_locked
@@ -214,7 +219,7 @@ def train_group(runs: Sequence[GridRun]) -> str:
     return str(runs[0].run_dir.parent)
 
 
-def train_queue(queue: Sequence[Sequence[GridRun]], jobs: int) -> None:
+def train_queue(queue: Sequence[Sequence[RunSpec]], jobs: int) -> None:
     """Train the groups of ``queue`` over ``jobs`` worker processes (spawned: no state shared), in order."""
     if not queue:
         return
@@ -284,17 +289,21 @@ def main(argv: list[str] | None = None) -> None:
         print(f"sensitivity: off (n-seeds 0) -> {index_path}")
         return
     plan = (studies(a.readings, a.n_seeds, a.strengths, more) if a.n_seeds else []) + solo
-    grids = {st: _study_grid(a.root, a.profile, a.backend, st) for st in [*plan, *([combo] if combo else [])]}
-    where = {st: study_root(a.root, a.profile, a.backend, study_variant(g)) for st, g in grids.items()}
+    plans = study_plans(a.root, a.profile, a.backend, [*plan, *([combo] if combo else [])])
+    where = {st: study_root(a.root, a.profile, a.backend, p.variant) for st, p in plans.items()}
     if combo is not None:
         # a one-reading combination has that reading's study directory: its whole grid supersedes the subset
         plan = [st for st in plan if where[st] != where[combo]] + [combo]
-    unique = list({r.run_dir: r for st in plan for r in grids[st]}.values())
+    from armrepro.study.store import write_plan
+
+    for st in plan:  # one plan per study, beside its runs, before anything is trained: the stages below read it
+        write_plan(plans[st])
+    unique = list({r.run_dir: r for st in plan for r in plans[st].runs}.values())
     adopted = adopt_runs(unique, a.root, a.main_outputs, a.profile)
     if adopted:
         print(f"sensitivity: {len(adopted)} runs copied from the main study under {a.main_outputs} (same config "
               "and code), not retrained", file=sys.stderr)
-    queue = training_queue(a.profile, a.backend, a.root, plan)
+    queue = training_queue([plans[st] for st in plan])
     train_queue(queue, a.jobs)
     train_min = timer.seconds / 60
     common = ["--profile", a.profile, "--backend", a.backend, "--outputs", str(a.root), "--params", str(a.params)]
@@ -302,7 +311,7 @@ def main(argv: list[str] | None = None) -> None:
     for st in plan:
         evaluate_study(st, common, a.jobs)
         entries.append({"name": st.name, "overrides": list(st.overrides), "combination": st is combo,
-                        "study": where[st].as_posix(), "n_runs": len(grids[st])})
+                        "study": where[st].as_posix(), "n_runs": len(plans[st].runs)})
     write_meta(index_path, {"profile": a.profile, "backend": a.backend, "n_seeds": a.n_seeds,
                             "strengths": list(a.strengths), "more": list(a.more), "alone": list(a.alone),
                             "studies": entries,
@@ -313,13 +322,9 @@ def main(argv: list[str] | None = None) -> None:
           f"{timer.seconds / 60:.1f} min -> {index_path}")
 
 
-def _study_grid(root: str | Path, profile: str, backend: str, st: Study) -> list[GridRun]:
-    return expand_grid(profile, grid_overrides(root, profile, backend, list(st.overrides)))
-
-
 def _study_dir(root: str | Path, profile: str, backend: str, st: Study) -> Path:
-    """Where the tables of study ``st`` live (its runs' variant under the sensitivity root)."""
-    return study_root(root, profile, backend, study_variant(_study_grid(root, profile, backend, st)))
+    """Where the tables of study ``st`` live (its plan's variant under the sensitivity root)."""
+    return study_root(root, profile, backend, study_plans(root, profile, backend, [st])[st].variant)
 
 
 def _check_readings(ap: StageParser, readings: Sequence[str]) -> None:

@@ -19,17 +19,17 @@ from armrepro.config import env_kwargs
 from armrepro.publish import tables
 from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
                                     write_meta)
-from armrepro.stages.grid import GridRun
 from armrepro.stages.inputs import (BadInputError, load_checked_controller, map_checked, skipped, stacked_starts,
                                     start_state)
 from armrepro.stages.staging import staged
+from armrepro.study.spec import RunSpec
 
 
-Item = tuple[GridRun, int, tuple[float, ...], bool]
-GroupItem = tuple[list[GridRun], int, tuple[float, ...], bool]
+Item = tuple[RunSpec, int, tuple[float, ...], bool]
+GroupItem = tuple[list[RunSpec], int, tuple[float, ...], bool]
 
 
-def _rows(run: GridRun, df: Any) -> dict[str, Any]:
+def _rows(run: RunSpec, df: Any) -> dict[str, Any]:
     """Reach rows and one summary row per radius of a run from its ``run_reaches_batch`` table ``df``."""
     from armrepro.runs.evaluation import summarize
 
@@ -103,7 +103,7 @@ def shrink_group(args: GroupItem) -> list[dict[str, Any]]:
     return [r for r in out if r is not None]
 
 
-def shrink_runs(runs: list[GridRun], n_reaches: int, radii: tuple[float, ...], jobs: int, allow_bad: bool,
+def shrink_runs(runs: list[RunSpec], n_reaches: int, radii: tuple[float, ...], jobs: int, allow_bad: bool,
                 per_run: bool = False) -> tuple[list[dict[str, Any]], list[dict[str, str]]]:
     """Every radius [m] for ``runs``: (results of the runs used, in order, bad inputs of the runs skipped).
 
@@ -114,7 +114,7 @@ def shrink_runs(runs: list[GridRun], n_reaches: int, radii: tuple[float, ...], j
 
     if per_run:
         return map_checked("shrink-target", shrink_run, [(r, n_reaches, radii, allow_bad) for r in runs], jobs)
-    def key(run: GridRun) -> str | None:
+    def key(run: RunSpec) -> str | None:
         keys = [group_key(run, r) for r in radii]
         return None if None in keys else "|".join(k for k in keys if k is not None)
 

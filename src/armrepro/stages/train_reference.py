@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from armrepro.algorithms import ALGORITHMS
@@ -43,6 +44,12 @@ def sweep_command(profile: str, backend: str, algos: list[str], strength: float,
     return [sys.executable, "-m", "armrepro", "-m", f"profile={profile}", f"backend={backend}",
             f"algo={','.join(algos)}", "her=true", f"strength={strength}", f"seed={seeds}",
             path_override("out_root", out_root), f"hydra.launcher.n_jobs={jobs}"]
+
+
+def reference_overrides(algos: Sequence[str], strength: float, n_seeds: int, overrides: Sequence[str] = ()) -> list[str]:
+    """The overrides of the comparison's study: the HER conditions of ``algos`` at ``strength``, seeds 0 .. n-1."""
+    return [f"algo={','.join(sorted(algos))}", "her=true", f"strength={strength}", f"seed=range(0,{n_seeds})",
+            *overrides]
 
 
 def add_reference_args(ap: StageParser) -> None:
@@ -71,6 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.n_seeds == 0:
         print("train-reference: --n-seeds 0, no reference runs trained (set reference.n-seeds in params.yaml)")
         return 0
+    # the comparison's plan (seeds 0 .. n-1; a batched sweep is of seed 0, whose job trains them all)
+    from armrepro.study.expand import build_plan
+    from armrepro.study.store import write_plan
+
+    write_plan(build_plan(a.profile, [f"backend={a.backend}", path_override("out_root", root),
+                                      *reference_overrides(a.algos, a.strength, a.n_seeds)]))
     cmd = sweep_command(a.profile, a.backend, sorted(a.algos), a.strength, a.n_seeds, root, a.jobs)
     print("train-reference: " + " ".join(cmd[1:]), flush=True)
     return subprocess.call(cmd)

@@ -1,4 +1,5 @@
-"""``python -m armrepro --plan [-m] [overrides]``: the runs a command would train and their estimated cost, without training.
+"""``python -m armrepro --plan [-m] [overrides]``: the runs a command would train and their estimated cost, without
+training; and the plan.json a sweep writes before it trains (:func:`write_sweep_plan`, ``--write-plan``).
 
 The jobs come from the one expansion of a sweep (:func:`armrepro.study.sweep.split_jobs`, over the grid of
 ``conf/sweep/grid.yaml`` and the command line), and each job's runs, state and cost from the same plan
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TextIO
 
 from armrepro.study.sweep import hydra_flags, split_jobs
@@ -42,6 +44,30 @@ def job_overrides(args: Sequence[str]) -> tuple[list[list[str]], str, int, bool]
     return keep, backend, workers, True
 
 
+def write_sweep_plan(args: Sequence[str]) -> Path:
+    """Write the study plan of the ``-m`` sweep ``args`` (``armrepro.study.expand.build_plan``, then
+    ``armrepro.study.store.write_plan``: atomically, beside the runs); returns its path.
+
+    ValueError when ``args`` is not a sweep of one profile, backend and out_root; ``ConfigError``
+    when a job's config is one training rejects.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from armrepro.config import normalize_overrides
+    from armrepro.study.expand import PLACE_KEYS, build_plan
+    from armrepro.study.store import write_plan
+
+    a = hydra_flags(args)
+    if not a.multirun:
+        raise ValueError("a plan is a sweep's: add -m")
+    overrides = normalize_overrides(a.overrides)
+    swept = sorted({o.get_key_element() for o in OverridesParser.create().parse_overrides(overrides)
+                    if o.is_sweep_override()} & set(PLACE_KEYS))
+    if swept:
+        raise ValueError(f"the sweep spans several studies ({', '.join(swept)} swept): a plan is of one")
+    return write_plan(build_plan(None, overrides))
+
+
 def show(args: Sequence[str], stream: TextIO = sys.stdout) -> int:
     """Print the plan of ``args`` (one line per job that trains, then the totals and the estimate); exit status."""
     from armrepro.runs.progress import estimate_seconds, format_duration, plan_jobs
@@ -64,4 +90,4 @@ def show(args: Sequence[str], stream: TextIO = sys.stdout) -> int:
     return 0
 
 
-__all__ = ["job_overrides", "show"]
+__all__ = ["job_overrides", "show", "write_sweep_plan"]
