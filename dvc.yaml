@@ -6,6 +6,8 @@
 #   dvc exp run -S profile=smoke    the whole pipeline on the smoke profile (seconds per run)
 #   another profile: edit `profile:` in params.yaml (or `dvc exp run -S profile=paper`)
 # Runs live in outputs/runs/<profile>/<backend>/, every stage's tables in outputs/<profile>/<backend>/.
+# train writes the study's plan first (outputs/runs/<profile>/<backend>/plan.json: every run, its config, directory,
+# job and cost; armrepro.study), inside its own output; the stages read their runs from it (docs/pipeline.md).
 # Dependencies are whole packages: a stage depends on every package it imports (tests/test_dvc_deps.py).
 # Boolean options (pipeline.allow-partial, pipeline.keep-stale, pipeline.allow-bad-inputs) are not on
 # the command lines: DVC renders a false one as nothing, and the double space that leaves does not
@@ -22,6 +24,10 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/plan.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -51,6 +57,10 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/plan.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -82,6 +92,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -115,6 +128,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -145,6 +161,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -171,10 +190,14 @@ stages:
     cmd: python -m armrepro.stages.coactivation --profile ${profile} --backend ${backend} ${coactivation}
     deps:
       - outputs/${profile}/${backend}/eval
+      - outputs/runs/${profile}/${backend}/plan.json   # the study's plan (inside train's output)
       - conf
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -200,10 +223,14 @@ stages:
     cmd: python -m armrepro.stages.behaviour --profile ${profile} --backend ${backend} ${behaviour}
     deps:
       - outputs/${profile}/${backend}/eval
+      - outputs/runs/${profile}/${backend}/plan.json   # the study's plan (inside train's output)
       - conf
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -236,6 +263,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -268,6 +298,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -301,6 +334,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
@@ -348,6 +384,9 @@ stages:
       - src/armrepro/config.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
+      - src/armrepro/study/spec.py
+      - src/armrepro/study/expand.py
+      - src/armrepro/study/store.py
       - src/armrepro/algorithms.py
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py

@@ -39,8 +39,10 @@ def test_submitit_local_sweep_warns_once_says_where_the_logs_are_and_leaves_no_s
     assert f"[armrepro] submitit: each job's output is in {logs}/<job id>_<task>_log.out" in p.stderr
     assert [d.name for d in (tmp_path / "outputs/.submitit").iterdir()] == ["local"]
     assert list(logs.glob("*_0_log.err")), "the job's stderr log"
-    # no .progress-* left; multirun.log holds Hydra's per-job listing (kept off the console)
-    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == ["multirun.log", "multirun.yaml"]
+    # no .progress-* left; multirun.log holds Hydra's per-job listing (kept off the console); the sweep's plan
+    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == ["batched", "multirun.log", "multirun.yaml"]
+    assert [d.name for d in (tmp_path / "runs" / "batched").iterdir()] == ["plans"]
+    assert [p.suffix for p in (tmp_path / "runs" / "batched" / "plans").iterdir()] == [".json"]
 
 
 def test_slurm_launcher_dry_run_renders_the_array_job(tmp_path: Path, monkeypatch) -> None:

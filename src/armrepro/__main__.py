@@ -146,12 +146,12 @@ def cli(argv: Sequence[str] | None = None) -> None:
         from armrepro.study.plan import show
 
         sys.exit(show(args))
+    _show_schema_warning_once()  # the plan composes the config too
     if write_only or _is_sweep_run(args):
         _write_plan(args, strict=write_only)
         if write_only:
             sys.exit(0)
     sys.argv = [sys.argv[0], *args]
-    _show_schema_warning_once()
     reset_elsewhere()
     try:
         main()

@@ -6,8 +6,9 @@
                               [--override env.target_radius=0.05]
 
 The fields are spelled as training overrides (``python -m armrepro algo=td3 her=true strength=1 ...``)
-and the directory is the one the training driver chose for them (``armrepro.runs.identity.run_dir_for``,
-variant included). A typed path in that spelling is resolved to the layout's
+and the directory is the one the study's plan gives them (``plan.json`` of the sweep with those
+``--override``s, :func:`planned_run_dir`), or for a run no plan has (trained alone) the one the
+training driver chooses for them (``armrepro.runs.identity.run_dir_for``, variant included). A typed path in that spelling is resolved to the layout's
 (``armrepro.runs.layout.resolve_run_path``). A run that is not there is an error naming the
 nearest existing runs. ``--profile`` and ``--backend`` default to params.yaml's ``profile`` and
 ``backend``; without a params.yaml, ``--backend`` is training's default (``armrepro.cli.primary``).
@@ -102,7 +103,10 @@ def find_run(profile: str, backend: str, algo: str, her: str, strength: str, see
     from armrepro.runs.identity import run_dir_for
     from armrepro.stages.common import runs_root
 
-    try:
+    planned = planned_run_dir(profile, backend, algo, her, strength, seed, list(overrides or []), outputs)
+    if planned is not None and planned.is_dir():
+        return planned
+    try:  # a run of no plan (trained alone) or not there: the directory training composes for it
         path = run_dir_for(profile, backend, algo, her, strength, seed, list(overrides or []),
                            out_root=runs_root(outputs, profile))
     except HydraException as err:
@@ -116,6 +120,24 @@ def find_run(profile: str, backend: str, algo: str, her: str, strength: str, see
                           f"her={her}", f"strength={strength}", f"seed={seed}", *(overrides or [])])
         raise RunNotFoundError(_not_found(path, Path(outputs) / tables.RUNS_ROOT.name, train))
     return path
+
+
+def planned_run_dir(profile: str, backend: str, algo: str, her: str, strength: str, seed: str,
+                    overrides: list[str], outputs: str | Path = tables.OUTPUTS) -> Path | None:
+    """The directory the study plan of ``overrides`` (``armrepro.study``: its sweep's plan.json) gives the run
+    with these fields; None when there is no such plan (or it is out of date) or the run is not in it."""
+    from armrepro.stages.common import runs_root
+    from armrepro.study.expand import study_overrides
+    from armrepro.study.spec import PlanError
+    from armrepro.study.store import load_plan
+
+    try:
+        key = (str(algo), {"true": True, "false": False}[str(her).lower()], float(strength), int(seed))
+        plan = load_plan(runs_root(outputs, profile), profile, backend, study_overrides(overrides))
+    except (KeyError, ValueError, PlanError):  # PlanError: a ValueError too
+        return None
+    spec = plan.find(*key)
+    return None if spec is None else spec.run_dir
 
 
 def find_run_path(path: str | Path, backend: str | None = None, outputs: str | Path = tables.OUTPUTS) -> Path:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -53,28 +54,25 @@ def write_plan(plan: StudyPlan) -> Path:
     return path
 
 
-#: Plans read in this process, by file and its state (path, inode, size, mtime) and out_root: a stage that needs its plan
-#: twice reads it once; a plan written again is read again.
+#: Plans read in this process, by file state (path, inode, size, mtime) and out_root: a stage that needs its
+#: plan twice reads it once; a plan written again is read again.
 _read: dict[tuple[str, int, int, int, str], StudyPlan] = {}
 
 
 def read_plan(path: str | Path, out_root: str | Path | None = None) -> StudyPlan:
     """The plan in ``path`` with its runs under ``out_root`` (default: the out_root it was written for; see
     ``StudyPlan.from_json``); PlanMissing when there is none, PlanError (naming ``path``) when it is not a plan."""
-    from armrepro.validation.files import ReceivedFileError, check_received
-
     path = Path(path)
     try:
-        check_received(path, PLAN_MAX_BYTES, "a plan.json")
-        st = path.stat()
+        st = path.stat()  # follows a symlink: a device behind one is refused unread, as is a huge file
+        if not stat.S_ISREG(st.st_mode) or st.st_size > PLAN_MAX_BYTES:
+            raise PlanError(f"{path}: not a regular file of at most {PLAN_MAX_BYTES >> 20} MiB: refused unread")
         state = (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns, str(out_root))
         if state in _read:
             return _read[state]
         text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise PlanMissing(f"{path}: no study plan there") from None
-    except ReceivedFileError as err:
-        raise PlanError(str(err)) from None
     except UnicodeDecodeError as err:
         raise PlanError(f"{path}: not a study plan (not UTF-8 text at byte {err.start})") from None
     except OSError as err:
