@@ -131,7 +131,8 @@ def test_a_sweep_writes_its_plan_before_training_and_write_plan_trains_nothing(
     assert exit_.value.code == 0
     path = Path(capsys.readouterr().out.strip())
     assert path == plan_path(root, "sb3", ("algo=td3",)) and path.is_file()
-    assert sorted(p.relative_to(root).as_posix() for p in root.rglob("*")) == ["sb3", "sb3/plans", path.relative_to(root).as_posix()]
+    assert sorted(p.relative_to(root).as_posix() for p in root.rglob("*")) == \
+        ["sb3", "sb3/plans", path.relative_to(root).as_posix()]  # the plan alone: nothing trained
     with pytest.raises(SystemExit, match="8 of 8 runs of profile 'smoke' .* are missing"):
         select_runs("smoke", tmp_path / "outputs", False, "evaluate", "sb3", ["algo=td3"])
     with pytest.raises(SystemExit) as exit_:

@@ -8,8 +8,8 @@
 The fields are spelled as training overrides (``python -m armrepro algo=td3 her=true strength=1 ...``)
 and the directory is the one the study's plan gives them (``plan.json`` of the sweep with those
 ``--override``s, :func:`planned_run_dir`), or for a run no plan has (trained alone) the one the
-training driver chooses for them (``armrepro.runs.identity.run_dir_for``, variant included). A typed path in that spelling is resolved to the layout's
-(``armrepro.runs.layout.resolve_run_path``). A run that is not there is an error naming the
+training driver chooses for them (``armrepro.runs.identity.run_dir_for``, variant included). A typed
+path in that spelling is resolved to the layout's (``armrepro.runs.layout.resolve_run_path``). A run that is not there is an error naming the
 nearest existing runs. ``--profile`` and ``--backend`` default to params.yaml's ``profile`` and
 ``backend``; without a params.yaml, ``--backend`` is training's default (``armrepro.cli.primary``).
 """

@@ -228,7 +228,7 @@ def select_runs(profile: str, outputs: str | Path, allow_partial: bool, stage: s
     used.sort(key=lambda r: (r.key.algo, r.key.her, r.key.strength, r.key.seed))
     if not used:
         sys.exit(f"{stage}: no finished run of profile '{profile}' under {root}")
-    return Selection(used, missing, stale if keep_stale else [], plan.variant, bad_inputs, plan)
+    return Selection(used, missing, stale if keep_stale else [], plan, bad_inputs)
 
 
 def _need_runs_dir(stage: str, profile: str, backend: str, root: Path) -> None:
@@ -278,15 +278,19 @@ def _refuse_or_go_on(head: str, lines: list[str], allowed: bool, hint: str, goin
 
 @dataclass
 class Selection:
-    """The runs a stage uses, what it left out (missing) or accepted (stale), and the study's variant."""
+    """The runs a stage uses, what it left out (missing) or accepted (stale), and the study's plan."""
 
     runs: list[RunSpec]
     missing: list[str]
     stale: list[str]
-    variant: str | None
+    plan: StudyPlan  # the study's plan the runs were selected from
     #: runs skipped for a damaged done.json under --allow-bad-inputs (``BadInput.as_dict`` entries)
     bad_inputs: list[dict[str, str]] = field(default_factory=list)
-    plan: StudyPlan | None = None  # the study's plan the runs were selected from
+
+    @property
+    def variant(self) -> str | None:
+        """The study's variant (its plan's): where its tables live."""
+        return self.plan.variant
 
     def study(self, outputs: str | Path, profile: str, backend: str) -> Path:
         """The study root of these runs (see :func:`study_root`)."""

@@ -87,7 +87,6 @@ def main(argv: list[str] | None = None) -> None:
     eval_runs = read_stage_table(at(tables.EVAL_RUNS, study), tables.EVAL_RUN_COLUMNS, "extra_training", "evaluate")
     classes = classify(eval_runs, a.borderline_max)
     picked = pick(eval_runs, a.borderline_max, a.max_per_class) if a.max_per_class else eval_runs.iloc[0:0]
-    assert sel.plan is not None
     used = {r.run_dir for r in sel.runs}
     groups: dict[Path, list[tuple[RunSpec, str]]] = {}
     bad: list[dict[str, str]] = []

@@ -23,7 +23,9 @@ can be stopped and rerun. A run the main study has already trained (under ``--ma
 with the same config hash and code fingerprint: the baseline's seeds are the main study's seeds
 0 .. n-1) is copied instead of trained again (:func:`adopt_runs`): a seed's result does not depend
 on the seeds trained beside it (tests/test_batched.py::test_seed_independent_of_batch).
-``index.json`` (last) lists the studies, their tables and the cost.
+Each study's plan (``armrepro.study``: its runs, ``plans/<digest>.json`` under the runs' root) is written
+before anything is trained, and the evaluation stages read it. ``index.json`` (last) lists the studies,
+their tables and the cost.
 
 ``--alone a=16@0.5,1.0`` trains reading ``a`` on that budget with no baseline beside it: the report judges
 every reading against the main study's runs of the same seeds, so a reading's cells can be filled in (the

@@ -8,7 +8,8 @@ Runs ``python -m armrepro -m`` (the ordinary training sweep) for the HER conditi
 ``outputs/runs/<profile>-reference/<backend>`` (the ``backend-compare`` stage then sets them against the
 main study's runs of the same conditions). Finished runs are skipped and crashed ones resume, as in
 the train stage. With ``--n-seeds 0`` (the quick default) nothing is trained. Either way the
-request is written to ``outputs/runs/<profile>-reference/reference.json``.
+request is written to ``outputs/runs/<profile>-reference/reference.json``; before training, the
+comparison's plan (``armrepro.study``: the runs the ``backend-compare`` stage reads) beside the runs.
 
 ``--backend batched`` trains each condition's ``profile.n_seeds`` seeds in one process (the
 backend's unit of work); ``--n-seeds`` then only says how many of them the comparison uses.
@@ -46,7 +47,8 @@ def sweep_command(profile: str, backend: str, algos: list[str], strength: float,
             path_override("out_root", out_root), f"hydra.launcher.n_jobs={jobs}"]
 
 
-def reference_overrides(algos: Sequence[str], strength: float, n_seeds: int, overrides: Sequence[str] = ()) -> list[str]:
+def reference_overrides(algos: Sequence[str], strength: float, n_seeds: int,
+                        overrides: Sequence[str] = ()) -> list[str]:
     """The overrides of the comparison's study: the HER conditions of ``algos`` at ``strength``, seeds 0 .. n-1."""
     return [f"algo={','.join(sorted(algos))}", "her=true", f"strength={strength}", f"seed=range(0,{n_seeds})",
             *overrides]
