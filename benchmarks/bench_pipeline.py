@@ -228,9 +228,9 @@ def measure_stages(seeds: int) -> StageTimes:
         with contextlib.redirect_stderr(io.StringIO()):  # the driver's per-evaluation progress lines
             t_train, _ = bs.timed(bs.train_runs, tmp / "outputs" / "runs" / "smoke", algos, seeds)
         print(f"  trained {len(algos) * seeds} smoke runs (sb3, HER, strength 1.0) in {t_train:.0f} s (not timed)")
-        runs = select_runs("smoke", tmp / "outputs", False, "bench", "sb3",
-                           ["her=true", "strength=1.0", f"algo={','.join(algos)}", f"seed=range(0,{seeds})"],
-                           keep_stale=True).runs
+        grid = ["her=true", "strength=1.0", f"algo={','.join(algos)}", f"seed=range(0,{seeds})"]
+        bs.write_study_plan(tmp / "outputs", "smoke", "sb3", grid)
+        runs = select_runs("smoke", tmp / "outputs", False, "bench", "sb3", grid, keep_stale=True).runs
         res: dict[str, dict[str, float]] = {}
         tabs: dict[str, list[pd.DataFrame]] = {}
         for mode in ("per-run", "batched"):

@@ -41,8 +41,17 @@ def train_runs(root: Path, algos: list[str], seeds: int) -> None:
 
     for algo in algos:
         for s in range(seeds):
-            train_run(compose_config(["profile=smoke", f"out_root={root}", f"algo={algo}", "her=true",
+            train_run(compose_config(["profile=smoke", "backend=sb3", f"out_root={root}", f"algo={algo}", "her=true",
                                       "strength=1.0", f"seed={s}"]))
+
+
+def write_study_plan(outputs: Path, profile: str, backend: str, overrides: list[str]) -> Path:
+    """Write the plan of the runs :func:`train_runs` trained (what their sweep would write), which the stages read."""
+    from armrepro.stages.common import grid_overrides
+    from armrepro.study.expand import build_plan
+    from armrepro.study.store import write_plan
+
+    return write_plan(build_plan(profile, grid_overrides(outputs, profile, backend, overrides)))
 
 
 def timed(fn: Any, *args: Any, **kw: Any) -> tuple[float, Any]:
@@ -106,6 +115,7 @@ def main(argv: list[str] | None = None) -> None:
             t_train, _ = timed(train_runs, outputs / "runs" / "smoke", a.algos, a.seeds)
             print(f"trained {len(a.algos) * a.seeds} smoke runs in {t_train:.0f} s (not part of the timings)")
             profile, backend = "smoke", "sb3"
+            write_study_plan(outputs, profile, backend, overrides)
         else:
             outputs, overrides, profile, backend = Path(a.outputs), a.override, a.profile, a.backend
         runs = select_runs(profile, outputs, False, "bench", backend, overrides, keep_stale=True).runs
