@@ -73,6 +73,15 @@ def test_every_stage_runs_and_the_report_is_complete(repo):
         assert png.read_bytes()[:8] == PNG_MAGIC, link
     runs = pd.read_csv(study / "eval" / "runs.csv")
     assert len(runs) == 16  # 2 algos x 2 HER x 2 strengths x 2 seeds
+    # the study plans the stages read: train's, one per readings study (baseline, reading, combination), the reference's
+    from armrepro.study.store import read_plan
+
+    plan = read_plan(repo / "outputs" / "runs" / "smoke" / "sb3" / "plan.json")
+    assert [(r.key.algo, r.key.her, r.key.strength, r.key.seed) for r in plan.runs] == \
+        [(r.algo, r.her, r.strength, r.seed) for r in runs.itertuples()] and plan.out_root == "outputs/runs/smoke"
+    assert len(list((repo / "outputs" / "sensitivity" / "runs" / "smoke" / "sb3" / "plans").glob("*.json"))) == 3
+    # the comparison's (seeds 0, 1) and its batched sweep's own (seed 0, whose job trains both)
+    assert len(list((repo / "outputs" / "runs" / "smoke-reference" / "batched" / "plans").glob("*.json"))) == 2
     behaviour = pd.read_csv(study / "behaviour" / "runs.csv")
     assert len(behaviour) == 16 and behaviour["label"].notna().all()
     robust = pd.read_csv(study / "robustness" / "sequences.csv")
