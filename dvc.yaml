@@ -20,6 +20,7 @@ stages:
       - conf
       - src/armrepro/__main__.py
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -49,6 +50,7 @@ stages:
       - conf
       - src/armrepro/__main__.py
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -80,6 +82,7 @@ stages:
       - outputs/runs/${profile}-reference
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -113,6 +116,7 @@ stages:
       - outputs/runs/${profile}/${backend}
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -143,6 +147,7 @@ stages:
       - outputs/runs/${profile}/${backend}
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -173,6 +178,7 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -202,6 +208,7 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -234,6 +241,7 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -266,6 +274,7 @@ stages:
       - outputs/${profile}/${backend}/eval
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -299,6 +308,7 @@ stages:
       - conf
       - src/armrepro/__main__.py
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py
@@ -346,6 +356,7 @@ stages:
       - ${sensitivity.root}/${profile}/${backend}
       - conf
       - src/armrepro/config.py
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/algorithms.py

@@ -15,14 +15,15 @@ defaults:
   - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing
   - _self_
 
-strength: 1.0                   # paper: 1.0 and 0.5
+# strength: the schema's default (armrepro.arm.params.DEFAULT_STRENGTH, 1.0); the study's values: sweep/grid.yaml
 seed: 0
 backend: batched                # the default everywhere (params.yaml, DVC, export, replay); backend=sb3: stable-baselines3
                                 # a single run trains its one seed; in a sweep (-m) the seed=0 job trains the condition's seeds
 torch_threads: 1                # 1 thread per run (docs/algorithms.md) (speed + bit-identical reruns)
 progress_bar: null              # null = only when stderr is a TTY (false inside sweeps)
 keep_stale: false               # true: keep finished runs trained by other code (labelled stale) instead of retraining
-out_root: outputs/runs/${profile.name}   # one root per profile; the driver adds <backend>[/<variant>] below it
+# out_root: the schema's default outputs/runs/${profile.name} (armrepro.paths.RUNS_ROOT): one root per profile;
+#   the driver adds <backend>[/<variant>] below it
 
 # env: see EnvConf defaults (src/armrepro/task/settings.py, paper values); override e.g. env.target_radius=0.05
 

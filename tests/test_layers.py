@@ -9,7 +9,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armrepro"
 
 #: Layers, lowest first; a module may import its own layer and the layers below it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("armrepro.arm", "armrepro.version"),  # version: the package version string, imports nothing
+    ("armrepro.arm", "armrepro.version",  # version: the package version string, imports nothing
+     "armrepro.paths"),  # paths: the default outputs root and runs tree (names only)
     ("armrepro.task",),
     ("armrepro.config", "armrepro.algorithms",
      "armrepro.cli", "armrepro.study.sweep",  # study.sweep: a sweep's jobs from its overrides (hydra only); cli: the override check before Hydra runs, the primary config's defaults

@@ -24,7 +24,8 @@ from omegaconf import MISSING, DictConfig, OmegaConf, open_dict, read_write
 
 from armrepro.algorithms import ALGORITHMS, batched_names
 # armrepro.arm.params and armrepro.task.settings are light (numpy only): the kernel and the env load lazily.
-from armrepro.arm.params import JOINT_STOPS, MUSCLE_CODES, N_MUSCLES, ArmParams, check_solimp
+from armrepro.arm.params import DEFAULT_STRENGTH, JOINT_STOPS, MUSCLE_CODES, N_MUSCLES, ArmParams, check_solimp
+from armrepro.paths import RUNS_ROOT
 from armrepro.task.settings import EnvConf, RewardMode
 
 CONFIG_MODULE = "armrepro.conf"
@@ -176,13 +177,14 @@ class Config:
     env: EnvConf = field(default_factory=EnvConf)
     arm: ArmConf = field(default_factory=ArmConf)
     evaluation: EvalConf = field(default_factory=EvalConf)
-    strength: float = 1.0  # muscle strength factor (paper: 1.0 and 0.5)
+    strength: float = DEFAULT_STRENGTH  # muscle strength factor (the study's: conf/sweep/grid.yaml)
     seed: int = 0
     backend: Backend = Backend.sb3  # batched: the seed=0 job trains all profile.n_seeds seeds of its condition
     keep_stale: bool = False  # true: a finished run trained by other code is kept (and labelled stale), not retrained
     torch_threads: int = 1  # torch.set_num_threads per run (determinism and speed: docs/algorithms.md)
     progress_bar: Optional[bool] = None  # None = only when stderr is a TTY
-    out_root: str = "outputs/runs"  # conf/config.yaml sets outputs/runs/<profile>
+    #: one root per profile, ``outputs/runs/<profile>`` (armrepro.paths); the driver adds <backend>[/<variant>]
+    out_root: str = f"{RUNS_ROOT}/${{profile.name}}"
     #: the readings applied (conf/reading/<name>.yaml each sets readings.<name>: true): names only; the
     #: settings they change are in the config itself (and name the run's variant, runs.identity)
     readings: dict[str, bool] = field(default_factory=dict)

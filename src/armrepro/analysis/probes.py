@@ -22,7 +22,7 @@ import numpy as np
 
 from armrepro.analysis.behaviour import on_stop as joint_on_stop
 from armrepro.arm.kinematics import endpoint
-from armrepro.arm.params import MUSCLE_CODES, N_MUSCLES, ArmParams
+from armrepro.arm.params import DEFAULT_STRENGTH, MUSCLE_CODES, N_MUSCLES, ArmParams
 
 #: Single agonist sets at full excitation from rest, with their start postures [deg]: the patterns
 #: whose peak hand speeds docs/model.md ("Physical probes") tabulates.
@@ -131,8 +131,16 @@ def fixed_controller_reaches(p: ArmParams, n_reaches: int = 100, seed: int = 0, 
     return float(rows["success"].mean()), float(ttt.median()) if len(ttt) else math.nan
 
 
-def report(p: ArmParams, strengths: Sequence[float] = (1.0, 0.5), n_sub: int = 20) -> str:
-    """The probes of arm ``p`` at each strength, as a markdown text."""
+def _strongest_first() -> list[float]:
+    """The study's muscle strengths (``conf/sweep/grid.yaml``), strongest first."""
+    from armrepro.study.sweep import study_strengths
+
+    return sorted(study_strengths(), reverse=True)
+
+
+def report(p: ArmParams, strengths: Sequence[float] | None = None, n_sub: int = 20) -> str:
+    """The probes of arm ``p`` at each strength (default: the study's), as a markdown text."""
+    strengths = _strongest_first() if strengths is None else strengths
     lines = ["## Peak hand speed, single agonist set at full excitation from rest (0.3 s)", "",
              "| pattern | start (deg) | " + " | ".join(f"s = {s:g}: peak [m/s] at [s]" for s in strengths) + " |",
              "|---|---|" + "---|" * len(strengths)]
@@ -159,7 +167,7 @@ def report(p: ArmParams, strengths: Sequence[float] = (1.0, 0.5), n_sub: int = 2
     return "\n".join(lines) + "\n"
 
 
-def reading_arm(reading: str, strength: float = 1.0) -> tuple[ArmParams, int]:
+def reading_arm(reading: str, strength: float = DEFAULT_STRENGTH) -> tuple[ArmParams, int]:
     """The arm (at ``strength``) and Euler sub-steps a training run under ``reading`` would use."""
     from armrepro.config import arm_params, compose_config
 
@@ -177,8 +185,9 @@ def arm_readings() -> list[str]:
     return ["baseline"] + [r for r in names if r != "baseline" and reading_arm(r) != base]
 
 
-def readings_table(readings: Sequence[str], strengths: Sequence[float] = (1.0, 0.5)) -> str:
-    """One row per reading and strength: peak hand speeds, the fixed controller, parking (markdown)."""
+def readings_table(readings: Sequence[str], strengths: Sequence[float] | None = None) -> str:
+    """One row per reading and strength (default: the study's): peak hand speeds, the fixed controller, parking (markdown)."""
+    strengths = _strongest_first() if strengths is None else strengths
     lines = ["| reading | strength | peak hand speed AD / TRIsh [m/s] | fixed controller: success, median time "
              "to target [s] | relaxed arm: chance success | 0.5 excitation: on a stop, chance success |",
              "|---|---|---|---|---|---|"]
@@ -201,7 +210,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ap = CliParser(prog="python -m armrepro.analysis.probes", description=__doc__.split("\n\n")[0],
                    formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--strength", type=float, nargs="+", default=[1.0, 0.5], help="muscle strengths (1 = 100 %%)")
+    ap.add_argument("--strength", type=float, nargs="+", default=_strongest_first(),
+                    help="muscle strengths (1 = 100 %%; default: the study's, conf/sweep/grid.yaml)")
     ap.add_argument("--n-sub", type=int, default=20, help="Euler sub-steps per 20 ms control step")
     ap.add_argument("--readings", nargs="*", metavar="NAME", default=None,
                     help="instead: one table comparing these readings (conf/reading/; no names: every reading "

@@ -31,6 +31,9 @@ MUSCLE_CODES: tuple[str, ...] = ("AD", "PD", "BRA", "TRIsh", "BIC", "TRIl")
 N_MUSCLES = len(MUSCLE_NAMES)
 #: State layout: x = [q1, q2, dq1, dq2, a1..a6].
 STATE_SIZE = 4 + N_MUSCLES
+#: Muscle strength of a run unless told otherwise: the factor of every maximum isometric force [-]
+#: (the paper's 100 % condition). ``ArmParams``, ``ArmReachEnv`` and the config schema default to it.
+DEFAULT_STRENGTH = 1.0
 
 # Winter, Biomechanics and Motor Control of Human Movement, Table 4.1 / Fig. 4.1 [derived].
 WINTER_UPPER_ARM_LENGTH = 0.186  # x height
@@ -116,7 +119,7 @@ class ArmParams:
     50 % condition).
     """
 
-    strength: float = 1.0  # [paper] 1.0 or 0.5
+    strength: float = DEFAULT_STRENGTH  # [paper] 1.0 or 0.5
     body_mass: float = 80.0  # kg [paper]
     height: float = 1.77  # m [paper]
     endpoint_from_elbow: float = 0.330  # m, L2e, elbow -> mid-hand [chosen: gives 27 +- 17 cm]

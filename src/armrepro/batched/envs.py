@@ -27,9 +27,12 @@ from gymnasium.utils import seeding
 
 from armrepro.arm import kernel
 from armrepro.arm.params import N_MUSCLES, STATE_SIZE
-from armrepro.batched.nets import OBS_DIM
 from armrepro.task import ArmReachEnv
+from armrepro.task.observation import OBS_DIM, OBS_KEYS, OBS_LAYOUT, OBS_SLICES
 from armrepro.task.protocol import reach_outcome, sample_goals
+
+
+_AG = OBS_SLICES["achieved_goal"]  # the hand's joint angles in a flat observation
 
 
 class StepOut(NamedTuple):
@@ -77,9 +80,9 @@ class BatchedArmEnv:
     def obs(self) -> np.ndarray:
         """Flat observations (K, 8): [achieved_goal, desired_goal, (q, dq)], float32."""
         out = np.empty((self.n_seeds, OBS_DIM), dtype=np.float32)
-        out[:, 0:2] = self.x[:, :2]
-        out[:, 2:4] = self.goal
-        out[:, 4:8] = self.x[:, :4]
+        for key in OBS_KEYS:  # armrepro.task.observation: each key copies a part of the arm state or the target
+            entry = OBS_LAYOUT[key]
+            out[:, OBS_SLICES[key]] = (self.x if entry.source == "state" else self.goal)[:, entry.source_slice]
         return out
 
     # --- API ------------------------------------------------------------------------------
@@ -93,7 +96,7 @@ class BatchedArmEnv:
             self.x[k, :2] = sample_goals(self.rngs[k], self.task.goal_low, self.task.goal_high)
             self._new_goal(k)
         obs = self.obs()
-        self.flags = [[self._inside(k, obs[k, 0:2])] for k in range(self.n_seeds)]
+        self.flags = [[self._inside(k, obs[k, _AG])] for k in range(self.n_seeds)]
         return obs
 
     def set_states(self, states: np.ndarray) -> np.ndarray:
@@ -104,7 +107,7 @@ class BatchedArmEnv:
         self.x[:] = states
         self.t[:] = 0
         obs = self.obs()
-        self.flags = [[self._inside(k, obs[k, 0:2])] for k in range(self.n_seeds)]
+        self.flags = [[self._inside(k, obs[k, _AG])] for k in range(self.n_seeds)]
         return obs
 
     def reset_seeds(self, which: np.ndarray) -> np.ndarray:
@@ -113,7 +116,7 @@ class BatchedArmEnv:
             self._new_goal(int(k))
         obs = self.obs()
         for k in np.flatnonzero(which):
-            self.flags[k] = [self._inside(int(k), obs[k, 0:2])]
+            self.flags[k] = [self._inside(int(k), obs[k, _AG])]
         return obs
 
     def step(self, action: np.ndarray) -> StepOut:
@@ -136,7 +139,7 @@ class BatchedArmEnv:
         success = np.zeros(K, dtype=bool)
         ttt = np.full(K, math.nan)
         for k in range(K):
-            ins = self._inside(k, obs[k, 0:2])
+            ins = self._inside(k, obs[k, _AG])
             inside[k] = ins
             self.flags[k].append(ins)
             pen = -task.activation_weight * math.sqrt(float(u[k] @ u[k]))

@@ -5,7 +5,8 @@ slice is exactly the ``nn.Linear.weight`` of an SB3 network -- and applied throu
 view, so ``baddbmm(bias, x, W^T)`` on (K, B, in) inputs gives what ``F.linear`` gives per seed.
 
 Network inputs are the flattened goal observation in SB3 ``CombinedExtractor`` order (the Dict keys
-sorted): ``[achieved_goal(2), desired_goal(2), observation(4)]`` (:data:`OBS_KEYS`), optionally
+sorted): ``[achieved_goal(2), desired_goal(2), observation(4)]`` (:data:`OBS_KEYS`, from
+``armrepro.task.observation``), optionally
 clipped to [-obs_clip, obs_clip] at the input of every network (SB2 DDPG ``observation_range``).
 
 * :class:`StackedActor`: obs -> ReLU MLP -> tanh, actions in [-1, 1] (env actions via
@@ -34,10 +35,9 @@ from torch import nn
 
 from armrepro.config import AlgoName, Config
 from armrepro.rl.policies import TF_OUTPUT_INIT
+from armrepro.task.observation import ACT_DIM, OBS_DIM, OBS_KEYS, OBS_SLICES  # the layout's one home
 
-OBS_KEYS = ("achieved_goal", "desired_goal", "observation")  # SB3 CombinedExtractor order (sorted keys)
-OBS_DIM, ACT_DIM = 8, 6
-AG, DG = slice(0, 2), slice(2, 4)  # achieved / desired goal columns of a flat observation
+AG, DG = OBS_SLICES["achieved_goal"], OBS_SLICES["desired_goal"]  # achieved / desired goal columns of a flat observation
 ACT_LOW = np.zeros(ACT_DIM, dtype=np.float32)
 ACT_HIGH = np.ones(ACT_DIM, dtype=np.float32)
 

@@ -45,6 +45,7 @@ import numpy as np
 
 from armrepro.arm.params import N_MUSCLES
 from armrepro.runs import layout
+from armrepro.task.observation import OBS_LAYOUT
 
 #: Format tag of the sidecar JSON.
 SIDECAR_FORMAT = "armrepro.actor/1"
@@ -63,17 +64,10 @@ N_MUSCLES_OUT = N_MUSCLES
 #: Tolerance of the torch vs onnxruntime check at export (excitations, 0..1).
 EXPORT_TOLERANCE = 1e-5
 
-#: Names, units and meanings of the elements of the known observation keys
-#: (the Observation Space table of ArmReachEnv's docstring).
+#: Names, units and meanings of the elements of the known observation keys, from their one definition
+#: (``armrepro.task.observation.OBS_LAYOUT``, the Observation Space table of ArmReachEnv's docstring).
 ELEMENTS: dict[str, tuple[tuple[str, str, str], ...]] = {
-    "achieved_goal": (("q1", "rad", "current shoulder angle"), ("q2", "rad", "current elbow angle")),
-    "desired_goal": (("q1", "rad", "target shoulder angle"), ("q2", "rad", "target elbow angle")),
-    "observation": (
-        ("q1", "rad", "current shoulder angle"),
-        ("q2", "rad", "current elbow angle"),
-        ("dq1", "rad/s", "shoulder angular velocity"),
-        ("dq2", "rad/s", "elbow angular velocity"),
-    ),
+    key: tuple((e.name, e.unit, e.meaning) for e in entry.elements) for key, entry in OBS_LAYOUT.items()
 }
 
 __all__ = [

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from armrepro.arm.params import DEFAULT_STRENGTH
 from armrepro.demo.joint_controller import JointSpaceController
 from armrepro.task import ArmReachEnv
 
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m armrepro.demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--reaches", type=int, default=8, help="number of reaches (default 8)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the start posture and the targets (default 0)")
-    ap.add_argument("--strength", type=float, default=1.0, help="muscle strength factor (paper: 1.0, 0.5)")
+    ap.add_argument("--strength", type=float, default=DEFAULT_STRENGTH, help="muscle strength factor (paper: 1.0, 0.5)")
     ap.add_argument("--controller", choices=CONTROLLERS, default="joint",
                     help="joint: the fixed reach controller (default); random: random excitations")
     ap.add_argument("--level", type=float, default=0.5, help="maximum random excitation in [0, 1] (--controller random)")

@@ -11,10 +11,12 @@ from __future__ import annotations
 import gzip
 from pathlib import Path
 
+from armrepro.paths import OUTPUTS_ROOT, RUNS_DIR
+
 RUN_COLUMNS = ["algo", "her", "strength", "seed", "condition"]
 
-OUTPUTS = Path("outputs")
-RUNS_ROOT = OUTPUTS / "runs"
+OUTPUTS = Path(OUTPUTS_ROOT)  # armrepro.paths: the one definition of the outputs root and the runs tree
+RUNS_ROOT = OUTPUTS / RUNS_DIR
 
 # --- evaluate -------------------------------------------------------------------------------
 EVAL_DIR = OUTPUTS / "eval"

@@ -16,6 +16,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from armrepro.paths import RUNS_DIR
+
 CONFIG_FILE = "config.yaml"
 VERSIONS_FILE = "versions.json"
 CURVE_FILE = "learning_curve.csv"
@@ -144,7 +146,7 @@ def runs_tree_of(run: str | Path) -> Path | None:
     at least profile and backend levels above the run's four levels; None if there is none."""
     for parts in (Path(run).parts, Path(run).resolve().parts):  # as typed first (relative stays relative)
         for i in range(len(parts) - 5 - _MIN_PREFIX, -1, -1):
-            if parts[i] == "runs":
+            if parts[i] == RUNS_DIR:
                 return Path(*parts[:i + 1])
     return None
 

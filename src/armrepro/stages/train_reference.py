@@ -27,6 +27,7 @@ from armrepro.config import Backend
 from armrepro.publish import tables
 from armrepro.stages.common import parser, runs_root, write_meta
 from armrepro.stages.defaults import StageParser
+from armrepro.study.sweep import study_strengths
 
 ALGOS = tuple(ALGORITHMS)  # every registered algorithm can be compared
 
@@ -61,8 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.n_seeds < 0:
         ap.error("--n-seeds must be >= 0")
-    if a.strength not in (0.5, 1.0):
-        ap.error("--strength must be 0.5 or 1.0 (the paper's two muscle strengths)")
+    strengths = study_strengths()
+    if a.strength not in strengths:
+        ap.error(f"--strength must be one of the study's muscle strengths {', '.join(f'{s:g}' for s in strengths)} "
+                 "(conf/sweep/grid.yaml)")
     root = reference_root(a.outputs, a.profile)
     root.mkdir(parents=True, exist_ok=True)
     request = {"profile": a.profile, "backend": a.backend, "algos": sorted(a.algos), "her": True,

@@ -11,7 +11,8 @@ import numpy as np
 from gymnasium import spaces
 
 from armrepro.arm import ArmParams, endpoint, hand_point, kernel
-from armrepro.arm.params import N_MUSCLES, STATE_SIZE
+from armrepro.arm.params import DEFAULT_STRENGTH, N_MUSCLES, STATE_SIZE
+from armrepro.task.observation import ACT_DIM, OBS_KEYS, OBS_LAYOUT, box_bounds
 from armrepro.task.protocol import _steps, reach_outcome, sample_goals
 from armrepro.task.settings import EnvConf, RewardMode
 
@@ -31,7 +32,7 @@ class ArmReachEnv(gym.Env):
 
     A ``Dict`` of three float32 ``Box`` entries. Muscle activations are never observed. Flattened with
     sorted keys (SB3's ``CombinedExtractor``, the batched backend and the exported ONNX actor), the
-    elements are:
+    elements are (their one definition: ``armrepro.task.observation.OBS_LAYOUT``):
 
     | Index | Key and element      | Meaning                    | Unit  | Range (box bounds)       |
     |-------|----------------------|----------------------------|-------|--------------------------|
@@ -82,7 +83,7 @@ class ArmReachEnv(gym.Env):
         self,
         config: EnvConf | None = None,
         *,
-        strength: float = 1.0,
+        strength: float = DEFAULT_STRENGTH,
         params: ArmParams | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -120,18 +121,12 @@ class ArmReachEnv(gym.Env):
         self.goal_low, self.goal_high = float(goal_low), float(goal_high)
         self.terminate_on_success = bool(c.terminate_on_success)
 
-        q_lo = np.array(p.q_min, dtype=np.float32)
-        q_hi = np.array(p.q_max, dtype=np.float32)
-        inf2 = np.full(2, np.inf, dtype=np.float32)
         self.observation_space = spaces.Dict(
-            {
-                "observation": spaces.Box(np.concatenate([q_lo, -inf2]), np.concatenate([q_hi, inf2]),
-                                          dtype=np.float32),
-                "achieved_goal": spaces.Box(q_lo, q_hi, dtype=np.float32),
-                "desired_goal": spaces.Box(q_lo, q_hi, dtype=np.float32),
-            }
+            {k: spaces.Box(*box_bounds(k, p.q_min, p.q_max), dtype=np.float32) for k in OBS_KEYS}
         )
-        self.action_space = spaces.Box(0.0, 1.0, shape=(N_MUSCLES,), dtype=np.float32)
+        self.action_space = spaces.Box(0.0, 1.0, shape=(ACT_DIM,), dtype=np.float32)
+        #: (key, copied from the arm state (else the target), the part copied) per observation key
+        self._obs_parts = [(k, OBS_LAYOUT[k].source == "state", OBS_LAYOUT[k].source_slice) for k in OBS_KEYS]
 
         self._mus, self._sc = p.packed
         self._x = np.zeros((1, STATE_SIZE))  # current arm state, kept across resets
@@ -200,11 +195,8 @@ class ArmReachEnv(gym.Env):
 
     def _obs(self) -> dict[str, np.ndarray]:
         x = self._x[0]
-        return {
-            "observation": x[:4].astype(np.float32),
-            "achieved_goal": x[:2].astype(np.float32),
-            "desired_goal": self._goal.copy(),
-        }
+        return {k: x[part].astype(np.float32) if from_state else self._goal[part].copy()
+                for k, from_state, part in self._obs_parts}
 
     # --- Gymnasium API --------------------------------------------------------------------
     def reset(
