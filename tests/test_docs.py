@@ -190,7 +190,9 @@ def test_arm_command_follows_strength_and_overrides(capsys: pytest.CaptureFixtur
     ("arm.f_max=[1,2]", "arm.f_max"),
 ])
 def test_arm_command_rejects_bad_overrides(capsys: pytest.CaptureFixture[str], override: str, expect: str) -> None:
-    assert arm_main([override]) == 2
+    with pytest.raises(SystemExit) as exc:  # one line, exit status 1: the training CLI's (cli.overrides)
+        arm_main([override])
+    assert exc.value.code == 1
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err.startswith("python -m armrepro.arm: error:") and expect in captured.err
@@ -199,5 +201,5 @@ def test_arm_command_rejects_bad_overrides(capsys: pytest.CaptureFixture[str], o
 def test_arm_command_error_has_no_traceback() -> None:
     proc = subprocess.run([sys.executable, "-m", "armrepro.arm", "arm.no_such_key=1"], capture_output=True,
                           text=True, timeout=120, cwd=ROOT)
-    assert proc.returncode != 0
-    assert "Traceback" not in proc.stderr and "Key 'no_such_key' not in 'ArmConf'" in proc.stderr
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr and "unknown config key 'arm.no_such_key'" in proc.stderr

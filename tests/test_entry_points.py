@@ -77,3 +77,31 @@ def test_a_stage_grid_override_is_checked_by_its_keys_not_composed() -> None:
     assert override_problem(["profile=smoke", "seed=range(0,2)", "strength=0.5,1.0"]) is None
     assert "did you mean 'strength'" in (override_problem(["profile=smoke", "seed=range(0,2)", "strenght=1"]) or "")
     assert "must be a finite number in (0, 2]" in (override_problem(["profile=smoke", "strength=5"]) or "")
+
+
+def test_the_arm_command(capsys: pytest.CaptureFixture[str]) -> None:
+    """``python -m armrepro.arm strenght=0.5``: the closest key on one line, exit 1, nothing printed on stdout."""
+    from armrepro.arm.__main__ import main
+
+    code, err = _exit(main, ["strenght=0.5"], capsys)
+    assert code == 1 and err.strip().splitlines() == [
+        "python -m armrepro.arm: error: unknown config key 'strenght'; did you mean 'strength'?"]
+    code, err = _exit(main, ["arm=defualt"], capsys)
+    assert code == 1 and "unknown choice 'defualt' for config group 'arm'; did you mean 'default'?" in err
+    code, err = _exit(main, ["strength=0.5,1.0"], capsys)  # a sweep: one arm is printed, not a grid
+    assert code == 1 and len(err.strip().splitlines()) == 1 and "strength=0.5,1.0" in err
+    code, err = _exit(main, ["--strenght", "0.5"], capsys)  # its own flags: the training CLI's parser
+    assert code == 1 and err.strip().splitlines() == [
+        "python -m armrepro.arm: error: unknown option '--strenght' (--help lists them)"]
+    assert capsys.readouterr().out == ""
+
+
+def test_the_arm_command_as_a_process() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "armrepro.arm", "strenght=0.5"], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert proc.stderr.strip().splitlines() == [
+        "python -m armrepro.arm: error: unknown config key 'strenght'; did you mean 'strength'?"]

@@ -87,28 +87,28 @@ def format_params(p: ArmParams, n_sub: int) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the arm of the config composed with ``argv``'s overrides; exit status 0, or 2 on a bad override."""
-    parser = argparse.ArgumentParser(prog="python -m armrepro.arm", description=DESCRIPTION,
-                                     epilog="Overrides as for training, e.g. strength=0.5 arm.t_act=0.02 "
-                                            "arm=myarm env.n_sub=10. Equations and sources: docs/model.md.")
+    """Print the arm of the config composed with ``argv``'s overrides; exit status 0.
+
+    A bad override (an unknown key or choice, with the closest valid one; a value out of range) or a bad
+    argument ends with one ``python -m armrepro.arm: error: ...`` line and exit status 1, as every entry
+    point that takes training overrides (:func:`armrepro.cli.overrides.exit_on_bad_overrides`).
+    """
+    from armrepro.cli.overrides import CliParser, exit_on_bad_overrides, fail, one_line
+
+    parser = CliParser(prog="python -m armrepro.arm", description=DESCRIPTION,
+                       epilog="Overrides as for training, e.g. strength=0.5 arm.t_act=0.02 "
+                              "arm=myarm env.n_sub=10. Equations and sources: docs/model.md.")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides (key=value)")
     args = parser.parse_args(argv)
-
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
+    exit_on_bad_overrides(parser.prog, list(args.overrides))
 
     from armrepro.config import arm_params, compose_config
 
-    try:
+    try:  # what the check leaves to composition (a sweep, a, b: one arm is printed, not a grid)
         cfg = compose_config(list(args.overrides))
         p = arm_params(cfg)
-    except (HydraException, OmegaConfBaseException, ValueError) as err:
-        msg = str(err).strip() or type(err).__name__
-        cause = err.__cause__
-        if cause is not None and str(cause).strip() and str(cause).strip() not in msg:
-            msg += f"\n{str(cause).strip()}"
-        print(f"python -m armrepro.arm: error: {msg}", file=sys.stderr)
-        return 2
+    except Exception as err:  # noqa: BLE001 - Hydra's, OmegaConf's and the config's errors, on one line
+        fail(parser.prog, one_line(err))
     shown = " ".join(args.overrides) if args.overrides else "(none)"
     print(f"Arm of the composed training config, overrides: {shown}\n")
     print(format_params(p, int(cfg.env.n_sub)))
