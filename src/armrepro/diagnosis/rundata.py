@@ -10,7 +10,7 @@ Both hold the final actor and critic and the replay buffer: the last ``her.buffe
 
 from __future__ import annotations
 
-import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +20,7 @@ import pandas as pd
 
 from armrepro.config import Config
 from armrepro.diagnosis.numerics import Layer, Nets
+from armrepro.runs.done_record import read_done
 
 SB3_FILES = ("policy.pt", "replay_buffer.npz", "training_state.npz")  # = armrepro.rl.checkpoint.FILES
 BATCHED_FILE = "seed_state.pt"  # = armrepro.batched.trainer.CHECKPOINT_FILE
@@ -42,7 +43,7 @@ class RunData:
     trained: bool  # the run's final evaluation has a success (done.json; the project's Table I rule)
     final_success: float  # [-] of the final evaluation's reaches
     curve: pd.DataFrame  # learning_curve.csv
-    done: dict[str, Any]
+    done: Mapping[str, Any]  # the run's done.json record (armrepro.runs.done_record.DoneRecord)
     nets: Nets
     obs: np.ndarray  # (N, 8) flat observations [rad, rad/s] (achieved, desired, q, dq)
     next_obs: np.ndarray  # (N, 8)
@@ -144,7 +145,7 @@ def load_run(run_dir: str | Path) -> RunData:
         raise _fail(d, f"no {FINAL_STATE}/{missing[0]} ({backend} backend): its end-of-training state was "
                        "not kept or was deleted")
     try:
-        done = json.loads((d / "done.json").read_text(encoding="utf-8"))
+        done = read_done(d / "done.json")  # checked: BadDoneFile (a ValueError) names the file
         curve = pd.read_csv(d / "learning_curve.csv")
         nets, buf, x = (_batched_state if backend == "batched" else _sb3_state)(fs, cfg)
     except (StateFileError, OSError, KeyError, ValueError, TypeError, IndexError) as err:

@@ -21,7 +21,8 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def read_done(run_dir: Path) -> dict[str, Any] | None:
-    """The run's done.json, or None if it is absent or unreadable."""
+    """The JSON of the done.json in ``run_dir``, or None if it is absent or unreadable: an extension's record
+    (``armrepro.runs.extension``). A training run's record: ``armrepro.runs.done_record.read_done``."""
     try:
         return json.loads((run_dir / layout.DONE_FILE).read_text())
     except (OSError, json.JSONDecodeError):

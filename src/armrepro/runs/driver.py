@@ -54,13 +54,13 @@ from armrepro.runs.artifacts import (
     cpu_seconds,
     peak_rss_mb,
     prune_checkpoints,
-    read_done,
     to_yaml,
     write_atomic,
     write_checkpoint,
     write_final_state,
 )
 from armrepro.runs.backends import eval_start
+from armrepro.runs.done_record import DoneRecord, read_done_or_none, write_done
 from armrepro.runs.evaluation import summarize
 from armrepro.runs.identity import (
     claim_variant,
@@ -114,11 +114,14 @@ def _log_line(run_dirs: Sequence[Path], msg: str) -> None:
 
 
 def run_status(cfg: Config, run_dir: Path) -> tuple[str, dict[str, Any] | None]:
-    """("finished" | "stale" | "todo", done.json or None) of the run ``cfg`` in ``run_dir``."""
-    done = read_done(run_dir)
+    """("finished" | "stale" | "todo", done.json's object or None) of the run ``cfg`` in ``run_dir``.
+
+    A done.json that cannot be read as a record (``armrepro.runs.done_record``: damaged) is "todo".
+    """
+    done = read_done_or_none(run_dir / layout.DONE_FILE)
     if done is None:
         return "todo", None
-    return ("finished" if stale_reason(done, config_hash(cfg)) is None else "stale"), done
+    return ("finished" if stale_reason(done, config_hash(cfg)) is None else "stale"), done.as_dict()
 
 
 def train_runs(cfgs: Sequence[Config], run_dirs: Sequence[str | Path] | None = None,
@@ -313,28 +316,29 @@ def _train(cfgs: list[Config], dirs: list[Path], progress: bool) -> list[dict[st
     results = []
     for h, rd, key, st in zip(hashes, dirs, keys, states):
         last = st["curve"][-1]
-        result = {
-            "config_hash": h,
-            "code_fingerprint": fp["id"],
-            "code": fp,
-            "run": key.relpath,
-            "condition": key.condition,
-            "steps": int(backend.num_timesteps),
-            "fraction_success": last["fraction_success"],
-            "ttt_median": last["ttt_median"],
-            "trained": bool(last["fraction_success"] > 0),
-            "wall_s": last["wall_s"],
-            "cpu_s": last["cpu_s"],
-            "peak_rss_mb": rss / K,
-            "versions": versions,
-            "backend": bname,
-            "n_seeds_batched": K,
-            "condition_wall_s": last["wall_s"] * K,
-            "condition_cpu_s": last["cpu_s"] * K,
-            "condition_peak_rss_mb": rss,
-        }
-        write_atomic(rd / layout.DONE_FILE, json.dumps(result, indent=2))
+        record = DoneRecord(
+            config_hash=h,
+            code_fingerprint=fp["id"],
+            code=fp,
+            run=key.relpath,
+            condition=key.condition,
+            steps=int(backend.num_timesteps),
+            fraction_success=last["fraction_success"],
+            ttt_median=last["ttt_median"],
+            trained=bool(last["fraction_success"] > 0),
+            wall_s=last["wall_s"],
+            cpu_s=last["cpu_s"],
+            peak_rss_mb=rss / K,
+            versions=versions,
+            backend=bname,
+            n_seeds_batched=K,
+            condition_wall_s=last["wall_s"] * K,
+            condition_cpu_s=last["cpu_s"] * K,
+            condition_peak_rss_mb=rss,
+        )
+        write_done(rd / layout.DONE_FILE, record)
         shutil.rmtree(rd / layout.CHECKPOINT_DIR, ignore_errors=True)
+        result = record.as_dict()
         results.append(result)
         _say_done(result, key, rd)
     return results

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from armrepro.config import Backend, Config
-from armrepro.runs import lock
+from armrepro.runs import layout, lock
 
 
 @dataclass(frozen=True)
@@ -78,13 +78,14 @@ def lock_runs(cfgs: Sequence[Config], dirs: Sequence[Path], stack: ExitStack) ->
 
 def resume_step(cfgs: Sequence[Config], dirs: Sequence[Path]) -> int | None:
     """The step the driver resumes the unfinished runs from: their newest common checkpoint (None: none)."""
-    from armrepro.runs.artifacts import complete_checkpoints, read_done
+    from armrepro.runs.artifacts import complete_checkpoints
+    from armrepro.runs.done_record import read_done_or_none
     from armrepro.runs.identity import code_fingerprint, config_hash, stale_reason
 
     fp = code_fingerprint()["id"]
     common: set[int] | None = None
     for c, rd in zip(cfgs, dirs):
-        done = read_done(rd)
+        done = read_done_or_none(rd / layout.DONE_FILE)
         if done is not None and (stale_reason(done, config_hash(c)) is None or c.keep_stale):
             continue  # finished: the driver skips it
         steps = set(complete_checkpoints(rd, f"{config_hash(c)}.{fp}"))

@@ -242,10 +242,10 @@ def curve_step(run_dir: Path) -> int:
 
 def run_finished(run_dir: Path, chash: str) -> bool:
     """True when the run's done.json is there and was written for config hash ``chash`` by this code."""
-    from armrepro.runs.artifacts import read_done
+    from armrepro.runs.done_record import read_done_or_none
     from armrepro.runs.identity import stale_reason
 
-    done = read_done(run_dir)
+    done = read_done_or_none(run_dir / layout.DONE_FILE)
     return done is not None and stale_reason(done, chash) is None
 
 

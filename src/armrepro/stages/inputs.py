@@ -13,7 +13,7 @@ from __future__ import annotations
 import io
 import math
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -146,8 +146,8 @@ def _short(values: Sequence[Any], limit: int = 8) -> str:
     return f"[{', '.join(map(str, vals[:4]))}, ..., {', '.join(map(str, vals[-2:]))}] ({len(vals)} points)"
 
 
-def read_checked_done(run: GridRun, required: Sequence[str] = ()) -> dict[str, Any]:
-    """The run's ``done.json`` (:func:`armrepro.runs.done_record.read_done`), with the ``required`` keys too;
+def read_checked_done(run: GridRun, required: Sequence[str] = ()) -> Mapping[str, Any]:
+    """The run's ``done.json`` record (:func:`armrepro.runs.done_record.read_done`), with the ``required`` keys too;
     BadInputError naming the file if it is damaged, foreign, not a bounded regular file, or lacks one."""
     from armrepro.runs.done_record import BadDoneFile, read_done
 
