@@ -41,6 +41,38 @@ def test_sb3_classes_and_kwargs_come_from_the_registry():
     assert model_kwargs(td3)["policy_delay"] == td3.algo.policy_delay == 2
 
 
+def test_optional_fields_and_own_kwargs_come_from_the_registry(monkeypatch):
+    """What only some algorithms take: the row requires its optional fields and names its algo.kwargs."""
+    from armrepro.cli.overrides import check_overrides
+    from armrepro.config import ConfigError
+    from armrepro.rl.build import model_kwargs
+
+    td3 = compose_config(["algo=td3", "backend=sb3"])
+    assert td3.algo.kwargs == {} and algorithms.kwarg_names() == sorted(
+        {n for a in ALGORITHMS.values() for n in a.own_kwargs})
+    with pytest.raises(ConfigError, match="'algo.policy_delay' must be set for td3"):
+        validate(dataclasses.replace(td3, algo=dataclasses.replace(td3.algo, policy_delay=None)))
+    with pytest.raises(ConfigError, match="'algo.kwargs.foo' is not a keyword argument of td3"):
+        validate(dataclasses.replace(td3, algo=dataclasses.replace(td3.algo, kwargs={"foo": 1})))
+    # a row that takes an own keyword argument: the config requires it, the SB3 class gets it as it is
+    monkeypatch.setitem(ALGORITHMS, "td3", dataclasses.replace(ALGORITHMS["td3"], own_kwargs=("foo",)))
+    with pytest.raises(ConfigError, match="'algo.kwargs.foo' must be set for td3"):
+        validate(td3)
+    with_foo = dataclasses.replace(td3, algo=dataclasses.replace(td3.algo, kwargs={"foo": 0.5}))
+    assert validate(with_foo) is with_foo and model_kwargs(with_foo)["foo"] == 0.5
+    check_overrides(["algo.kwargs.foo=1"])  # every row's own keyword arguments are keys of the config
+    with pytest.raises(ConfigError, match="did you mean 'algo.kwargs.foo'"):
+        check_overrides(["algo.kwargs.fooo=1"])
+
+
+def test_an_empty_algo_kwargs_is_no_part_of_the_hash():
+    from armrepro.runs.identity import config_dict, result_dict
+
+    td3 = compose_config(["algo=td3", "backend=sb3"])
+    assert config_dict(td3)["algo"]["kwargs"] == {} and "kwargs" not in result_dict(td3)["algo"]
+    assert len(result_dict(td3)["algo"]) == 19  # the fields every published run's hash covers
+
+
 def test_batched_backend_supports_exactly_the_rows_marked_batched():
     from armrepro.batched.update import SUPPORTED, require_supported
 

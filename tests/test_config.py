@@ -88,22 +88,31 @@ def test_her_true_false_on_the_command_line() -> None:
     assert compose_config(['her="false"']).her.enabled is False  # quoted form works without the shim
 
 
+#: AlgoConf's optional fields: what only some algorithms take (the registry names them: sb3_kwargs, own_kwargs)
+ALGO_OPTIONAL = {"actor_lr", "critic_lr", "policy_delay", "target_policy_noise", "target_noise_clip", "kwargs"}
+
+
 @pytest.mark.parametrize("group, schema", [("algo", "AlgoConf"), ("her", "HerConf")])
 def test_algo_and_her_yaml_set_every_field(group: str, schema: str) -> None:
-    """YAML is the only source of algo / HER values: the schemas have no defaults to fall back on."""
+    """YAML is the only source of algo / HER values: the fields every algorithm has have no defaults to fall
+    back on; only the fields some algorithms take are optional, and DDPG's and TD3's YAML set every one of those."""
     import dataclasses
 
     import armrepro.config as config
 
     conf = importlib.resources.files("armrepro.conf").joinpath(group)
-    names = {f.name for f in dataclasses.fields(getattr(config, schema))}
+    cls = getattr(config, schema)
+    names = {f.name for f in dataclasses.fields(cls)}
+    node = OmegaConf.structured(cls)
+    required = {f.name for f in dataclasses.fields(cls) if OmegaConf.is_missing(node, f.name)}
+    assert names - required == (ALGO_OPTIONAL if group == "algo" else set())
     for yaml_file in (p for p in conf.iterdir() if p.name.endswith(".yaml")):
         values = OmegaConf.create(yaml_file.read_text())
-        assert set(values) == names, yaml_file.name
+        assert required <= set(values) <= names, yaml_file.name
         if group == "algo":
             assert set(values.fidelity) == {f.name for f in dataclasses.fields(config.FidelityConf)}
-    assert all(f.default is dataclasses.MISSING or OmegaConf.is_missing(
-        OmegaConf.structured(getattr(config, schema)), f.name) for f in dataclasses.fields(getattr(config, schema)))
+            if yaml_file.name in ("ddpg.yaml", "td3.yaml"):  # their runs' hashes cover all 19 (no kwargs)
+                assert set(values) == names - {"kwargs"}, yaml_file.name
 
 
 @pytest.mark.parametrize(

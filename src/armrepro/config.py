@@ -105,27 +105,35 @@ class FidelityConf:
 
 @dataclass
 class AlgoConf:
-    """DDPG / TD3 hyperparameters; every value is set in ``conf/algo/*.yaml`` (SB2 2.10.0; docs/algorithms.md)."""
+    """An algorithm's hyperparameters, set in ``conf/algo/<name>.yaml`` (DDPG / TD3: SB2 2.10.0; docs/algorithms.md).
+
+    The fields without a default every algorithm has and every YAML sets. The optional ones only some
+    algorithms take: the registry row names those it requires (``armrepro.algorithms.Algorithm.sb3_kwargs``),
+    and an algorithm's keyword arguments that no field holds are ``kwargs`` (``Algorithm.own_kwargs``).
+    """
 
     name: AlgoName = MISSING
     random_exploration: float = MISSING  # SB2 hack: P(uniform random action) per training step
     action_noise_std: float = MISSING  # Gaussian noise N(0, std) on the policy's [-1, 1] action in training (0 = none)
     gamma: float = MISSING
     learning_rate: float = MISSING  # SB3 ``learning_rate`` (used for any net without its own lr)
-    actor_lr: Optional[float] = MISSING  # SB2 DDPG actor_lr; null = learning_rate
-    critic_lr: Optional[float] = MISSING  # SB2 DDPG critic_lr; null = learning_rate
+    actor_lr: Optional[float] = None  # SB2 DDPG actor_lr; null = learning_rate
+    critic_lr: Optional[float] = None  # SB2 DDPG critic_lr; null = learning_rate
     buffer_size: int = MISSING  # real transitions without HER (HER runs: ``her.buffer_size``)
     batch_size: int = MISSING
     tau: float = MISSING
     train_freq: int = MISSING  # env steps between training phases (across episode ends)
     gradient_steps: int = MISSING  # gradient steps per training phase
     learning_starts: int = MISSING  # uniform-random warm-up steps (SB3 trains once num_timesteps > this)
-    policy_delay: int = MISSING  # critic updates per actor/target update (DDPG: 1)
-    target_policy_noise: float = MISSING  # TD3 target smoothing noise std (DDPG: 0)
-    target_noise_clip: float = MISSING  # TD3 target smoothing noise clip (DDPG: 0)
+    policy_delay: Optional[int] = None  # TD3: critic updates per actor/target update (DDPG: 1); null = none such
+    target_policy_noise: Optional[float] = None  # TD3 target smoothing noise std (DDPG: 0)
+    target_noise_clip: Optional[float] = None  # TD3 target smoothing noise clip (DDPG: 0)
     net_arch: list[int] = MISSING  # hidden layer sizes
     n_critics: int = MISSING
     fidelity: FidelityConf = MISSING
+    #: the algorithm's own SB3 keyword arguments (exactly the registry row's ``own_kwargs``, e.g. SAC's
+    #: ``ent_coef``); empty for DDPG and TD3, and then no part of a run's hash (``runs.identity.result_dict``)
+    kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -422,9 +430,9 @@ def _validate_algo(c: Config) -> None:
              "algo.gradient_steps", "must be an integer >= 1 (or -1 = as many as env steps)",
              a.gradient_steps)
     _number("algo.learning_starts", a.learning_starts, 0, integer=True, unit="env steps")
-    _number("algo.policy_delay", a.policy_delay, 1, integer=True)
-    _number("algo.target_policy_noise", a.target_policy_noise, 0, why="std of the normalised action noise")
-    _number("algo.target_noise_clip", a.target_noise_clip, 0)
+    _number("algo.policy_delay", a.policy_delay, 1, integer=True, null=True)
+    _number("algo.target_policy_noise", a.target_policy_noise, 0, null=True, why="std of the normalised action noise")
+    _number("algo.target_noise_clip", a.target_noise_clip, 0, null=True)
     _require(isinstance(a.net_arch, (list, tuple)) and len(a.net_arch) >= 1
              and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in a.net_arch),
              "algo.net_arch", "must be a non-empty list of positive layer sizes", a.net_arch)
@@ -437,17 +445,36 @@ def _validate_algo(c: Config) -> None:
              f"must be a multiple of algo.train_freq={a.train_freq} (runs learn in eval_every chunks)",
              p.eval_every)
     _number("algo.fidelity.obs_clip", a.fidelity.obs_clip, 0, lo_open=True, null=True, why="null = no clip")
+    row = ALGORITHMS[str(a.name)]
     if c.backend == Backend.batched:
-        _require(ALGORITHMS[str(a.name)].batched, "algo.name",
+        _require(row.batched, "algo.name",
                  f"is not implemented by backend=batched (it implements {batched_names()}; use backend=sb3)",
                  str(a.name))
+    _validate_algo_kwargs(a, row)
     if a.name == AlgoName.ddpg:
         # SB3's DDPG hard-codes these (ddpg/ddpg.py): it is TD3 without the three tricks.
-        _require(a.policy_delay == 1, "algo.policy_delay", "must be 1 for ddpg", a.policy_delay)
-        _require(a.target_noise_clip == 0 or a.target_policy_noise == 0, "algo.target_noise_clip",
+        _require(a.policy_delay in (None, 1), "algo.policy_delay", "must be 1 for ddpg", a.policy_delay)
+        _require(not a.target_noise_clip or not a.target_policy_noise, "algo.target_noise_clip",
                  "must be 0 for ddpg (no target policy smoothing)", a.target_noise_clip)
         _require(a.n_critics == 1, "algo.n_critics",
                  "must be 1 for ddpg (two critics are TD3's clipped double Q)", a.n_critics)
+
+
+def _validate_algo_kwargs(a: AlgoConf, row: Any) -> None:
+    """The optional fields the registry row requires are set; ``algo.kwargs`` holds exactly its own kwargs."""
+    for name in row.sb3_kwargs:
+        _require(getattr(a, name) is not None, f"algo.{name}",
+                 f"must be set for {row.name} (a keyword argument of its SB3 class, armrepro.algorithms)", None)
+    own, given = set(row.own_kwargs), set(a.kwargs)
+    takes = f"{row.name} takes {sorted(own)}" if own else f"{row.name} takes none"
+    for key in sorted(given - own):
+        _require(False, f"algo.kwargs.{key}", f"is not a keyword argument of {row.name} ({takes}; armrepro.algorithms)",
+                 a.kwargs[key])
+    for key in sorted(own - given):
+        _require(False, f"algo.kwargs.{key}", f"must be set for {row.name} (conf/algo/{row.name}.yaml)", None)
+    for key, value in sorted(a.kwargs.items()):
+        _require(value is None or isinstance(value, (str, int, float, bool)), f"algo.kwargs.{key}",
+                 "must be a number, a string, true, false or null", value)
 
 
 def _validate_her(c: Config, p: ArmParams) -> None:

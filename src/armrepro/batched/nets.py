@@ -33,7 +33,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from armrepro.config import AlgoName, Config
+from armrepro.algorithms import get as get_algorithm
+from armrepro.config import Config
 from armrepro.rl.policies import TF_OUTPUT_INIT
 from armrepro.task.observation import ACT_DIM, OBS_DIM, OBS_KEYS, OBS_SLICES  # the layout's one home
 
@@ -79,7 +80,7 @@ def spec_from_config(cfg: Config) -> NetSpec:
         action_after_first_layer=bool(f.critic_action_after_first_layer),
         obs_clip=None if f.obs_clip is None else float(f.obs_clip),
         tf_init=bool(f.tf_init),
-        output_uniform=TF_OUTPUT_INIT if (f.tf_init and a.name == AlgoName.ddpg) else None,
+        output_uniform=TF_OUTPUT_INIT if (f.tf_init and get_algorithm(str(a.name)).tf_output_init) else None,
     )
 
 

@@ -24,6 +24,7 @@ from typing import Any
 
 import torch as th
 
+from armrepro.algorithms import batched_names
 from armrepro.batched.nets import StackedPolicy
 from armrepro.config import AlgoName, Config
 from armrepro.rl.build import ADAM_KWARGS
@@ -45,8 +46,8 @@ class UpdateConf:
     actor_grad_before_critic_step: bool = False
 
 
-#: The algorithms this update implements (``armrepro.algorithms`` marks the same ones ``batched``).
-SUPPORTED: tuple[str, ...] = ("ddpg", "td3")
+#: The algorithms this update implements: the registry's rows marked ``batched`` (``armrepro.algorithms``).
+SUPPORTED: tuple[str, ...] = tuple(batched_names())
 
 
 def require_supported(name: str) -> None:

@@ -61,9 +61,12 @@ class _Schema:
     def __init__(self, loader: Any, cfg: Any) -> None:
         from omegaconf import OmegaConf
 
+        from armrepro.algorithms import kwarg_names
+
         tree = OmegaConf.to_container(cfg, resolve=False)
         tree.pop("hydra", None)
-        self.keys = set(_flat_keys(tree))
+        # an algorithm's own keyword arguments are keys of its config only (algo=sac): every row's are known
+        self.keys = set(_flat_keys(tree)) | {f"algo.kwargs.{n}" for n in kwarg_names()}
         self.lists = {k for k, v in self._items(tree) if isinstance(v, list)}
         self.loader = loader
         self.app_groups = set(loader.list_groups(""))

@@ -16,8 +16,9 @@ environment's observation and the muscle command, so a runtime only has to fill 
   ``achieved_goal``, ``desired_goal``, ``observation``); the element table (index, name, unit,
   range) is the "Observation Space" of :class:`armrepro.task.env.ArmReachEnv`'s docstring.
 * inside the graph: the optional clip of every input to [-obs_clip, obs_clip] (SB2 DDPG fidelity,
-  ``algo.fidelity.obs_clip``), the actor MLP with its tanh squash, the rescale from [-1, 1] to the
-  action box [0, 1] and a clip to that box (float rounding can otherwise leave it by ~1e-7).
+  ``algo.fidelity.obs_clip``), the actor MLP with its tanh squash (a squashed-Gaussian actor, SAC's:
+  the deterministic action, tanh of its mean), the rescale from [-1, 1] to the action box [0, 1] and a
+  clip to that box (float rounding can otherwise leave it by ~1e-7).
 * output ``excitation``: float32 ``[batch, 6]`` in [0, 1], muscle order ``MUSCLE_NAMES``; hold each
   command for one control period (0.02 s).
 
@@ -72,7 +73,8 @@ ELEMENTS: dict[str, tuple[tuple[str, str, str], ...]] = {
 
 __all__ = [
     "DEFAULT_ONNX_FILE", "ELEMENTS", "EXPORTS_DIR", "default_onnx_path", "EXPORT_TOLERANCE", "INPUT_NAME", "METADATA_KEY", "OPSET", "OUTPUT_NAME",
-    "SIDECAR_FORMAT", "ExportResult", "OnnxActor", "Segment", "export_actor", "flatten_observation",
+    "SIDECAR_FORMAT", "ExportResult", "OnnxActor", "Segment", "deterministic_action", "export_actor",
+    "flatten_observation",
     "input_layout", "load_sidecar", "main", "random_observations", "sidecar_path", "torch_actor",
 ]
 
@@ -144,6 +146,20 @@ def _obs_clip(model: Any) -> float | None:
     return None if clip is None else float(clip)
 
 
+def deterministic_action(actor: Any, obs: Any) -> Any:
+    """The action ``predict(deterministic=True)`` takes, before the rescale to the action box (torch tensors).
+
+    A deterministic actor (DDPG, TD3): its output. A squashed-Gaussian actor (SAC: it has
+    ``get_action_dist_params``): the mode of its distribution, tanh of the mean (no sample is drawn).
+    """
+    import torch as th
+
+    if hasattr(actor, "get_action_dist_params"):
+        mean, _log_std, _ = actor.get_action_dist_params(obs)
+        return th.tanh(mean)
+    return actor(obs)
+
+
 def torch_actor(model: Any) -> Any:
     """``nn.Module``: flat float32 obs [batch, n_inputs] -> excitations [batch, 6] in [0, 1] (``predict``)."""
     import torch as th
@@ -165,7 +181,7 @@ def torch_actor(model: Any) -> Any:
 
         def forward(self, obs: th.Tensor) -> th.Tensor:
             parts = {s.key: obs[:, s.offset:s.offset + s.size] for s in segments}
-            a = self.actor(parts)
+            a = deterministic_action(self.actor, parts)
             if squash:  # BasePolicy.unscale_action: [-1, 1] -> [low, high]
                 a = self.low + 0.5 * (a + 1.0) * (self.high - self.low)
             # unsquashed: BasePolicy.predict clips; squashed: only float rounding (~1e-7) leaves the box

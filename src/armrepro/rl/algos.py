@@ -1,4 +1,7 @@
-"""DDPG / TD3 with the two stable-baselines 2.10 features SB3 lacks (docs/algorithms.md).
+"""The SB3 classes of the registry's algorithms, with the two stable-baselines 2.10 features SB3 lacks (docs/algorithms.md).
+
+Each row of ``armrepro.algorithms`` names its class here (:func:`sb3_class`); every class takes the
+keyword arguments of both mixins below (``armrepro.rl.build.model_kwargs`` passes them to all).
 
 * :class:`RandomExplorationMixin`: SB2's ``random_exploration`` -- at every training step after
   ``learning_starts``, with probability ``random_exploration`` the action is replaced by a uniform

@@ -2,12 +2,14 @@
 
 Mapping of :class:`armrepro.config.Config`:
 
-* ``algo.name`` -> :class:`SB2DDPG` / :class:`SB2TD3`; every SB2 value is passed explicitly (SB3's
-  defaults differ, docs/algorithms.md). ``train_freq`` is in env steps. Adam with beta (0.9, 0.999),
-  eps 1e-8 (SB2 MpiAdam / tf Adam) is set explicitly.
+* ``algo.name`` -> the registry row's class in ``armrepro.rl.algos`` (:class:`SB2DDPG`, :class:`SB2TD3`, ...);
+  every value is passed explicitly (SB3's defaults differ, docs/algorithms.md): the fields every algorithm
+  has, the optional fields the row names (``sb3_kwargs``) and the algorithm's own ``algo.kwargs``.
+  ``train_freq`` is in env steps. Adam with beta (0.9, 0.999), eps 1e-8 (SB2 MpiAdam / tf Adam) is set explicitly.
 * ``algo.net_arch`` (ReLU) for actor and critics, ``algo.n_critics``, no shared features extractor.
 * ``algo.fidelity``: ``obs_clip`` -> :class:`ClippedCombinedExtractor`; ``tf_init`` -> :func:`tf_init`
-  (DDPG output kernels U(+-3e-3)); ``critic_action_after_first_layer`` -> :class:`SB2DDPGPolicy`.
+  (output kernels U(+-3e-3) where the row says ``tf_output_init``: DDPG); ``critic_action_after_first_layer``
+  -> :func:`critic_layout_policy` (DDPG, TD3: :class:`SB2DDPGPolicy`).
 * Buffer size: ``her.buffer_size`` if set, else ``algo.buffer_size``. The shipped ``her/true.yaml``
   sets 10 000 = 50 000 / (1 + 4), SB2 HER's real-transition capacity (its 50 000 entries also hold
   the 4 virtual copies); ``her/false.yaml`` leaves it null -> 50 000 real transitions.
@@ -40,11 +42,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 
 from armrepro.algorithms import get as get_algorithm
-from armrepro.config import AlgoName, Config, env_kwargs
+from armrepro.config import Config, env_kwargs
 from armrepro.model_zip import COUNTERS, POLICY_ENTRY, ControllerLoadError, read_model_zip
-from armrepro.rl.algos import SB2DDPG, SB2TD3, sb3_class
+from armrepro.rl.algos import sb3_class
 from armrepro.rl.her import PenaltyHerReplayBuffer, SB2HerReplayBuffer
-from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, SB2DDPGPolicy, tf_init
+from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, critic_layout_policy, tf_init
 
 ADAM_KWARGS: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}  # SB2 MpiAdam / tf.train.AdamOptimizer
 
@@ -84,8 +86,9 @@ def model_kwargs(cfg: Config) -> dict[str, Any]:
             relabel_penalty=bool(h.relabel_penalty),
         )
 
+    cls = sb3_class(str(a.name))
     kw: dict[str, Any] = {
-        "policy": SB2DDPGPolicy if a.fidelity.critic_action_after_first_layer else "MultiInputPolicy",
+        "policy": critic_layout_policy(cls) if a.fidelity.critic_action_after_first_layer else "MultiInputPolicy",
         "learning_rate": float(a.learning_rate),
         "buffer_size": int(h.buffer_size if h.buffer_size is not None else a.buffer_size),
         "learning_starts": int(a.learning_starts),
@@ -104,21 +107,24 @@ def model_kwargs(cfg: Config) -> dict[str, Any]:
         "critic_lr": a.critic_lr,
         "verbose": 0,
     }
-    # the algorithm's own keyword arguments (registry); SB3's DDPG fixes policy_delay=1 and zero
-    # target noise itself (checked by config.validate)
-    for name in get_algorithm(str(a.name)).sb3_kwargs:
+    # the algorithm's own keyword arguments (registry): the optional fields its row names, then its
+    # algo.kwargs; SB3's DDPG fixes policy_delay=1 and zero target noise itself (checked by config.validate)
+    row = get_algorithm(str(a.name))
+    for name in row.sb3_kwargs:
         kw[name] = getattr(a, name)
+    kw.update(a.kwargs)
     return kw
 
 
-def build_model(cfg: Config, env: gym.Env | VecEnv, seed: int, device: str = "cpu") -> SB2DDPG | SB2TD3:
-    """Build the (untrained) SB3 model for ``cfg`` on ``env``, seeded with ``seed``."""
+def build_model(cfg: Config, env: gym.Env | VecEnv, seed: int, device: str = "cpu") -> Any:
+    """Build the (untrained) SB3 model for ``cfg`` on ``env``, seeded with ``seed`` (the registry row's class)."""
     th.set_num_threads(int(cfg.torch_threads))
     _check_first_episode_ends(cfg, env)
     cls = sb3_class(str(cfg.algo.name))
     model = cls(env=env, seed=int(seed), device=device, **model_kwargs(cfg))
     if cfg.algo.fidelity.tf_init:
-        tf_init(model, output_uniform=TF_OUTPUT_INIT if cfg.algo.name == AlgoName.ddpg else None)
+        row = get_algorithm(str(cfg.algo.name))
+        tf_init(model, output_uniform=TF_OUTPUT_INIT if row.tf_output_init else None)
     return model
 
 
@@ -153,7 +159,7 @@ def make_vec_env(cfg: Config) -> DummyVecEnv:
     return DummyVecEnv([lambda: Monitor(ArmReachEnv(**kwargs))])
 
 
-def load_model(path: str | Path, env: gym.Env | VecEnv, cfg: Config, device: str = "cpu") -> SB2DDPG | SB2TD3:
+def load_model(path: str | Path, env: gym.Env | VecEnv, cfg: Config, device: str = "cpu") -> Any:
     """The model of ``cfg`` (:func:`build_model` on ``env``) with the weights of ``model.zip`` at ``path``.
 
     Never unpickles: only the policy weights (strictly: every tensor, the config's shapes) and

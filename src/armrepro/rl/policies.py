@@ -1,4 +1,4 @@
-"""SB2 architecture-fidelity options for SB3 TD3/DDPG policies (docs/algorithms.md, ``algo.fidelity``).
+"""SB2 architecture-fidelity options for SB3 policies (docs/algorithms.md, ``algo.fidelity``); any off-policy algorithm.
 
 * :class:`ClippedCombinedExtractor` -- SB2 DDPG's ``observation_range=(-5, 5)``: the flattened Dict
   observation is clipped before the MLPs. Actor, critic and both targets each own one
@@ -6,7 +6,8 @@
 * :func:`tf_init` -- TF1 ``tf.layers.dense`` defaults: glorot-uniform kernels, zero biases; for SB2
   DDPG also the output kernels of the actor and of each Q net ~ U(-3e-3, 3e-3). Targets are re-synced.
 * :class:`SB2DDPGCritic` / :class:`SB2DDPGPolicy` -- SB2 DDPG critic layout:
-  obs -> fc0 -> ReLU -> concat(action) -> fc1 -> ReLU -> ... -> Linear(1).
+  obs -> fc0 -> ReLU -> concat(action) -> fc1 -> ReLU -> ... -> Linear(1). :func:`critic_layout_policy`
+  gives any algorithm's Dict-observation policy with it (DDPG and TD3: :class:`SB2DDPGPolicy`).
   For net_arch [64, 64] and 8 inputs this is Linear(8,64), Linear(70,64), Linear(64,1) = 5 185
   parameters -- the *same count* as SB3's input-concat critic Linear(14,64), Linear(64,64),
   Linear(64,1), so tell the two apart by the layer shapes, not the count.
@@ -14,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import torch as th
@@ -105,13 +107,32 @@ class SB2DDPGCritic(ContinuousCritic):
         return self.q_networks[0](features, actions)
 
 
-class SB2DDPGPolicy(MultiInputPolicy):
-    """TD3/DDPG ``MultiInputPolicy`` with the SB2 DDPG critic layout."""
+class SB2CriticMixin:
+    """A policy whose critics are :class:`SB2DDPGCritic` (the action enters after the first hidden layer)."""
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> SB2DDPGCritic:
         """Build an :class:`SB2DDPGCritic` from the policy's critic kwargs."""
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return SB2DDPGCritic(**critic_kwargs).to(self.device)
+        policy: Any = self  # mixed into an SB3 actor-critic policy (critic_kwargs, device)
+        critic_kwargs = policy._update_features_extractor(policy.critic_kwargs, features_extractor)
+        return SB2DDPGCritic(**critic_kwargs).to(policy.device)
+
+
+class SB2DDPGPolicy(SB2CriticMixin, MultiInputPolicy):
+    """TD3/DDPG ``MultiInputPolicy`` with the SB2 DDPG critic layout."""
+
+
+@functools.cache
+def critic_layout_policy(algo_class: type) -> type:
+    """The Dict-observation policy of SB3 algorithm ``algo_class`` with the SB2 DDPG critic layout.
+
+    DDPG and TD3: :class:`SB2DDPGPolicy`; any other algorithm (SAC, ...): its own ``MultiInputPolicy``
+    with :class:`SB2CriticMixin` mixed in.
+    """
+    base = algo_class.policy_aliases["MultiInputPolicy"]  # type: ignore[attr-defined]
+    if issubclass(SB2DDPGPolicy, base):
+        return SB2DDPGPolicy
+    return type(f"SB2Critic{algo_class.__name__}Policy", (SB2CriticMixin, base),
+                {"__module__": __name__, "__doc__": f"{base.__name__} with the SB2 DDPG critic layout."})
 
 
 def _linears(module: nn.Module) -> list[nn.Linear]:
@@ -126,7 +147,7 @@ def _output_layers(model: Any) -> list[nn.Linear]:
 
 
 def tf_init(model: Any, output_uniform: float | None = None) -> None:
-    """TF1-style init of ``model.actor`` / ``model.critic`` in place, then copy them to the targets.
+    """TF1-style init of ``model.actor`` / ``model.critic`` in place, then copy them to the targets it has.
 
     Every ``nn.Linear``: ``xavier_uniform_`` weight (= glorot_uniform), zero bias. If
     ``output_uniform`` is given (SB2 DDPG: 3e-3), the output kernels of the actor and of each Q net
@@ -141,10 +162,12 @@ def tf_init(model: Any, output_uniform: float | None = None) -> None:
         if output_uniform is not None:
             for lin in _output_layers(model):
                 nn.init.uniform_(lin.weight, -output_uniform, output_uniform)
-    model.actor_target.load_state_dict(model.actor.state_dict())
-    model.critic_target.load_state_dict(model.critic.state_dict())
+    for online, target in (("actor", "actor_target"), ("critic", "critic_target")):
+        if getattr(model, target, None) is not None:  # SAC has no actor target
+            getattr(model, target).load_state_dict(getattr(model, online).state_dict())
 
 
 __all__ = [
-    "ClippedCombinedExtractor", "SB2DDPGCritic", "SB2DDPGPolicy", "TF_OUTPUT_INIT", "tf_init",
+    "ClippedCombinedExtractor", "SB2CriticMixin", "SB2DDPGCritic", "SB2DDPGPolicy", "TF_OUTPUT_INIT",
+    "critic_layout_policy", "tf_init",
 ]

@@ -44,10 +44,16 @@ def config_dict(cfg: Config) -> dict[str, Any]:
 
 
 def result_dict(cfg: Config) -> dict[str, Any]:
-    """The config values that can change a result (without HER, the relabelling settings cannot)."""
+    """The config values that can change a result (without HER, the relabelling settings cannot).
+
+    ``algo.kwargs`` (an algorithm's own keyword arguments) is left out when it is empty, as for DDPG
+    and TD3, whose runs were hashed before the field existed.
+    """
     out = {k: v for k, v in config_dict(cfg).items() if k not in NON_RESULT_KEYS}
     if not cfg.her.enabled:
         out["her"] = {k: v for k, v in out["her"].items() if k not in HER_ONLY_KEYS}
+    if not out["algo"].get("kwargs"):
+        out["algo"] = {k: v for k, v in out["algo"].items() if k != "kwargs"}
     return out
 
 

@@ -32,10 +32,11 @@ def mlp_flops(sizes: list[int]) -> float:
 
 
 def update_matmul_flop(cfg: Config) -> float:
-    """Matrix-product FLOP of one gradient step of one run (DDPG / TD3; forward + backward ~ 3x forward).
+    """Matrix-product FLOP of one gradient step of one run (forward + backward ~ 3x forward).
 
     Per step: target actor and target critics forward, critics forward and backward; every
-    ``policy_delay``-th step the actor forward and backward through the first critic.
+    ``policy_delay``-th step (every step for an algorithm without one, e.g. SAC) the actor forward
+    and backward through the first critic. An estimate for ordering a sweep's queue (DDPG / TD3 measured).
     """
     from armrepro.batched.nets import ACT_DIM, OBS_DIM  # the networks' input and output widths
 
@@ -46,7 +47,7 @@ def update_matmul_flop(cfg: Config) -> float:
         critic = mlp_flops([OBS_DIM, arch[0]]) + mlp_flops([arch[0] + ACT_DIM, *arch[1:], 1])
     else:
         critic = mlp_flops([OBS_DIM + ACT_DIM, *arch, 1])
-    n_c, delay = int(a.n_critics), max(1, int(a.policy_delay))
+    n_c, delay = int(a.n_critics), max(1, int(a.policy_delay or 1))
     per_sample = actor + n_c * critic + 3 * n_c * critic + (3 * actor + 2 * critic) / delay
     return float(a.batch_size) * per_sample
 
