@@ -87,3 +87,17 @@ def test_batched_with_an_unsupported_algorithm_fails_at_composition_naming_it(mo
     with pytest.raises(ValueError, match="algo.name.*not implemented by backend=batched.*'td3'"):
         validate(cfg)
     validate(dataclasses.replace(cfg, backend=Backend.sb3))  # the sb3 backend still takes it
+
+
+def test_a_run_of_an_algorithm_the_default_backend_rejects_has_its_directory(monkeypatch):
+    """The variant of a run compares it with its defaults composed for its own backend (not the default one)."""
+    from armrepro.runs import identity
+
+    cfg = compose_config(["algo=td3", "backend=sb3", "profile=smoke"])
+    identity._defaults_flat.cache_clear()
+    monkeypatch.setitem(ALGORITHMS, "td3", dataclasses.replace(ALGORITHMS["td3"], batched=False))
+    try:
+        assert identity.variant_of(cfg).name is None
+        assert identity.run_dir_of(cfg).parts[-5] == "sb3"
+    finally:
+        identity._defaults_flat.cache_clear()

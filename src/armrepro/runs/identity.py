@@ -190,10 +190,12 @@ def variant_name(settings: dict[str, Any]) -> str | None:
 
 
 @functools.lru_cache(maxsize=256)
-def _defaults_flat(profile: str, algo: str, her: bool, readings: tuple[str, ...] = ()) -> dict[str, Any]:
+def _defaults_flat(profile: str, algo: str, her: bool, backend: str,
+                   readings: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The defaults of a profile, algorithm, HER choice and backend (one the default backend rejects: SAC), flat."""
     from armrepro.config import compose_config
 
-    overrides = [f"profile={profile}", f"algo={algo}", f"her={'true' if her else 'false'}"]
+    overrides = [f"profile={profile}", f"algo={algo}", f"her={'true' if her else 'false'}", f"backend={backend}"]
     if readings:
         overrides.append(f"reading=[{','.join(readings)}]")
     return flatten(result_dict(compose_config(overrides)))
@@ -209,7 +211,7 @@ def active_readings(cfg: Config) -> tuple[str, ...]:
     ``shared-hparams`` changes nothing for TD3 and ``relabel-penalty`` nothing without HER: such runs
     are the baseline's (same hash, same directory), so a readings study reuses them.
     """
-    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
+    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled), str(cfg.backend))
     base = _defaults_flat(*key)
     return tuple(r for r in sorted(cfg.readings) if cfg.readings[r] and _defaults_flat(*key, (r,)) != base)
 
@@ -221,7 +223,7 @@ def variant_of(cfg: Config) -> Variant:
     by ``,key=value...`` for any setting beyond them; else by the settings alone.
     """
     ours = flatten(result_dict(cfg))
-    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
+    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled), str(cfg.backend))
     diff = _diff(ours, _defaults_flat(*key))
     active = active_readings(cfg)
     if not active:
