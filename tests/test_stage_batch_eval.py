@@ -60,6 +60,31 @@ def test_exact_actors_equal_sb3_predict_on_any_rows(algo: str) -> None:
             np.testing.assert_array_equal(actors.seed_actions(k, flat), m.predict(obs, deterministic=True)[0])
 
 
+def test_an_algorithm_without_a_batched_actor_is_evaluated_by_its_own_predict(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not a batched row (SAC): each seed's own SB3 predict on the same rows; the rollouts equal the per-run path."""
+    import armrepro.batched.update as update
+
+    cfg = smoke("algo=td3")
+    models = holding_models(cfg, [0, 1])
+    stacked = ExactActors(models, cfg)
+    monkeypatch.setattr(update, "SUPPORTED", ("ddpg",))  # td3 as an algorithm the batched backend lacks
+    alone = ExactActors(models, cfg)
+    assert alone.actor is None and alone.models == models
+    rng = np.random.default_rng(1)
+    flat = np.concatenate([rng.uniform(0, 2, (3, 4)), rng.uniform(-9, 9, (3, 4))], axis=1).astype(np.float32)
+    for k in range(2):
+        np.testing.assert_array_equal(alone.seed_actions(k, flat), stacked.seed_actions(k, flat))
+    seeds = [eval_seed(s) for s in (0, 1)]
+    kw = env_kwargs(cfg, target_radius=0.2)
+    for k, table in enumerate(run_reaches_batched(alone, kw, 3, seeds, None)):
+        pd.testing.assert_frame_equal(table, run_reaches(predict_of(models[k]), ArmReachEnv(**kw), 3, seeds[k]),
+                                      check_exact=True)
+    kws = [env_kwargs(cfg, target_radius=r) for r in (0.2, 0.025)]
+    for k, table in enumerate(run_reaches_radii(alone, kws, 2, seeds)):
+        ref = run_reaches_batch(predict_of(models[k]), [ArmReachEnv(**kw) for kw in kws], 2, seeds[k])
+        pd.testing.assert_frame_equal(table, ref, check_exact=True)
+
+
 def test_exact_actors_refuse_another_architecture() -> None:
     models = holding_models(smoke("algo=td3"), [0])
     with pytest.raises(ValueError, match="shape"):

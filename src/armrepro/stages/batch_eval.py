@@ -29,8 +29,8 @@ from armrepro.stages.inputs import note_skipped, split_bad, stop_on_bad_input
 def group_key(run: GridRun, radius: float | None = None) -> str | None:
     """What a run's evaluation depends on besides its seed (env kwargs at ``radius`` [m], actor spec).
 
-    None when the batched path cannot evaluate the run (its algorithm has no batched actor): such a
-    run is evaluated alone, by the per-run path.
+    None when the batched path cannot stack the run's actor (its algorithm has no batched actor, e.g. SAC):
+    such a run is a group of its own, whose actions are its model's own ``predict`` (:class:`ExactActors`).
     """
     from armrepro.batched.nets import spec_from_config
     from armrepro.batched.update import SUPPORTED
@@ -65,14 +65,24 @@ def _mu_linears(model: Any) -> list[nn.Linear]:
 
 
 class ExactActors:
-    """K SB3 actors stacked; each seed's actions bit-identical to its model's ``predict(deterministic=True)``."""
+    """K SB3 actors stacked; each seed's actions bit-identical to its model's ``predict(deterministic=True)``.
+
+    An algorithm without a batched actor (not a ``batched`` row of ``armrepro.algorithms``, e.g. SAC)
+    is not stacked: each seed's actions are its model's own ``predict`` on the same rows, which is
+    the per-run path itself.
+    """
 
     def __init__(self, models: Sequence[Any], cfg: Any) -> None:
         from armrepro.batched.nets import StackedActor, spec_from_config
+        from armrepro.batched.update import SUPPORTED
 
         if not models:
             raise ValueError("ExactActors needs at least one model")
         self.n_seeds = len(models)
+        self.models: list[Any] | None = None
+        if str(cfg.algo.name) not in SUPPORTED:
+            self.models, self.actor, self.clip = list(models), None, None
+            return
         self.actor = StackedActor(self.n_seeds, spec_from_config(cfg)).requires_grad_(False)
         for k, m in enumerate(models):
             theirs = _mu_linears(m)
@@ -98,6 +108,11 @@ class ExactActors:
         """
         from armrepro.batched.nets import unscale_action
 
+        if self.models is not None:  # SB3's predict on the Dict observation these rows flatten
+            from armrepro.task.observation import OBS_SLICES
+
+            obs = {key: np.ascontiguousarray(flat[:, part], dtype=np.float32) for key, part in OBS_SLICES.items()}
+            return self.models[k].predict(obs, deterministic=True)[0]
         h = th.as_tensor(np.ascontiguousarray(flat, dtype=np.float32))
         if self.clip is not None:
             h = h.clamp(-self.clip, self.clip)
