@@ -13,28 +13,29 @@ from armrepro.config import AlgoName, Backend, compose_config, validate
 
 def test_config_choices_are_the_registry():
     assert sorted(a.value for a in AlgoName) == sorted(ALGORITHMS)
-    with pytest.raises(Exception, match="sac"):
-        compose_config(["algo=sac"])
+    with pytest.raises(Exception, match="ppo"):
+        compose_config(["algo=ppo"])
 
 
 def test_labels_and_colours_come_from_the_registry():
-    assert [condition_label(a, h) for a in ("ddpg", "td3") for h in (False, True)] == \
-        ["DDPG", "DDPG-HER", "TD3", "TD3-HER"]
-    assert condition_colors() == {"DDPG": "#2ca02c", "DDPG-HER": "#ff7f0e", "TD3": "#1f77b4", "TD3-HER": "#d62728"}
+    assert [condition_label(a, h) for a in ("ddpg", "td3", "sac") for h in (False, True)] == \
+        ["DDPG", "DDPG-HER", "TD3", "TD3-HER", "SAC", "SAC-HER"]
+    assert condition_colors() == {"DDPG": "#2ca02c", "DDPG-HER": "#ff7f0e", "TD3": "#1f77b4", "TD3-HER": "#d62728",
+                                  "SAC": "#bcbd22", "SAC-HER": "#7f7f7f"}
     from armrepro.report.figures import COLORS
     from armrepro.runs.layout import RunKey
 
     assert COLORS == condition_colors()
     assert RunKey("td3", True, 1.0, 0).condition == "TD3-HER"
-    with pytest.raises(ValueError, match="unknown algorithm 'sac'.*known: \\['ddpg', 'td3'\\]"):
-        algorithms.get("sac")
+    with pytest.raises(ValueError, match="unknown algorithm 'ppo'.*known: \\['ddpg', 'sac', 'td3'\\]"):
+        algorithms.get("ppo")
 
 
 def test_sb3_classes_and_kwargs_come_from_the_registry():
-    from armrepro.rl.algos import ALGOS, SB2DDPG, SB2TD3
+    from armrepro.rl.algos import ALGOS, SB2DDPG, SB2SAC, SB2TD3
     from armrepro.rl.build import model_kwargs
 
-    assert ALGOS == {"ddpg": SB2DDPG, "td3": SB2TD3}
+    assert ALGOS == {"ddpg": SB2DDPG, "td3": SB2TD3, "sac": SB2SAC}
     td3, ddpg = compose_config(["algo=td3"]), compose_config(["algo=ddpg"])
     assert {"policy_delay", "target_policy_noise", "target_noise_clip"} <= set(model_kwargs(td3))
     assert not {"policy_delay", "target_policy_noise", "target_noise_clip"} & set(model_kwargs(ddpg))

@@ -48,7 +48,7 @@ def test_help_lists_the_groups_their_choices_and_examples(tmp_path: Path) -> Non
     assert "powered by Hydra" not in out.splitlines()[0]
     for group in ("algo", "her", "profile", "arm"):
         assert f"{group}: {', '.join(_group_choices(group))}" in out, group
-    assert _group_choices("algo") == ["ddpg", "td3"] and _group_choices("profile") == ["paper", "quick", "smoke"]
+    assert _group_choices("algo") == ["ddpg", "sac", "td3"] and _group_choices("profile") == ["paper", "quick", "smoke"]
     launchers = _group_choices("hydra/launcher")
     assert set(launchers) >= {"local", "slurm", "submitit_local"}
     assert all(name in out.split("hydra/launcher (with -m):", 1)[1].splitlines()[0] for name in launchers)
@@ -75,7 +75,7 @@ def test_help_choices_follow_the_code() -> None:
     (["++strenght=0.5"], "unknown config key 'strenght'; did you mean 'strength'?"),
     (["env.timout=1"], "unknown config key 'env.timout'; did you mean 'env.timeout'?"),
     (["+arm.strength=0.5"], "unknown config key 'arm.strength'; did you mean 'strength'?"),
-    (["algo=tdd3"], "unknown choice 'tdd3' for config group 'algo'; did you mean 'td3'? (choices: ddpg, td3)"),
+    (["algo=tdd3"], "unknown choice 'tdd3' for config group 'algo'; did you mean 'td3'? (choices: ddpg, sac, td3)"),
     (["her=maybe"], "unknown choice 'maybe' for config group 'her' (choices: false, true)"),
     (["profle=paper"], "unknown config key 'profle'; did you mean 'profile'?"),
     (["-m", "strenght=0.5,1.0"], "unknown config key 'strenght'; did you mean 'strength'?"),

@@ -256,7 +256,7 @@ def test_wrong_type(override: str, words: list[str]) -> None:
 
 
 @pytest.mark.parametrize("group, bad, allowed", [
-    ("algo", "sac", ["ddpg", "td3"]),
+    ("algo", "ppo", ["ddpg", "sac", "td3"]),
     ("her", "maybe", ["false", "true"]),
     ("profile", "huge", ["paper", "quick", "smoke"]),
 ])
@@ -270,7 +270,7 @@ def test_unknown_group_option_lists_the_options(group: str, bad: str, allowed: l
 @pytest.mark.parametrize("override, allowed", [
     ("env.reward_mode=sum", "[additive, replace, entry]"),
     ("her.goal_selection_strategy=random", "[future, final, episode]"),
-    ("algo.name=sac", "[ddpg, td3]"),
+    ("algo.name=ppo", "[ddpg, td3, sac]"),
 ])
 def test_bad_enum_value(override: str, allowed: str) -> None:
     with pytest.raises(ConfigCompositionException) as err:

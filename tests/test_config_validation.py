@@ -71,7 +71,7 @@ BAD: list[tuple[str, str, str]] = [
     ("algo", "algo.random_exploration=1.5", "algo.random_exploration"),
     ("algo", "algo.gradient_steps=0", "algo.gradient_steps"),
     ("algo", "algo.net_arch=[64,0]", "algo.net_arch"),
-    ("algo", "algo=sac", "algo"),
+    ("algo", "algo=ppo", "algo"),
     # fidelity
     ("fidelity", "algo.fidelity.obs_clip=0", "algo.fidelity.obs_clip"),
     ("fidelity", "algo.fidelity.tf_init=maybe", "algo.fidelity.tf_init"),

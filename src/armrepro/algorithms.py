@@ -45,6 +45,9 @@ ALGORITHMS: dict[str, Algorithm] = {
                   tf_output_init=True),
         Algorithm("td3", "SB2TD3", batched=True, label="TD3", color="#1f77b4", her_color="#d62728",
                   sb3_kwargs=("policy_delay", "target_policy_noise", "target_noise_clip")),
+        # not the paper's: SB3's SAC, trained with backend=sb3 only (conf/algo/sac.yaml)
+        Algorithm("sac", "SB2SAC", batched=False, label="SAC", color="#bcbd22", her_color="#7f7f7f",
+                  own_kwargs=("ent_coef", "target_update_interval", "target_entropy")),
     )
 }
 

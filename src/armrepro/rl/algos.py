@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from stable_baselines3 import DDPG, TD3
+from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.utils import update_learning_rate
 
 from armrepro.algorithms import ALGORITHMS
@@ -84,6 +84,10 @@ class SB2TD3(RandomExplorationMixin, SplitLRMixin, TD3):
     """SB3 TD3 + SB2 ``random_exploration`` (split learning rates available, unused by SB2 TD3)."""
 
 
+class SB2SAC(RandomExplorationMixin, SplitLRMixin, SAC):
+    """SB3 SAC (both mixins available; conf/algo/sac.yaml uses neither: SAC explores by its stochastic policy)."""
+
+
 def sb3_class(name: str) -> type:
     """The SB3 class of algorithm ``name``: the class the registry (``armrepro.algorithms``) names."""
     from armrepro.algorithms import get
@@ -94,4 +98,4 @@ def sb3_class(name: str) -> type:
 #: {algorithm name: SB3 class} of every registered algorithm
 ALGOS: dict[str, type] = {n: sb3_class(n) for n in ALGORITHMS}
 
-__all__ = ["ALGOS", "RandomExplorationMixin", "SB2DDPG", "SB2TD3", "SplitLRMixin", "sb3_class"]
+__all__ = ["ALGOS", "RandomExplorationMixin", "SB2DDPG", "SB2SAC", "SB2TD3", "SplitLRMixin", "sb3_class"]
