@@ -19,7 +19,7 @@ stages:
     deps:
       - conf
       - src/armrepro/__main__.py
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -49,7 +49,7 @@ stages:
     deps:
       - conf
       - src/armrepro/__main__.py
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -81,7 +81,7 @@ stages:
     deps:
       - outputs/runs/${profile}-reference
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -115,7 +115,7 @@ stages:
     deps:
       - outputs/runs/${profile}/${backend}
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -146,7 +146,7 @@ stages:
     deps:
       - outputs/runs/${profile}/${backend}
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -177,7 +177,7 @@ stages:
     deps:
       - outputs/${profile}/${backend}/eval
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -207,7 +207,7 @@ stages:
     deps:
       - outputs/${profile}/${backend}/eval
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -240,7 +240,7 @@ stages:
       - outputs/runs/${profile}/${backend}
       - outputs/${profile}/${backend}/eval
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -273,7 +273,7 @@ stages:
       - outputs/runs/${profile}/${backend}
       - outputs/${profile}/${backend}/eval
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -307,7 +307,7 @@ stages:
     deps:
       - conf
       - src/armrepro/__main__.py
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
@@ -355,7 +355,7 @@ stages:
       - outputs/${profile}/${backend}/extra_training
       - ${sensitivity.root}/${profile}/${backend}
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
       - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py

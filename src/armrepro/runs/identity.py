@@ -32,7 +32,7 @@ from armrepro.runs import layout
 #: Keys that have their own level in the run's path (so they are not part of its variant).
 PATH_KEYS = ("algo.name", "her.enabled", "strength", "seed", "backend", "profile.name")
 #: Packages (directories of ``armrepro``) and modules whose source decides a run's results.
-FINGERPRINT_SOURCES = ("arm", "task", "rl", "batched", "config.py", "algorithms.py", "runs/driver.py",
+FINGERPRINT_SOURCES = ("arm", "task", "rl", "batched", "config", "algorithms.py", "runs/driver.py",
                        "runs/backends.py", "runs/schedule.py", "runs/evaluation.py")
 #: Libraries whose version decides a run's results.
 FINGERPRINT_LIBRARIES = ("numpy", "numba", "torch", "stable_baselines3", "gymnasium")
