@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from armrepro.publish import tables
+from armrepro.runs.equivalence import same_code
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 SENSITIVITY_DIR = "sensitivity"  # the readings study's tables, under results/<profile>/
@@ -111,7 +112,7 @@ def problems(study: Path, eval_meta: dict[str, Any], fingerprint: str, dirty: li
         out.append(f"{len(eval_meta['stale_runs'])} runs are stale (trained by older code)")
     if eval_meta.get("n_bad_inputs"):
         out.append(f"{eval_meta['n_bad_inputs']} runs were skipped for unreadable inputs")
-    if eval_meta.get("code_fingerprint") not in (None, fingerprint):
+    if eval_meta.get("code_fingerprint") is not None and not same_code(eval_meta.get("code_fingerprint"), fingerprint):
         out.append(f"the runs were evaluated with code {eval_meta.get('code_fingerprint')}, the current code is "
                    f"{fingerprint}: rerun the pipeline")
     if dirty:
@@ -281,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     recorded = str(eval_meta.get("git_commit") or "")
     if recorded.endswith("-dirty") and not a.allow_dirty:
         cfp, sha = commit_fingerprint(Path.cwd(), a.code_commit)
-        if cfp is not None and cfp == eval_meta.get("code_fingerprint"):
+        if cfp is not None and same_code(cfp, eval_meta.get("code_fingerprint")):
             matched = (sha, f"code fingerprint `{cfp}` recomputed from commit {sha[:12]}'s source and the installed "
                             "libraries")
         else:
@@ -319,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
             sens.append(st["name"])
     kept = dest / SENSITIVITY_DIR / "stamp.json"
     sens_stamp = json.loads(kept.read_text()) if not sens and kept.is_file() else None
-    if sens_stamp is not None and sens_stamp.get("code_fingerprint") == fp:
+    if sens_stamp is not None and same_code(sens_stamp.get("code_fingerprint"), fp):
         # a readings study published on its own (--sensitivity-only) of the same code stays beside the main study
         shutil.copytree(dest / SENSITIVITY_DIR, tmp / SENSITIVITY_DIR)
     else:
@@ -371,7 +372,7 @@ def sensitivity_problems(index: dict[str, Any] | None, index_path: Path, main_st
     out = []
     if main_stamp is None:
         out.append(f"{main_dest / 'stamp.json'} not found: publish the main study first (make publish)")
-    elif main_stamp.get("runs_code_fingerprint") != fingerprint:
+    elif not same_code(main_stamp.get("runs_code_fingerprint"), fingerprint):
         out.append(f"the published main study's runs are of code {main_stamp.get('runs_code_fingerprint')}, the "
                    f"current code is {fingerprint}: its column would not be comparable")
     if not index or not index.get("studies"):
@@ -520,7 +521,7 @@ def publish_sensitivity(a: argparse.Namespace) -> int:
         old_index, old_stamp = why.read_index(dest / "index.json"), I.read_meta(dest / "stamp.json")
         if old_index is None or old_stamp is None:
             why_not.append(f"{dest} holds no published readings study to merge with: publish without --merge")
-        elif old_stamp.get("code_fingerprint") != fp:
+        elif not same_code(old_stamp.get("code_fingerprint"), fp):
             why_not.append(f"the published readings study is of code {old_stamp.get('code_fingerprint')}, the current "
                            f"code is {fp}: rerun it (publish without --merge)")
     if why_not:
@@ -671,7 +672,7 @@ def rerender(a: argparse.Namespace) -> int:
     runs_fp = (stamp or {}).get("runs_code_fingerprint")
     if fp is None:
         why_not.append(sha)
-    elif stamp is not None and fp != runs_fp:
+    elif stamp is not None and not same_code(fp, runs_fp):
         why_not.append(f"the runs' code fingerprint {runs_fp} is not that of commit {sha[:12]} ({fp}): name the clean "
                        "commit whose code trained them with --code-commit")
     if bool(a.stage_from) != bool(a.stage):
@@ -684,7 +685,7 @@ def rerender(a: argparse.Namespace) -> int:
             continue
         fps = {meta.get("code_fingerprint")} | set(meta.get("code_fingerprints") or [])
         fps.discard(None)
-        if fps and fps != {runs_fp}:
+        if fps and not all(same_code(f, runs_fp) for f in fps):
             why_not.append(f"the {st} stage's runs are of code {sorted(fps)}, the published runs of {runs_fp}")
         taken[st] = {"from": Path(a.stage_from).as_posix(), "git_commit": meta.get("git_commit"),
                      "runs": meta.get("evaluated_runs"), "fingerprints": sorted(fps)}

@@ -71,8 +71,11 @@ def _check_state(run_dir: Path, cfg: Config) -> Path:
     if not marker.is_file():
         raise FileNotFoundError(f"{run_dir}: no complete {layout.FINAL_STATE_DIR}/ (trained before runs kept "
                                 f"their end state, or it was deleted): retrain the run to extend it")
+    from armrepro.runs.equivalence import same_code
+
     want = f"{config_hash(cfg)}.{code_fingerprint()['id']}"
-    if marker.read_text() != want:
+    got_hash, _, got_fp = marker.read_text().partition(".")
+    if got_hash != config_hash(cfg) or not same_code(got_fp, code_fingerprint()["id"]):
         raise ValueError(f"{run_dir}: {layout.FINAL_STATE_DIR}/ was written by another config or code "
                          f"({marker.read_text()}, now {want}); its run is stale")
     return state

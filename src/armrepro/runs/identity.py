@@ -108,8 +108,10 @@ def stale_reason(done: dict[str, Any], chash: str) -> str | None:
     """Why a finished run (its done.json) is stale for config hash ``chash`` and this code; None if it is not."""
     if done.get("config_hash") != chash:
         return f"trained with another config (hash {done.get('config_hash')}, now {chash})"
+    from armrepro.runs.equivalence import same_code
+
     fp = code_fingerprint()["id"]
-    if done.get("code_fingerprint") != fp:
+    if not same_code(done.get("code_fingerprint"), fp):
         return f"trained by other code (fingerprint {done.get('code_fingerprint')}, now {fp})"
     return None
 
