@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 RECORD = Path(__file__).parent / "data" / "config_hashes.json"
-PROFILES = ("smoke", "quick", "paper")
+PROFILES = ("smoke", "paper")  # the golden record's and the published studies' (quick runs are never published)
 BACKENDS = ("batched", "sb3")
 #: the readings of the published studies (and the paper-literal pair), one study each
 READINGS = ("baseline", "shared-hparams", "action-noise", "reward-replace", "reward-entry", "relabel-penalty",
