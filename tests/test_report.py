@@ -109,7 +109,7 @@ def test_no_coactivation_data_and_missing_condition(tmp_path: Path) -> None:
     assert "No DDPG-HER or TD3-HER controller passed the > 90 % final-success rule" in section(
         text, "## Supplementary Fig 1")
     assert "no coactivation counts to show (n/a)" in section(text, "## Supplementary Fig 3")
-    assert re.search(r"\| 100 % +\| TD3 +\| n/a", section(text, "## Table I"))
+    assert not re.search(r"\| TD3 ", section(text, "## Table I"))  # not in the study's tables nor its plan: no row
     fig5 = section(text, "## Fig 5")
     for role in ("good", "borderline", "poor"):  # logs=0: no run has an MCAP log, so none is a candidate
         row = next(line for line in fig5.splitlines() if line.startswith(f"| {role} "))

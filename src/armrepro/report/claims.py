@@ -68,10 +68,12 @@ import pandas as pd
 from armrepro.analysis import behaviour
 from armrepro.analysis.behaviour import BehaviourRule
 from armrepro.report import comparisons, paper, results, stats
+from armrepro.report.conditions import of_study
 from armrepro.report.inputs import ReportInputs
-from armrepro.report.tables import interval, num, pct
+from armrepro.report.tables import NOT_IN_PAPER, interval, num, pct
 
 AGREES, DIFFERS, NA = "agrees", "differs", "n/a (not enough data)"
+NOT_IN_PAPER_CELL = f"{NOT_IN_PAPER} (not in the paper)"  # the paper cell of a condition the paper did not train
 
 SUCCESS_HER_MIN = 0.90
 SUCCESS_NO_HER_TOL = 0.10
@@ -156,32 +158,48 @@ def more_than_3_ok(fraction: float) -> bool | None:
     return _within(fraction, paper.COACTIVATION_MORE_THAN_3.number, FRACTION_TOL)
 
 
+def _in_paper(ok: bool | None, studied: bool) -> bool | None:
+    """A verdict only for a condition the paper trained (None, n/a, for the others)."""
+    return ok if studied else None
+
+
 def _final_claims(inp: ReportInputs) -> list[Claim]:
-    fs = results.final_summary(inp.eval_runs, inp.eval_curves)
+    study = of_study(inp)
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves, study)
+    her = study.her
     out: list[Claim] = []
     low = paper.FINAL_SUCCESS_NO_HER.number
     for r in fs.itertuples(index=False):
         where = f"{r.condition}, {pct(r.strength)}"
         ours = f"{num(r.success_median)} (median of {r.n} runs)" if r.n else "no runs"
-        if r.condition.endswith("-HER"):
-            out.append(Claim(f"final success with HER ({where})", paper.FINAL_SUCCESS_HER.label("{:.2f}"),
-                             ours, f"median >= {SUCCESS_HER_MIN:.2f}", verdict(success_her_ok(r.success_median))))
+        studied = paper.studied(r.condition)
+        if r.condition in her:
+            out.append(Claim(f"final success with HER ({where})",
+                             paper.FINAL_SUCCESS_HER.label("{:.2f}") if studied else NOT_IN_PAPER_CELL,
+                             ours, f"median >= {SUCCESS_HER_MIN:.2f}",
+                             verdict(_in_paper(success_her_ok(r.success_median), studied))))
         else:
             out.append(Claim(f"final success without HER ({where})",
-                             paper.FINAL_SUCCESS_NO_HER.label("{:.2f}"), ours,
+                             paper.FINAL_SUCCESS_NO_HER.label("{:.2f}") if studied else NOT_IN_PAPER_CELL, ours,
                              f"|median - {low:.2f}| <= {SUCCESS_NO_HER_TOL:.2f}",
-                             verdict(success_no_her_ok(r.success_median))))
-    for r in fs[fs["condition"].isin(results.HER_CONDITIONS)].itertuples(index=False):
+                             verdict(_in_paper(success_no_her_ok(r.success_median), studied))))
+    for r in fs[fs["condition"].isin(her)].itertuples(index=False):
         where = f"{r.condition}, {pct(r.strength)}"
         ours = (f"{num(r.ttt_median)} s (median over the {r.n_ttt} of {r.n} runs with a value)"
                 if r.n_ttt else "no run with a successful reach")
         target = paper.FINAL_TIME_TO_TARGET_S.number
+        studied = paper.studied(r.condition)
         out.append(Claim(f"final time to target with HER ({where})",
-                         paper.FINAL_TIME_TO_TARGET_S.label("{:.1f}"), ours,
+                         paper.FINAL_TIME_TO_TARGET_S.label("{:.1f}") if studied else NOT_IN_PAPER_CELL, ours,
                          f"|median - {target:g} s| <= {TTT_TOL_S:.2f} s",
-                         verdict(time_to_target_ok(r.ttt_median))))
-    for r in fs[fs["condition"].isin(results.HER_CONDITIONS)].itertuples(index=False):
-        pv = paper.PLATEAU_MINUTES[(r.condition, r.strength)]
+                         verdict(_in_paper(time_to_target_ok(r.ttt_median), studied))))
+    for r in fs[fs["condition"].isin(her)].itertuples(index=False):
+        pv = paper.plateau(r.condition, r.strength, True)
+        if pv is None:
+            out.append(Claim(f"plateau time with HER ({r.condition}, {pct(r.strength)})", NOT_IN_PAPER_CELL,
+                             f"{num(r.plateau_min, 1)} min", f"|ours - paper| <= {PLATEAU_TOL_MIN:g} min",
+                             verdict(None)))
+            continue
         target = pv.number
         ok = plateau_ok(r.plateau_min, r.last_min, target)
         if not math.isfinite(r.last_min):
@@ -202,8 +220,9 @@ def _final_claims(inp: ReportInputs) -> list[Claim]:
 def _trained_claims(inp: ReportInputs) -> list[Claim]:
     out = []
     runs = inp.eval_runs
-    for label, conds, pv in (("with HER", results.HER_CONDITIONS, paper.TRAINED_HER),
-                             ("without HER", results.NO_HER_CONDITIONS, paper.TRAINED_NO_HER)):
+    study = of_study(inp)
+    for label, conds, pv in (("with HER", study.her, paper.TRAINED_HER),
+                             ("without HER", study.no_her, paper.TRAINED_NO_HER)):
         part = runs[runs["condition"].isin(conds)]
         k, n = int(part["trained"].sum()), int(len(part))
         lo, hi = stats.wilson_interval(k, n)
@@ -250,8 +269,9 @@ def _shrink_claims(inp: ReportInputs) -> list[Claim]:
     trained = inp.eval_runs[keys + ["trained"]]
     merged = sh.merge(trained, on=keys, how="left")
     summ = results.shrink_summary(sh)
-    for s in results.FIGURE_STRENGTHS:
-        her = merged[merged["condition"].isin(results.HER_CONDITIONS) & np.isclose(merged["strength"], s)
+    study = of_study(inp)
+    for s in study.strongest_first:
+        her = merged[merged["condition"].isin(study.her) & np.isclose(merged["strength"], s)
                      & merged["trained"].eq(True) & np.isclose(merged["radius"], r_next)]
         n = len(her)
         k = int((her["fraction_success"].astype(float) > 0).sum())
@@ -265,7 +285,7 @@ def _shrink_claims(inp: ReportInputs) -> list[Claim]:
                       & np.isclose(sh["radius"], radius)]
             return stats.quartiles(rows["fraction_success"].to_numpy(float))[1]
 
-        m75, m50 = med(results.HER_CONDITIONS, r_train), med(results.HER_CONDITIONS, r_next)
+        m75, m50 = med(study.her, r_train), med(study.her, r_next)
         drop = m75 - m50
         out.append(Claim(f"HER success from 7.5 to 5.0 cm ({pct(s)})", paper.LITTLE_DECREASE_5CM.label(),
                          f"{num(m75)} -> {num(m50)} (drop {num(drop)})" if math.isfinite(drop) else "no data",
@@ -275,7 +295,7 @@ def _shrink_claims(inp: ReportInputs) -> list[Claim]:
         radii = sorted({float(r) for r in at_s if r >= r_min_checked - 1e-9}, reverse=True)
         wins, checked = [], 0
         for rad in radii:
-            a, b = med(results.HER_CONDITIONS, rad), med(results.NO_HER_CONDITIONS, rad)
+            a, b = med(study.her, rad), med(study.no_her, rad)
             if math.isfinite(a) and math.isfinite(b):
                 checked += 1
                 wins.append(a > b)
@@ -289,7 +309,8 @@ def _shrink_claims(inp: ReportInputs) -> list[Claim]:
 
 
 def _cost_claims(inp: ReportInputs) -> list[Claim]:
-    part = results.process_columns(inp.eval_runs[inp.eval_runs["condition"] == "TD3-HER"])
+    c = paper.COST_CONDITION  # the condition the paper timed
+    part = results.process_columns(inp.eval_runs[inp.eval_runs["condition"] == c])
     wall = stats.median_range(results.wall_per_paper_run_min(part))[0]
     rss = stats.median_range(part["process_peak_rss_mb"].to_numpy(float))[0]  # a batched process holds K seeds
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -297,11 +318,11 @@ def _cost_claims(inp: ReportInputs) -> list[Claim]:
     cores = stats.median_range(cores_each)[0]
     out = []
     for name, pv, ours, unit, digits in (
-            ("training wall time per run (TD3-HER, scaled to 100 000 steps)", paper.TRAIN_WALL_MINUTES, wall,
+            (f"training wall time per run ({c}, scaled to 100 000 steps)", paper.TRAIN_WALL_MINUTES, wall,
              "min", 1),
-            ("peak memory of a training process (TD3-HER; batched: one process trains all seeds of a "
+            (f"peak memory of a training process ({c}; batched: one process trains all seeds of a "
              "condition)", paper.TRAIN_MEMORY_MB, rss, "MB", 0),
-            ("CPU cores busy during training (TD3-HER)", paper.TRAIN_CPU_CORES, cores, "cores", 2)):
+            (f"CPU cores busy during training ({c})", paper.TRAIN_CPU_CORES, cores, "cores", 2)):
         limit = COST_FACTOR * pv.number
         ok = None if not math.isfinite(ours) else ours <= limit + 1e-12
         out.append(Claim(name, pv.label("{:g}"), f"{num(ours, digits)} {unit} (median of {len(part)} runs)"
@@ -324,31 +345,32 @@ def _early_ddpg_claims(inp: ReportInputs) -> list[Claim]:
     out = []
     curves = inp.eval_curves.assign(sim_minutes=inp.eval_curves["sim_minutes"].astype(float).round(6))
     early = curves[curves["sim_minutes"] <= EARLY_MINUTES + 1e-9]
-    for s in results.FIGURE_STRENGTHS:
-        ddpg = results.cell(early, "DDPG", s)
-        others = early[(early["condition"] != "DDPG") & np.isclose(early["strength"].astype(float), s)]
+    slow = paper.NO_TARGETS_EARLY_CONDITION  # the paper's claim is about this condition
+    for s in of_study(inp).strongest_first:
+        ddpg = results.cell(early, slow, s)
+        others = early[(early["condition"] != slow) & np.isclose(early["strength"].astype(float), s)]
         acquired = ddpg["fraction_success"].astype(float) > 0
         per = [(m, int(g.sum()), int(g.size)) for m, g in acquired.groupby(ddpg["sim_minutes"], sort=True)]
         ok = None if not per else all(k <= EARLY_DDPG_MAX_SHARE * n + 1e-9 for _, k, n in per)
         ours = (f"no checkpoint in the first {EARLY_MINUTES:g} min" if not per else
-                "DDPG runs acquiring >= 1 target: " + ", ".join(f"{k}/{n} at {m:g} min" for m, k, n in per)
+                f"{slow} runs acquiring >= 1 target: " + ", ".join(f"{k}/{n} at {m:g} min" for m, k, n in per)
                 + f"; pooled {_share(int(acquired.sum()), int(acquired.size))}; other conditions: "
                 + _share(int((others["fraction_success"].astype(float) > 0).sum()), len(others)))
-        out.append(Claim(f"DDPG without HER acquires no target early in training ({pct(s)})",
+        out.append(Claim(f"{slow} without HER acquires no target early in training ({pct(s)})",
                          said(paper.DDPG_NO_TARGETS_EARLY), ours,
                          f"at every checkpoint <= {EARLY_MINUTES:g} min, <= {EARLY_DDPG_MAX_SHARE:.2f} of the "
-                         "DDPG runs acquire >= 1 target", verdict(ok)))
+                         f"{slow} runs acquire >= 1 target", verdict(ok)))
     return out
 
 
 def _ddpg_slowest_claim(inp: ReportInputs) -> Claim:
-    s = 1.0  # the paper says it for Fig 3B (100 %) only
+    s, slow = paper.HIGHEST_TTT_STRENGTH, paper.HIGHEST_TTT_CONDITION  # the paper says it for Fig 3B only
     _, tb = results.curve_bands(inp.eval_curves)
-    mine = results.cell(tb, "DDPG", s)
+    mine = results.cell(tb, slow, s)
     mine = mine[np.isfinite(mine["median"].astype(float))].set_index("sim_minutes")["median"]
     parts, oks = [], []
-    for c in paper.CONDITIONS:
-        if c == "DDPG":
+    for c in of_study(inp).labels:
+        if c == slow:
             continue
         other = results.cell(tb, c, s)
         other = other[np.isfinite(other["median"].astype(float))].set_index("sim_minutes")["median"]
@@ -360,14 +382,14 @@ def _ddpg_slowest_claim(inp: ReportInputs) -> Claim:
         oks.append(higher > MAJORITY * len(common))
         parts.append(f"higher than {c} at {higher}/{len(common)}")
     fin = inp.eval_runs[np.isclose(inp.eval_runs["strength"].astype(float), s)]
-    a = fin.loc[fin["condition"] == "DDPG", "ttt_median"].to_numpy(float)
-    b = fin.loc[fin["condition"] != "DDPG", "ttt_median"].to_numpy(float)
+    a = fin.loc[fin["condition"] == slow, "ttt_median"].to_numpy(float)
+    b = fin.loc[fin["condition"] != slow, "ttt_median"].to_numpy(float)
     shift = stats.hodges_lehmann(a, b)
-    final = (f"; final evaluation, DDPG minus the others: {num(shift)} s {interval(*stats.shift_interval(a, b))} "
+    final = (f"; final evaluation, {slow} minus the others: {num(shift)} s {interval(*stats.shift_interval(a, b))} "
              "(Hodges-Lehmann, bootstrap 95 %)" if math.isfinite(shift) else "")
-    return Claim("DDPG without HER has the highest time to target (100 %)", said(paper.DDPG_TTT_HIGHEST),
+    return Claim(f"{slow} without HER has the highest time to target ({pct(s)})", said(paper.DDPG_TTT_HIGHEST),
                  "checkpoints where both have a value: " + "; ".join(parts) + final,
-                 f"DDPG median curve higher than each other condition's at > {MAJORITY:.0%} of shared "
+                 f"{slow} median curve higher than each other condition's at > {MAJORITY:.0%} of shared "
                  "checkpoints", verdict(all(oks) if oks else None))
 
 
@@ -380,7 +402,7 @@ def _ttt_rise_claims(inp: ReportInputs) -> list[Claim]:
     out = []
     curves = inp.eval_curves.assign(sim_minutes=inp.eval_curves["sim_minutes"].astype(float).round(6))
     t0, t1 = paper.INITIAL_TIME_TO_TARGET_S.number, paper.FINAL_TIME_TO_TARGET_S.number
-    for s in results.FIGURE_STRENGTHS:
+    for s in of_study(inp).strongest_first:
         part = curves[np.isclose(curves["strength"].astype(float), s)]
         if part.empty:
             out.append(Claim(f"time to target rises from about 0 s to about 0.3 s ({pct(s)})",
@@ -414,35 +436,43 @@ def _success_matrix(curves: pd.DataFrame, condition: str, strength: float, minut
 
 def _later_plateau_claims(inp: ReportInputs) -> list[Claim]:
     out = []
-    fs = results.final_summary(inp.eval_runs, inp.eval_curves).set_index(["condition", "strength"])
+    study = of_study(inp)
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves, study).set_index(["condition", "strength"])
     curves = inp.eval_curves.assign(sim_minutes=inp.eval_curves["sim_minutes"].astype(float).round(6))
     minutes = sorted(float(m) for m in curves["sim_minutes"].unique())
-    for c in results.HER_CONDITIONS:
-        r100, r50 = fs.loc[(c, 1.0)], fs.loc[(c, 0.5)]
-        p100, p50 = float(r100["plateau_min"]), float(r50["plateau_min"])
-        short = [f"{pct(s)}" for s, r in ((1.0, r100), (0.5, r50))
-                 if not float(r["last_min"]) >= paper.PLATEAU_MINUTES[(c, s)].number - 1e-9]
+    if len(study.strengths) < 2:  # a claim comparing two forces
+        return out
+    weak, strong = study.strengths[0], study.strengths[-1]
+    w, st = pct(weak), pct(strong)
+    for c in study.her:
+        r_strong, r_weak = fs.loc[(c, strong)], fs.loc[(c, weak)]
+        p_strong, p_weak = float(r_strong["plateau_min"]), float(r_weak["plateau_min"])
+        paper_at = {s: paper.plateau(c, s, True) for s in (strong, weak)}
+        short = [f"{pct(s)}" for s, r in ((strong, r_strong), (weak, r_weak))
+                 if paper_at[s] is not None and not float(r["last_min"]) >= paper_at[s].number - 1e-9]
         ok: bool | None
-        if not (math.isfinite(p100) and math.isfinite(p50)):
-            ok, ours = None, f"n/a (plateau undefined: 100 % {num(p100, 1)}, 50 % {num(p50, 1)} min)"
+        if not (math.isfinite(p_strong) and math.isfinite(p_weak)):
+            ok, ours = None, f"n/a (plateau undefined: {st} {num(p_strong, 1)}, {w} {num(p_weak, 1)} min)"
         else:
-            lo, hi = stats.plateau_shift_interval(minutes, _success_matrix(curves, c, 1.0, minutes),
-                                                  _success_matrix(curves, c, 0.5, minutes))
-            ours = (f"100 %: {num(p100, 1)} min, 50 %: {num(p50, 1)} min (50 % minus 100 %: "
-                    f"{num(p50 - p100, 1)} min {interval(lo, hi, 1)})")
-            ok = None if short else p50 > p100 + 1e-9
+            lo, hi = stats.plateau_shift_interval(minutes, _success_matrix(curves, c, strong, minutes),
+                                                  _success_matrix(curves, c, weak, minutes))
+            ours = (f"{st}: {num(p_strong, 1)} min, {w}: {num(p_weak, 1)} min ({w} minus {st}: "
+                    f"{num(p_weak - p_strong, 1)} min {interval(lo, hi, 1)})")
+            ok = None if short else p_weak > p_strong + 1e-9
             if short:
                 ours += f"; training at {', '.join(short)} shorter than the paper's plateau"
-        out.append(Claim(f"HER plateaus later at 50 % than at 100 % force ({c})", said(paper.WEAKER_PLATEAUS_LATER),
-                         ours, "plateau at 50 % > plateau at 100 %; n/a if either is undefined or training "
+        out.append(Claim(f"HER plateaus later at {w} than at {st} force ({c})",
+                         said(paper.WEAKER_PLATEAUS_LATER) if paper.studied(c) else NOT_IN_PAPER_CELL,
+                         ours, f"plateau at {w} > plateau at {st}; n/a if either is undefined or training "
                          "is shorter than the paper's plateau", verdict(ok)))
     return out
 
 
 def _retrain_claim(inp: ReportInputs) -> Claim:
     lo, hi = paper.RETRAIN_MINUTES_RANGE
-    fs = results.final_summary(inp.eval_runs, inp.eval_curves)
-    her = fs[fs["condition"].isin(results.HER_CONDITIONS)]
+    study = of_study(inp)
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves, study)
+    her = fs[fs["condition"].isin(study.her)]
     usable = her[np.isfinite(her["plateau_min"].astype(float)) & (her["last_min"].astype(float) >= hi - 1e-9)]
     med = float(np.median(usable["plateau_min"].astype(float))) if len(usable) else math.nan
     ok = None if not math.isfinite(med) else lo - PLATEAU_TOL_MIN - 1e-9 <= med <= hi + PLATEAU_TOL_MIN + 1e-9

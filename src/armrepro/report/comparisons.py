@@ -29,7 +29,8 @@ import numpy as np
 import pandas as pd
 
 from armrepro.report import paper, results, stats
-from armrepro.report.tables import interval, num, pct, pval
+from armrepro.report.conditions import Pair, present
+from armrepro.report.tables import NOT_IN_PAPER, interval, num, pct, pval
 
 ALPHA = 0.05
 HOLDS, CONTRADICTED, NOT_SHOWN, NA = "holds", "contradicted", "not shown", "n/a"
@@ -47,7 +48,7 @@ TESTS: dict[str, str] = {
 class Comparison:
     """One HER-vs-no-HER comparison: values, effect (HER minus no HER) with its interval, p, Holm p, verdict."""
 
-    algo: str  # "DDPG" or "TD3"
+    algo: str  # the algorithm's label, e.g. "DDPG"
     strength: float  # fraction of able-bodied F_max
     metric: str  # one of METRICS
     her: str  # HER's value, formatted
@@ -94,17 +95,21 @@ def _success_matrix(curves: pd.DataFrame, condition: str, strength: float) -> tu
     return [float(c) for c in m.columns], m.to_numpy(float)
 
 
-def _raw(runs: pd.DataFrame, curves: pd.DataFrame, algo: str, strength: float, metric: str,
+def _paper_text(pv: paper.PaperValue | None, fmt: str) -> str:
+    return NOT_IN_PAPER if pv is None else pv.text(fmt)
+
+
+def _raw(runs: pd.DataFrame, curves: pd.DataFrame, pair: Pair, strength: float, metric: str,
          seed: int) -> tuple[str, str, str, str, float, float, float, float]:
-    """(her, no_her, paper_her, paper_no_her, effect, lo, hi, p) before Holm."""
-    her_c, no_c = f"{algo}-HER", algo
+    """(her, no_her, paper_her, paper_no_her, effect, lo, hi, p) before Holm; '—' for what the paper lacks."""
+    her_c, no_c = pair.her, pair.no_her
     nan = math.nan
     if metric == "trained":
         h, n = results.cell(runs, her_c, strength), results.cell(runs, no_c, strength)
         k1, n1, k0, n0 = int(h["trained"].sum()), len(h), int(n["trained"].sum()), len(n)
         pk1, pk0 = paper.table_i_count(her_c, strength), paper.table_i_count(no_c, strength)
         pn = int(paper.SEEDS_PER_CONDITION.number)
-        ph, pn0 = f"{pk1}/{pn}", f"{pk0}/{pn}"
+        ph, pn0 = (NOT_IN_PAPER if k is None else f"{k}/{pn}" for k in (pk1, pk0))
         if not (n1 and n0):
             return ("no runs", "no runs", ph, pn0, nan, nan, nan, nan)
         lo, hi = stats.proportion_difference_interval(k1, n1, k0, n0)
@@ -112,7 +117,8 @@ def _raw(runs: pd.DataFrame, curves: pd.DataFrame, algo: str, strength: float, m
     if metric == "final success":
         a = results.cell(runs, her_c, strength)["fraction_success"].to_numpy(float)
         b = results.cell(runs, no_c, strength)["fraction_success"].to_numpy(float)
-        ph, pn0 = paper.FINAL_SUCCESS_HER.text("{:.1f}"), paper.FINAL_SUCCESS_NO_HER.text("{:.2f}")
+        ph = _paper_text(paper.final_success(her_c, True), "{:.1f}")
+        pn0 = _paper_text(paper.final_success(no_c, False), "{:.2f}")
         if not (a.size and b.size):
             return ("no runs", "no runs", ph, pn0, nan, nan, nan, nan)
         lo, hi = stats.shift_interval(a, b, seed=seed)
@@ -121,8 +127,8 @@ def _raw(runs: pd.DataFrame, curves: pd.DataFrame, algo: str, strength: float, m
     # plateau
     ta, a = _success_matrix(curves, her_c, strength)
     tb, b = _success_matrix(curves, no_c, strength)
-    ph = paper.PLATEAU_MINUTES[(her_c, strength)].text("{:g}")
-    pn0 = str(paper.NO_HER_PLATEAU.value)
+    ph = _paper_text(paper.plateau(her_c, strength, True), "{:g}")
+    pn0 = str(paper.NO_HER_PLATEAU.value) if paper.studied(no_c) else NOT_IN_PAPER
     if not (a.size and b.size) or ta != tb or len(ta) < 2:
         return ("no curve", "no curve", ph, pn0, nan, nan, nan, nan)
     step = ta[-1] - ta[-2]
@@ -138,14 +144,16 @@ def _raw(runs: pd.DataFrame, curves: pd.DataFrame, algo: str, strength: float, m
 
 
 def compare(runs: pd.DataFrame, curves: pd.DataFrame, seed: int = 0) -> list[Comparison]:
-    """Every HER-vs-no-HER comparison of METRICS with data, Holm-adjusted across them, in the paper's grid order."""
+    """Every HER-vs-no-HER comparison of METRICS with data, per algorithm pair and strength of the runs (strongest
+    first), Holm-adjusted across them."""
     raw = []
+    conds = present(runs)
     for metric in METRICS:
-        for s in results.FIGURE_STRENGTHS:
-            for algo in results.ALGOS:
-                if results.cell(runs, algo, s).empty and results.cell(runs, f"{algo}-HER", s).empty:
+        for s in conds.strongest_first:
+            for pair in conds.pairs:
+                if results.cell(runs, pair.no_her, s).empty and results.cell(runs, pair.her, s).empty:
                     continue
-                raw.append((algo, s, metric, _raw(runs, curves, algo, s, metric, seed)))
+                raw.append((pair.label, s, metric, _raw(runs, curves, pair, s, metric, seed)))
     adj = stats.holm([r[3][7] for r in raw])
     out = []
     for (algo, s, metric, v), ph in zip(raw, adj):

@@ -20,6 +20,8 @@ from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, findings, model_figure, paper, results, stats, why
 from armrepro.report import tables as T
+from armrepro.report.conditions import of_study
+from armrepro.report.study_arm import StudyArm, study_arm
 from armrepro.report.inputs import (ReportInputs, bad_inputs, missing_runs, partial_reasons, resolve_log,
                                     stale_runs, under)
 from armrepro.runs.layout import RunKey
@@ -38,6 +40,27 @@ FIGURE_FILES: dict[str, str] = {
 BACKENDS_FIGURE = "backends_learning_curves.png"  # only drawn when the backend comparison has data
 MAX_LISTED_MISSING = 40
 MIN_REFERENCE_SEEDS = 16  # issue 6: >= 16 seeds per backend for the statistical comparison
+
+
+def _figure_file(kind: str, number: int | None, what: str, strength: float) -> str:
+    """The PNG of a per-strength figure: the paper's figure's (FIGURE_FILES), else named after what and the force."""
+    key = f"{kind}{number}"
+    return FIGURE_FILES[key] if number is not None and key in FIGURE_FILES else f"{what}_{100 * strength:g}.png"
+
+
+def _heading(number: int | None, what: str, strength: float, supplementary: bool = False) -> str:
+    """'## Fig 3 — learning curves, 100 % muscle force', or without a figure of the paper, says so."""
+    where = f"{what}, {100 * strength:g} % muscle force"
+    if number is None:
+        return f"## {where[0].upper()}{where[1:]} (no figure of the paper)"
+    return f"## {'Supplementary ' if supplementary else ''}Fig {number} — {where}"
+
+
+def _either(labels: tuple[str, ...]) -> str:
+    """'DDPG-HER or TD3-HER' (the HER conditions of a study; 'HER' when it has none)."""
+    if not labels:
+        return "HER"
+    return labels[0] if len(labels) == 1 else ", ".join(labels[:-1]) + " or " + labels[-1]
 
 
 def _rel(path: Path, start: Path) -> str:
@@ -104,7 +127,8 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
     versions = m.get("versions") if isinstance(m.get("versions"), dict) else {}
     commit = m.get("git_commit") or versions.get("git_commit") or "unknown"
     counts = runs.groupby(["condition", "strength"]).size()
-    per_cell = [int(counts.get((c, s), 0)) for c in paper.CONDITIONS for s in paper.STRENGTHS]
+    conds = of_study(inp)
+    per_cell = [int(counts.get((c, s), 0)) for c in conds.labels for s in conds.strengths] or [0]
     wall = float(runs["train_wall_s"].astype(float).sum()) if len(runs) else math.nan
     cpu = float(runs["train_cpu_s"].astype(float).sum()) if len(runs) else math.nan
     stage_walls = {s: inp.meta.get(s, {}).get("stage_wall_s") for s in ("evaluate", "shrink_target",
@@ -112,7 +136,7 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
     stage_walls |= {s: (m_ or {}).get("stage_wall_s") for s, m_ in (("behaviour", inp.behav_meta),
                                                                     ("robustness", inp.robust_meta))}
     n_paper = int(paper.SEEDS_PER_CONDITION.number)
-    n_cells = len(paper.CONDITIONS) * len(paper.STRENGTHS)
+    n_cells = len(paper.TABLE_I)  # the paper's condition x force cells
     expected = f"{m.get('expected_runs', T.NA)} / {m.get('finished_runs', T.NA)}"
     steps = results.stats.median_range(runs["train_steps"].to_numpy(float))
     rows = [
@@ -149,27 +173,43 @@ def _header(inp: ReportInputs, report_dir: Path) -> list[str]:
     return out
 
 
-def _fig1(figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
-    """The model section: Fig 1 drawn from the default ``ArmParams`` and its muscle table."""
-    arm = ArmParams()
+def _arm_source(drawn: StudyArm, report_dir: Path) -> str:
+    """Where the drawn arm comes from, for the Fig 1 caption."""
+    if drawn.source is not None:
+        return (f"the study's own arm: the `arm` section of `{_rel(drawn.source, report_dir)}`, one of its runs, as "
+                "`armrepro.arm.ArmParams`")
+    return f"`armrepro.arm.ArmParams()`, the default arm, not read from the study: {drawn.why_default}"
+
+
+def _weaker(strengths: tuple[float, ...]) -> str:
+    """'the study's 50 % condition halves them' for the strengths below 1 (empty without one)."""
+    parts = [f"the study's {T.pct(s)} condition {'halves them' if s == 0.5 else f'scales them by {s:g}'}"
+             for s in strengths if s < 1.0]
+    return f" ({'; '.join(parts)})" if parts else ""
+
+
+def _fig1(inp: ReportInputs, drawn: StudyArm, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
+    """The model section: Fig 1 drawn from the study's arm (``drawn``) and its muscle table."""
+    arm = drawn.params
     path = model_figure.arm_model(arm, figs / FIGURE_FILES["fig1"], dpi=dpi)
     q1, q2 = (math.degrees(v) for v in model_figure.posture(arm))
     return ["## The arm model (Fig 1)", "", _image("Fig 1", path, report_dir), "",
-            "Fig 1 as drawn by this project from its own parameters (`armrepro.arm.ArmParams()`, the default "
-            "arm; `docs/model.md` explains every value), **not the paper's image**. "
+            f"Fig 1 as drawn by this project from its own parameters ({_arm_source(drawn, report_dir)}; "
+            "`docs/model.md` explains every value), **not the paper's image**. "
             "The paper's Fig 1 (its caption) shows the same layout: shoulder at the origin, +x to the right, "
             "+y anterior, "
             "upper arm blue, forearm orange, muscles A-F in the order below. Posture drawn: q = "
             f"({q1:.0f}°, {q2:.0f}°), the muscles' optimal-length posture `q_opt`. Each muscle is a line offset "
             "from the bones by its constant moment arm at each joint it crosses (+ = the counter-clockwise side = "
             "flexor; solid = flexor, dashed = extensor); where the lines begin and end is for drawing only. "
-            f"Forces at strength 1.0 (the study's {T.pct(0.5)} condition halves them). Joint stops: "
+            f"Forces at strength 1.0{_weaker(of_study(inp).strengths)}. Joint stops: "
             f"`{arm.joint_stops}` (`arm.joint_stops`; docs/model.md, \"Joint limits\").", "",
             T.markdown(model_figure.MUSCLE_HEADERS[1:], [r[1:] for r in model_figure.muscle_rows(arm)]), ""]
 
 
 def _table_i(inp: ReportInputs) -> list[str]:
-    t1 = results.table_i(inp.eval_runs)
+    conds = of_study(inp)
+    t1 = results.table_i(inp.eval_runs, conds)
     return [
         "## Table I — fraction of controllers successfully trained", "",
         "A controller is *successfully trained* when it acquired at least one 7.5 cm target in the final "
@@ -180,14 +220,14 @@ def _table_i(inp: ReportInputs) -> list[str]:
         T.table_i_grid(t1), "", T.table_i(t1), "",
         *_table_i_sensitivity(inp),
         "HER vs no HER (two-sided Fisher exact test on trained / not trained), per algorithm and force:", "",
-        T.her_tests(results.her_tests(inp.eval_runs)), "",
+        T.her_tests(results.her_tests(inp.eval_runs, conds)), "",
     ]
 
 
 def _table_i_sensitivity(inp: ReportInputs) -> list[str]:
     if inp.eval_reaches.empty:
         return []
-    sens = results.table_i_start_sensitivity(inp.eval_runs, inp.eval_reaches)
+    sens = results.table_i_start_sensitivity(inp.eval_runs, inp.eval_reaches, of_study(inp))
     return ["Sensitivity: successes at t = 0. The arm starts each reach where the previous one ended, and "
             "about 10 % of the targets lie within 7.5 cm of the start, so a reach can succeed with time to "
             "target 0 s by the arm merely staying put for the dwell time. Table I counted again without "
@@ -213,8 +253,9 @@ def _robustness(inp: ReportInputs) -> list[str]:
             "on every and on no sequence; and the main evaluation's trained runs whose only successes "
             "were at t = 0.", ""]
     rows = []
-    for s in paper.STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = of_study(inp)
+    for s in conds.strengths:
+        for c in conds.labels:
             part = results.cell(cells, c, s)
             if part.empty:
                 continue
@@ -224,8 +265,8 @@ def _robustness(inp: ReportInputs) -> list[str]:
             only = (f"{int(k_only)}/{int(r['single_trained'])} = {T.num(share)}"
                     if not pd.isna(k_only) and int(r["single_trained"]) else
                     ("0 trained" if not pd.isna(k_only) else T.NA))
-            pn = int(paper.SEEDS_PER_CONDITION.number)
-            rows.append([T.pct(s), c, f"{paper.TABLE_I[(c, s)]:.2f} ({paper.table_i_count(c, s)}/{pn})",
+            pn, pk = int(paper.SEEDS_PER_CONDITION.number), paper.table_i_count(c, s)
+            rows.append([T.pct(s), c, T.NOT_IN_PAPER if pk is None else f"{paper.TABLE_I[(c, s)]:.2f} ({pk}/{pn})",
                          f"{int(r['single_trained'])}/{n}",
                          _spread_cell(r, "trained_fraction"), _spread_cell(r, "trained_fraction_excl_inside"),
                          f"{int(r['n_runs_always_trained'])} / {int(r['n_runs_never_trained'])} of {n}",
@@ -249,26 +290,30 @@ def _spread_cell(r: pd.Series, prefix: str) -> str:
 
 def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
     sb, tb = results.curve_bands(inp.eval_curves)
-    fs = results.final_summary(inp.eval_runs, inp.eval_curves)
-    tests = results.her_curve_tests(inp.eval_runs)
+    conds = of_study(inp)
+    fs = results.final_summary(inp.eval_runs, inp.eval_curves, conds)
+    tests = results.her_curve_tests(inp.eval_runs, conds)
+    captions = {3: paper.FIG3_CAPTION, 4: paper.FIG4_CAPTION}
     out: list[str] = []
-    for number, key, s in ((3, "fig3", 1.0), (4, "fig4", 0.5)):
-        path = figures.learning_curves(sb, tb, s, figs / FIGURE_FILES[key], number, dpi=dpi)
-        cap = paper.FIG3_CAPTION if number == 3 else paper.FIG4_CAPTION
+    for s in conds.strongest_first:
+        number = paper.LEARNING_CURVE_FIGURES.get(s)
+        path = figures.learning_curves(sb, tb, s, figs / _figure_file("fig", number, "learning_curves", s), number,
+                                       conds, dpi=dpi)
+        cap = captions.get(number)  # type: ignore[arg-type]
         out += [
-            f"## Fig {number} — learning curves, {100 * s:g} % muscle force", "",
-            _image(f"Fig {number}", path, report_dir), "",
+            _heading(number, "learning curves", s), "",
+            _image(f"Fig {number}" if number else f"learning curves, {T.pct(s)}", path, report_dir), "",
             "Panel A: fraction of the evaluation reaches that succeeded, per run and checkpoint; line = "
             "median across the runs of a condition, band = 25th-75th percentile (linear interpolation). "
             "Panel B: a run's time to target at a checkpoint is the median over its successful reaches and "
             "is undefined (NaN) when it had none; the line and band are the median and IQR over the runs "
             "**that have a value** at that checkpoint, and are absent where no run has one (as in the "
-            "paper, whose DDPG curve starts late). Dashed/dotted grey and coloured lines are the paper's "
-            "values stated in its text (the paper's figures are not digitised).", "",
-            f"{cap.label()}.", "",
+            f"paper, whose {paper.NO_TARGETS_EARLY_CONDITION} curve starts late). Dashed/dotted grey and coloured "
+            "lines are the paper's values stated in its text (the paper's figures are not digitised).", "",
+            *([f"{cap.label()}.", ""] if cap is not None else []),
             "Final evaluation and plateau (first simulated minute at which the median success curve reaches "
             "95 % of its final value):", "",
-            T.final_summary(fs, s), "",
+            T.final_summary(fs, s, conds.her), "",
             T.her_curve_tests(tests, s), "",
         ]
     return out
@@ -350,8 +395,7 @@ def _fig5_panels(inp: ReportInputs,
     return panels, rows, notes
 
 
-def _fig5(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
-    arm = ArmParams()
+def _fig5(inp: ReportInputs, arm: ArmParams, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
     panels, rows, notes = _fig5_panels(inp, arm)
     path = figures.example_reaches(panels, figs / FIGURE_FILES["fig5"], arm, dpi=dpi)
     rule = examples.__doc__.split("The rule (also printed in the report):", 1)[1].strip()
@@ -367,41 +411,48 @@ def _fig5(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DP
 def _shrink(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
     sb, tb = results.shrink_bands(inp.shrink_runs)
     summ = results.shrink_summary(inp.shrink_runs)
+    conds = of_study(inp)
     out: list[str] = []
-    for number, key, s in ((6, "fig6", 1.0), (7, "fig7", 0.5)):
-        path = figures.shrink_curves(sb, tb, s, figs / FIGURE_FILES[key], number, dpi=dpi)
-        out += [f"## Fig {number} — smaller targets, {100 * s:g} % muscle force", "",
-                _image(f"Fig {number}", path, report_dir), "",
+    for s in conds.strongest_first:
+        number = paper.SMALLER_TARGET_FIGURES.get(s)
+        path = figures.shrink_curves(sb, tb, s, figs / _figure_file("fig", number, "smaller_targets", s), number,
+                                     conds, dpi=dpi)
+        out += [_heading(number, "smaller targets", s), "",
+                _image(f"Fig {number}" if number else f"smaller targets, {T.pct(s)}", path, report_dir), "",
                 "Controllers trained on 7.5 cm targets, evaluated on smaller targets without retraining. "
                 "Line = median across runs, band = 25th-75th percentile; time to target over the runs with "
                 "a value (a run with no successful reach at a radius has none).", "",
                 f"{paper.SHRINK_CAPTION.label()}.", "",
-                T.shrink_summary(summ, s), ""]
+                T.shrink_summary(summ, s, conds.labels), ""]
     return out
 
 
 def _supplementary(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figures.DPI) -> list[str]:
     meta = inp.meta.get("coactivation", {})
     hist_her = results.her_only(inp.coact_hist)
+    conds = of_study(inp)
+    nobody = f"No {_either(conds.her)} controller passed the > 90 % final-success rule"
     out: list[str] = []
-    for number, key, s in ((1, "supp1", 1.0), (2, "supp2", 0.5)):
-        path = figures.activation_histograms(inp.coact_hist, inp.coact_extremes, s, figs / FIGURE_FILES[key],
-                                             number, dpi=dpi)
+    for s in conds.strongest_first:
+        number = paper.ACTIVATION_FIGURES.get(s)
+        path = figures.activation_histograms(inp.coact_hist, inp.coact_extremes, s,
+                                             figs / _figure_file("supp", number, "activations", s), number, conds.her,
+                                             dpi=dpi)
         have = float(hist_her[np.isclose(hist_her["strength"], s)]["count"].sum()) > 0
-        out += [f"## Supplementary Fig {number} — activation distributions, {100 * s:g} % muscle force", "",
-                _image(f"Supplementary Fig {number}", path, report_dir), ""]
+        out += [_heading(number, "activation distributions", s, supplementary=True), "",
+                _image(f"Supplementary Fig {number}" if number else f"activations, {T.pct(s)}", path, report_dir), ""]
         if not have:
-            out += [f"_No DDPG-HER or TD3-HER controller passed the > 90 % final-success rule at "
-                    f"{100 * s:g} % force: there is no activation distribution to show (n/a)._", ""]
+            out += [f"_{nobody} at {100 * s:g} % force: there is no activation distribution to show (n/a)._", ""]
         ext = inp.coact_extremes[(inp.coact_extremes["muscle"] == "all")
                                  & np.isclose(inp.coact_extremes["strength"], s)]
         rows = [[c, str(int(r["n_commands"])), T.num(r["frac_below"]), T.num(r["frac_above"]),
                  T.num(r["frac_extreme"]), paper.EXTREME_FRACTION.text("{:.2f}")]
-                for c in results.HER_CONDITIONS for _, r in ext[ext["condition"] == c].iterrows()]
+                for c in conds.her for _, r in ext[ext["condition"] == c].iterrows()]
         if rows:
             out += [T.markdown(["condition", "commands", "ours: < 5 %", "ours: > 95 %", "ours: either",
                                 f"paper: either ({paper.EXTREME_FRACTION.source})"], rows), ""]
-    path = figures.coactivation_counts(inp.coact_nactive, figs / FIGURE_FILES["supp3"], dpi=dpi)
+    path = figures.coactivation_counts(inp.coact_nactive, figs / FIGURE_FILES["supp3"], conds.her,
+                                       conds.strongest_first, dpi=dpi)
     out += ["## Supplementary Fig 3 — number of coactivated muscles", "",
             _image("Supplementary Fig 3", path, report_dir), ""]
     na = results.her_only(inp.coact_nactive)
@@ -415,7 +466,8 @@ def _supplementary(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = f
                      T.num(f.loc[4:].sum())])
     if rows:
         pooled = results.nactive_pooled(inp.coact_nactive)
-        rows.append(["pooled", "both", str(int(na["count"].sum())), str(int(pooled.idxmax())),
+        every = "both" if len(conds.strengths) == 2 else "all"
+        rows.append(["pooled", every, str(int(na["count"].sum())), str(int(pooled.idxmax())),
                      T.num(pooled.loc[3]), T.num(pooled.loc[4:].sum())])
         rows.append([f"paper ({paper.COACTIVATION_EXACTLY_3.source})", "both", T.NA,
                      str(paper.COACTIVATION_MODE.value), paper.COACTIVATION_EXACTLY_3.text("{:.2f}"),
@@ -423,8 +475,7 @@ def _supplementary(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = f
         out += [T.markdown(["condition", "force", "time steps", "mode", "exactly 3", "more than 3"], rows),
                 ""]
     else:
-        out += ["_No DDPG-HER or TD3-HER controller passed the > 90 % final-success rule: no coactivation "
-                "counts to show (n/a)._", ""]
+        out += [f"_{nobody}: no coactivation counts to show (n/a)._", ""]
     sel = (f"Included controllers: {meta.get('n_runs', T.NA)} (final success > "
            f"{meta.get('min_success', T.NA)}); "
            f"a muscle counts as active above {meta.get('active_threshold', 0.1)}; signal: "
@@ -443,8 +494,8 @@ def _behaviour(inp: ReportInputs) -> list[str]:
     rows = []
     for (cond, s), part in runs.groupby(["condition", "strength"], sort=False):
         rows.append([cond, T.pct(float(s)), len(part), *[int((part["label"] == lab).sum()) for lab in labels]])
-    order = {c: i for i, c in enumerate(paper.CONDITIONS)}
-    rows.sort(key=lambda r: (order.get(str(r[0]), 99), r[1]))
+    order = of_study(inp).order
+    rows.sort(key=lambda r: (order.get(str(r[0]), len(order)), r[1]))
     out += ["Each controller's final evaluation, labelled by `armrepro.analysis.behaviour`: **reaching** = at least "
             f"{meta['reaching_min']:.0%} of targets acquired; otherwise a hand whose median path per reach is "
             f"below {meta['still_path_m'] * 100:g} cm is still, **parked on a joint stop** when a joint is on its "
@@ -535,8 +586,8 @@ def _cost(inp: ReportInputs) -> list[str]:
             "seed's share (process total / seeds per process) and the process columns are the whole batch. "
             "Times are wall-clock on a shared machine (other jobs running beside), so they are upper "
             "bounds.", "",
-            T.training_cost(results.training_cost(inp.eval_runs)), "",
-            f"Paper (TD3-HER on a quad-core i7-4810MQ, {paper.TRAIN_WALL_MINUTES.source}, approx., from "
+            T.training_cost(results.training_cost(inp.eval_runs, of_study(inp))), "",
+            f"Paper ({paper.COST_CONDITION} on a quad-core i7-4810MQ, {paper.TRAIN_WALL_MINUTES.source}, approx., from "
             f"text): wall {paper.TRAIN_WALL_MINUTES.text('{:g}')} per run, memory "
             f"{paper.TRAIN_MEMORY_MB.text('{:g}')}, CPU {paper.TRAIN_CPU_CORES.text('{:g}')}.", ""]
 
@@ -616,13 +667,14 @@ def _backends(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figure
 def render(inp: ReportInputs, report_path: Path, figures_dir: Path, dpi: int = figures.DPI) -> str:
     """The report's markdown text; writes every figure into ``figures_dir`` as a side effect."""
     report_dir = report_path.parent
+    drawn = study_arm(inp)
     body: list[str] = []
-    body += _fig1(figures_dir, report_dir, dpi)
+    body += _fig1(inp, drawn, figures_dir, report_dir, dpi)
     body += _header(inp, report_dir)
     body += _table_i(inp)
     body += _robustness(inp)
     body += _learning(inp, figures_dir, report_dir, dpi)
-    body += _fig5(inp, figures_dir, report_dir, dpi)
+    body += _fig5(inp, drawn.params, figures_dir, report_dir, dpi)
     body += _shrink(inp, figures_dir, report_dir, dpi)
     body += _supplementary(inp, figures_dir, report_dir, dpi)
     body += _behaviour(inp)

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from armrepro.report import paper, results, stats
+from armrepro.report.conditions import present
 from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import interval, num, pct, pval
 
@@ -71,8 +72,14 @@ def restrict_runs(df: pd.DataFrame, keys: set[tuple[float, int]]) -> pd.DataFram
     return df[np.asarray(pairs, dtype=bool)]
 
 
-def _toward(reading: float, base: float, target: float) -> str:
+def _toward(reading: float, base: float, target: float | None) -> str:
+    if target is None:  # a condition the paper does not have: moved, but toward nothing
+        return "n/a"
     return TOWARD if abs(reading - target) < abs(base - target) else AWAY
+
+
+def _target(pv: paper.PaperValue | None) -> float | None:
+    return None if pv is None else pv.number
 
 
 def _raw(base: pd.DataFrame, read: pd.DataFrame, seed: int = 0) -> list[dict]:
@@ -80,25 +87,27 @@ def _raw(base: pd.DataFrame, read: pd.DataFrame, seed: int = 0) -> list[dict]:
     from armrepro.report import claims as C  # the claims' agreement rules (claims imports this module's peers)
 
     out = []
-    for s in results.FIGURE_STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = present(base, read)
+    for s in conds.strongest_first:
+        for c in conds.labels:
             b, r = results.cell(base, c, s), results.cell(read, c, s)
             if b.empty or r.empty:
                 continue
             where = f"{c}, {pct(s)}"
             kb, nb, kr, nr = int(b["trained"].sum()), len(b), int(r["trained"].sum()), len(r)
             lo, hi = stats.proportion_difference_interval(kr, nr, kb, nb)
-            target = paper.TABLE_I[(c, s)]
+            target = paper.table_i_fraction(c, s)
             wl, wh = stats.wilson_interval(kr, nr)
             out.append(dict(row=f"Table I: {where}", kind="Table I", baseline=f"{kb}/{nb}", reading=f"{kr}/{nr}",
                             effect=kr / nr - kb / nb, lo=lo, hi=hi, p=stats.fisher_exact(kr, nr, kb, nb)[1],
-                            target=target, value_r=kr / nr, value_b=kb / nb, agrees=C.fraction_inside(target, wl, wh)))
+                            target=target, value_r=kr / nr, value_b=kb / nb,
+                            agrees=None if target is None else C.fraction_inside(target, wl, wh)))
             xs, xb = r["fraction_success"].to_numpy(float), b["fraction_success"].to_numpy(float)
-            her = c in results.HER_CONDITIONS
-            target = paper.FINAL_SUCCESS_HER.number if her else paper.FINAL_SUCCESS_NO_HER.number
+            her = conds.is_her(c)
+            target = _target(paper.final_success(c, her))
             mr, mb = float(np.median(xs)), float(np.median(xb))
             lo, hi = stats.shift_interval(xs, xb, seed=seed)
-            ok = C.success_her_ok(mr) if her else C.success_no_her_ok(mr)
+            ok = None if target is None else C.success_her_ok(mr) if her else C.success_no_her_ok(mr)
             out.append(dict(row=f"final success: {where}", kind="final success", baseline=f"median {num(mb)}",
                             reading=f"median {num(mr)}", effect=stats.hodges_lehmann(xs, xb), lo=lo, hi=hi,
                             p=stats.mann_whitney(xs, xb), target=target, value_r=mr, value_b=mb, agrees=ok))
@@ -111,8 +120,8 @@ def _raw(base: pd.DataFrame, read: pd.DataFrame, seed: int = 0) -> list[dict]:
                     out.append(dict(row=f"time to target: {where}", kind="time to target",
                                     baseline=f"{num(mb)} s", reading=f"{num(mr)} s",
                                     effect=stats.hodges_lehmann(ts, tb), lo=lo, hi=hi, p=stats.mann_whitney(ts, tb),
-                                    target=paper.FINAL_TIME_TO_TARGET_S.number, value_r=mr, value_b=mb,
-                                    agrees=C.time_to_target_ok(mr)))
+                                    target=_target(paper.final_time_to_target(c)), value_r=mr, value_b=mb,
+                                    agrees=C.time_to_target_ok(mr) if paper.studied(c) else None))
     return out
 
 

@@ -23,12 +23,13 @@ import pandas as pd
 
 from armrepro.arm import ArmParams, elbow_position, endpoint
 from armrepro.report import paper
+from armrepro.report.conditions import present
 
 ROLES: tuple[str, ...] = ("good", "borderline", "poor")
 
 
 def _tie_order(runs: pd.DataFrame) -> pd.DataFrame:
-    order = {c: i for i, c in enumerate(paper.CONDITIONS)}
+    order = present(runs).order  # the registry's order (for the paper's algorithms, Table I's)
     out = runs.copy()
     out["_cond"] = out["condition"].map(order).fillna(len(order))
     out["_strength"] = -out["strength"].astype(float)

@@ -25,9 +25,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from armrepro.report import effects, paper, results, stats
+from armrepro.algorithms import ALGORITHMS, condition_label
+from armrepro.report import effects, results, stats
+from armrepro.report.conditions import present
 from armrepro.report.inputs import ReportInputs
-from armrepro.report.tables import interval, markdown, num, pct, pval
+from armrepro.report.tables import NOT_IN_PAPER, interval, markdown, num, paper_count, pct, pval
 
 EULER, ENTRY = "euler-single-step", "reward-entry"
 FACTORS = (EULER, ENTRY)
@@ -36,6 +38,9 @@ ALPHA = effects.ALPHA
 N_BOOT = 4000
 RESTORES, PARTLY, NOT_RESTORED, NOT_BROKEN, NOT_MEASURED = (
     "restores", "partly restores", "does not restore", "not broken by the Euler step alone", "not measured")
+#: the algorithm whose HER condition the section's opening question is about: the readings study found the Euler
+#: step alone breaking DDPG-HER (docs/fidelity.md); a study without that condition opens without the question
+HEADLINE_ALGO = "ddpg"
 
 
 def study_parts(entry: dict[str, Any]) -> frozenset[str]:
@@ -107,8 +112,9 @@ def interactions(cells: Sequence[ReportInputs], seed: int = 0) -> list[Interacti
     """One :class:`Interaction` per condition x strength present in the baseline cell (``cells``: CELL_NAMES order)."""
     runs = [c.eval_runs for c in cells]
     out = []
-    for s in results.FIGURE_STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = present(runs[0])
+    for s in conds.strongest_first:
+        for c in conds.labels:
             parts = [results.cell(r, c, s) for r in runs]
             if parts[0].empty:
                 continue
@@ -156,7 +162,8 @@ def default_rule(effs: Sequence[effects.Effect]) -> tuple[bool, list[str]]:
     Table I.
     """
     toward = [e for e in effs if e.move == effects.TOWARD]
-    her = tuple(f"{c}," for c in results.HER_CONDITIONS)
+    # a row names its condition, "Table I: X-HER, 100 %": the HER labels of every algorithm the registry knows
+    her = tuple(f"{condition_label(a, True)}," for a in ALGORITHMS)
     stoppers = [e.row for e in effs if e.move == effects.AWAY and e.kind in ("Table I", "final success")
                 and any(h in e.row for h in her)]
     return (bool(toward) and not stoppers, stoppers if toward else ["no row moved toward the paper"] + stoppers)
@@ -217,13 +224,15 @@ def section(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_d
     p_eb, p_be, p_dt, p_ds = fx.p_euler, fx.p_both_euler, fx.p_did_trained, fx.p_did_success
     combo_effects, met, stoppers = fx.pair_effects, fx.default_met, fx.default_stoppers
     budgets = [f"{len(c.eval_runs)} runs" for c in cells]
-    dh = [(x, v) for x, v in zip(rows, verdicts) if x.condition == "DDPG-HER"]
+    headline = condition_label(HEADLINE_ALGO, True)
+    dh = [(x, v) for x, v in zip(rows, verdicts) if x.condition == headline]
     n_inter = sum(1 for p in [*p_dt, *p_ds] if math.isfinite(p) and p < ALPHA)
-    out += ["**Does the pair restore DDPG-HER, which the Euler step alone breaks?** "
-            + "; ".join(f"at {pct(x.strength)}: **{v}** (Euler alone − baseline {num(x.euler_vs_base[0])}, Holm p "
-                        f"{pval(p_eb[rows.index(x)])}; both − Euler alone {num(x.both_vs_euler[0])}, Holm p "
-                        f"{pval(p_be[rows.index(x)])}; {x.n_seeds} shared seeds)" for x, v in dh) + ".", "",
-            f"**Interaction** (the difference in differences of the two readings is not 0, bootstrap over shared "
+    if dh:
+        out += [f"**Does the pair restore {headline}, which the Euler step alone breaks?** "
+                + "; ".join(f"at {pct(x.strength)}: **{v}** (Euler alone − baseline {num(x.euler_vs_base[0])}, Holm "
+                            f"p {pval(p_eb[rows.index(x)])}; both − Euler alone {num(x.both_vs_euler[0])}, Holm p "
+                            f"{pval(p_be[rows.index(x)])}; {x.n_seeds} shared seeds)" for x, v in dh) + ".", ""]
+    out += [f"**Interaction** (the difference in differences of the two readings is not 0, bootstrap over shared "
             f"seeds, Holm over the {len(rows)} rows of each metric): {n_inter} of {2 * len(rows)} tests.", "",
             "**As the default** (docs/fidelity.md, \"Which reading is the default\"; both readings quote the paper, "
             "so the second rule holds): " + ("the first rule holds: it moves rows toward the paper and no "
@@ -232,15 +241,16 @@ def section(main: ReportInputs, index: dict[str, Any] | None, load: Any, study_d
             f"Cells: baseline = the main study ({budgets[0]}); `{EULER}` ({budgets[1]}), `{ENTRY}` ({budgets[2]}) "
             f"and both ({budgets[3]}) from the readings study. Tests pair the seeds all four cells share; a "
             "cell's own k/n and median use all its runs.", ""]
-    published = {(r.condition, round(float(r.strength), 4)): f"{r.paper_k}/{r.paper_n}"
+    published = {(r.condition, round(float(r.strength), 4)): paper_count(r)
                  for r in results.table_i(main.eval_runs).itertuples(index=False)}
-    body = [[pct(x.strength), x.condition, *x.trained, published.get((x.condition, round(x.strength, 4)), "—")]
+    base_conds = present(main.eval_runs)
+    body = [[pct(x.strength), x.condition, *x.trained, published.get((x.condition, round(x.strength, 4)), NOT_IN_PAPER)]
             for x in rows]
     out += ["Table I, trained k/n:", "", markdown(["force", "condition", *CELL_NAMES, "paper"], body), ""]
     body = [[pct(x.strength), x.condition, *x.success,
              f"{num(x.did_trained[0])} {interval(*x.did_trained[1:3])}, p {pval(pt)}",
              f"{num(x.did_success[0])} {interval(*x.did_success[1:3])}, p {pval(ps)}", v]
-            for x, pt, ps, v in zip(rows, p_dt, p_ds, [v if x.condition in results.HER_CONDITIONS else "—"
+            for x, pt, ps, v in zip(rows, p_dt, p_ds, [v if base_conds.is_her(x.condition) else "—"
                                                        for x, v in zip(rows, verdicts)])]
     out += ["Median final success per cell; the interaction (both − Euler alone) − (entry − baseline) of the fraction "
             "trained and of the mean final success over shared seeds, 95 % bootstrap interval, Holm p; and, for the HER "

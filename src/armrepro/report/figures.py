@@ -11,6 +11,7 @@ import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any, Callable, TypeVar
 
 import matplotlib
@@ -27,6 +28,7 @@ from matplotlib.patches import Circle, Ellipse  # noqa: E402
 from armrepro.arm import MUSCLE_NAMES, ArmParams  # noqa: E402
 from armrepro.report import paper  # noqa: E402
 from armrepro.report.colors import TARGET_COLOR, TARGET_EDGE_COLOR  # noqa: E402
+from armrepro.report.conditions import StudyConditions  # noqa: E402
 
 DPI = 110
 COLORS: dict[str, str] = condition_colors()  # the algorithm registry's colours (the paper's)
@@ -40,6 +42,18 @@ BODY_DEPTH_PER_HEIGHT = 0.14
 F = TypeVar("F", bound=Callable[..., Any])
 UPPER_ARM_COLOR = "#1f77b4"
 FOREARM_COLOR = "#ff7f0e"
+
+
+def color(condition: str) -> str:
+    """A condition's figure colour from the algorithm registry (read now), 'C0' for a label it does not know."""
+    return condition_colors().get(condition, "C0")
+
+
+def fig_name(number: int | None, what: str, strength: float, supplementary: bool = False) -> str:
+    """'Fig 3 (reproduced)' for a figure of the paper, else what it shows at that strength (no figure of the paper)."""
+    if number is None:
+        return f"{what}, {100 * strength:g} % muscle force (no figure of the paper)"
+    return f"{'Supplementary ' if supplementary else ''}Fig {number} (reproduced)"
 
 
 def save(fig: plt.Figure, path: Path, dpi: int = DPI) -> Path:
@@ -101,15 +115,16 @@ def _cell(b: pd.DataFrame, condition: str, strength: float) -> pd.DataFrame:
 
 @styled
 def learning_curves(success: pd.DataFrame, ttt: pd.DataFrame, strength: float, path: Path,
-                    number: int, dpi: int = DPI) -> Path:
-    """Figs 3/4: (A) fraction success and (B) time to target vs simulated minutes, median + IQR band."""
+                    number: int | None, conds: StudyConditions, dpi: int = DPI) -> Path:
+    """Figs 3/4: (A) fraction success and (B) time to target vs simulated minutes, median + IQR band, per
+    condition of ``conds`` (``number``: the paper's figure, None if it has none for this strength)."""
     fig, axes = _figure(2, size=(11.0, 5.6))
     a, b = axes[0]
     drawn = False
-    for c in paper.CONDITIONS:
+    for c in conds.labels:
         n = int(_cell(success, c, strength)["n"].max()) if len(_cell(success, c, strength)) else 0
-        drawn |= _band(a, _cell(success, c, strength), "sim_minutes", COLORS[c], f"{c} (n={n})")
-        _band(b, _cell(ttt, c, strength), "sim_minutes", COLORS[c], f"_{c}")
+        drawn |= _band(a, _cell(success, c, strength), "sim_minutes", color(c), f"{c} (n={n})")
+        _band(b, _cell(ttt, c, strength), "sim_minutes", color(c), f"_{c}")
     if not drawn:
         _no_data(a, "no learning-curve data for this strength (n/a)")
         _no_data(b, "no learning-curve data for this strength (n/a)")
@@ -119,9 +134,11 @@ def learning_curves(success: pd.DataFrame, ttt: pd.DataFrame, strength: float, p
     a.plot([], [], color=PAPER_COLOR, ls="--", lw=0.9,
            label=f"paper: final {her.text('{:.1f}')} with HER, {no_her.text('{:.1f}')} without "
                  f"({her.source}, text)")
-    for c in ("DDPG-HER", "TD3-HER"):
-        pv = paper.PLATEAU_MINUTES[(c, strength)]
-        a.axvline(pv.number, color=COLORS[c], ls=":", lw=1.3,
+    for c in conds.her:
+        pv = paper.plateau(c, strength, True)
+        if pv is None:  # a condition or strength the paper does not have
+            continue
+        a.axvline(pv.number, color=color(c), ls=":", lw=1.3,
                   label=f"paper: {c} plateau {pv.text()} ({pv.source.split(',')[0]}, text)")
     ttt = paper.FINAL_TIME_TO_TARGET_S
     b.axhline(ttt.number, color=PAPER_COLOR, ls="--", lw=0.9,
@@ -130,22 +147,24 @@ def learning_curves(success: pd.DataFrame, ttt: pd.DataFrame, strength: float, p
           ylabel="fraction success", ylim=(-0.02, 1.05))
     b.set(title="B  Time to target (runs with ≥ 1 successful reach)", xlabel="simulated training [min]",
           ylabel="time to target [s]", ylim=(0.0, 1.0))
-    fig.suptitle(f"Fig {number} (reproduced): {100 * strength:g} % muscle force; lines = median over runs, "
-                 "bands = 25th-75th percentile", fontsize=10)
+    fig.suptitle(f"{fig_name(number, 'Learning curves', strength)}: {100 * strength:g} % muscle force; lines = median "
+                 "over runs, bands = 25th-75th percentile", fontsize=10)
     _legend_below(fig, [a, b])
     return save(fig, path, dpi)
 
 
 @styled
-def shrink_curves(success: pd.DataFrame, ttt: pd.DataFrame, strength: float, path: Path, number: int, dpi: int = DPI) -> Path:
-    """Figs 6/7: (A) fraction success and (B) time to target vs target radius [cm], median + IQR band."""
+def shrink_curves(success: pd.DataFrame, ttt: pd.DataFrame, strength: float, path: Path, number: int | None,
+                  conds: StudyConditions, dpi: int = DPI) -> Path:
+    """Figs 6/7: (A) fraction success and (B) time to target vs target radius [cm], median + IQR band, per
+    condition of ``conds`` (``number``: the paper's figure, None if it has none for this strength)."""
     fig, axes = _figure(2, size=(11.0, 5.6))
     a, b = axes[0]
     drawn = False
-    for c in paper.CONDITIONS:
+    for c in conds.labels:
         n = int(_cell(success, c, strength)["n"].max()) if len(_cell(success, c, strength)) else 0
-        drawn |= _band(a, _cell(success, c, strength), "radius", COLORS[c], f"{c} (n={n})", scale=100.0)
-        _band(b, _cell(ttt, c, strength), "radius", COLORS[c], f"_{c}", scale=100.0)
+        drawn |= _band(a, _cell(success, c, strength), "radius", color(c), f"{c} (n={n})", scale=100.0)
+        _band(b, _cell(ttt, c, strength), "radius", color(c), f"_{c}", scale=100.0)
     if not drawn:
         _no_data(a, "no shrink-target data for this strength (n/a)")
         _no_data(b, "no shrink-target data for this strength (n/a)")
@@ -159,8 +178,8 @@ def shrink_curves(success: pd.DataFrame, ttt: pd.DataFrame, strength: float, pat
           ylabel="time to target [s]", ylim=(0.0, 1.0), xlim=(0.0, 8.0))
     hard = paper.DIFFICULT_BELOW_CM
     a.plot([], [], color="0.85", lw=6, label=f"paper: below {hard.text()} 'difficult' ({hard.source})")
-    fig.suptitle(f"Fig {number} (reproduced): smaller targets, {100 * strength:g} % muscle force, "
-                 "no retraining; median over runs, 25th-75th percentile band", fontsize=10)
+    fig.suptitle(f"{fig_name(number, 'Smaller targets', strength)}: smaller targets, {100 * strength:g} % muscle "
+                 "force, no retraining; median over runs, 25th-75th percentile band", fontsize=10)
     _legend_below(fig, [a, b])
     return save(fig, path, dpi)
 
@@ -234,10 +253,10 @@ def example_reaches(panels: list[ReachPanel], path: Path, arm: ArmParams | None 
 
 @styled
 def activation_histograms(hist: pd.DataFrame, extremes: pd.DataFrame, strength: float, path: Path,
-                          number: int, dpi: int = DPI) -> Path:
-    """Suppl. Figs 1/2: distribution of commanded activations per muscle, DDPG-HER and TD3-HER rows."""
-    conds = ("DDPG-HER", "TD3-HER")
-    fig, axes = _figure(len(MUSCLE_NAMES), nrows=len(conds), size=(14.0, 5.0))
+                          number: int | None, her: Sequence[str], dpi: int = DPI) -> Path:
+    """Suppl. Figs 1/2: distribution of commanded activations per muscle, one row per HER condition of ``her``."""
+    conds = tuple(her) or ("no HER condition",)
+    fig, axes = _figure(len(MUSCLE_NAMES), nrows=len(conds), size=(14.0, 2.5 * len(conds)))
     lo, hi = paper.EXTREME_LOW.number, paper.EXTREME_HIGH.number
     for i, c in enumerate(conds):
         part = _cell(hist, c, strength)
@@ -255,7 +274,7 @@ def activation_histograms(hist: pd.DataFrame, extremes: pd.DataFrame, strength: 
                 _no_data(ax, "no controller\n> 90 % success")
                 continue
             ax.bar(h["bin_lo"].to_numpy(float), h["fraction"].to_numpy(float),
-                   width=(h["bin_hi"] - h["bin_lo"]).to_numpy(float), align="edge", color=COLORS[c],
+                   width=(h["bin_hi"] - h["bin_lo"]).to_numpy(float), align="edge", color=color(c),
                    edgecolor="white", lw=0.4)
             e = _cell(extremes, c, strength)
             e = e[e["muscle"] == m]
@@ -265,7 +284,8 @@ def activation_histograms(hist: pd.DataFrame, extremes: pd.DataFrame, strength: 
             ax.set_ylim(0, 1)
             if i == len(conds) - 1:
                 ax.set_xlabel("commanded activation")
-    fig.suptitle(f"Supplementary Fig {number} (reproduced): commanded activations of HER controllers with "
+    fig.suptitle(f"{fig_name(number, 'Activations', strength, supplementary=True)}: commanded activations of HER "
+                 "controllers with "
                  f"> 90 % success, {100 * strength:g} % muscle force\ngrey = below 5 % / above 95 %; "
                  f"{paper.EXTREME_FRACTION.label('{:.2f}')} of commands there", fontsize=9.5)
     fig.tight_layout()
@@ -273,13 +293,15 @@ def activation_histograms(hist: pd.DataFrame, extremes: pd.DataFrame, strength: 
 
 
 @styled
-def coactivation_counts(nactive: pd.DataFrame, path: Path, dpi: int = DPI) -> Path:
-    """Suppl. Fig 3: fraction of time steps with n = 0..6 muscles active (> 10 %), per strength."""
-    conds = ("DDPG-HER", "TD3-HER")
-    fig, axes = _figure(2, size=(11.0, 4.0))
+def coactivation_counts(nactive: pd.DataFrame, path: Path, her: Sequence[str], strengths: Sequence[float],
+                        dpi: int = DPI) -> Path:
+    """Suppl. Fig 3: fraction of time steps with n = 0..6 muscles active (> 10 %), one panel per strength of
+    ``strengths``, one bar per HER condition of ``her``."""
+    conds = tuple(her)
+    fig, axes = _figure(max(1, len(strengths)), size=(5.5 * max(1, len(strengths)), 4.0))
     x = np.arange(len(MUSCLE_NAMES) + 1)
-    width = 0.38
-    for ax, s, letter in zip(axes[0], (1.0, 0.5), "AB"):
+    width = 0.76 / max(1, len(conds))
+    for ax, s, letter in zip(axes[0], strengths, "ABCDEFGH"):
         any_data = False
         for k, c in enumerate(conds):
             part = _cell(nactive, c, s).sort_values("n_active")
@@ -287,7 +309,7 @@ def coactivation_counts(nactive: pd.DataFrame, path: Path, dpi: int = DPI) -> Pa
                 continue
             any_data = True
             frac = part.set_index("n_active")["fraction"].reindex(x, fill_value=0.0).to_numpy(float)
-            ax.bar(x + (k - 0.5) * width, frac, width=width, color=COLORS[c], label=c)
+            ax.bar(x + (k - (len(conds) - 1) / 2) * width, frac, width=width, color=color(c), label=c)
         if not any_data:
             _no_data(ax, "no HER controller passed the > 90 % success rule (n/a)")
         ax.plot([3], [paper.COACTIVATION_EXACTLY_3.number], marker="D", color="k", ls="none",
@@ -316,8 +338,8 @@ def backend_curves(main_bands: tuple[pd.DataFrame, pd.DataFrame], ref_bands: tup
     curves = [(*main_bands, labels[0], None), (*ref_bands, labels[1], "0.15")]
     for j, c in enumerate(conditions):
         top, bottom = axes[0][j], axes[1][j]
-        for sb, tb, label, color in curves:
-            col = color or COLORS.get(c, "C0")
+        for sb, tb, label, shade in curves:
+            col = shade or color(c)
             s_cell = _cell(sb, c, strength)
             n = int(s_cell["n"].max()) if len(s_cell) else 0
             _band(top, s_cell, "sim_minutes", col, f"{label} (n={n})")

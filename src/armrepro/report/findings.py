@@ -29,7 +29,8 @@ import numpy as np
 
 from armrepro.report import claims as C
 from armrepro.report import comparisons as K
-from armrepro.report import paper, results, stats
+from armrepro.report import paper, stats
+from armrepro.report.conditions import of_study
 from armrepro.report.inputs import ReportInputs
 from armrepro.report.tables import markdown, num, pct, pval
 
@@ -135,15 +136,16 @@ def small_target_tests(inp: ReportInputs) -> list[tuple[float, float, float, flo
     radius; Holm across every (strength, radius) tested.
     """
     sh = inp.shrink_runs
+    study = of_study(inp)
     raw = []
-    for s in results.FIGURE_STRENGTHS:
+    for s in study.strongest_first:
         at = sh[np.isclose(sh["strength"].astype(float), s)]
         for r in sorted({float(x) for x in at["radius"]}, reverse=True):
             if r < SMALL_RADIUS_MIN_M - 1e-9:
                 continue
             here = at[np.isclose(at["radius"].astype(float), r)]
-            a = here[here["condition"].isin(results.HER_CONDITIONS)]["fraction_success"].to_numpy(float)
-            b = here[here["condition"].isin(results.NO_HER_CONDITIONS)]["fraction_success"].to_numpy(float)
+            a = here[here["condition"].isin(study.her)]["fraction_success"].to_numpy(float)
+            b = here[here["condition"].isin(study.no_her)]["fraction_success"].to_numpy(float)
             if a.size and b.size:
                 raw.append((s, r, float(np.median(a) - np.median(b)), stats.mann_whitney(a, b)))
     adj = stats.holm([x[3] for x in raw])
@@ -156,7 +158,7 @@ def _small(ctx: _Context) -> tuple[str, str]:
         return K.NA, "no shrink-target data"
     verdicts = [K.judge(d, h, 1) for _, _, d, _, h in tests]
     parts = []
-    for s in results.FIGURE_STRENGTHS:
+    for s in of_study(ctx.inp).strongest_first:
         cells = [f"{100 * r:g} cm {d:+.2f} ({v})" for (ss, r, d, _, _), v in zip(tests, verdicts) if ss == s]
         if cells:
             parts.append(f"{pct(s)}: " + ", ".join(cells))
@@ -172,11 +174,11 @@ def _extra(ctx: _Context) -> tuple[str, str]:
 #: key, the paper's conclusion, where it says it, the test, the function
 SPECS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str]]], ...] = (
     ("trained", "HER raises the fraction of controllers trained", "§III.A, Table I",
-     "HER − no HER fraction trained per algorithm × force; Fisher exact, Holm over the 12 comparisons", _trained),
+     "HER − no HER fraction trained per algorithm × force; Fisher exact, Holm over the {n} comparisons", _trained),
     ("success", "HER raises the final success", "§III.B-C, Figs 3A/4A",
-     "Hodges-Lehmann shift of final success; Mann-Whitney U, Holm over the 12 comparisons", _success),
+     "Hodges-Lehmann shift of final success; Mann-Whitney U, Holm over the {n} comparisons", _success),
     ("faster", "HER learns faster (plateau after 20-30 min)", "§III.B-C",
-     "HER − no HER plateau of the median curve; bootstrap p, Holm over the 12 comparisons", _faster),
+     "HER − no HER plateau of the median curve; bootstrap p, Holm over the {n} comparisons", _faster),
     ("failed", "failed controllers end nearly motionless, outputs near 0", "§IV.A, Fig 5C",
      "share parked on a joint stop > 50 %; median mean excitation ≤ 0.05", _failed),
     ("time", "HER reaches take about 0.3 s", "§III.B-C, §IV.C",
@@ -196,7 +198,7 @@ def compute(inp: ReportInputs) -> list[Finding]:
     out = []
     for key, claim, source, test, fn in SPECS:
         verdict, evidence = fn(ctx)
-        out.append(Finding(key, claim, source, verdict, evidence, test))
+        out.append(Finding(key, claim, source, verdict, evidence, test.replace("{n}", str(len(ctx.comparisons)))))
     return out
 
 

@@ -18,10 +18,6 @@ from dataclasses import dataclass
 CITATION = ("Crowder, Abreu & Kirsch, IEEE Trans. Neural Syst. Rehabil. Eng. 29:1016-1025 (2021), "
             "doi:10.1109/TNSRE.2021.3081056")
 
-CONDITIONS: tuple[str, ...] = ("DDPG", "DDPG-HER", "TD3", "TD3-HER")  # Table I column order
-STRENGTHS: tuple[float, ...] = (0.5, 1.0)  # Table I row order (maximum muscle force, fraction)
-
-
 @dataclass(frozen=True)
 class PaperValue:
     """One published value: number (or text), where it is stated, and whether it is approximate."""
@@ -82,9 +78,20 @@ TABLE_I: dict[tuple[str, float], float] = {  # Table I
 TABLE_I_SOURCE = "Table I"
 
 
-def table_i_count(condition: str, strength: float) -> int:
-    """Controllers trained out of 32 implied by Table I (fraction x 32, rounded; §III.A agrees)."""
-    return round(TABLE_I[(condition, strength)] * SEEDS_PER_CONDITION.number)
+def studied(condition: str) -> bool:
+    """Whether the paper trained ``condition`` (a column of its Table I); its values do not apply otherwise."""
+    return any(c == condition for c, _ in TABLE_I)
+
+
+def table_i_fraction(condition: str, strength: float) -> float | None:
+    """Table I's fraction trained of one cell; None for a cell the paper does not have."""
+    return TABLE_I.get((condition, strength))
+
+
+def table_i_count(condition: str, strength: float) -> int | None:
+    """Controllers trained out of 32 implied by Table I (fraction x 32, rounded; §III.A agrees); None if not in it."""
+    f = table_i_fraction(condition, strength)
+    return None if f is None else round(f * SEEDS_PER_CONDITION.number)
 
 
 TRAINED_HER = PaperValue(0.95, "§III.A, §IV.A", quote="95% of controllers trained using HER")  # 122/128
@@ -131,6 +138,29 @@ FIG3_CAPTION = PaperValue(
 FIG4_CAPTION = PaperValue(
     "HER controllers performed better; DDPG without HER acquired no targets at early time points",
     "Fig 4 caption")
+#: the condition the paper says acquires no target early (§III.B-C) and has the highest time to target (§III.B)
+NO_TARGETS_EARLY_CONDITION = "DDPG"
+HIGHEST_TTT_CONDITION = "DDPG"
+HIGHEST_TTT_STRENGTH = 1.0  # the paper says it for Fig 3B (100 % force) only
+
+
+def final_success(condition: str, her: bool) -> PaperValue | None:
+    """The paper's final success for ``condition`` (≈ 1.0 with HER, ≈ 0.10 without); None if it did not train it."""
+    if not studied(condition):
+        return None
+    return FINAL_SUCCESS_HER if her else FINAL_SUCCESS_NO_HER
+
+
+def final_time_to_target(condition: str) -> PaperValue | None:
+    """The paper's final time to target (≈ 0.3 s) for ``condition``; None if it did not train it."""
+    return FINAL_TIME_TO_TARGET_S if studied(condition) else None
+
+
+def plateau(condition: str, strength: float, her: bool) -> PaperValue | None:
+    """The paper's plateau of ``condition`` at ``strength``: minutes with HER, "not reached" without; None if absent."""
+    if not studied(condition):
+        return None
+    return PLATEAU_MINUTES.get((condition, strength)) if her else NO_HER_PLATEAU
 
 # --- Fig 5: example reaches -------------------------------------------------------------------
 FIG5_EXAMPLES: dict[str, PaperValue] = {
@@ -140,6 +170,11 @@ FIG5_EXAMPLES: dict[str, PaperValue] = {
                              "Fig 5B"),
     "poor": PaperValue("TD3, 100 % force: remains mostly motionless near the joint angle limit", "Fig 5C"),
 }
+
+# --- the paper's figure of each strength (fraction of F_max) -------------------------------------
+LEARNING_CURVE_FIGURES: dict[float, int] = {1.0: 3, 0.5: 4}  # Figs 3-4
+SMALLER_TARGET_FIGURES: dict[float, int] = {1.0: 6, 0.5: 7}  # Figs 6-7
+ACTIVATION_FIGURES: dict[float, int] = {1.0: 1, 0.5: 2}  # Supplementary Figs 1-2
 
 # --- Figs 6 and 7: smaller targets ------------------------------------------------------------
 SHRINK_CAPTION = PaperValue(
@@ -176,6 +211,7 @@ COACTIVATION_LEFT_SKEWED = PaperValue(
     quote="The distributions were left-skewed and had a single mode at 3 muscles activated.")
 
 # --- Training cost (§IV.D), TD3-HER on a quad-core Intel Core i7-4810MQ at 2.8 GHz ------------
+COST_CONDITION = "TD3-HER"  # the condition the paper timed (§IV.D)
 FAILED_BEHAVIOUR = PaperValue(
     "nearly motionless near the limits of motion, outputs close to 0", "§IV.A, Fig 5C",
     quote="controllers that failed to acquire any targets at the end of training tended to remain nearly "

@@ -17,11 +17,7 @@ import pandas as pd
 
 from armrepro.analysis.behaviour import BehaviourRule
 from armrepro.report import paper, stats
-
-ALGOS: tuple[str, ...] = ("DDPG", "TD3")
-HER_CONDITIONS: tuple[str, ...] = ("DDPG-HER", "TD3-HER")
-NO_HER_CONDITIONS: tuple[str, ...] = ("DDPG", "TD3")
-FIGURE_STRENGTHS: tuple[float, ...] = (1.0, 0.5)  # Fig 3 = 100 %, Fig 4 = 50 % (same for 6, 7)
+from armrepro.report.conditions import StudyConditions, present
 
 
 @dataclass(frozen=True)
@@ -47,23 +43,34 @@ def cell(df: pd.DataFrame, condition: str, strength: float) -> pd.DataFrame:
     return df[(df["condition"] == condition) & np.isclose(df["strength"].astype(float), strength)]
 
 
-def table_i(runs: pd.DataFrame) -> pd.DataFrame:
-    """Table I: per strength x condition, trained k/n, Wilson 95 % CI, paper value, Fisher vs paper."""
+def _vs_paper(k: int, n: int, condition: str, strength: float) -> tuple[float, int | None, int, float]:
+    """(paper fraction, paper k, paper n, Fisher p of k/n vs the paper): nan / None when the paper lacks the cell."""
+    pk, pn = paper.table_i_count(condition, strength), int(paper.SEEDS_PER_CONDITION.number)
+    if pk is None:
+        return math.nan, None, pn, math.nan
+    return float(paper.TABLE_I[(condition, strength)]), pk, pn, stats.fisher_exact(k, n, pk, pn)[1]
+
+
+def table_i(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
+    """Table I: per strength x condition (``conds``, default: the runs'), trained k/n, Wilson 95 % CI, paper value,
+    Fisher vs paper."""
     rows = []
-    for s in paper.STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = conds or present(runs)
+    for s in conds.strengths:
+        for c in conds.labels:
             part = cell(runs, c, s)
             k, n = int(part["trained"].sum()), int(len(part))
             lo, hi = stats.wilson_interval(k, n)
-            pk, pn = paper.table_i_count(c, s), int(paper.SEEDS_PER_CONDITION.number)
-            _, p_vs = stats.fisher_exact(k, n, pk, pn)
+            pf, pk, pn, p_vs = _vs_paper(k, n, c, s)
             rows.append({"strength": s, "condition": c, "k": k, "n": n,
                          "fraction": k / n if n else math.nan, "ci_lo": lo, "ci_hi": hi,
-                         "paper": paper.TABLE_I[(c, s)], "paper_k": pk, "paper_n": pn, "p_vs_paper": p_vs})
-    return pd.DataFrame(rows)
+                         "paper": pf, "paper_k": pk, "paper_n": pn, "p_vs_paper": p_vs})
+    return pd.DataFrame(rows, columns=["strength", "condition", "k", "n", "fraction", "ci_lo", "ci_hi", "paper",
+                                       "paper_k", "paper_n", "p_vs_paper"])
 
 
-def table_i_start_sensitivity(runs: pd.DataFrame, reaches: pd.DataFrame) -> pd.DataFrame:
+def table_i_start_sensitivity(runs: pd.DataFrame, reaches: pd.DataFrame,
+                              conds: StudyConditions | None = None) -> pd.DataFrame:
     """Table I recounted without the reaches that succeeded at t = 0 (target reached at the start).
 
     A reach whose start posture already puts the hand in the target succeeds with time to target 0
@@ -71,8 +78,9 @@ def table_i_start_sensitivity(runs: pd.DataFrame, reaches: pd.DataFrame) -> pd.D
     Table I, runs trained only by such reaches, k/n without them, and Fisher p of that vs the paper.
     """
     rows = []
-    for s in paper.STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = conds or present(runs)
+    for s in conds.strengths:
+        for c in conds.labels:
             part, rch = cell(runs, c, s), cell(reaches, c, s)
             ok = rch[rch["success"]]
             moving = ok[ok["time_to_target"].astype(float) > 1e-9]
@@ -80,26 +88,28 @@ def table_i_start_sensitivity(runs: pd.DataFrame, reaches: pd.DataFrame) -> pd.D
             n = int(len(part))
             k_all = int(part["trained"].sum())
             k_moving = int(part["seed"].isin(seeds_moving).sum())
-            pk, pn = paper.table_i_count(c, s), int(paper.SEEDS_PER_CONDITION.number)
+            pf, pk, pn, p_vs = _vs_paper(k_moving, n, c, s)
             rows.append({"strength": s, "condition": c, "n": n, "k": k_all,
                          "k_start_only": len(seeds_any - seeds_moving), "k_moving": k_moving,
                          "reaches_ok": int(len(ok)), "reaches_ok_at_start": int(len(ok) - len(moving)),
-                         "paper": paper.TABLE_I[(c, s)], "paper_k": pk, "paper_n": pn,
-                         "p_vs_paper": stats.fisher_exact(k_moving, n, pk, pn)[1]})
+                         "paper": pf, "paper_k": pk, "paper_n": pn, "p_vs_paper": p_vs})
     return pd.DataFrame(rows)
 
 
-def her_tests(runs: pd.DataFrame) -> pd.DataFrame:
-    """HER vs no HER per algorithm x strength: trained counts, Fisher odds ratio and p (ours, paper's)."""
+def her_tests(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
+    """HER vs no HER per algorithm x strength: trained counts, Fisher odds ratio and p (ours, paper's; nan if the
+    paper lacks either cell)."""
     rows = []
-    for s in paper.STRENGTHS:
-        for a in ALGOS:
-            no, her = cell(runs, a, s), cell(runs, f"{a}-HER", s)
+    conds = conds or present(runs)
+    for s in conds.strengths:
+        for a in conds.pairs:
+            no, her = cell(runs, a.no_her, s), cell(runs, a.her, s)
             k0, n0, k1, n1 = int(no["trained"].sum()), len(no), int(her["trained"].sum()), len(her)
             odds, p = stats.fisher_exact(k1, n1, k0, n0)
             pn = int(paper.SEEDS_PER_CONDITION.number)
-            _, pp = stats.fisher_exact(paper.table_i_count(f"{a}-HER", s), pn, paper.table_i_count(a, s), pn)
-            rows.append({"strength": s, "algo": a, "k_no_her": k0, "n_no_her": n0, "k_her": k1, "n_her": n1,
+            pk1, pk0 = paper.table_i_count(a.her, s), paper.table_i_count(a.no_her, s)
+            pp = math.nan if pk1 is None or pk0 is None else stats.fisher_exact(pk1, pn, pk0, pn)[1]
+            rows.append({"strength": s, "algo": a.label, "k_no_her": k0, "n_no_her": n0, "k_her": k1, "n_her": n1,
                          "odds_ratio": odds, "p": p, "paper_p": pp})
     return pd.DataFrame(rows)
 
@@ -129,12 +139,13 @@ def plateau(success_band: pd.DataFrame, condition: str, strength: float, fractio
     return stats.plateau_time(b["sim_minutes"].to_numpy(float), b["median"].to_numpy(float), fraction)
 
 
-def final_summary(runs: pd.DataFrame, curves: pd.DataFrame) -> pd.DataFrame:
+def final_summary(runs: pd.DataFrame, curves: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
     """Per strength x condition: final success and time to target (quartiles over runs), plateau time."""
     sb, _ = curve_bands(curves)
     rows = []
-    for s in FIGURE_STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = conds or present(runs, curves)
+    for s in conds.strongest_first:
+        for c in conds.labels:
             part = cell(runs, c, s)
             q25, q50, q75, n = stats.quartiles(part["fraction_success"].to_numpy(float))
             t25, t50, t75, nt = stats.quartiles(part["ttt_median"].to_numpy(float))
@@ -146,13 +157,14 @@ def final_summary(runs: pd.DataFrame, curves: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def her_curve_tests(runs: pd.DataFrame) -> pd.DataFrame:
+def her_curve_tests(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
     """Mann-Whitney U (two-sided) HER vs no HER on final success and time to target, per algo x strength."""
     rows = []
-    for s in FIGURE_STRENGTHS:
-        for a in ALGOS:
-            no, her = cell(runs, a, s), cell(runs, f"{a}-HER", s)
-            rows.append({"strength": s, "algo": a,
+    conds = conds or present(runs)
+    for s in conds.strongest_first:
+        for a in conds.pairs:
+            no, her = cell(runs, a.no_her, s), cell(runs, a.her, s)
+            rows.append({"strength": s, "algo": a.label,
                          "p_success": stats.mann_whitney(her["fraction_success"], no["fraction_success"]),
                          "p_ttt": stats.mann_whitney(her["ttt_median"], no["ttt_median"])})
     return pd.DataFrame(rows)
@@ -192,13 +204,14 @@ def process_columns(runs: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def training_cost(runs: pd.DataFrame) -> pd.DataFrame:
+def training_cost(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
     """Per strength x condition: median, min, max of wall [min], CPU [min], peak RSS [MB], steps, and
     of the training process (seeds trained together, its wall [min] and peak RSS [MB])."""
     runs = process_columns(runs)
     rows = []
-    for s in FIGURE_STRENGTHS:
-        for c in paper.CONDITIONS:
+    conds = conds or present(runs)
+    for s in conds.strongest_first:
+        for c in conds.labels:
             part = cell(runs, c, s)
             row: dict[str, float | int | str] = {"strength": s, "condition": c, "n": int(len(part)),
                                                  "backend": backend_names(part)}
@@ -222,8 +235,13 @@ def wall_per_paper_run_min(part: pd.DataFrame) -> np.ndarray:
 
 
 def her_only(df: pd.DataFrame) -> pd.DataFrame:
-    """Rows of the HER conditions (DDPG-HER, TD3-HER)."""
-    return df[df["condition"].isin(HER_CONDITIONS)]
+    """Rows of the conditions trained with HER (every one the table holds)."""
+    return df[df["condition"].isin(present(df).her)]
+
+
+def no_her_only(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows of the conditions trained without HER (every one the table holds)."""
+    return df[df["condition"].isin(present(df).no_her)]
 
 
 def nactive_pooled(nactive: pd.DataFrame) -> pd.Series:

@@ -43,8 +43,9 @@ import pandas as pd
 from armrepro.analysis import behaviour
 from armrepro.report import claims, paper, results, stats
 from armrepro.report import inputs
+from armrepro.report.conditions import of_study
 from armrepro.report.inputs import ReportInputs
-from armrepro.report.tables import interval, markdown, num, pct
+from armrepro.report.tables import NOT_IN_PAPER, interval, markdown, num, paper_count, pct
 
 INDEX_FILE = "index.json"
 INDEX_DIR_KEY = "_read_from"  # set by read_index: the directory the index file was read from
@@ -161,30 +162,40 @@ def study_cells(inp: ReportInputs) -> dict[str, Cell]:
     for r in results.table_i(runs).itertuples(index=False):
         if r.n == 0:
             continue
-        out[f"Table I: {r.condition}, {pct(r.strength)} (paper {r.paper_k}/{r.paper_n})"] = Cell(
-            f"{r.k}/{r.n} {interval(r.ci_lo, r.ci_hi)}", claims.verdict(claims.fraction_inside(r.paper, r.ci_lo, r.ci_hi)))
+        known = paper_count(r) != NOT_IN_PAPER
+        out[f"Table I: {r.condition}, {pct(r.strength)} (paper {paper_count(r)})"] = Cell(
+            f"{r.k}/{r.n} {interval(r.ci_lo, r.ci_hi)}",
+            claims.verdict(claims.fraction_inside(r.paper, r.ci_lo, r.ci_hi) if known else None))
     her_paper = paper.FINAL_SUCCESS_HER.text("{:.1f}")
     no_her_paper = paper.FINAL_SUCCESS_NO_HER.text("{:.2f}")
     ttt_paper = paper.FINAL_TIME_TO_TARGET_S.text("{:.1f}")
-    fs = results.final_summary(runs, inp.eval_curves)
+    study = of_study(inp)
+    fs = results.final_summary(runs, inp.eval_curves, study)
+    her = study.her
     for r in fs.itertuples(index=False):
         if r.n == 0:
             continue
         part = results.cell(runs, r.condition, r.strength)
         succ = part["fraction_success"].to_numpy(float)
         where = f"{r.condition}, {pct(r.strength)}"
-        if r.condition in results.HER_CONDITIONS:
-            out[f"final success with HER: {where} (paper {her_paper})"] = _median_cell(
-                succ, claims.success_her_ok(r.success_median))
-            out[f"final time to target: {where} (paper {ttt_paper})"] = _median_cell(
-                part["ttt_median"].to_numpy(float), claims.time_to_target_ok(r.ttt_median), unit=" s")
-            pv = paper.PLATEAU_MINUTES[(r.condition, r.strength)].number
-            ok = claims.plateau_ok(r.plateau_min, r.last_min, pv)
-            out[f"plateau time: {where} (paper {pv:g} min)"] = (
+        studied = paper.studied(r.condition)
+
+        def judged(ok: bool | None) -> bool | None:
+            return ok if studied else None  # a condition the paper did not train: n/a
+
+        if r.condition in her:
+            out[f"final success with HER: {where} (paper {her_paper if studied else NOT_IN_PAPER})"] = _median_cell(
+                succ, judged(claims.success_her_ok(r.success_median)))
+            out[f"final time to target: {where} (paper {ttt_paper if studied else NOT_IN_PAPER})"] = _median_cell(
+                part["ttt_median"].to_numpy(float), judged(claims.time_to_target_ok(r.ttt_median)), unit=" s")
+            pv = paper.plateau(r.condition, r.strength, True)
+            ok = None if pv is None else claims.plateau_ok(r.plateau_min, r.last_min, pv.number)
+            label = f"{pv.number:g} min" if pv is not None else NOT_IN_PAPER
+            out[f"plateau time: {where} (paper {label})"] = (
                 Cell(f"{num(r.plateau_min, 1)} min", claims.verdict(ok)) if ok is not None else Cell("n/a", claims.NA))
         else:
-            out[f"final success without HER: {where} (paper {no_her_paper})"] = _median_cell(
-                succ, claims.success_no_her_ok(r.success_median))
+            out[f"final success without HER: {where} (paper {no_her_paper if studied else NOT_IN_PAPER})"] = (
+                _median_cell(succ, judged(claims.success_no_her_ok(r.success_median))))
     for strength in strengths_of(inp):  # pooled rows per strength: studies with other strengths stay comparable
         out.update(_pooled_cells(restrict(inp, [strength]), f", {pct(strength)}"))
     for c in claims.evaluate_claims(inp):
@@ -505,10 +516,12 @@ def combination_lines(main: ReportInputs, cols: Sequence[StudyResult], entry: di
     lost = [k for k in both if combo.cells[k].verdict == claims.DIFFERS and main_col.cells[k].verdict == claims.AGREES]
     scale = same_code_scale(main_col, next((c for c in cols[1:] if c.name == baseline), None))
     t_main = results.table_i(main.eval_runs)
-    t_combo = results.table_i(combo_inp.eval_runs)
-    body = [[pct(a.strength), a.condition, f"{a.k}/{a.n} {interval(a.ci_lo, a.ci_hi)}",
-             f"{b.k}/{b.n} {interval(b.ci_lo, b.ci_hi)}", f"{a.paper_k}/{a.paper_n}"]
-            for a, b in zip(t_main.itertuples(index=False), t_combo.itertuples(index=False))]
+    t_combo = {(b.condition, b.strength): b for b in results.table_i(combo_inp.eval_runs).itertuples(index=False)}
+    body = []
+    for a in t_main.itertuples(index=False):
+        b = t_combo.get((a.condition, a.strength))
+        body.append([pct(a.strength), a.condition, f"{a.k}/{a.n} {interval(a.ci_lo, a.ci_hi)}",
+                     f"{b.k}/{b.n} {interval(b.ci_lo, b.ci_hi)}" if b is not None else "—", paper_count(a)])
     from armrepro.report import effects
 
     effs = list(effs or [])
