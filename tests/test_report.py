@@ -109,7 +109,11 @@ def test_no_coactivation_data_and_missing_condition(tmp_path: Path) -> None:
     assert "No DDPG-HER or TD3-HER controller passed the > 90 % final-success rule" in section(
         text, "## Supplementary Fig 1")
     assert "no coactivation counts to show (n/a)" in section(text, "## Supplementary Fig 3")
-    assert not re.search(r"\| TD3 ", section(text, "## Table I"))  # not in the study's tables nor its plan: no row
+    # TD3 is neither in the study's tables nor in its plan (meta.json lists no missing run): no Table I column or
+    # row (tests/test_report_conditions.py: a condition of the plan whose runs are all missing keeps its rows)
+    grid = next(ln for ln in section(text, "## Table I").splitlines() if ln.startswith("| Maximum muscle force"))
+    assert [c.strip() for c in grid.strip("|").split("|")][1:] == ["DDPG", "DDPG-HER", "TD3-HER"]
+    assert not re.search(r"\| 100 % +\| TD3 +\| n/a", section(text, "## Table I"))
     fig5 = section(text, "## Fig 5")
     for role in ("good", "borderline", "poor"):  # logs=0: no run has an MCAP log, so none is a candidate
         row = next(line for line in fig5.splitlines() if line.startswith(f"| {role} "))
@@ -137,8 +141,9 @@ def test_fisher_exact_hand_computed() -> None:
     assert odds == pytest.approx(9.0)
     assert stats.fisher_exact(4, 4, 0, 4)[1] == pytest.approx(2 / 70, abs=1e-12)
     assert math.isnan(stats.fisher_exact(1, 0, 1, 4)[1])
-    # on the paper's Table I counts: DDPG-HER 32/32 vs DDPG 11/32 at 100 %
-    t = results.her_tests(pd.DataFrame(columns=["condition", "strength", "trained"]))
+    # on the paper's Table I counts: DDPG-HER 32/32 vs DDPG 11/32 at 100 % (one run of each: the pair is present)
+    t = results.her_tests(pd.DataFrame({"condition": ["DDPG", "DDPG-HER"], "strength": [1.0, 1.0],
+                                        "trained": [False, True]}))
     row = t[(t["algo"] == "DDPG") & (t["strength"] == 1.0)].iloc[0]
     assert row["paper_p"] == pytest.approx(stats.fisher_exact(32, 32, 11, 32)[1])
 

@@ -67,7 +67,9 @@ def test_ddpg_acquires_nothing_early() -> None:
     assert one(claims._early_ddpg_claims(early([0.0] * 8 + [0.05] * 2)), "(100 %)").verdict == DIFFERS
     late = one(claims._early_ddpg_claims(early([0.0] * 10, minutes=(10.0, 15.0))), "(100 %)")
     assert late.verdict == NA
-    assert one(claims._early_ddpg_claims(early([0.0] * 10)), "(50 %)").verdict == NA  # no 50 % curve
+    # no 50 % curve: the study has no 50 % runs, so there is no 50 % claim (strengths are the study's own)
+    assert [c.claim for c in claims._early_ddpg_claims(early([0.0] * 10))] == [
+        "DDPG without HER acquires no target early in training (100 %)"]
 
 
 def slowest(ddpg_ttt: float) -> ReportInputs:
@@ -96,7 +98,7 @@ def test_time_to_target_rises_from_0_to_0_3_s() -> None:
     assert one(claims._ttt_rise_claims(rise(0.3, 0.31)), "(100 %)").verdict == DIFFERS  # no rise
     assert one(claims._ttt_rise_claims(rise(0.02, 0.6)), "(100 %)").verdict == DIFFERS  # ends slow
     assert one(claims._ttt_rise_claims(rise(math.nan, 0.31)), "(100 %)").verdict == NA  # nothing at the start
-    assert one(claims._ttt_rise_claims(rise(0.02, 0.31)), "(50 %)").verdict == NA
+    assert not [c for c in claims._ttt_rise_claims(rise(0.02, 0.31)) if "(50 %)" in c.claim]  # no 50 % runs
 
 
 # --- plateaus: 50 % later than 100 %, and "20-25 minutes" ---------------------------------------------------

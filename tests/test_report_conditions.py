@@ -306,3 +306,17 @@ def test_strengths_unknown_to_the_paper_get_their_own_figures(tmp_path: Path) ->
     long = {(r[0], r[1]): r for r in _cells(section(text, "## Table I"), 6)}
     assert long[("75 %", "DDPG-HER")][4:] == [T.NOT_IN_PAPER, T.NOT_IN_PAPER]  # the paper has no 75 % cell
     assert long[("75 %", "DDPG-HER")][2] == f"{N_SEEDS}/{N_SEEDS} = 1.00"
+
+
+def test_a_study_with_no_run_renders_without_a_condition(tmp_path: Path) -> None:
+    from armrepro.report.document import write_report
+    from armrepro.report.inputs import ReportInputs
+
+    empty = {"eval_runs": tables.EVAL_RUN_COLUMNS, "eval_curves": tables.EVAL_CURVE_COLUMNS,
+             "shrink_runs": tables.SHRINK_RUN_COLUMNS, "coact_hist": tables.COACT_HIST_COLUMNS,
+             "coact_extremes": tables.COACT_EXTREME_COLUMNS, "coact_nactive": tables.COACT_NACTIVE_COLUMNS}
+    inp = ReportInputs(outputs=tmp_path, **{k: pd.DataFrame(columns=c) for k, c in empty.items()})
+    assert conditions.of_study(inp).labels == () and conditions.of_study(inp).strengths == ()
+    text = write_report(inp).read_text()
+    assert "## Table I" in text and "## Fig 3" not in text  # no strength: no per-strength figure
+    assert "the default arm, not read from the study: the study has no evaluated run" in text

@@ -10,7 +10,6 @@ strength is named here: the paper's own values stay in :mod:`armrepro.report.pap
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,11 +90,6 @@ class StudyConditions:
     def strongest_first(self) -> tuple[float, ...]:
         """The strengths, highest first (the order of the paper's figures: 100 % before 50 %)."""
         return tuple(reversed(self.strengths))
-
-    def restricted_to(self, labels: Iterable[str]) -> tuple[str, ...]:
-        """The study's labels that are in ``labels``, in report order."""
-        wanted = set(labels)
-        return tuple(c for c in self.labels if c in wanted)
 
 
 def _known() -> dict[str, tuple[str, bool]]:

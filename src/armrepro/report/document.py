@@ -299,7 +299,7 @@ def _learning(inp: ReportInputs, figs: Path, report_dir: Path, dpi: int = figure
         number = paper.LEARNING_CURVE_FIGURES.get(s)
         path = figures.learning_curves(sb, tb, s, figs / _figure_file("fig", number, "learning_curves", s), number,
                                        conds, dpi=dpi)
-        cap = captions.get(number)  # type: ignore[arg-type]
+        cap = captions.get(number) if number is not None else None
         out += [
             _heading(number, "learning curves", s), "",
             _image(f"Fig {number}" if number else f"learning curves, {T.pct(s)}", path, report_dir), "",
@@ -323,7 +323,7 @@ def _picked_examples(inp: ReportInputs) -> dict[str, pd.Series | None]:
     """The Fig 5 example run of each role (None: no logged run for it), by the rule of :mod:`examples`."""
     runs = inp.eval_runs
     logs = [resolve_log(m, inp.outputs) for m in runs["mcap"]]
-    return examples.pick_examples(runs[[p is not None for p in logs]])
+    return examples.pick_examples(runs[np.asarray([p is not None for p in logs], dtype=bool)])  # a row mask, if empty
 
 
 def _read_example_log(inp: ReportInputs, r: pd.Series) -> Any:

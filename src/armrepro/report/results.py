@@ -93,7 +93,8 @@ def table_i_start_sensitivity(runs: pd.DataFrame, reaches: pd.DataFrame,
                          "k_start_only": len(seeds_any - seeds_moving), "k_moving": k_moving,
                          "reaches_ok": int(len(ok)), "reaches_ok_at_start": int(len(ok) - len(moving)),
                          "paper": pf, "paper_k": pk, "paper_n": pn, "p_vs_paper": p_vs})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["strength", "condition", "n", "k", "k_start_only", "k_moving", "reaches_ok",
+                                       "reaches_ok_at_start", "paper", "paper_k", "paper_n", "p_vs_paper"])
 
 
 def her_tests(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
@@ -111,7 +112,8 @@ def her_tests(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.Da
             pp = math.nan if pk1 is None or pk0 is None else stats.fisher_exact(pk1, pn, pk0, pn)[1]
             rows.append({"strength": s, "algo": a.label, "k_no_her": k0, "n_no_her": n0, "k_her": k1, "n_her": n1,
                          "odds_ratio": odds, "p": p, "paper_p": pp})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["strength", "algo", "k_no_her", "n_no_her", "k_her", "n_her", "odds_ratio", "p",
+                                       "paper_p"])
 
 
 def _minutes(df: pd.DataFrame) -> pd.DataFrame:
@@ -154,7 +156,8 @@ def final_summary(runs: pd.DataFrame, curves: pd.DataFrame, conds: StudyConditio
                          "success_median": q50, "success_q75": q75, "ttt_q25": t25, "ttt_median": t50,
                          "ttt_q75": t75, "n_ttt": nt, "plateau_min": plateau(sb, c, s),
                          "last_min": float(b["sim_minutes"].max()) if len(b) else math.nan})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["strength", "condition", "n", "success_q25", "success_median", "success_q75",
+                                       "ttt_q25", "ttt_median", "ttt_q75", "n_ttt", "plateau_min", "last_min"])
 
 
 def her_curve_tests(runs: pd.DataFrame, conds: StudyConditions | None = None) -> pd.DataFrame:
@@ -167,7 +170,7 @@ def her_curve_tests(runs: pd.DataFrame, conds: StudyConditions | None = None) ->
             rows.append({"strength": s, "algo": a.label,
                          "p_success": stats.mann_whitney(her["fraction_success"], no["fraction_success"]),
                          "p_ttt": stats.mann_whitney(her["ttt_median"], no["ttt_median"])})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["strength", "algo", "p_success", "p_ttt"])
 
 
 def shrink_summary(shrink: pd.DataFrame) -> pd.DataFrame:
