@@ -361,6 +361,8 @@ def test_rerender_names_the_clean_commit_whose_code_gives_the_runs_fingerprint(p
     assert text.splitlines()[2] == "## What this reproduction finds"
     assert f"`{head}` (code fingerprint" in text and "-dirty" not in (published / "STAMP.md").read_text()
     assert "kept from the rendering of 2026-12-24" in text  # Fig 5 needs the MCAP logs, which are not committed
+    assert publish.main(["--rerender", "--readme", "README.md"]) == 0  # rendered again: still one note on Fig 5
+    assert (published / "report.md").read_text().count(publish.KEPT_NOTE_START) == 1
     readme = (tmp_path / "README.md").read_text()
     assert "**What the paper profile finds**" in readme and "- **" in readme
 

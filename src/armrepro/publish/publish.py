@@ -51,6 +51,9 @@ STAGE_DIRS = ("eval", "shrink_target", "coactivation", "behaviour", "extra_train
               "backend_compare")
 
 
+#: how the note on Fig 5 kept from an earlier rendering begins (one note, however often it is rendered)
+KEPT_NOTE_START = "_Fig 5 and this table are"
+
 def machine() -> dict[str, Any]:
     """CPU model, logical cores, memory [GiB] and OS of this machine."""
     cpu = platform.processor() or platform.machine()
@@ -714,9 +717,11 @@ def rerender(a: argparse.Namespace) -> int:
     kept, new = _section(old_report, FIG5_HEADING), _section(text, FIG5_HEADING)
     if kept and new and old_fig5.is_file():
         shutil.copy2(old_fig5, tmp / "figures" / FIG5_FILE)
-        note = (f"\n_Fig 5 and this table are kept from the rendering of {str(stamp.get('date', '?'))[:10]}: they are "
+        note = (f"\n{KEPT_NOTE_START} kept from the rendering of {str(stamp.get('date', '?'))[:10]}: they are "
                 "drawn from the example reaches' MCAP logs, which are not committed._\n\n")
         head, _, rest = kept.partition("\n\n")
+        while rest.startswith(KEPT_NOTE_START):  # the notes of earlier re-renderings: one note, the latest
+            rest = rest.partition("\n\n")[2]
         text = text.replace(new, head + "\n\n" + note.lstrip("\n") + rest)
         (tmp / "report.md").write_text(text)
     now = datetime.now(timezone.utc).isoformat(timespec="seconds")
