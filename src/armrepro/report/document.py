@@ -20,7 +20,7 @@ from armrepro.report import backends
 from armrepro.report import claims as claims_mod
 from armrepro.report import examples, figures, findings, model_figure, paper, results, stats, why
 from armrepro.report import tables as T
-from armrepro.report.conditions import of_study
+from armrepro.report.conditions import of_study, present
 from armrepro.report.study_arm import StudyArm, study_arm
 from armrepro.report.inputs import (ReportInputs, bad_inputs, missing_runs, partial_reasons, resolve_log,
                                     stale_runs, under)
@@ -253,7 +253,7 @@ def _robustness(inp: ReportInputs) -> list[str]:
             "on every and on no sequence; and the main evaluation's trained runs whose only successes "
             "were at t = 0.", ""]
     rows = []
-    conds = of_study(inp)
+    conds = present(cells)  # the cells the robustness stage evaluated (its own table names them)
     for s in conds.strengths:
         for c in conds.labels:
             part = results.cell(cells, c, s)
