@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
 import subprocess
 import sys
 import time
@@ -79,9 +77,11 @@ def _curve_of(out: Path, algo: str, her: bool, strength: float, seed: int) -> Pa
 
 
 def _machine() -> str:
-    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
-                if ln.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").is_file() else platform.processor()
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+    """This machine in one line: CPU, cores, OS (from :func:`armrepro.publish.publish.machine`)."""
+    from armrepro.publish.publish import machine
+
+    m = machine()
+    return f"{m['cpu']}, {m['cores']} cores, {m['os']}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,10 +16,9 @@ from typing import Any
 import pandas as pd
 
 from armrepro import algorithms
-from armrepro.report.inputs import missing_runs
+from armrepro.report.inputs import STRENGTH_DIGITS, missing_runs
 from armrepro.runs import layout
 
-STRENGTH_DIGITS = 4  # strengths are compared at this many decimals (as ``inputs.normalize`` rounds them)
 #: the tables of a study whose rows name a condition and a strength (attributes of ``ReportInputs``)
 STUDY_TABLES: tuple[str, ...] = ("eval_runs", "eval_curves", "shrink_runs", "coact_hist", "coact_extremes",
                                  "coact_nactive")

@@ -13,6 +13,8 @@ from armrepro.algorithms import condition_label
 
 from armrepro.publish import tables
 
+STRENGTH_DIGITS = 4  # strengths are read at this many decimals, so 0.5 and 0.50000001 are one strength
+
 #: table name -> (path under the default outputs root, columns, stage that writes it)
 REQUIRED_TABLES: dict[str, tuple[Path, list[str], str]] = {
     "eval_runs": (tables.EVAL_RUNS, tables.EVAL_RUN_COLUMNS, "evaluate"),
@@ -63,7 +65,7 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
     if "her" in df.columns:
         df["her"] = _as_bool(df["her"])
     if "strength" in df.columns:
-        df["strength"] = pd.to_numeric(df["strength"], errors="coerce").astype(float).round(4)
+        df["strength"] = pd.to_numeric(df["strength"], errors="coerce").astype(float).round(STRENGTH_DIGITS)
     if "algo" in df.columns and "condition" not in df.columns and "her" in df.columns:
         df["condition"] = [condition_label(a, bool(h)) for a, h in zip(df["algo"], df["her"])]
     if "condition" in df.columns:
