@@ -21,7 +21,8 @@ stages:
     deps:
       - conf
       - src/armrepro/__main__.py
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/plan.py
@@ -54,7 +55,8 @@ stages:
     deps:
       - conf
       - src/armrepro/__main__.py
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/plan.py
@@ -89,7 +91,8 @@ stages:
     deps:
       - outputs/runs/${profile}-reference
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -125,7 +128,8 @@ stages:
     deps:
       - outputs/runs/${profile}/${backend}
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -158,7 +162,8 @@ stages:
     deps:
       - outputs/runs/${profile}/${backend}
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -192,7 +197,8 @@ stages:
       - outputs/${profile}/${backend}/eval
       - outputs/runs/${profile}/${backend}/plan.json   # the study's plan (inside train's output)
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -225,7 +231,8 @@ stages:
       - outputs/${profile}/${backend}/eval
       - outputs/runs/${profile}/${backend}/plan.json   # the study's plan (inside train's output)
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -260,7 +267,8 @@ stages:
       - outputs/runs/${profile}/${backend}
       - outputs/${profile}/${backend}/eval
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -295,7 +303,8 @@ stages:
       - outputs/runs/${profile}/${backend}
       - outputs/${profile}/${backend}/eval
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -331,7 +340,8 @@ stages:
     deps:
       - conf
       - src/armrepro/__main__.py
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py
@@ -381,7 +391,8 @@ stages:
       - outputs/${profile}/${backend}/extra_training
       - ${sensitivity.root}/${profile}/${backend}
       - conf
-      - src/armrepro/config.py
+      - src/armrepro/config
+      - src/armrepro/paths.py
       - src/armrepro/study/__init__.py
       - src/armrepro/study/sweep.py
       - src/armrepro/study/spec.py

@@ -32,7 +32,7 @@ from armrepro.runs import layout
 #: Keys that have their own level in the run's path (so they are not part of its variant).
 PATH_KEYS = ("algo.name", "her.enabled", "strength", "seed", "backend", "profile.name")
 #: Packages (directories of ``armrepro``) and modules whose source decides a run's results.
-FINGERPRINT_SOURCES = ("arm", "task", "rl", "batched", "config.py", "algorithms.py", "runs/driver.py",
+FINGERPRINT_SOURCES = ("arm", "task", "rl", "batched", "config", "algorithms.py", "runs/driver.py",
                        "runs/backends.py", "runs/schedule.py", "runs/evaluation.py")
 #: Libraries whose version decides a run's results.
 FINGERPRINT_LIBRARIES = ("numpy", "numba", "torch", "stable_baselines3", "gymnasium")
@@ -44,10 +44,16 @@ def config_dict(cfg: Config) -> dict[str, Any]:
 
 
 def result_dict(cfg: Config) -> dict[str, Any]:
-    """The config values that can change a result (without HER, the relabelling settings cannot)."""
+    """The config values that can change a result (without HER, the relabelling settings cannot).
+
+    ``algo.kwargs`` (an algorithm's own keyword arguments) is left out when it is empty, as for DDPG
+    and TD3, whose runs were hashed before the field existed.
+    """
     out = {k: v for k, v in config_dict(cfg).items() if k not in NON_RESULT_KEYS}
     if not cfg.her.enabled:
         out["her"] = {k: v for k, v in out["her"].items() if k not in HER_ONLY_KEYS}
+    if not out["algo"].get("kwargs"):
+        out["algo"] = {k: v for k, v in out["algo"].items() if k != "kwargs"}
     return out
 
 
@@ -108,8 +114,10 @@ def stale_reason(done: dict[str, Any], chash: str) -> str | None:
     """Why a finished run (its done.json) is stale for config hash ``chash`` and this code; None if it is not."""
     if done.get("config_hash") != chash:
         return f"trained with another config (hash {done.get('config_hash')}, now {chash})"
+    from armrepro.runs.equivalence import same_code
+
     fp = code_fingerprint()["id"]
-    if done.get("code_fingerprint") != fp:
+    if not same_code(done.get("code_fingerprint"), fp):
         return f"trained by other code (fingerprint {done.get('code_fingerprint')}, now {fp})"
     return None
 
@@ -184,10 +192,12 @@ def variant_name(settings: dict[str, Any]) -> str | None:
 
 
 @functools.lru_cache(maxsize=256)
-def _defaults_flat(profile: str, algo: str, her: bool, readings: tuple[str, ...] = ()) -> dict[str, Any]:
+def _defaults_flat(profile: str, algo: str, her: bool, backend: str,
+                   readings: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The defaults of a profile, algorithm, HER choice and backend (one the default backend rejects: SAC), flat."""
     from armrepro.config import compose_config
 
-    overrides = [f"profile={profile}", f"algo={algo}", f"her={'true' if her else 'false'}"]
+    overrides = [f"profile={profile}", f"algo={algo}", f"her={'true' if her else 'false'}", f"backend={backend}"]
     if readings:
         overrides.append(f"reading=[{','.join(readings)}]")
     return flatten(result_dict(compose_config(overrides)))
@@ -203,7 +213,7 @@ def active_readings(cfg: Config) -> tuple[str, ...]:
     ``shared-hparams`` changes nothing for TD3 and ``relabel-penalty`` nothing without HER: such runs
     are the baseline's (same hash, same directory), so a readings study reuses them.
     """
-    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
+    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled), str(cfg.backend))
     base = _defaults_flat(*key)
     return tuple(r for r in sorted(cfg.readings) if cfg.readings[r] and _defaults_flat(*key, (r,)) != base)
 
@@ -215,7 +225,7 @@ def variant_of(cfg: Config) -> Variant:
     by ``,key=value...`` for any setting beyond them; else by the settings alone.
     """
     ours = flatten(result_dict(cfg))
-    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled))
+    key = (str(cfg.profile.name), str(cfg.algo.name), bool(cfg.her.enabled), str(cfg.backend))
     diff = _diff(ours, _defaults_flat(*key))
     active = active_readings(cfg)
     if not active:
