@@ -33,8 +33,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -67,8 +67,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -102,8 +102,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -139,8 +139,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -173,8 +173,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -208,8 +208,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -242,8 +242,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -278,8 +278,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -314,8 +314,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -351,8 +351,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -402,8 +402,8 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/plainstate.py
-      - src/armrepro/model_zip.py
+      - src/armrepro/storage/plainstate.py
+      - src/armrepro/storage/model_zip.py
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task

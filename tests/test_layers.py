@@ -15,7 +15,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("armrepro.config", "armrepro.algorithms",
      "armrepro.cli", "armrepro.study.sweep",  # study.sweep: a sweep's jobs from its overrides (hydra only); cli: the override check before Hydra runs, the primary config's defaults
      "armrepro.validation"),  # validation: the checks added beside config.validate (not fingerprinted)
-    ("armrepro.publish.tables", "armrepro.logs", "armrepro.plainstate", "armrepro.model_zip",  # data formats
+    ("armrepro.publish.tables", "armrepro.logs", "armrepro.storage",  # data formats
      "armrepro.analysis.behaviour",  # behaviour: pure analysis of evaluation tables
      "armrepro.publish.study_join"),  # study_join: published study tables of several stage runs as one
     ("armrepro.rl",),

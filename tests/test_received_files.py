@@ -192,7 +192,7 @@ def _declare_size(zip_path: Path, entry: str, size: int) -> None:
 def test_a_policy_that_inflates_beyond_its_cap_is_refused_before_decompression(copied: tuple[Path, RunSpec]) -> None:
     import tracemalloc
 
-    from armrepro.model_zip import POLICY_MAX_BYTES, ControllerLoadError, read_model_zip
+    from armrepro.storage.model_zip import POLICY_MAX_BYTES, ControllerLoadError, read_model_zip
 
     run_dir, run = copied
     path = run_dir / layout.MODEL_FILE
@@ -212,7 +212,7 @@ def test_a_policy_that_inflates_beyond_its_cap_is_refused_before_decompression(c
 
 @pytest.mark.parametrize("name", [layout.DONE_FILE, layout.MODEL_FILE, layout.CONFIG_FILE])
 def test_a_received_file_linked_to_dev_zero_is_refused_unread(copied: tuple[Path, RunSpec], name: str) -> None:
-    from armrepro.model_zip import ControllerLoadError, read_model_zip
+    from armrepro.storage.model_zip import ControllerLoadError, read_model_zip
     from armrepro.runs.config_file import RunConfigError, read_run_config
 
     run_dir, run = copied

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch as th
-from helpers import curve_without_timing, smoke
+from helpers import curve_without_timing, smoke, write_study_plan
 from hydra.core.global_hydra import GlobalHydra
 
 from armrepro.config import ConfigError, compose_config, validate
@@ -173,6 +173,7 @@ def test_sac_trains_logs_and_is_evaluated_by_the_stages(sac_runs: Path) -> None:
         assert read_reach_log(run / layout.EVAL_LOG_FILE) is not None
     params = ROOT / "params.yaml"
     args = ["--params", str(params), "--profile", "smoke", "--outputs", str(sac_runs), *GRID]
+    write_study_plan(sac_runs, "smoke", "sb3", *GRID[3::2])  # its sweep's plan (GRID's overrides)
     evaluate.main(args)
     shrink_target.main(args)
     study = sac_runs / "smoke" / "sb3"

@@ -34,7 +34,7 @@ from armrepro.batched.trainer import CHECKPOINT_FILE, BatchedTrainer
 from armrepro.controllers.export import export_actor, random_observations
 from armrepro.controllers.export import main as export_main
 from armrepro.controllers.replay import main as replay_main
-from armrepro.plainstate import StateFileError, load_npz, load_torch, save_npz, save_torch
+from armrepro.storage.plainstate import StateFileError, load_npz, load_torch, save_npz, save_torch
 from armrepro.rl import checkpoint
 from armrepro.rl.algos import SB2TD3
 from armrepro.rl.build import make_vec_env

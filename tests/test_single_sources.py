@@ -46,11 +46,11 @@ def test_strength_default_has_one_home() -> None:
 def test_study_strengths_have_one_home() -> None:
     assert study_strengths() == (0.5, 1.0)
     assert grid_axis("strength") == ("0.5", "1.0")
-    # the stages that check a strength against the study read the grid, and the report agrees
+    # the stages that check a strength against the study read the grid; the report keeps no list of its
+    # own (it reads the strengths from the study's tables: tests/test_report_conditions.py)
     from armrepro.report import paper, results
 
-    assert set(paper.STRENGTHS) == set(study_strengths())
-    assert set(results.FIGURE_STRENGTHS) == set(study_strengths())
+    assert not hasattr(paper, "STRENGTHS") and not hasattr(results, "FIGURE_STRENGTHS")
     src = (ROOT / "src/armrepro/stages/train_reference.py").read_text()
     assert "study_strengths()" in src and "(0.5, 1.0)" not in src
 

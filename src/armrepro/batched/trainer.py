@@ -214,13 +214,13 @@ class BatchedTrainer:
 
     def save_state(self, k: int, directory: Path) -> None:
         """Write seed ``k``'s slice of the state into the existing ``directory`` (plain data, no pickled objects)."""
-        from armrepro.plainstate import save_torch
+        from armrepro.storage.plainstate import save_torch
 
         save_torch(Path(directory) / CHECKPOINT_FILE, self.seed_state(k))
 
     def load_states(self, directories: Sequence[Path]) -> None:
         """Restore every seed (in ``self.seeds`` order) from :meth:`save_state` directories (``weights_only=True``)."""
-        from armrepro.plainstate import load_torch
+        from armrepro.storage.plainstate import load_torch
 
         self.load_seed_states([load_torch(Path(d) / CHECKPOINT_FILE) for d in directories])
 

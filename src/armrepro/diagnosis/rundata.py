@@ -91,7 +91,7 @@ def _flat(d: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _sb3_state(fs: Path, cfg: Config) -> tuple[Nets, dict[str, Any], np.ndarray]:
-    from armrepro.plainstate import load_npz, load_torch
+    from armrepro.storage.plainstate import load_npz, load_torch
 
     weights = load_torch(fs / "policy.pt")
     nets = _nets_sb3(weights["state_dicts"]["policy"], cfg)
@@ -106,7 +106,7 @@ def _sb3_state(fs: Path, cfg: Config) -> tuple[Nets, dict[str, Any], np.ndarray]
 
 
 def _batched_state(fs: Path, cfg: Config) -> tuple[Nets, dict[str, Any], np.ndarray]:
-    from armrepro.plainstate import load_torch
+    from armrepro.storage.plainstate import load_torch
 
     s = load_torch(fs / BATCHED_FILE)
     nets = _nets_batched({k: np.asarray(v) for k, v in s["policy"].items()}, cfg)
@@ -121,7 +121,7 @@ def _batched_state(fs: Path, cfg: Config) -> tuple[Nets, dict[str, Any], np.ndar
 def load_run(run_dir: str | Path) -> RunData:
     """The :class:`RunData` of a finished DDPG-HER run directory; :class:`DiagnosisInputError` naming what is wrong."""
     from armrepro.diagnosis.numerics import chronological, episodes
-    from armrepro.plainstate import StateFileError
+    from armrepro.storage.plainstate import StateFileError
 
     d = Path(run_dir)
     if not d.is_dir():

@@ -43,7 +43,7 @@ from torch import nn
 
 from armrepro.algorithms import get as get_algorithm
 from armrepro.config import Config, env_kwargs
-from armrepro.model_zip import COUNTERS, POLICY_ENTRY, ControllerLoadError, read_model_zip
+from armrepro.storage.model_zip import COUNTERS, POLICY_ENTRY, ControllerLoadError, read_model_zip
 from armrepro.rl.algos import sb3_class
 from armrepro.rl.her import PenaltyHerReplayBuffer, SB2HerReplayBuffer
 from armrepro.rl.policies import TF_OUTPUT_INIT, ClippedCombinedExtractor, critic_layout_policy, tf_init

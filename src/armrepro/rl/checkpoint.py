@@ -1,6 +1,6 @@
 """Exact training checkpoints of an SB3 off-policy model, as plain data: a resumed run equals an uninterrupted one.
 
-A checkpoint directory holds three files, none of them read by unpickling (:mod:`armrepro.plainstate`):
+A checkpoint directory holds three files, none of them read by unpickling (:mod:`armrepro.storage.plainstate`):
 
 * :data:`POLICY_FILE` (``torch.save``, read with ``weights_only=True``): the state dicts SB3 itself
   saves (``model._get_torch_save_params()``: the policy with actor, critic and their targets,
@@ -28,7 +28,7 @@ import torch as th
 from stable_baselines3.common.utils import get_device
 
 from armrepro.config import Config
-from armrepro.plainstate import StateFileError, load_npz, load_torch, save_npz, save_torch
+from armrepro.storage.plainstate import StateFileError, load_npz, load_torch, save_npz, save_torch
 
 POLICY_FILE = "policy.pt"
 BUFFER_FILE = "replay_buffer.npz"

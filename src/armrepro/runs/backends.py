@@ -139,7 +139,7 @@ def saved_arm_state(directory: Path) -> np.ndarray:
     """The training arm's state (10,) [rad, rad/s, -] saved in a :meth:`TrainingBackend.save_state` directory of
     either backend, read with the weights-only / no-pickle loaders; ValueError if it is not 10 finite numbers."""
     from armrepro.batched.trainer import CHECKPOINT_FILE
-    from armrepro.plainstate import load_npz, load_torch
+    from armrepro.storage.plainstate import load_npz, load_torch
     from armrepro.rl.checkpoint import TRAINING_STATE_FILE
 
     directory = Path(directory)

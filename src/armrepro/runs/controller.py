@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from armrepro.config import Config
-from armrepro.model_zip import ControllerLoadError  # re-exported for callers
+from armrepro.storage.model_zip import ControllerLoadError  # re-exported for callers
 from armrepro.runs import layout
 
 

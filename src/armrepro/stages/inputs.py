@@ -205,7 +205,7 @@ def check_final_state(run: RunSpec) -> None:
     """The run's ``final_state/`` (what extra training resumes from) is complete and every file of it reads
     with the weights-only / no-pickle loaders; BadInputError naming the file if not (truncated, planted)."""
     from armrepro.batched.trainer import CHECKPOINT_FILE
-    from armrepro.plainstate import load_npz, load_torch
+    from armrepro.storage.plainstate import load_npz, load_torch
     from armrepro.rl.checkpoint import FILES
     from armrepro.runs.artifacts import CHECKPOINT_COMPLETE
 

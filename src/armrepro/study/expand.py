@@ -23,7 +23,7 @@ from armrepro.study.spec import RunSpec, StudyPlan
 #: Keys that say where a study lives, not which runs it has: the plan records them in fields of their own.
 PLACE_KEYS = ("profile", "backend", "out_root")
 #: Sources (under src/armrepro) that decide a plan's content besides conf/: what :func:`plan_inputs` digests.
-PLAN_SOURCES = ("config.py", "algorithms.py", "runs/identity.py", "runs/layout.py", "runs/jobs.py",
+PLAN_SOURCES = ("config", "algorithms.py", "runs/identity.py", "runs/layout.py", "runs/jobs.py",
                 "runs/schedule.py", "runs/driver.py", "study/sweep.py", "study/spec.py", "study/expand.py")
 
 
@@ -56,7 +56,11 @@ def plan_inputs() -> str:
         h.update(b"conf/" + f.relative_to(conf).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     src = Path(__file__).resolve().parents[1]
     for name in PLAN_SOURCES:
-        h.update(name.encode() + b"\0" + (src / name).read_bytes() + b"\0")
+        path = src / name
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]  # a package: every module of it
+        for f in files:
+            if "__pycache__" not in f.parts:
+                h.update(f.relative_to(src).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 
 

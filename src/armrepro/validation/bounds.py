@@ -126,7 +126,7 @@ INT_BOUNDS: tuple[tuple[str, int, int, str, str], ...] = (
      "-1 = as many as env steps"),
     ("algo.learning_starts", 0, TIMESTEPS_MAX, "env steps", "a warm-up longer than the longest run never trains"),
     ("algo.policy_delay", 1, 100, "", "critic updates per actor update (TD3: 2)"),
-    ("algo.n_critics", 1, 4, "", "TD3 has 2; every critic and its target are in model.zip (armrepro.model_zip "
+    ("algo.n_critics", 1, 4, "", "TD3 has 2; every critic and its target are in model.zip (armrepro.storage.model_zip "
      "caps policy.pth at 512 MiB)"),
     ("her.n_sampled_goal", 1, 100, "", "relabelled goals per transition (the paper: 4)"),
     ("env.n_sub", 1, 1000, "", "Euler sub-steps per 20 ms control step (20 by default; 1000 = 20 us, 50x slower)"),
@@ -134,7 +134,7 @@ INT_BOUNDS: tuple[tuple[str, int, int, str, str], ...] = (
 )
 #: The hidden layers of the networks: at most this many, each of at most this many units. The largest
 #: policy.pth they allow (2 actors and 8 critics of 8 x 1024^2 float32 weights, ~320 MiB) stays below
-#: armrepro.model_zip.POLICY_MAX_BYTES, which refuses a larger one before it is inflated.
+#: armrepro.storage.model_zip.POLICY_MAX_BYTES, which refuses a larger one before it is inflated.
 NET_LAYERS_MAX, NET_UNITS_MAX = 8, 1024
 
 #: Integer keys without an upper bound of their own here, and why that is safe.

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
-FORMAT = "armrepro.plainstate/1"
+FORMAT = "armrepro.plainstate/1"  # a tag written into every state file: it keeps the module's first name
 TREE_KEY = "__tree__"
 #: arrays of at most this many elements are written into the JSON itself (fewer blobs)
 INLINE_MAX = 16
