@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -156,6 +157,27 @@ def _train_all(todo: list[tuple[str, bool, float]], seed: int, profile: str, bac
     running: list[tuple[tuple[str, bool, float], subprocess.Popen[bytes], float]] = []
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
+    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    try:
+        _drain(queue, running, walls, seed, profile, backend, out, logs, jobs)
+    finally:  # an interrupt or a kill stops the trainings too (each resumes from its checkpoint next time)
+        for _, proc, _ in running:
+            proc.terminate()
+        for _, proc, _ in running:
+            proc.wait()
+        signal.signal(signal.SIGTERM, previous)
+    return walls
+
+
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
+def _drain(queue: list[tuple[str, bool, float]],
+           running: list[tuple[tuple[str, bool, float], subprocess.Popen[bytes], float]],
+           walls: dict[tuple[str, bool, float], float], seed: int, profile: str, backend: str, out: Path,
+           logs: Path, jobs: int) -> None:
+    """Start the trainings of ``queue``, ``jobs`` at once, until all have ended; their wall seconds in ``walls``."""
     while queue or running:
         while queue and len(running) < jobs:
             t = queue.pop(0)
@@ -176,7 +198,6 @@ def _train_all(todo: list[tuple[str, bool, float]], seed: int, profile: str, bac
                       f"{'trained' if proc.returncode == 0 else f'failed (exit {proc.returncode})'} in {walls[t]:.0f} s",
                       flush=True)
         time.sleep(0.5)
-    return walls
 
 
 if __name__ == "__main__":
