@@ -394,6 +394,27 @@ def measure_roofs(reps: int) -> dict[str, dict[str, float]]:
     return out
 
 
+STAGE_LINE = re.compile(r"^Running stage '([^']+)'")
+
+
+def stage_seconds(events: list[tuple[float, str]], end: float) -> dict[str, float]:
+    """Seconds of each DVC stage from (time, output line) events: a stage lasts from its "Running stage"
+    line to the next one's (the last to ``end``)."""
+    starts = [(t, m.group(1)) for t, line in events if (m := STAGE_LINE.match(line))]
+    return {name: (starts[i + 1][0] if i + 1 < len(starts) else end) - t for i, (t, name) in enumerate(starts)}
+
+
+def _timed_stream(cmd: list[str], env: dict[str, str]) -> tuple[int, list[str], dict[str, float]]:
+    """Run ``cmd``, reading its merged output line by line: (exit status, its lines, seconds per DVC stage)."""
+    events: list[tuple[float, str]] = []
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            events.append((time.perf_counter(), line.rstrip("\n")))
+        code = proc.wait()
+    return code, [line for _, line in events], stage_seconds(events, time.perf_counter())
+
+
 def fresh_clone(repo: Path, target_s: float = 300.0) -> dict[str, float]:
     """A newcomer's first report, timed: ``git clone`` of ``repo`` into a temp dir, ``make setup``, ``make run``.
 
@@ -413,13 +434,13 @@ def fresh_clone(repo: Path, target_s: float = 300.0) -> dict[str, float]:
                           ("make setup", ["make", "-C", str(clone), "setup"]),
                           ("make run", ["make", "-C", str(clone), "run"])):
             t0 = time.perf_counter()
-            r = subprocess.run(cmd, capture_output=True, text=True, check=False,
-                               env={**os.environ, "DVC_NO_ANALYTICS": "1", "MPLBACKEND": "Agg"})
+            code, lines, stages = _timed_stream(cmd, {**os.environ, "DVC_NO_ANALYTICS": "1", "MPLBACKEND": "Agg"})
             times[part] = time.perf_counter() - t0
-            if r.returncode != 0:
-                tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
-                raise SystemExit(f"fresh clone: {part} failed (exit {r.returncode}): " + " | ".join(tail))
+            if code != 0:
+                raise SystemExit(f"fresh clone: {part} failed (exit {code}): " + " | ".join(lines[-3:]))
             print(f"  {part:<12}{times[part]:>8.1f} s", flush=True)
+            for name, sec in stages.items():  # make run: DVC's stages, from its "Running stage" lines
+                print(f"    {name:<18}{sec:>8.1f} s", flush=True)
         report = next((clone / "outputs").glob("*/*/report.md"), None)
         if report is None:
             raise SystemExit("fresh clone: make run wrote no outputs/<profile>/<backend>/report.md")

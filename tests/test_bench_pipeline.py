@@ -66,3 +66,11 @@ def test_every_stage_command_renders_from_the_repo_files(bp):
     assert params["profile"] == "smoke" and set(cmds) == set(bp.STAGES)
     assert cmds["train"][1:] == ["-m", "armrepro", "-m", "profile=smoke", "backend=batched", "keep_stale=false"]
     assert all("${" not in " ".join(c) for c in cmds.values())
+
+
+def test_stage_seconds_from_dvc_output(bp):
+    # each stage lasts from its "Running stage" line to the next one's; the last one to the end
+    events = [(0.0, "Verifying data sources"), (1.0, "Running stage 'train':"), (3.0, "> python -m armrepro"),
+              (11.0, "Running stage 'evaluate':"), (14.5, "Running stage 'report':"), (15.0, "Updating lock file")]
+    assert bp.stage_seconds(events, end=16.0) == {"train": 10.0, "evaluate": 3.5, "report": 1.5}
+    assert bp.stage_seconds([(0.0, "Stage 'train' didn't change, skipping")], end=2.0) == {}
