@@ -33,8 +33,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -67,8 +66,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -102,8 +100,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -139,8 +136,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -173,8 +169,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -208,8 +203,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -242,8 +236,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -278,8 +271,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -314,8 +306,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -351,8 +342,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
@@ -402,8 +392,7 @@ stages:
       - src/armrepro/version.py
       - src/armrepro/publish/__init__.py
       - src/armrepro/publish/tables.py
-      - src/armrepro/storage/plainstate.py
-      - src/armrepro/storage/model_zip.py
+      - src/armrepro/storage
       - src/armrepro/logs
       - src/armrepro/arm
       - src/armrepro/task
