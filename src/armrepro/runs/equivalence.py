@@ -32,7 +32,14 @@ class Equivalence:
 
 
 #: Every proven equivalence, oldest first.
-EQUIVALENT: tuple[Equivalence, ...] = ()
+EQUIVALENT: tuple[Equivalence, ...] = (
+    # issue 35: one home per value, done.json typed, algorithms through the registry (SAC), the config
+    # package, the storage package; DDPG and TD3 train what they trained
+    Equivalence(new="729f8a4b1f7f2de7", old="ea1ef328e1bc66b5", commit="0a9b5e2",
+                evidence="python -m armrepro.publish.reproduce --seed 0: 8/8 seeds equal their published curves "
+                         "at all 8 checkpoints (AMD EPYC, 2 cores, Linux 7.3, 2026-12-25); tests/test_golden.py "
+                         "and tests/test_config_hashes.py pass unchanged"),
+)
 
 
 def equivalence_class(fingerprint: str, table: tuple[Equivalence, ...] | None = None) -> frozenset[str]:
