@@ -32,7 +32,8 @@ behaviour:               # what the final controllers do (paper §IV.A; armrepro
   still-path: 0.02       # m: median hand path per reach below this is a still hand
   stop-share: 0.5        # share of steps with a joint on its limit that makes a still hand "parked"
 robustness:              # how robust is "trained"? every final controller on independent target sequences
-  n-sequences: 10        # sequences per controller (seeds: armrepro.stages.robustness.sequence_seed)
+  n-sequences: 0         # sequences per controller (seeds: armrepro.stages.robustness.sequence_seed); 0 = off
+                         # (quick default: the first report in 5 min); paper: 10
   n-reaches: 100         # reaches per sequence, as the main evaluation (radius: evaluate.radius)
 extra_training:          # paper §IV.A: borderline and failed controllers of the main study trained on (stages/extra_training.py)
   max-per-class: 0       # controllers per class (failed, borderline), condition and strength; 0 = off (quick default); paper: 3

@@ -283,3 +283,29 @@ def _check_report_section(study: Path) -> None:
     assert "over 3 sequences" in text
     missing = "\n".join(_robustness(ReportInputs(**base)))
     assert "The robustness stage was not run" in missing
+
+
+def test_the_stage_turned_off_writes_empty_tables_and_the_report_says_so(smoke_study: tuple[Path, Path],
+                                                                         tmp_path: Path, capsys) -> None:
+    """--n-sequences 0 (the quick default in params.yaml) evaluates nothing; -1 is refused."""
+    import types
+
+    from armrepro.report import document
+    from armrepro.stages import robustness
+
+    src, params = smoke_study
+    outputs = tmp_path / "outputs"
+    shutil.copytree(src / "runs", outputs / "runs")
+    args = ["--params", str(params), "--outputs", str(outputs), *GRID]
+    robustness.main([*args, "--n-sequences", "0"])
+    out = outputs / "smoke" / "batched" / "robustness"
+    assert list(pd.read_csv(out / "sequences.csv").columns) == tables.ROBUST_SEQUENCE_COLUMNS
+    assert pd.read_csv(out / "sequences.csv").empty and pd.read_csv(out / "cells.csv").empty
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["off"] is True and meta["n_sequences"] == 0 and meta["evaluated_runs"] == 0
+    assert "robustness: off" in capsys.readouterr().out
+    text = "\n".join(document._robustness(types.SimpleNamespace(robust_meta=meta, robust_cells=pd.DataFrame())))
+    assert "is off in this study" in text and "robustness.n-sequences=10" in text
+    with pytest.raises(SystemExit) as exc:
+        robustness.main([*args, "--n-sequences", "-1"])
+    assert exc.value.code not in (0, None)

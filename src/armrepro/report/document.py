@@ -237,6 +237,10 @@ def _table_i_sensitivity(inp: ReportInputs) -> list[str]:
 def _robustness(inp: ReportInputs) -> list[str]:
     out = ['## How robust is "trained"? (Table I over independent target sequences)', ""]
     meta, cells = inp.robust_meta, inp.robust_cells
+    if meta is not None and meta.get("off"):
+        return out + ["_The robustness stage is off in this study (`robustness.n-sequences: 0` in params.yaml, the "
+                      "quick profile's default, which keeps the first report within minutes); the paper study "
+                      "evaluates 10 sequences: `dvc exp run -S robustness.n-sequences=10`._", ""]
     if meta is None or cells.empty:
         return out + ["_The robustness stage was not run (python -m armrepro.stages.robustness, or dvc repro)._",
                       ""]

@@ -34,7 +34,7 @@ from armrepro.config import env_kwargs
 from armrepro.publish import tables
 from armrepro.runs import layout
 from armrepro.runs.done_record import read_done
-from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, write_csv,
+from armrepro.stages.common import (Timer, at, inside, key_columns, parser, run_frame, select_runs, study_of, write_csv,
                                     write_meta)
 from armrepro.stages.inputs import (BadInputError, load_checked_controller, read_curve, skipped, stacked_starts,
                                     start_state)
@@ -260,9 +260,20 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_param("--radius", type=float, help="target radius [m] (the evaluate stage's)")
     a = ap.parse_args(argv)
     radius = a.radius
-    if a.n_sequences < 1 or a.n_reaches < 1 or not radius > 0:
-        ap.error("--n-sequences and --n-reaches must be >= 1 and --radius > 0")
+    if a.n_sequences < 0 or a.n_reaches < 1 or not radius > 0:
+        ap.error("--n-sequences must be >= 0 (0: off), --n-reaches >= 1 and --radius > 0")
     timer = Timer()
+    if a.n_sequences == 0:  # off (the quick default): the DVC outputs exist, empty, and the report says so
+        study = study_of(a, "robustness")
+        with staged(at(tables.ROBUST_DIR, study)) as (out,):
+            write_csv(pd.DataFrame(columns=tables.ROBUST_SEQUENCE_COLUMNS),
+                      inside(out, tables.ROBUST_SEQUENCES, tables.ROBUST_DIR))
+            write_csv(pd.DataFrame(columns=tables.ROBUST_CELL_COLUMNS), inside(out, tables.ROBUST_CELLS, tables.ROBUST_DIR))
+            write_meta(inside(out, tables.ROBUST_META, tables.ROBUST_DIR), {
+                "profile": a.profile, "backend": a.study_backend, "overrides": a.override, "n_sequences": 0,
+                "off": True, "n_reaches": a.n_reaches, "radius": radius, "evaluated_runs": 0})
+        print(f"robustness: off (--n-sequences 0, the quick default; the paper study: 10) -> {study}")
+        return
     sel = select_runs(a.profile, a.outputs, a.allow_partial, "robustness", a.study_backend, a.override, a.keep_stale,
                       a.allow_bad_inputs)
     runs = sel.runs
