@@ -183,6 +183,17 @@ def test_sac_trains_logs_and_is_evaluated_by_the_stages(sac_runs: Path) -> None:
     assert len(reaches) == 200 and set(reaches["algo"]) == {"sac"}
     shrink = pd.read_csv(study / "shrink_target" / "runs.csv")
     assert sorted(set(shrink["condition"])) == ["SAC", "SAC-HER"]
+    # the report picks the conditions up from the study's tables: SAC rows in its tables, SAC in its curves
+    from armrepro.stages import coactivation
+    from armrepro.stages import report as report_stage
+
+    coactivation.main(args)
+    assert report_stage.main(args) in (0, None)
+    text = (study / "report.md").read_text()
+    cells = [{c.strip() for c in line.strip("|").split("|")} for line in text.splitlines() if line.startswith("|")]
+    assert sum("SAC" in row for row in cells) >= 5 and sum("SAC-HER" in row for row in cells) >= 5
+    assert not any(row & {"TD3", "TD3-HER", "DDPG", "DDPG-HER"} for row in cells)  # no condition the study lacks
+    assert (study / "figures").is_dir() and any((study / "figures").glob("*.png"))
 
 
 @pytest.mark.timeout(900)
