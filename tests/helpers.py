@@ -11,11 +11,13 @@ import math
 import re
 import shutil
 import subprocess
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import pytest
 import torch as th
 import yaml
 
@@ -49,6 +51,28 @@ def train_smoke_run(root: Path, *overrides: str) -> Path:
     cfg = smoke(f"out_root={root}", *overrides)
     train_run(cfg)
     return run_dir_of(cfg)
+
+
+def crash_after_checkpoint(cfg: Config, step: int = 200) -> None:
+    """Train ``cfg`` until its checkpoint at ``step`` is written, then crash there (KeyboardInterrupt, caught)."""
+    from armrepro.runs import driver
+
+    original = driver._save_checkpoints
+
+    def crash(backend: Any, *args: Any, **kw: Any) -> None:
+        original(backend, *args, **kw)
+        if backend.num_timesteps == step:
+            raise KeyboardInterrupt(f"simulated crash after the checkpoint at step {step}")
+
+    with pytest.MonkeyPatch.context() as mp, pytest.raises(KeyboardInterrupt):
+        mp.setattr(driver, "_save_checkpoints", crash)
+        train_run(cfg)
+
+
+def policy_files(run: Path) -> dict[str, bytes]:
+    """The network weight files (``*.pth``) inside a run's model.zip, by name."""
+    with zipfile.ZipFile(run / layout.MODEL_FILE) as z:
+        return {n: z.read(n) for n in z.namelist() if n.endswith(".pth")}
 
 
 def curve_without_timing(run: Path) -> pd.DataFrame:

@@ -9,16 +9,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import zipfile
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch as th
-from helpers import curve_without_timing, smoke, write_study_plan
+from helpers import crash_after_checkpoint, curve_without_timing, policy_files, smoke, write_study_plan
 from hydra.core.global_hydra import GlobalHydra
 
 from armrepro.config import ConfigError, compose_config, validate
@@ -93,13 +91,8 @@ def test_sac_config_hash_covers_its_kwargs() -> None:
     assert run_dir_of(base).parents[3].name == "sb3"  # the defaults: no variant
 
 
-def _policy_files(run: Path) -> dict[str, bytes]:
-    with zipfile.ZipFile(run / layout.MODEL_FILE) as z:
-        return {n: z.read(n) for n in z.namelist() if n.endswith(".pth")}
-
-
 @pytest.mark.timeout(900)
-def test_sac_her_learns_and_resumes_bit_identically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_sac_her_learns_and_resumes_bit_identically(tmp_path: Path) -> None:
     """Gradient steps from step 101 (learning_starts 100), a crash after the checkpoint at step 200, resumed."""
     from armrepro.runs import driver
 
@@ -108,21 +101,11 @@ def test_sac_her_learns_and_resumes_bit_identically(tmp_path: Path, monkeypatch:
     done = driver.train_run(whole)
     assert done["steps"] == 400 and done["condition"] == "SAC-HER"
     cut = smoke(f"out_root={tmp_path / 'cut'}", *ovs)
-    original = driver._save_checkpoints
-
-    def crash(backend: Any, *args: Any, **kw: Any) -> None:
-        original(backend, *args, **kw)
-        if backend.num_timesteps == 200:
-            raise KeyboardInterrupt("simulated crash after the checkpoint at step 200")
-
-    monkeypatch.setattr(driver, "_save_checkpoints", crash)
-    with pytest.raises(KeyboardInterrupt):
-        driver.train_run(cut)
-    monkeypatch.undo()
+    crash_after_checkpoint(cut, 200)
     driver.train_run(cut)
     assert "resumed from step 200" in (run_dir_of(cut) / layout.TRAIN_LOG_FILE).read_text()
     pd.testing.assert_frame_equal(curve_without_timing(run_dir_of(cut)), curve_without_timing(run_dir_of(whole)))
-    assert _policy_files(run_dir_of(cut)) == _policy_files(run_dir_of(whole))
+    assert policy_files(run_dir_of(cut)) == policy_files(run_dir_of(whole))
 
 
 def test_sac_with_the_sb2_critic_layout_and_tf_init_builds() -> None:

@@ -28,7 +28,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch as th
-from helpers import REPO, curve_without_timing, smoke, write_study_plan
+from helpers import (REPO, crash_after_checkpoint, curve_without_timing, policy_files, smoke,
+                     write_study_plan)
 
 from armrepro.batched.trainer import CHECKPOINT_FILE, BatchedTrainer
 from armrepro.controllers.export import export_actor, random_observations
@@ -313,60 +314,35 @@ def _assert_plain(path: Path) -> None:
 
 
 # --- training checkpoints ----------------------------------------------------------------------
-def _policy_files(run: Path) -> dict[str, bytes]:
-    with zipfile.ZipFile(run / layout.MODEL_FILE) as z:
-        return {n: z.read(n) for n in z.namelist() if n.endswith(".pth")}
-
-
-def test_sb3_checkpoint_is_plain_and_resumes_bit_identically(tmp_path: Path, smoke_her_runs: dict[str, Path],
-                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+def test_sb3_checkpoint_is_plain_and_resumes_bit_identically(tmp_path: Path,
+                                                             smoke_her_runs: dict[str, Path]) -> None:
     assert Sb3Backend.checkpoint_files == checkpoint.FILES
     cfg = smoke(f"out_root={tmp_path}", "algo=td3", "her=true")
     run = run_dir_of(cfg)
-    original = driver._save_checkpoints
-
-    def crash(backend: Any, *args: Any, **kw: Any) -> None:
-        original(backend, *args, **kw)
-        if backend.num_timesteps == 200:  # mid-run: past learning_starts, HER episodes in the buffer
-            raise KeyboardInterrupt("simulated crash after the checkpoint at step 200")
-
-    monkeypatch.setattr(driver, "_save_checkpoints", crash)
-    with pytest.raises(KeyboardInterrupt):
-        driver.train_run(cfg)
+    crash_after_checkpoint(cfg, 200)  # mid-run: past learning_starts, HER episodes in the buffer
     ckpt = checkpoint_dir(run, 200)
     names = {p.name for p in ckpt.iterdir()}
     assert names == {*checkpoint.FILES, driver.STATE_FILE, CHECKPOINT_COMPLETE}
     for p in ckpt.iterdir():
         _assert_plain(p)
     # a resumed run equals the uninterrupted one (conftest's td3 run: the same config, another root)
-    monkeypatch.undo()
     driver.train_run(cfg)
     assert "resumed from step 200" in (run / layout.TRAIN_LOG_FILE).read_text()
     ref = smoke_her_runs["td3"]
     pd.testing.assert_frame_equal(curve_without_timing(run), curve_without_timing(ref))
-    assert _policy_files(run) == _policy_files(ref)
+    assert policy_files(run) == policy_files(ref)
 
 
-def test_sb3_run_with_action_noise_resumes_bit_identically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_sb3_run_with_action_noise_resumes_bit_identically(tmp_path: Path) -> None:
     """The reading action-noise (SB3 NormalActionNoise draws from np.random, whose state is checkpointed)."""
     whole = smoke(f"out_root={tmp_path / 'whole'}", "algo=ddpg", "her=true", "reading=action-noise")
     driver.train_run(whole)
     cfg = smoke(f"out_root={tmp_path / 'cut'}", "algo=ddpg", "her=true", "reading=action-noise")
-    original = driver._save_checkpoints
-
-    def crash(backend: Any, *args: Any, **kw: Any) -> None:
-        original(backend, *args, **kw)
-        if backend.num_timesteps == 200:
-            raise KeyboardInterrupt("simulated crash after the checkpoint at step 200")
-
-    monkeypatch.setattr(driver, "_save_checkpoints", crash)
-    with pytest.raises(KeyboardInterrupt):
-        driver.train_run(cfg)
-    monkeypatch.undo()
+    crash_after_checkpoint(cfg, 200)
     driver.train_run(cfg)
     assert "resumed from step 200" in (run_dir_of(cfg) / layout.TRAIN_LOG_FILE).read_text()
     pd.testing.assert_frame_equal(curve_without_timing(run_dir_of(cfg)), curve_without_timing(run_dir_of(whole)))
-    assert _policy_files(run_dir_of(cfg)) == _policy_files(run_dir_of(whole))
+    assert policy_files(run_dir_of(cfg)) == policy_files(run_dir_of(whole))
 
 
 def test_sb3_checkpoint_with_a_planted_pickle_is_refused(tmp_path: Path) -> None:

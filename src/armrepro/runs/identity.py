@@ -72,11 +72,11 @@ def _package_root() -> Path:
     return Path(__file__).resolve().parents[1]  # src/armrepro (this file: src/armrepro/runs/identity.py)
 
 
-def source_files(root: Path | None = None) -> list[Path]:
-    """The source files covered by the code fingerprint, sorted."""
+def source_files(root: Path | None = None, names: Sequence[str] = FINGERPRINT_SOURCES) -> list[Path]:
+    """The source files of ``names`` (modules and packages under ``root``, default: the code fingerprint's), sorted."""
     root = _package_root() if root is None else Path(root)
     files: list[Path] = []
-    for name in FINGERPRINT_SOURCES:
+    for name in names:
         p = root / name
         if p.is_dir():
             files += [f for f in p.rglob("*.py") if "__pycache__" not in f.parts]

@@ -272,7 +272,7 @@ def main(argv: list[str] | None = None) -> None:
             write_meta(inside(out, tables.ROBUST_META, tables.ROBUST_DIR), {
                 "profile": a.profile, "backend": a.study_backend, "overrides": a.override, "n_sequences": 0,
                 "off": True, "n_reaches": a.n_reaches, "radius": radius, "evaluated_runs": 0})
-        print(f"robustness: off (--n-sequences 0, the quick default; the paper study: 10) -> {study}")
+        print(f"robustness: off (--n-sequences 0) -> {study}")
         return
     sel = select_runs(a.profile, a.outputs, a.allow_partial, "robustness", a.study_backend, a.override, a.keep_stale,
                       a.allow_bad_inputs)

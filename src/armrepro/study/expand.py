@@ -54,13 +54,11 @@ def plan_inputs() -> str:
     conf = Path(str(importlib.resources.files(CONFIG_MODULE)))
     for f in sorted(conf.rglob("*.yaml"), key=lambda p: p.relative_to(conf).as_posix()):
         h.update(b"conf/" + f.relative_to(conf).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    from armrepro.runs.identity import source_files
+
     src = Path(__file__).resolve().parents[1]
-    for name in PLAN_SOURCES:
-        path = src / name
-        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]  # a package: every module of it
-        for f in files:
-            if "__pycache__" not in f.parts:
-                h.update(f.relative_to(src).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    for f in source_files(src, PLAN_SOURCES):
+        h.update(f.relative_to(src).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 
 
