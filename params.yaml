@@ -1,5 +1,5 @@
-# Parameters of the DVC pipeline (dvc.yaml). `profile` selects the training budget and the seeds of
-# the sweep grid (conf/profile/*.yaml, conf/sweep/grid.yaml): paper = the published study (256 runs),
+# Parameters of the DVC pipeline (dvc.yaml). `profile` selects the training budget, the seeds and the
+# strengths of the sweep grid (conf/profile/*.yaml, conf/sweep/grid.yaml, conf/sweep/strengths/): paper = the published study (256 runs),
 # quick = minutes on a laptop, smoke = seconds (tests). Each stage's dict is passed to its command
 # as --key value flags (DVC dict unpacking; a false boolean is left out). This file is also the
 # only source of the stages' defaults: `python -m armrepro.stages.<name>` run by hand reads the

@@ -1,6 +1,7 @@
 # One training run = one Hydra job.  Schemas: src/armrepro/config.py (typed; typos fail).
 #   python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # quick profile (profile=paper: the paper's budget)
-#   python -m armrepro -m                       # the grid of conf/sweep/grid.yaml (seeds: profile.n_seeds)
+#   python -m armrepro -m                       # the grid of conf/sweep/grid.yaml (seeds: profile.n_seeds,
+#                                               #   strengths: conf/sweep/strengths/<profile>.yaml)
 #   python -m armrepro -m profile=smoke         # smoke budget, the same grid with the smoke seed count
 defaults:
   - base_config                 # schema first: everything below is merged into the typed Config
@@ -10,12 +11,13 @@ defaults:
   - arm: default                # the paper's arm (docs/model.md); add conf/arm/<name>.yaml for your own
   - reading: []                 # readings of the paper's open points (conf/reading/, docs/fidelity.md): reading=[a,b]
   - sweep: grid                 # one grid; its seed axis follows profile.n_seeds
+  - sweep/strengths: ${profile}  # the grid's strength axis, the profile's own (conf/sweep/strengths/<profile>.yaml)
   - override hydra/launcher: local   # armrepro.config.DEFAULT_LAUNCHER
   - override hydra/help: armrepro    # `python -m armrepro --help` (conf/hydra/help/armrepro.yaml)
   - override hydra/job_logging: stdout   # no Hydra log file: a skipped run must write nothing
   - _self_
 
-# strength: the schema's default (armrepro.arm.params.DEFAULT_STRENGTH, 1.0); the study's values: sweep/grid.yaml
+# strength: the schema's default (armrepro.arm.params.DEFAULT_STRENGTH, 1.0); the study's values: sweep/strengths/<profile>.yaml
 seed: 0
 backend: batched                # the default everywhere (params.yaml, DVC, export, replay); backend=sb3: stable-baselines3
                                 # a single run trains its one seed; in a sweep (-m) the seed=0 job trains the condition's seeds

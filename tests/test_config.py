@@ -158,7 +158,7 @@ def _sweep_jobs(overrides: list[str]) -> list[list[str]]:
     return BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(params), None)[0]
 
 
-@pytest.mark.parametrize("profile, n_jobs", [("paper", 256), ("quick", 32), ("smoke", 16)])
+@pytest.mark.parametrize("profile, n_jobs", [("paper", 256), ("quick", 16), ("smoke", 16)])  # quick: 100 % only
 def test_sweep_grid_follows_profile(profile: str, n_jobs: int) -> None:
     cfg = _compose_raw([f"profile={profile}"], hydra_node=True)
     params = dict(cfg.hydra.sweeper.params)
@@ -176,10 +176,10 @@ def test_sweep_queue_is_longest_first(backend: str) -> None:
     """The grid's jobs reach the launcher in non-increasing estimated cost, one at a time."""
     from armrepro.runs.schedule import job_cost, training_cost
 
-    jobs = _sweep_jobs(["profile=quick"])
-    costs = [job_cost(compose_config([*job, "profile=quick", f"backend={backend}"])) for job in jobs]
+    jobs = _sweep_jobs(["profile=smoke"])  # both strengths (the quick study has one: conf/sweep/strengths/)
+    costs = [job_cost(compose_config([*job, "profile=smoke", f"backend={backend}"])) for job in jobs]
     work = [c for c in costs if c > 0]
-    assert len(work) == (32 if backend == "sb3" else 8)
+    assert len(work) == (16 if backend == "sb3" else 8)
     assert work == sorted(work, reverse=True)
     td3, ddpg = (training_cost(compose_config(["profile=quick", f"algo={a}"])) for a in ("td3", "ddpg"))
     assert 2.0 < td3 / ddpg < 2.6  # hand count: 57 984 vs 2 x 25 152 FLOP per sample per env step

@@ -73,3 +73,28 @@ def test_plain_dvc_on_a_fresh_clone_is_what_docs_pipeline_md_says(clone: Path) -
     assert dry.returncode != 0 and "failed to reproduce 'backend-compare'" in dry.stderr, dry.stderr[-2000:]
     assert "No such file or directory" in dry.stderr and "outputs/runs/quick-reference" in dry.stderr
     assert "pipeline.md" in (ROOT / "Makefile").read_text() and "9818" in (ROOT / "docs" / "pipeline.md").read_text()
+
+
+@pytest.mark.timeout(300)
+def test_plain_dvc_dry_run_fails_on_any_two_stage_chain(tmp_path: Path) -> None:
+    """The cause is DVC's, not this repository's: the smallest pipeline with one stage reading another's
+    output (a persistent, uncached directory, as ``train``'s runs) fails ``dvc repro --dry`` the same way on a
+    fresh repository, and succeeds once the first stage has run. So no file of this repository can make a
+    fresh clone's plain dry run pass; ``make dry`` (``--force``) lists the commands instead."""
+    repo = tmp_path / "chain"
+    repo.mkdir()
+    assert _run(repo, "git", "init", "-q").returncode == 0
+    assert _run(repo, sys.executable, "-m", "dvc", "init", "-q").returncode == 0
+    (repo / "src.txt").write_text("a\n")
+    (repo / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
+        "produce": {"cmd": "mkdir -p data && cp src.txt data/f.txt", "deps": ["src.txt"],
+                    "outs": [{"data": {"persist": True, "cache": False}}]},
+        "consume": {"cmd": "cp data/f.txt r.txt", "deps": ["data"], "outs": [{"r.txt": {"cache": False}}]}}},
+        sort_keys=False))
+    dry = _run(repo, sys.executable, "-m", "dvc", "repro", "--dry")
+    assert dry.returncode != 0 and "failed to reproduce 'consume'" in dry.stderr
+    assert "No such file or directory" in dry.stderr and str(repo / "data") in dry.stderr
+    assert _run(repo, sys.executable, "-m", "dvc", "repro", "--dry", "--force").returncode == 0  # make dry's way
+    assert _run(repo, sys.executable, "-m", "dvc", "repro", "produce").returncode == 0
+    again = _run(repo, sys.executable, "-m", "dvc", "repro", "--dry")
+    assert again.returncode == 0 and "Running stage 'consume'" in again.stdout, again.stderr[-2000:]

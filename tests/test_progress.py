@@ -99,7 +99,9 @@ def _multirun_cfg(overrides: list[str]):
 def test_sweep_job_overrides_expand_the_grid_and_the_command_line() -> None:
     jobs = sweep_job_overrides(_multirun_cfg(["profile=smoke"]))
     assert jobs is not None and len(jobs) == 2 * 2 * 2 * 2  # smoke: n_seeds 2
-    assert jobs[0][:4] == ["algo=td3", 'her="false"', "strength=0.5", "seed=0"]  # the queue's order (longest first)
+    # the queue's order (longest first); the profile's strength axis comes after the grid's, so it varies fastest
+    assert jobs[0][:4] == ["algo=td3", 'her="false"', "seed=0", "strength=0.5"]
+    assert jobs[1][:4] == ["algo=td3", 'her="false"', "seed=0", "strength=1.0"]
     jobs = sweep_job_overrides(_multirun_cfg(["profile=smoke", "seed=0,1,2", "algo=ddpg"]))
     assert jobs is not None and len(jobs) == 1 * 2 * 2 * 3
     assert all("algo=ddpg" in j for j in jobs)

@@ -43,16 +43,34 @@ def test_strength_default_has_one_home() -> None:
 
 
 # --- the study's strengths ------------------------------------------------------------------
-def test_study_strengths_have_one_home() -> None:
-    assert study_strengths() == (0.5, 1.0)
+def test_study_strengths_have_one_home_per_profile() -> None:
+    assert study_strengths() == study_strengths("paper") == (0.5, 1.0)
     assert grid_axis("strength") == ("0.5", "1.0")
+    assert study_strengths("quick") == (1.0,) and study_strengths("smoke") == (0.5, 1.0)
+    # the grid file has no strength axis of its own; every profile has its strengths file, and the
+    # composed sweep takes exactly that file's axis, after the grid's keys (so it varies fastest)
+    from armrepro.config import CONFIG_MODULE, CONFIG_NAME, VERSION_BASE
+
+    assert "strength" not in (yaml.safe_load(_conf_text("sweep", "grid.yaml")) or {})
+    profiles = sorted(p.name[:-5] for p in importlib.resources.files("armrepro.conf").joinpath("profile").iterdir()
+                      if p.name.endswith(".yaml"))
+    strengths = sorted(p.name[:-5] for p in importlib.resources.files("armrepro.conf").joinpath("sweep", "strengths")
+                       .iterdir() if p.name.endswith(".yaml"))
+    assert profiles == strengths == ["paper", "quick", "smoke"]
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):
+        for profile in profiles:
+            params = compose(CONFIG_NAME, overrides=[f"profile={profile}"], return_hydra_config=True).hydra.sweeper.params
+            assert list(params) == ["algo", "her", "seed", "strength"]
+            assert tuple(float(v) for v in str(params.strength).split(",")) == study_strengths(profile)
     # the stages that check a strength against the study read the grid; the report keeps no list of its
     # own (it reads the strengths from the study's tables: tests/test_report_conditions.py)
     from armrepro.report import paper, results
 
     assert not hasattr(paper, "STRENGTHS") and not hasattr(results, "FIGURE_STRENGTHS")
     src = (ROOT / "src/armrepro/stages/train_reference.py").read_text()
-    assert "study_strengths()" in src and "(0.5, 1.0)" not in src
+    assert "study_strengths(a.profile)" in src and "(0.5, 1.0)" not in src
 
 
 def test_train_reference_refuses_a_strength_outside_the_grid(tmp_path, capsys) -> None:
@@ -63,12 +81,18 @@ def test_train_reference_refuses_a_strength_outside_the_grid(tmp_path, capsys) -
     with pytest.raises(SystemExit) as exc:
         train_reference.main(["--params", str(params), "--outputs", str(tmp_path / "o"), "--strength", "0.7"])
     assert exc.value.code not in (0, None)
-    assert "study's muscle strengths 0.5, 1" in capsys.readouterr().err
+    assert "quick study's muscle strengths 1 (conf/sweep/strengths/quick.yaml)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_reference.main(["--params", str(params), "--outputs", str(tmp_path / "o"), "--profile", "paper",
+                              "--strength", "0.7"])
+    assert "paper study's muscle strengths 0.5, 1" in capsys.readouterr().err
 
 
 def test_grid_axis_refuses_what_the_profile_decides() -> None:
     with pytest.raises(ValueError, match="depends on the composed config"):
         grid_axis("seed")
+    with pytest.raises(KeyError, match="no strength axis"):
+        grid_axis("strength", "mine")
 
 
 # --- the runs root --------------------------------------------------------------------------

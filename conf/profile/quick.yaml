@@ -1,5 +1,6 @@
-# README's first run (`make run`): the paper grid with fewer seeds and steps, trained with the
-# batched backend (params.yaml), so the whole pipeline finishes in minutes on 2 cores.
+# README's first run (`make run`): the paper grid at 100 % strength only (conf/sweep/strengths/quick.yaml),
+# with fewer seeds and steps, trained with the batched backend (params.yaml), so the whole pipeline
+# finishes within five minutes on 2 cores, setup included (docs/timing.md).
 # 10 000 steps = 3.3 simulated minutes per run: the report shows every table and figure and the
 # start of learning, not the plateau (HER plateaus after 10-20 simulated minutes in this
 # project's paper-profile study; that is the paper profile's job). Evaluating every 2 500 steps

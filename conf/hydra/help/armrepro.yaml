@@ -25,7 +25,7 @@ template: |
     python -m armrepro algo=ddpg her=false strength=0.5 seed=3   # one run: seed 3 alone
     python -m armrepro profile=smoke                          # seconds: checks that everything runs
     python -m armrepro profile=paper                          # the published budget (100 000 steps)
-    python -m armrepro -m                                     # the profile's whole grid (quick: 32 runs)
+    python -m armrepro -m                                     # the profile's whole grid (quick: 16 runs, 100 %)
     python -m armrepro -m algo=td3,ddpg her=true,false strength=0.5,1.0   # TD3 first: the longest jobs lead
     python -m armrepro backend=sb3 seed=3                     # stable-baselines3, the reference implementation
     python -m armrepro -m hydra/launcher=slurm hydra.launcher.partition=cpu   # the grid as a SLURM array

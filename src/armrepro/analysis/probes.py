@@ -132,7 +132,7 @@ def fixed_controller_reaches(p: ArmParams, n_reaches: int = 100, seed: int = 0, 
 
 
 def _strongest_first() -> list[float]:
-    """The study's muscle strengths (``conf/sweep/grid.yaml``), strongest first."""
+    """The paper study's muscle strengths (``conf/sweep/strengths/paper.yaml``), strongest first."""
     from armrepro.study.sweep import study_strengths
 
     return sorted(study_strengths(), reverse=True)
@@ -211,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = CliParser(prog="python -m armrepro.analysis.probes", description=__doc__.split("\n\n")[0],
                    formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--strength", type=float, nargs="+", default=_strongest_first(),
-                    help="muscle strengths (1 = 100 %%; default: the study's, conf/sweep/grid.yaml)")
+                    help="muscle strengths (1 = 100 %%; default: the paper study's, conf/sweep/strengths/paper.yaml)")
     ap.add_argument("--n-sub", type=int, default=20, help="Euler sub-steps per 20 ms control step")
     ap.add_argument("--readings", nargs="*", metavar="NAME", default=None,
                     help="instead: one table comparing these readings (conf/reading/; no names: every reading "

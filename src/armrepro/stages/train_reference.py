@@ -71,10 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.n_seeds < 0:
         ap.error("--n-seeds must be >= 0")
-    strengths = study_strengths()
+    strengths = study_strengths(a.profile)
     if a.strength not in strengths:
-        ap.error(f"--strength must be one of the study's muscle strengths {', '.join(f'{s:g}' for s in strengths)} "
-                 "(conf/sweep/grid.yaml)")
+        ap.error(f"--strength must be one of the {a.profile} study's muscle strengths "
+                 f"{', '.join(f'{s:g}' for s in strengths)} (conf/sweep/strengths/{a.profile}.yaml)")
     root = reference_root(a.outputs, a.profile)
     root.mkdir(parents=True, exist_ok=True)
     request = {"profile": a.profile, "backend": a.backend, "algos": sorted(a.algos), "her": True,

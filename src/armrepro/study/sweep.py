@@ -5,8 +5,9 @@ exactly as Hydra's basic sweeper does (a later override of a key replaces an ear
 the keys is their first appearance), so the CLI's plan, the progress line and the stages name the same
 runs as the jobs Hydra launches (``tests/test_study_plan.py`` checks it against the sweeper itself).
 :func:`hydra_flags` parses a command line as ``@hydra.main`` does: its flags, then the overrides.
-:func:`grid_axis` reads one axis of the study's grid (``conf/sweep/grid.yaml``, the one definition of the
-study's algorithms, HER choices and muscle strengths); :func:`study_strengths` is its strength axis.
+:func:`grid_axis` reads one axis of a profile's study grid (``conf/sweep/grid.yaml``, the one definition of the
+study's algorithms and HER choices, and ``conf/sweep/strengths/<profile>.yaml``, of its muscle strengths);
+:func:`study_strengths` is its strength axis.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from collections.abc import Sequence
 
 #: The study's grid: a config group file of the packaged config (``conf/sweep/grid.yaml``).
 GRID_FILE = ("sweep", "grid.yaml")
+#: The config group of the grid's strength axis, one file per profile (``conf/sweep/strengths/<profile>.yaml``).
+STRENGTHS_GROUP = ("sweep", "strengths")
 
 #: Hydra's command-line flags (hydra-core 1.3's ``@hydra.main``): (names, argparse keywords)
 HYDRA_FLAGS: tuple[tuple[tuple[str, ...], dict], ...] = (
@@ -73,26 +76,33 @@ def split_jobs(overrides: Sequence[str]) -> list[list[str]]:
 
 
 @functools.cache
-def grid_axis(key: str) -> tuple[str, ...]:
-    """The values of axis ``key`` of the study's grid (``conf/sweep/grid.yaml``), as the sweeper gives them.
+def grid_axis(key: str, profile: str = "paper") -> tuple[str, ...]:
+    """The values of axis ``key`` of ``profile``'s study grid, as the sweeper gives them.
 
-    ``grid_axis("strength")`` is ``("0.5", "1.0")``. KeyError for a key the grid does not sweep; an axis
-    with an interpolation (``seed: range(0,${profile.n_seeds})``) depends on the profile: ValueError.
+    The axes are those of ``conf/sweep/grid.yaml`` and ``conf/sweep/strengths/<profile>.yaml``:
+    ``grid_axis("strength")`` is ``("0.5", "1.0")``, ``grid_axis("strength", "quick")`` is ``("1.0",)``.
+    KeyError for a key the grid does not sweep or a profile with no strengths file; an axis with an
+    interpolation (``seed: range(0,${profile.n_seeds})``) depends on the profile: ValueError.
     """
     import yaml
 
     from armrepro.config import CONFIG_MODULE
 
-    text = importlib.resources.files(CONFIG_MODULE).joinpath(*GRID_FILE).read_text()
-    value = str((yaml.safe_load(text) or {})[key])
+    conf = importlib.resources.files(CONFIG_MODULE)
+    strengths = conf.joinpath(*STRENGTHS_GROUP, f"{profile}.yaml")
+    if not strengths.is_file():
+        raise KeyError(f"profile {profile!r} has no strength axis: {'/'.join((*STRENGTHS_GROUP, profile))}.yaml")
+    axes = {**(yaml.safe_load(conf.joinpath(*GRID_FILE).read_text()) or {}),
+            **(yaml.safe_load(strengths.read_text()) or {})}
+    value = str(axes[key])
     if "${" in value:
         raise ValueError(f"grid axis {key!r} depends on the composed config ({value}): compose it instead")
     return tuple(job[0].split("=", 1)[1] for job in split_jobs([f"{key}={value}"]))
 
 
-def study_strengths() -> tuple[float, ...]:
-    """The study's muscle strengths [-, fraction of F_max], in the grid's order (``conf/sweep/grid.yaml``)."""
-    return tuple(float(v) for v in grid_axis("strength"))
+def study_strengths(profile: str = "paper") -> tuple[float, ...]:
+    """``profile``'s muscle strengths [-, fraction of F_max], in the grid's order (``conf/sweep/strengths/``)."""
+    return tuple(float(v) for v in grid_axis("strength", profile))
 
 
-__all__ = ["GRID_FILE", "HYDRA_FLAGS", "grid_axis", "hydra_flags", "split_jobs", "study_strengths"]
+__all__ = ["GRID_FILE", "HYDRA_FLAGS", "STRENGTHS_GROUP", "grid_axis", "hydra_flags", "split_jobs", "study_strengths"]
