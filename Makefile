@@ -15,7 +15,7 @@ help:  ## list these targets
 	@echo "make TARGET  (a fresh clone: make run, then make test)"
 	@awk 'BEGIN {FS = ":.*## "} /^[a-z-]+:.*## / {printf "  make %-10s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
 
-setup: $(STAMP)  ## the venv in .venv: the project, its tests, DVC, export (60-80 s with pip's cache warm)
+setup: $(STAMP)  ## the venv in .venv: the project, its tests, DVC, export (50-80 s with pip's cache warm)
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
