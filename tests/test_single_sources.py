@@ -52,11 +52,12 @@ def test_study_strengths_have_one_home_per_profile() -> None:
     from armrepro.config import CONFIG_MODULE, CONFIG_NAME, VERSION_BASE
 
     assert "strength" not in (yaml.safe_load(_conf_text("sweep", "grid.yaml")) or {})
-    profiles = sorted(p.name[:-5] for p in importlib.resources.files("armrepro.conf").joinpath("profile").iterdir()
-                      if p.name.endswith(".yaml"))
-    strengths = sorted(p.name[:-5] for p in importlib.resources.files("armrepro.conf").joinpath("sweep", "strengths")
-                       .iterdir() if p.name.endswith(".yaml"))
-    assert profiles == strengths == ["paper", "quick", "smoke"]
+    def options(*group: str) -> list[str]:
+        folder = importlib.resources.files("armrepro.conf").joinpath(*group)
+        return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+    profiles = options("profile")
+    assert profiles == options("sweep", "strengths") == ["paper", "quick", "smoke"]
     from hydra import compose, initialize_config_module
 
     with initialize_config_module(CONFIG_MODULE, version_base=VERSION_BASE):

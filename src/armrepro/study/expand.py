@@ -2,12 +2,12 @@
 
 :func:`build_plan` is the one expansion. The jobs are those Hydra's basic sweeper launches for
 ``python -m armrepro -m profile=<profile> <overrides>`` (:func:`armrepro.study.sweep.split_jobs` over the
-grid of ``conf/sweep/grid.yaml``, the profile's strengths (``conf/sweep/strengths/``) and the overrides, numbered as Hydra numbers them); each job's config
-is composed once per condition (seeds only change ``seed``), and each run gets its directory and
-variant from ``armrepro.runs.identity``, the job that trains it from ``armrepro.runs.jobs`` and its
-cost from ``armrepro.runs.schedule``. Overrides of grid axes (algo, her, strength, seed) replace the
-axis; any other override (``env.target_radius=0.05``, ``backend=batched``, ``out_root=...``) applies to
-every run.
+grid of ``conf/sweep/grid.yaml``, the profile's strengths (``conf/sweep/strengths/``) and the overrides,
+numbered as Hydra numbers them); each job's config is composed once per condition (seeds only change
+``seed``), and each run gets its directory and variant from ``armrepro.runs.identity``, the job that
+trains it from ``armrepro.runs.jobs`` and its cost from ``armrepro.runs.schedule``. Overrides of grid axes
+(algo, her, strength, seed) replace the axis; any other override (``env.target_radius=0.05``,
+``backend=batched``, ``out_root=...``) applies to every run.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 training; and the plan.json a sweep writes before it trains (:func:`write_sweep_plan`, ``--write-plan``).
 
 The jobs come from the one expansion of a sweep (:func:`armrepro.study.sweep.split_jobs`, over the grid of
-``conf/sweep/grid.yaml``, ``conf/sweep/strengths/<profile>.yaml`` and the command line), and each job's runs, state and cost from the same plan
-the sweep's progress line uses (:func:`armrepro.runs.progress.plan_jobs`): what it prints is what the
-sweep would do (a batched job trains its condition's seeds together; finished runs are skipped).
+``conf/sweep/grid.yaml``, ``conf/sweep/strengths/<profile>.yaml`` and the command line), and each job's runs,
+state and cost from the same plan the sweep's progress line uses (:func:`armrepro.runs.progress.plan_jobs`):
+what it prints is what the sweep would do (a batched job trains its condition's seeds together; finished runs
+are skipped).
 """
 
 from __future__ import annotations

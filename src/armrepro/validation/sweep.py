@@ -4,7 +4,8 @@ Hydra's basic sweeper builds the list of every job's overrides before the first 
 ``profile.n_seeds=100000000`` would take gigabytes, and an empty axis (``seed=range(0,-5)``,
 ``profile.n_seeds=0``) a sweep of zero jobs that ends with exit status 0. :func:`check_sweep` counts
 each axis arithmetically (a ``range`` by its bounds, a list by its length) on the grid of
-``conf/sweep/grid.yaml`` and ``conf/sweep/strengths/<profile>.yaml`` with the command line's axes in place of the grid's, and refuses
+``conf/sweep/grid.yaml`` and ``conf/sweep/strengths/<profile>.yaml`` with the command line's axes in place
+of the grid's, and refuses
 
 * ``profile.n_seeds`` outside [1, :data:`~armrepro.validation.bounds.N_SEEDS_MAX`];
 * a sweep of no run;
